@@ -1,0 +1,46 @@
+"""Error types shared by every command.
+
+The CLI maps them to exit codes: :class:`UserInputError` -> 2 (the user's file or
+arguments are wrong), :class:`PlanningFailed` -> 1 (the problem was well posed but no
+verified plan was found). Anything else is a bug.
+"""
+
+from __future__ import annotations
+
+
+class DrakeCraneError(Exception):
+    """Base class of the errors the CLI reports without a traceback."""
+
+    exit_code = 1
+
+
+class UserInputError(DrakeCraneError, ValueError):
+    """Bad user input: names the file (if any), the field and the problem."""
+
+    exit_code = 2
+
+    def __init__(self, message: str, *, field: str | None = None, source: str | None = None):
+        self.field = field
+        self.source = source
+        parts = []
+        if source:
+            parts.append(str(source))
+        if field:
+            parts.append(f"field '{field}'")
+        prefix = ": ".join(parts)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+        self.problem = message
+
+
+class ScenarioError(UserInputError):
+    """A scenario file that does not follow FORMAT.md or is not physically valid."""
+
+
+class PlanFileError(UserInputError):
+    """A plan or simulation file that is unreadable, incomplete or mismatched."""
+
+
+class PlanningFailed(DrakeCraneError):
+    """The optimizer did not converge or the dense re-check rejected its result."""
+
+    exit_code = 1

@@ -1,0 +1,186 @@
+"""Differential flatness of the crane: payload position is the flat output (paper Sec. II-C).
+
+From the payload position and its derivatives up to the 4th (snap) follow the whole
+plant state, the trolley and hoist accelerations, the rope tension and the actuator
+forces, friction included (eq. 16). With q = [x_p'', y_p'', z_p'' + g] (ERRATA 4):
+
+    L   = -z_p |q| / q_z,   x_t = x_p - z_p q_x / q_z,   y_t = y_p - z_p q_y / q_z,
+    alpha = atan2(sqrt(q_x^2 + q_z^2), -q_y),   beta = atan2(-q_x, q_z).
+
+Derivatives are carried exactly by a second-order :class:`Jet` (value, first and second
+time derivative), so one implementation serves numpy arrays (vectorized over samples)
+and Drake scalars (AutoDiffXd, Expression) in object arrays alike.
+
+Array layout: ``derivatives`` has shape (..., 3, 5): axis (x, y, z) by order 0..4 [m, m/s,
+m/s^2, m/s^3, m/s^4]. :func:`flat_derivatives` builds it from the plan's 12-vector flat
+state and 3-vector snap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .friction import DEFAULT_V_EPS, FrictionLaws
+from .scenario import Crane
+
+
+@dataclass(frozen=True)
+class Jet:
+    """A quantity with its first two time derivatives; exact arithmetic (Leibniz rule)."""
+
+    v: object  # value
+    d: object  # first derivative
+    dd: object  # second derivative
+
+    @staticmethod
+    def lift(value) -> "Jet":
+        return value if isinstance(value, Jet) else Jet(value, 0.0 * value, 0.0 * value)
+
+    def __add__(self, o):
+        o = Jet.lift(o)
+        return Jet(self.v + o.v, self.d + o.d, self.dd + o.dd)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Jet(-self.v, -self.d, -self.dd)
+
+    def __sub__(self, o):
+        return self + (-Jet.lift(o))
+
+    def __rsub__(self, o):
+        return Jet.lift(o) - self
+
+    def __mul__(self, o):
+        if not isinstance(o, Jet):
+            return Jet(self.v * o, self.d * o, self.dd * o)
+        return Jet(self.v * o.v, self.d * o.v + self.v * o.d,
+                   self.dd * o.v + 2.0 * self.d * o.d + self.v * o.dd)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        if not isinstance(o, Jet):
+            return self * (1.0 / o)
+        c0 = self.v / o.v
+        c1 = (self.d - c0 * o.d) / o.v
+        c2 = (self.dd - 2.0 * c1 * o.d - c0 * o.dd) / o.v
+        return Jet(c0, c1, c2)
+
+    def sqrt(self) -> "Jet":
+        c0 = np.sqrt(self.v)
+        c1 = self.d / (2.0 * c0)
+        c2 = (self.dd - 2.0 * c1 * c1) / (2.0 * c0)
+        return Jet(c0, c1, c2)
+
+    def sin(self) -> "Jet":
+        s, c = np.sin(self.v), np.cos(self.v)
+        return Jet(s, c * self.d, c * self.dd - s * self.d * self.d)
+
+    def cos(self) -> "Jet":
+        s, c = np.sin(self.v), np.cos(self.v)
+        return Jet(c, -s * self.d, -s * self.dd - c * self.d * self.d)
+
+    @staticmethod
+    def atan2(y: "Jet", x: "Jet") -> "Jet":
+        r2 = x.v * x.v + y.v * y.v
+        num = x.v * y.d - y.v * x.d
+        first = num / r2
+        num_d = x.v * y.dd - y.v * x.dd
+        r2_d = 2.0 * (x.v * x.d + y.v * y.d)
+        return Jet(np.arctan2(y.v, x.v), first, (num_d * r2 - num * r2_d) / (r2 * r2))
+
+
+def flat_derivatives(flat: np.ndarray, snap: np.ndarray) -> np.ndarray:
+    """(..., 3, 5) derivative array from flat states (..., 12) and snaps (..., 3)."""
+    flat = np.asarray(flat)
+    snap = np.asarray(snap)
+    return np.concatenate([flat.reshape(flat.shape[:-1] + (3, 4)), snap[..., None]], axis=-1)
+
+
+@dataclass
+class FlatMap:
+    """Everything the flat output determines, each of shape (...) or (..., k)."""
+
+    state: np.ndarray  # (..., 10) plant state
+    x_t_ddot: object  # trolley X acceleration [m/s^2]
+    y_t_ddot: object  # trolley Y acceleration [m/s^2]
+    L_ddot: object  # rope acceleration [m/s^2]
+    alpha_ddot: object  # [rad/s^2]
+    beta_ddot: object  # [rad/s^2]
+    tension: object  # rope tension J_l L'' - (F_l - f_l) [N], > 0 for a taut rope
+    friction: np.ndarray  # (..., 3) friction forces [f_x, f_y, f_l] [N]
+    forces: np.ndarray  # (..., 3) actuator forces [F_x, F_y, F_l] [N]
+
+    @property
+    def trolley(self) -> np.ndarray:
+        """Trolley position (..., 3) [m]."""
+        s = self.state
+        return np.stack([s[..., 0], s[..., 2], 0.0 * s[..., 0]], axis=-1)
+
+
+def trolley_coordinates(derivatives: np.ndarray, gravity: float):
+    """Jets of (x_t, y_t, L, alpha, beta) from the flat output's derivatives (..., 3, 5)."""
+    d = derivatives
+    qx = Jet(d[..., 0, 2], d[..., 0, 3], d[..., 0, 4])
+    qy = Jet(d[..., 1, 2], d[..., 1, 3], d[..., 1, 4])
+    qz = Jet(d[..., 2, 2] + gravity, d[..., 2, 3], d[..., 2, 4])
+    xp = Jet(d[..., 0, 0], d[..., 0, 1], d[..., 0, 2])
+    yp = Jet(d[..., 1, 0], d[..., 1, 1], d[..., 1, 2])
+    zp = Jet(d[..., 2, 0], d[..., 2, 1], d[..., 2, 2])
+    horizontal = (qx * qx + qz * qz).sqrt()
+    norm = (qx * qx + qy * qy + qz * qz).sqrt()
+    x_t = xp - zp * (qx / qz)
+    y_t = yp - zp * (qy / qz)
+    L = -(zp * norm) / qz
+    alpha = Jet.atan2(horizontal, -qy)
+    beta = Jet.atan2(-qx, qz)
+    return x_t, y_t, L, alpha, beta
+
+
+def flat_map(crane: Crane, laws: FrictionLaws, derivatives: np.ndarray, *, smooth: bool = True,
+             v_eps: float = DEFAULT_V_EPS, exact_rope_reaction: bool = False) -> FlatMap:
+    """States, accelerations, tension and actuator forces from the flat output.
+
+    ``derivatives``: (..., 3, 5) payload derivatives. ``smooth`` selects the friction form
+    (tanh for the optimizer, exact sign for analysis). ``exact_rope_reaction`` must match
+    the plant the forces are meant for (paper form by default).
+    """
+    x_t, y_t, L, alpha, beta = trolley_coordinates(derivatives, crane.gravity)
+    m_p, J_l, g = crane.mass_payload, crane.inertia_hoist, crane.gravity
+    sa, ca, sb, cb = np.sin(alpha.v), np.cos(alpha.v), np.sin(beta.v), np.cos(beta.v)
+    f_x, f_y, f_l = laws.forces(x_t.v, x_t.d, y_t.v, y_t.d, L.v, L.d, smooth=smooth, v_eps=v_eps)
+    # Eq. (3) solved for the net hoist force P = F_l - f_l.
+    radial = m_p * L.v * (alpha.d * alpha.d + beta.d * beta.d * sa * sa) + m_p * g * cb * sa
+    P = (m_p + J_l) * L.dd + m_p * (y_t.dd * ca + x_t.dd * sa * sb) - radial
+    reaction = P - J_l * L.dd if exact_rope_reaction else P  # rope reaction in eqs. (1)-(2)
+    F_x = crane.mass_x * x_t.dd + f_x + reaction * sa * sb
+    F_y = crane.mass_y * y_t.dd + f_y + reaction * ca
+    F_l = P + f_l
+    state = np.stack([x_t.v, x_t.d, y_t.v, y_t.d, L.v, L.d, alpha.v, alpha.d, beta.v, beta.d], axis=-1)
+    return FlatMap(state=state, x_t_ddot=x_t.dd, y_t_ddot=y_t.dd, L_ddot=L.dd,
+                   alpha_ddot=alpha.dd, beta_ddot=beta.dd, tension=J_l * L.dd - P,
+                   friction=np.stack([f_x, f_y, f_l], axis=-1),
+                   forces=np.stack([F_x, F_y, F_l], axis=-1))
+
+
+def payload_jets(coordinates) -> tuple[Jet, Jet, Jet]:
+    """Reverse map: payload (x_p, y_p, z_p) jets from jets of (x_t, y_t, L, alpha, beta)."""
+    x_t, y_t, L, alpha, beta = coordinates
+    sa, ca, sb, cb = alpha.sin(), alpha.cos(), beta.sin(), beta.cos()
+    return x_t + L * sa * sb, y_t + L * ca, -(L * sa * cb)
+
+
+def state_to_flat(state: np.ndarray, accelerations: np.ndarray | None = None) -> np.ndarray:
+    """Reverse map: payload position, velocity and acceleration (..., 3, 3) [axis, order].
+
+    ``state`` is (..., 10); ``accelerations`` (..., 5) = (x_t'', y_t'', L'', alpha'', beta'')
+    (zeros if omitted, which leaves the acceleration column meaningless).
+    """
+    s = np.asarray(state)
+    acc = np.zeros(s.shape[:-1] + (5,)) if accelerations is None else np.asarray(accelerations)
+    coords = tuple(Jet(s[..., 2 * i], s[..., 2 * i + 1], acc[..., i]) for i in range(5))
+    jets = payload_jets(coords)
+    return np.stack([np.stack([j.v, j.d, j.dd], axis=-1) for j in jets], axis=-2)

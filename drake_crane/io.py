@@ -1,0 +1,194 @@
+"""Plan and simulation files (FORMAT.md): dataclasses, atomic writing, checked reading.
+
+Files are written atomically (temporary file in the same folder, then ``os.replace``),
+so a crash or Ctrl-C never leaves a half-written result. Extra keys beyond FORMAT.md
+(e.g. ``guess_t``, ``guess_flat``, ``versions``) are kept in ``extras``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PlanFileError
+
+PLAN_KEYS = ("t", "flat", "snap", "states", "forces", "model", "scenario", "solve_time", "success")
+SIM_KEYS = ("t", "states", "forces", "payload", "metrics")
+
+
+def versions() -> dict[str, str]:
+    """Software versions recorded with every result."""
+    out = {"python": platform.python_version()}
+    for dist in ("drake-crane", "drake", "numpy", "scipy", "ompl", "matplotlib"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def write_npz_atomic(path: str | Path, arrays: dict) -> Path:
+    """Write ``arrays`` to ``path`` (.npz) atomically; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write a text file atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _read_npz(path: str | Path, required: tuple[str, ...], kind: str) -> dict:
+    path = Path(path)
+    if not path.exists():
+        raise PlanFileError(f"no such {kind} file", source=str(path))
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except Exception as e:  # zipfile, pickle and format errors all mean "not a valid file"
+        raise PlanFileError(f"not a readable {kind} file (.npz): {e}", source=str(path)) from None
+    missing = [k for k in required if k not in arrays]
+    if missing:
+        raise PlanFileError(f"not a {kind} file: missing keys {missing}", source=str(path))
+    return arrays
+
+
+@dataclass
+class Plan:
+    """A planned trajectory (FORMAT.md 'Plan')."""
+
+    t: np.ndarray  # (N+1,) knot times [s]
+    flat: np.ndarray  # (N+1, 12) flat state at the knots
+    snap: np.ndarray  # (N, 3) snap per interval [m/s^4]
+    states: np.ndarray  # (N+1, 10) plant states from the flat map
+    forces: np.ndarray  # (N+1, 3) planned feedforward forces [N]
+    model: str  # CM, SM or NFM
+    scenario: str  # scenario YAML text
+    solve_time: float  # [s]
+    success: bool
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        """Final time T [s]."""
+        return float(self.t[-1])
+
+    def derivatives_at(self, times) -> np.ndarray:
+        """Payload derivatives (..., 3, 5) at ``times`` [s] from the exact quartic pieces.
+
+        Times are clipped to [0, T]; after T the payload is at rest at the goal.
+        """
+        times = np.clip(np.asarray(times, dtype=float), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.t, times, side="right") - 1, 0, len(self.snap) - 1)
+        tau = (times - self.t[k])[..., None]
+        f = self.flat[k].reshape(times.shape + (3, 4))
+        s = self.snap[k]
+        p, v, a, j = (f[..., i] for i in range(4))
+        out = np.empty(times.shape + (3, 5))
+        out[..., 0] = p + tau * (v + tau * (a / 2 + tau * (j / 6 + tau * s / 24)))
+        out[..., 1] = v + tau * (a + tau * (j / 2 + tau * s / 6))
+        out[..., 2] = a + tau * (j + tau * s / 2)
+        out[..., 3] = j + tau * s
+        out[..., 4] = s
+        return out
+
+    def to_arrays(self) -> dict:
+        arrays = {"t": self.t, "flat": self.flat, "snap": self.snap, "states": self.states,
+                  "forces": self.forces, "model": np.array(self.model),
+                  "scenario": np.array(self.scenario), "solve_time": np.array(float(self.solve_time)),
+                  "success": np.array(bool(self.success))}
+        arrays.update(self.extras)
+        return arrays
+
+
+def save_plan(path: str | Path, plan: Plan) -> Path:
+    """Write a plan file atomically."""
+    return write_npz_atomic(path, plan.to_arrays())
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read and check a plan file; raises :class:`PlanFileError` naming the problem."""
+    a = _read_npz(path, PLAN_KEYS, "plan")
+    n = len(a["t"]) - 1
+    expected = {"t": (n + 1,), "flat": (n + 1, 12), "snap": (n, 3), "states": (n + 1, 10),
+                "forces": (n + 1, 3)}
+    for key, shape in expected.items():
+        if a[key].shape != shape:
+            raise PlanFileError(f"key '{key}' has shape {a[key].shape}, expected {shape}", source=str(path))
+    if n < 1 or not np.all(np.diff(a["t"]) > 0) or a["t"][0] != 0.0:
+        raise PlanFileError("key 't' must start at 0 and increase strictly", source=str(path))
+    model = str(a["model"])
+    if model not in ("CM", "SM", "NFM"):
+        raise PlanFileError(f"key 'model' is '{model}', expected CM, SM or NFM", source=str(path))
+    extras = {k: v for k, v in a.items() if k not in PLAN_KEYS}
+    return Plan(t=a["t"], flat=a["flat"], snap=a["snap"], states=a["states"], forces=a["forces"],
+                model=model, scenario=str(a["scenario"]), solve_time=float(a["solve_time"]),
+                success=bool(a["success"]), extras=extras)
+
+
+@dataclass
+class Simulation:
+    """A simulated closed-loop run (FORMAT.md 'Simulation')."""
+
+    t: np.ndarray  # (M,) [s]
+    states: np.ndarray  # (M, 10)
+    forces: np.ndarray  # (M, 3) applied (saturated) forces [N]
+    payload: np.ndarray  # (M, 3) [m]
+    metrics: dict
+    extras: dict = field(default_factory=dict)
+
+    def to_arrays(self) -> dict:
+        arrays = {"t": self.t, "states": self.states, "forces": self.forces, "payload": self.payload,
+                  "metrics": np.array(json.dumps(self.metrics, sort_keys=True))}
+        arrays.update(self.extras)
+        return arrays
+
+
+def save_simulation(path: str | Path, sim: Simulation) -> Path:
+    """Write a simulation file atomically."""
+    return write_npz_atomic(path, sim.to_arrays())
+
+
+def load_simulation(path: str | Path) -> Simulation:
+    """Read and check a simulation file."""
+    a = _read_npz(path, SIM_KEYS, "simulation")
+    m = len(a["t"])
+    for key, width in (("states", 10), ("forces", 3), ("payload", 3)):
+        if a[key].shape != (m, width):
+            raise PlanFileError(f"key '{key}' has shape {a[key].shape}, expected {(m, width)}",
+                                source=str(path))
+    try:
+        metrics = json.loads(str(a["metrics"]))
+    except json.JSONDecodeError as e:
+        raise PlanFileError(f"key 'metrics' is not JSON: {e}", source=str(path)) from None
+    extras = {k: v for k, v in a.items() if k not in SIM_KEYS}
+    return Simulation(t=a["t"], states=a["states"], forces=a["forces"], payload=a["payload"],
+                      metrics=metrics, extras=extras)

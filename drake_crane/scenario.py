@@ -1,0 +1,352 @@
+"""Scenario dataclasses (FORMAT.md), loading with ``pydrake.common.yaml`` and validation.
+
+A scenario is a crane (masses, inertias, friction), its limits, a rest-to-rest task
+(start and goal payload positions) among axis-aligned obstacle boxes, and planner
+settings. Units are SI: m, s, kg, N.
+"""
+
+
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import yaml as pyyaml
+from pydrake.common.yaml import yaml_load_typed
+
+from .errors import ScenarioError
+from .geometry import box_bounds, point_box_distance, segment_box_distance
+
+NAN = float("nan")
+
+
+@dataclass
+class AxisFriction:
+    """Friction of a travel axis (X or Y): direction-dependent viscous and dry parts."""
+
+    viscous_pos: float = NAN  # D+ [N s/m], used for v > 0
+    viscous_neg: float = NAN  # D- [N s/m], used for v < 0
+    dry_pos: list[float] = field(default_factory=list)  # C+(pos) coefficients c0..c4 [N]
+    dry_neg: list[float] = field(default_factory=list)  # C-(pos) coefficients c0..c4 [N]
+
+
+@dataclass
+class HoistFriction:
+    """Friction of the hoist: constant viscous and dry coefficients."""
+
+    viscous: float = NAN  # D_l [N s/m]
+    dry: float = NAN  # C_l [N]
+
+
+@dataclass
+class Friction:
+    x: AxisFriction = field(default_factory=AxisFriction)
+    y: AxisFriction = field(default_factory=AxisFriction)
+    hoist: HoistFriction = field(default_factory=HoistFriction)
+
+
+@dataclass
+class Crane:
+    """Physical parameters of the crane (paper, Section II)."""
+
+    gravity: float = NAN  # g [m/s^2]
+    mass_rail: float = NAN  # m_r [kg]
+    mass_trolley: float = NAN  # m_t [kg]
+    mass_payload: float = NAN  # m_p [kg]
+    inertia_x: float = NAN  # J_x [kg]
+    inertia_y: float = NAN  # J_y [kg]
+    inertia_hoist: float = NAN  # J_l [kg]
+    friction: Friction = field(default_factory=Friction)
+
+    @property
+    def mass_x(self) -> float:
+        """Effective mass moved by F_x: J_x + m_t + m_r [kg]."""
+        return self.inertia_x + self.mass_trolley + self.mass_rail
+
+    @property
+    def mass_y(self) -> float:
+        """Effective mass moved by F_y: J_y + m_t [kg]."""
+        return self.inertia_y + self.mass_trolley
+
+
+@dataclass
+class Limits:
+    trolley_x: list[float] = field(default_factory=list)  # [min, max] x_t [m]
+    trolley_y: list[float] = field(default_factory=list)  # [min, max] y_t [m]
+    rope_length: list[float] = field(default_factory=list)  # [min, max] L [m]
+    force_x: list[float] = field(default_factory=list)  # [min, max] F_x [N]
+    force_y: list[float] = field(default_factory=list)  # [min, max] F_y [N]
+    force_hoist: list[float] = field(default_factory=list)  # [min, max] F_l [N]
+
+    def force_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) actuator-force bounds [F_x, F_y, F_l] [N]."""
+        rows = np.array([self.force_x, self.force_y, self.force_hoist], dtype=float)
+        return rows[:, 0], rows[:, 1]
+
+
+@dataclass
+class Box:
+    """An axis-aligned obstacle box [m]."""
+
+    name: str = ""
+    x: list[float] = field(default_factory=list)
+    y: list[float] = field(default_factory=list)
+    z: list[float] = field(default_factory=list)
+
+
+@dataclass
+class Planner:
+    dt: float = 0.01  # knot spacing target [s]
+    snap_weight: float = 0.001  # lambda [s^7/m^2]
+    safety_margin: float = 0.01  # epsilon [m]
+    rope_points: int = 10  # N_r, points on the rope incl. both ends
+
+
+@dataclass
+class Scenario:
+    name: str = ""
+    crane: Crane = field(default_factory=Crane)
+    limits: Limits = field(default_factory=Limits)
+    start: list[float] = field(default_factory=list)  # payload at rest [m]
+    goal: list[float] = field(default_factory=list)  # payload at rest [m]
+    obstacles: list[Box] = field(default_factory=list)
+    planner: Planner = field(default_factory=Planner)
+    source_text: str = field(default="", repr=False, compare=False)  # YAML it came from
+
+
+_REQUIRED_TOP = ("crane", "limits", "start", "goal", "obstacles")
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped inside the package."""
+    folder = resources.files("drake_crane") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def builtin_path(name: str) -> Path:
+    """Path of a built-in scenario YAML."""
+    return Path(str(resources.files("drake_crane") / "scenarios" / f"{name}.yaml"))
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load and validate a scenario from a YAML path or a built-in scenario name."""
+    text_source = str(path_or_name)
+    path = Path(text_source)
+    if not path.exists() and text_source in builtin_scenarios():
+        path = builtin_path(text_source)
+    if not path.exists():
+        raise ScenarioError(
+            f"no such file, and not a built-in scenario (built-ins: {', '.join(builtin_scenarios())})",
+            source=text_source)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ScenarioError(f"cannot read: {e}", source=str(path)) from None
+    return scenario_from_text(text, source=str(path))
+
+
+def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
+    """Parse YAML text into a validated :class:`Scenario`."""
+    try:
+        raw = pyyaml.safe_load(text)
+    except pyyaml.YAMLError as e:
+        raise ScenarioError(f"malformed YAML: {e}", source=source) from None
+    if not isinstance(raw, dict):
+        raise ScenarioError("the top level must be a mapping of fields", source=source)
+    _check_unknown(raw, Scenario, "", source)
+    _check_required(raw, source)
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except RuntimeError as e:
+        raise ScenarioError(_clean_yaml_error(str(e)), source=source) from None
+    scenario.source_text = text
+    validate(scenario, source=source)
+    return scenario
+
+
+def scenario_to_text(scenario: Scenario) -> str:
+    """The YAML text of a scenario (its source text if it has one)."""
+    if scenario.source_text:
+        return scenario.source_text
+    data = dataclasses.asdict(scenario)
+    data.pop("source_text")
+    return pyyaml.safe_dump(data, sort_keys=False)
+
+
+def _check_unknown(raw, schema, prefix: str, source: str) -> None:
+    """Unknown fields are errors that name their full path (e.g. ``crane.friction.x.foo``)."""
+    if not isinstance(raw, dict):
+        return
+    known = {f.name: f for f in dataclasses.fields(schema) if f.name != "source_text"}
+    for key, value in raw.items():
+        path = f"{prefix}{key}"
+        if key not in known:
+            raise ScenarioError(f"unknown field (known here: {', '.join(known)})", field=path, source=source)
+        kind = known[key].type
+        if dataclasses.is_dataclass(kind):
+            _check_unknown(value, kind, path + ".", source)
+        elif key == "obstacles" and isinstance(value, list):
+            for i, box in enumerate(value):
+                _check_unknown(box, Box, f"obstacles[{i}].", source)
+
+
+def _check_required(raw: dict, source: str) -> None:
+    """Required fields must be present (yaml_load_typed would silently use defaults)."""
+    schema = {
+        "crane": {f.name: None for f in dataclasses.fields(Crane)},
+        "limits": {f.name: None for f in dataclasses.fields(Limits)},
+    }
+    for key in _REQUIRED_TOP:
+        if key not in raw:
+            raise ScenarioError("missing required field", field=key, source=source)
+    for section, fields in schema.items():
+        value = raw[section]
+        if not isinstance(value, dict):
+            raise ScenarioError("must be a mapping", field=section, source=source)
+        for name in fields:
+            if name not in value:
+                raise ScenarioError("missing required field", field=f"{section}.{name}", source=source)
+    friction = raw["crane"]["friction"]
+    if not isinstance(friction, dict):
+        raise ScenarioError("must be a mapping", field="crane.friction", source=source)
+    for axis, names in (("x", AxisFriction), ("y", AxisFriction), ("hoist", HoistFriction)):
+        if axis not in friction or not isinstance(friction[axis], dict):
+            raise ScenarioError("missing required mapping", field=f"crane.friction.{axis}", source=source)
+        for f in dataclasses.fields(names):
+            if f.name not in friction[axis]:
+                raise ScenarioError("missing required field",
+                                    field=f"crane.friction.{axis}.{f.name}", source=source)
+    if not isinstance(raw["obstacles"], list):
+        raise ScenarioError("must be a list of boxes (use [] for none)", field="obstacles", source=source)
+    for i, box in enumerate(raw["obstacles"]):
+        if not isinstance(box, dict):
+            raise ScenarioError("must be a mapping", field=f"obstacles[{i}]", source=source)
+        for key in ("x", "y", "z"):
+            if key not in box:
+                raise ScenarioError("missing required field", field=f"obstacles[{i}].{key}", source=source)
+
+
+def _clean_yaml_error(message: str) -> str:
+    return message.replace("YAML node", "field").strip()
+
+
+def _fail(field_name: str, message: str, source: str) -> None:
+    raise ScenarioError(message, field=field_name, source=source)
+
+
+def _check_length(value, n: int, name: str, source: str) -> None:
+    if len(value) != n:
+        _fail(name, f"must have {n} numbers, got {len(value)}", source)
+    for v in value:
+        if not math.isfinite(float(v)):
+            _fail(name, f"must be finite numbers, got {list(value)}", source)
+
+
+def _check_range(value, name: str, source: str) -> None:
+    _check_length(value, 2, name, source)
+    if value[0] > value[1]:
+        _fail(name, f"min {value[0]} is greater than max {value[1]}", source)
+
+
+def polynomial(coefficients, position):
+    """c0 + c1 p + ... + c4 p^4, for any scalar type (Horner)."""
+    result = 0.0 * position + coefficients[-1]
+    for c in reversed(coefficients[:-1]):
+        result = result * position + c
+    return result
+
+
+def validate(s: Scenario, source: str = "<scenario>") -> None:
+    """Raise :class:`ScenarioError` naming the first offending field."""
+    c = s.crane
+    for name in ("gravity", "mass_rail", "mass_trolley", "mass_payload"):
+        value = getattr(c, name)
+        if not (math.isfinite(value) and value > 0):
+            _fail(f"crane.{name}", f"must be a positive number, got {value}", source)
+    for name in ("inertia_x", "inertia_y", "inertia_hoist"):
+        value = getattr(c, name)
+        if not (math.isfinite(value) and value >= 0):
+            _fail(f"crane.{name}", f"must be a non-negative number, got {value}", source)
+    lim = s.limits
+    for name in ("trolley_x", "trolley_y", "rope_length", "force_x", "force_y", "force_hoist"):
+        _check_range(getattr(lim, name), f"limits.{name}", source)
+    if lim.rope_length[0] <= 0:
+        _fail("limits.rope_length", f"minimum rope length must be positive, got {lim.rope_length[0]}", source)
+    for axis, travel in (("x", lim.trolley_x), ("y", lim.trolley_y)):
+        f = getattr(c.friction, axis)
+        for name in ("viscous_pos", "viscous_neg"):
+            value = getattr(f, name)
+            if not (math.isfinite(value) and value >= 0):
+                _fail(f"crane.friction.{axis}.{name}", f"must be a non-negative number, got {value}", source)
+        for name in ("dry_pos", "dry_neg"):
+            coeffs = getattr(f, name)
+            _check_length(coeffs, 5, f"crane.friction.{axis}.{name}", source)
+            grid = np.linspace(travel[0], travel[1], 2001)
+            values = polynomial(np.asarray(coeffs, float), grid)
+            if values.min() < 0:
+                where = grid[np.argmin(values)]
+                _fail(f"crane.friction.{axis}.{name}",
+                      f"dry friction magnitude is negative ({values.min():.4g} N) at "
+                      f"{axis}_t = {where:.4g} m inside the travel range {list(travel)}", source)
+    for name in ("viscous", "dry"):
+        value = getattr(c.friction.hoist, name)
+        if not (math.isfinite(value) and value >= 0):
+            _fail(f"crane.friction.hoist.{name}", f"must be a non-negative number, got {value}", source)
+    holding = -c.mass_payload * c.gravity
+    if not (lim.force_hoist[0] <= holding <= lim.force_hoist[1]):
+        _fail("limits.force_hoist",
+              f"the range {list(lim.force_hoist)} N cannot hold the payload at rest: that takes "
+              f"F_l = -m_p g = {holding:.4g} N", source)
+    p = s.planner
+    if not (math.isfinite(p.dt) and p.dt > 0):
+        _fail("planner.dt", f"must be positive, got {p.dt}", source)
+    if not (math.isfinite(p.snap_weight) and p.snap_weight >= 0):
+        _fail("planner.snap_weight", f"must be non-negative, got {p.snap_weight}", source)
+    if not (math.isfinite(p.safety_margin) and p.safety_margin >= 0):
+        _fail("planner.safety_margin", f"must be non-negative, got {p.safety_margin}", source)
+    if p.rope_points < 2:
+        _fail("planner.rope_points", f"needs at least 2 points (trolley and payload), got {p.rope_points}", source)
+    names = set()
+    for i, box in enumerate(s.obstacles):
+        label = f"obstacles[{i}]" + (f" ({box.name})" if box.name else "")
+        for axis in ("x", "y", "z"):
+            _check_range(getattr(box, axis), f"{label}.{axis}", source)
+        if box.name:
+            if box.name in names:
+                _fail(f"{label}.name", f"duplicate obstacle name '{box.name}'", source)
+            names.add(box.name)
+    for name in ("start", "goal"):
+        _check_rest_position(s, getattr(s, name), name, source)
+
+
+def _check_rest_position(s: Scenario, position, name: str, source: str) -> None:
+    """A rest position: inside the workspace and clear of every box (payload and rope)."""
+    _check_length(position, 3, name, source)
+    x, y, z = (float(v) for v in position)
+    lim = s.limits
+    if not lim.trolley_x[0] <= x <= lim.trolley_x[1]:
+        _fail(name, f"x = {x} m is outside the trolley travel limits.trolley_x {lim.trolley_x}", source)
+    if not lim.trolley_y[0] <= y <= lim.trolley_y[1]:
+        _fail(name, f"y = {y} m is outside the trolley travel limits.trolley_y {lim.trolley_y}", source)
+    if not -lim.rope_length[1] <= z <= -lim.rope_length[0]:
+        _fail(name, f"z = {z} m is outside the reach of the rope: at rest z must be in "
+                    f"[-{lim.rope_length[1]}, -{lim.rope_length[0]}] (limits.rope_length)", source)
+    margin = s.planner.safety_margin
+    payload = np.array([x, y, z])
+    trolley = np.array([x, y, 0.0])
+    for i, box in enumerate(s.obstacles):
+        lo, hi = box_bounds(box)
+        label = box.name or f"obstacles[{i}]"
+        d_payload = float(point_box_distance(payload, lo, hi))
+        if d_payload < margin:
+            where = "inside" if d_payload == 0 else f"{d_payload * 1000:.1f} mm from"
+            _fail(name, f"the payload at {list(position)} is {where} box '{label}' "
+                        f"(safety margin {margin * 1000:.1f} mm)", source)
+        d_rope, _ = segment_box_distance(trolley, payload, lo, hi)
+        if float(d_rope) < margin:
+            where = "passes through" if d_rope == 0 else f"passes {float(d_rope) * 1000:.1f} mm from"
+            _fail(name, f"the hanging rope above {list(position)} {where} box '{label}' "
+                        f"(safety margin {margin * 1000:.1f} mm)", source)
