@@ -1,0 +1,91 @@
+"""The ``drake-crane`` command line: argument parsing and the single error path.
+
+Each sub-command's work lives in its own module (``run_*`` functions taking the parsed
+arguments and returning an exit status); this module only declares the arguments and
+maps errors to exit codes: user mistakes -> 2, planning failures -> 1, Ctrl-C -> 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib import import_module
+
+from .errors import DrakeCraneError
+
+MODELS = ("CM", "SM", "NFM")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drake-crane",
+        description="Friction-aware, collision-free time-optimal trajectories for 3D overhead cranes.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser("run", help="plan CM/SM/NFM on a scenario, simulate, report (the main job)")
+    run.add_argument("scenario", nargs="?", default="three_obstacles",
+                     help="YAML path or built-in scenario name (default: three_obstacles)")
+    run.add_argument("-o", "--output", default="results", help="results folder (default: results)")
+    run.add_argument("--seed", type=int, default=0, help="seed of the RRT* initial guess")
+    run.set_defaults(handler="drake_crane.study:run_main")
+
+    plan = sub.add_parser("plan", help="optimize a trajectory and write a plan file")
+    plan.add_argument("scenario", help="YAML path or built-in scenario name")
+    plan.add_argument("--model", default="CM", type=str.upper, choices=MODELS,
+                      help="friction model the planner uses (default: CM)")
+    plan.add_argument("-o", "--output", required=True, help="plan file to write (.npz)")
+    plan.add_argument("--seed", type=int, default=0, help="seed of the RRT* initial guess")
+    plan.add_argument("--solver", default="ipopt", choices=("ipopt", "snopt"),
+                      help="NLP solver (default: ipopt)")
+    plan.add_argument("--quiet", action="store_true", help="print only the summary")
+    plan.set_defaults(handler="drake_crane.planning.command:run_plan")
+
+    sim = sub.add_parser("simulate", help="simulate a plan in the closed loop with stick-slip friction")
+    sim.add_argument("scenario", help="YAML path or built-in scenario name (the simulated crane)")
+    sim.add_argument("plan", help="plan file (.npz) from 'drake-crane plan'")
+    sim.add_argument("-o", "--output", required=True, help="simulation file to write (.npz)")
+    sim.add_argument("--friction-variation", type=float, default=0.0,
+                     help="random dry-friction perturbation, fraction of nominal (0.02..1.5; default 0)")
+    sim.add_argument("--seed", type=int, default=0, help="seed of the friction perturbation")
+    sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning")
+    sim.add_argument("--force", action="store_true", help="simulate a plan even if it is marked failed")
+    sim.set_defaults(handler="drake_crane.simulation.command:run_simulate")
+
+    view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations")
+    view.add_argument("plan", help="plan file (.npz)")
+    view.add_argument("simulations", nargs="*", help="simulation files (.npz) to replay beside the plan")
+    view.add_argument("--html", help="write a self-contained HTML replay here instead of serving")
+    view.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free from 7000)")
+    view.set_defaults(handler="drake_crane.visualization:run_view")
+
+    study = sub.add_parser("study", help="the full comparative study: CM vs SM vs NFM, sweep, figures")
+    study.add_argument("scenarios", nargs="*", default=["three_obstacles", "hoist_over"],
+                       help="scenario paths or names (default: both built-ins)")
+    study.add_argument("-o", "--output", default="study", help="output folder (default: study)")
+    study.add_argument("--runs", type=int, default=75, help="sweep runs per model (default: 75)")
+    study.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
+    study.add_argument("--seed", type=int, default=0, help="base seed")
+    study.set_defaults(handler="drake_crane.study:run_study")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    module_name, func_name = args.handler.split(":")
+    try:
+        handler = getattr(import_module(module_name), func_name)
+        return int(handler(args) or 0)
+    except DrakeCraneError as e:
+        print(f"drake-crane {args.command}: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print(f"drake-crane {args.command}: interrupted; finished results are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
