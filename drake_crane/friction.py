@@ -86,7 +86,10 @@ class AxisLaw:
 
     def smooth(self, position, velocity, v_eps: float = DEFAULT_V_EPS):
         """Friction with tanh(v / v_eps) in place of sign(v) [N]."""
-        s = np.tanh(velocity * (1.0 / v_eps))
+        # AutoDiffXd's tanh overflows cosh() internally for |v| >~ 350 v_eps (value and
+        # derivative are still right); numpy would report that FP flag as a RuntimeWarning.
+        with np.errstate(over="ignore", invalid="ignore"):
+            s = np.tanh(velocity * (1.0 / v_eps))
         w_pos = 0.5 * (1.0 + s)
         w_neg = 0.5 * (1.0 - s)
         c_pos, c_neg = self.dry_bounds(position)

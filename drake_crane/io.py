@@ -104,9 +104,11 @@ class Plan:
     def derivatives_at(self, times) -> np.ndarray:
         """Payload derivatives (..., 3, 5) at ``times`` [s] from the exact quartic pieces.
 
-        Times are clipped to [0, T]; after T the payload is at rest at the goal.
+        Times are clipped to [0, T]; before 0 and after T the payload is at rest (first and
+        higher derivatives zero) at its position at 0 and T.
         """
-        times = np.clip(np.asarray(times, dtype=float), 0.0, self.duration)
+        raw = np.asarray(times, dtype=float)
+        times = np.clip(raw, 0.0, self.duration)
         k = np.clip(np.searchsorted(self.t, times, side="right") - 1, 0, len(self.snap) - 1)
         tau = (times - self.t[k])[..., None]
         f = self.flat[k].reshape(times.shape + (3, 4))
@@ -118,6 +120,7 @@ class Plan:
         out[..., 2] = a + tau * (j + tau * s / 2)
         out[..., 3] = j + tau * s
         out[..., 4] = s
+        out[..., 1:] = np.where(((raw < 0.0) | (raw > self.duration))[..., None, None], 0.0, out[..., 1:])
         return out
 
     def to_arrays(self) -> dict:

@@ -160,7 +160,7 @@ def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
     _check_required(raw, source)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
-    except RuntimeError as e:
+    except (RuntimeError, ValueError, TypeError, AssertionError) as e:
         raise ScenarioError(_clean_yaml_error(str(e)), source=source) from None
     scenario.source_text = text
     validate(scenario, source=source)
@@ -168,9 +168,18 @@ def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
 
 
 def scenario_to_text(scenario: Scenario) -> str:
-    """The YAML text of a scenario (its source text if it has one)."""
+    """The YAML text of a scenario (its source text if it has one and still describes it).
+
+    A copy changed with ``dataclasses.replace`` keeps the original ``source_text``; that
+    text is only returned while it still loads to an equal scenario, else the fields are
+    written out.
+    """
     if scenario.source_text:
-        return scenario.source_text
+        try:
+            if yaml_load_typed(schema=Scenario, data=scenario.source_text) == scenario:
+                return scenario.source_text
+        except (RuntimeError, ValueError, TypeError, AssertionError):
+            pass
     data = dataclasses.asdict(scenario)
     data.pop("source_text")
     return pyyaml.safe_dump(data, sort_keys=False)
@@ -186,11 +195,44 @@ def _check_unknown(raw, schema, prefix: str, source: str) -> None:
         if key not in known:
             raise ScenarioError(f"unknown field (known here: {', '.join(known)})", field=path, source=source)
         kind = known[key].type
+        _check_type(value, kind, path, source)
         if dataclasses.is_dataclass(kind):
             _check_unknown(value, kind, path + ".", source)
         elif key == "obstacles" and isinstance(value, list):
             for i, box in enumerate(value):
+                _check_type(box, Box, f"obstacles[{i}]", source)
                 _check_unknown(box, Box, f"obstacles[{i}].", source)
+
+
+def _is_number(value) -> bool:
+    if isinstance(value, str):  # YAML 1.1 reads 1e-3 (no dot) as text; the loader converts it
+        try:
+            float(value)
+        except ValueError:
+            return False
+        return True
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_type(value, kind, path: str, source: str) -> None:
+    """The YAML value has the schema's type (yaml_load_typed's own errors name no path)."""
+    if dataclasses.is_dataclass(kind):
+        ok, expected = isinstance(value, dict), "a mapping of fields"
+    elif kind is float:
+        ok, expected = _is_number(value), "a number"
+    elif kind is int:
+        ok, expected = isinstance(value, int) and not isinstance(value, bool), "an integer"
+    elif kind is str:
+        ok, expected = isinstance(value, str), "a text string"
+    elif kind == list[float]:
+        ok = isinstance(value, list) and all(_is_number(v) for v in value)
+        expected = "a list of numbers"
+    elif kind == list[Box]:
+        ok, expected = isinstance(value, list), "a list of boxes (use [] for none)"
+    else:  # pragma: no cover - every schema field is one of the above
+        return
+    if not ok:
+        raise ScenarioError(f"must be {expected}, got {value!r}", field=path, source=source)
 
 
 def _check_required(raw: dict, source: str) -> None:

@@ -1,0 +1,260 @@
+"""The study's figures (matplotlib), each written as PNG and SVG.
+
+Sized for a paper column (~3.5 in wide per panel column), labelled axes with units, one
+colour per friction model throughout: CM blue, SM orange, NFM red.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from .friction import friction_laws  # noqa: E402
+from .geometry import point_box_signed_distance, rope_points  # noqa: E402
+from .io import Plan, Simulation  # noqa: E402
+from .scenario import Scenario, polynomial  # noqa: E402
+
+MODEL_COLORS = {"CM": "#1f77b4", "SM": "#ff7f0e", "NFM": "#d62728"}
+MODELS = ("CM", "SM", "NFM")
+BOX_COLOR = "#7f7f7f"
+plt.rcParams.update({"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7,
+                     "xtick.labelsize": 7, "ytick.labelsize": 7, "figure.dpi": 150})
+
+
+def _save(fig, path: Path) -> list[Path]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    out = [path.with_suffix(".png"), path.with_suffix(".svg")]
+    for p in out:
+        fig.savefig(p)
+    plt.close(fig)
+    return out
+
+
+def _boxes(ax, scenario: Scenario, axes: tuple[int, int]) -> None:
+    """Obstacles projected on the plane of coordinates ``axes`` (0 x, 1 y, 2 z)."""
+    for box in scenario.obstacles:
+        ranges = (box.x, box.y, box.z)
+        (a0, a1), (b0, b1) = ranges[axes[0]], ranges[axes[1]]
+        ax.add_patch(Rectangle((a0, b0), a1 - a0, b1 - b0, facecolor=BOX_COLOR, alpha=0.35,
+                               edgecolor="k", lw=0.6))
+        ax.text(0.5 * (a0 + a1), 0.5 * (b0 + b1), box.name, ha="center", va="center", fontsize=6)
+
+
+def _markers(ax, scenario: Scenario, axes: tuple[int, int]) -> None:
+    s, g = np.asarray(scenario.start), np.asarray(scenario.goal)
+    ax.plot(s[axes[0]], s[axes[1]], "go", ms=4, label="start")
+    ax.plot(g[axes[0]], g[axes[1]], "k*", ms=6, label="goal")
+
+
+def _views(ncols_rows=(1, 2), figsize=(7.0, 3.0)):
+    fig, axs = plt.subplots(*ncols_rows, figsize=figsize, squeeze=False)
+    return fig, axs
+
+
+def _label_views(ax_top, ax_side, scenario: Scenario) -> None:
+    lim = scenario.limits
+    ax_top.set_xlabel("x [m]")
+    ax_top.set_ylabel("y [m]")
+    ax_top.set_xlim(lim.trolley_x[0] - 0.02, lim.trolley_x[1] + 0.02)
+    ax_top.set_ylim(lim.trolley_y[0] - 0.02, lim.trolley_y[1] + 0.02)
+    ax_top.set_aspect("equal")
+    ax_top.set_title("top view")
+    ax_side.set_xlabel("x [m]")
+    ax_side.set_ylabel("z [m]")
+    ax_side.set_xlim(lim.trolley_x[0] - 0.02, lim.trolley_x[1] + 0.02)
+    ax_side.set_ylim(-lim.rope_length[1] - 0.05, 0.02)
+    ax_side.set_aspect("equal")
+    ax_side.set_title("side view")
+
+
+def guess_vs_optimized(scenario: Scenario, plan: Plan, path: Path) -> list[Path]:
+    """Paper Fig. 4: RRT* initial guess vs optimized payload and trolley paths."""
+    fig, axs = _views()
+    top, side = axs[0]
+    guess = np.asarray(plan.extras.get("guess_flat", np.empty((0, 12))))
+    for ax, (i, j) in ((top, (0, 1)), (side, (0, 2))):
+        _boxes(ax, scenario, (i, j))
+        if len(guess):
+            ax.plot(guess[:, 4 * i], guess[:, 4 * j], "--", color="0.35", lw=1.0, label="initial guess")
+        ax.plot(plan.flat[:, 4 * i], plan.flat[:, 4 * j], "-", color=MODEL_COLORS.get(plan.model, "C0"),
+                lw=1.4, label=f"payload ({plan.model})")
+        trolley = np.stack([plan.states[:, 0], plan.states[:, 2], np.zeros(len(plan.t))], axis=1)
+        ax.plot(trolley[:, i], trolley[:, j], ":", color="k", lw=1.0, label="trolley")
+        _markers(ax, scenario, (i, j))
+    _label_views(top, side, scenario)
+    top.legend(loc="best", framealpha=0.8)
+    fig.suptitle(f"{scenario.name}: initial guess and optimized trajectory", fontsize=8)
+    return _save(fig, path)
+
+
+def forces(scenario: Scenario, simulations: dict[str, Simulation], path: Path) -> list[Path]:
+    """Paper Fig. 5: planned u_ff vs simulated u_ff + u_fb (saturated) per model and axis."""
+    models = [m for m in MODELS if m in simulations]
+    fig, axs = plt.subplots(len(models), 3, figsize=(7.0, 1.7 * len(models) + 0.4), squeeze=False,
+                            sharex=True)
+    lower, upper = scenario.limits.force_bounds()
+    names = ("$F_x$ [N]", "$F_y$ [N]", "$F_l$ [N]")
+    for r, model in enumerate(models):
+        sim = simulations[model]
+        u_ff = np.asarray(sim.extras["u_ff"])
+        for k in range(3):
+            ax = axs[r, k]
+            ax.plot(sim.t, u_ff[:, k], "--", color="k", lw=0.9, label="planned $u_{ff}$")
+            ax.plot(sim.t, sim.forces[:, k], "-", color=MODEL_COLORS[model], lw=1.0,
+                    label="simulated $u_{ff}+u_{fb}$")
+            ax.axhline(lower[k], color="0.5", lw=0.6, ls=":")
+            ax.axhline(upper[k], color="0.5", lw=0.6, ls=":")
+            ax.set_ylabel(f"{model}: {names[k]}")
+            if r == len(models) - 1:
+                ax.set_xlabel("t [s]")
+    axs[0, 0].legend(loc="best", framealpha=0.8)
+    fig.suptitle(f"{scenario.name}: planned vs simulated actuator forces (limits dotted)", fontsize=8)
+    return _save(fig, path)
+
+
+def colliding_samples(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
+                      rope_samples: int = 50) -> np.ndarray:
+    """Mask (M,) of samples where the payload or any rope point is inside a box."""
+    trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=-1)
+    rope = rope_points(trolley, payload, rope_samples)
+    hit = np.zeros(len(states), dtype=bool)
+    for box in scenario.obstacles:
+        lo = np.array([box.x[0], box.y[0], box.z[0]])
+        hi = np.array([box.x[1], box.y[1], box.z[1]])
+        hit |= (point_box_signed_distance(rope, lo, hi) < 0).any(axis=1)
+    return hit
+
+
+def trajectories(scenario: Scenario, plans: dict[str, Plan], simulations: dict[str, Simulation],
+                 path: Path) -> list[Path]:
+    """Paper Fig. 6: planned vs simulated payload paths per model, collisions marked."""
+    models = [m for m in MODELS if m in simulations]
+    fig, axs = plt.subplots(len(models), 2, figsize=(7.0, 2.6 * len(models)), squeeze=False)
+    for r, model in enumerate(models):
+        sim, plan = simulations[model], plans[model]
+        hit = colliding_samples(scenario, sim.states, sim.payload)
+        for c, (i, j) in enumerate(((0, 1), (0, 2))):
+            ax = axs[r, c]
+            _boxes(ax, scenario, (i, j))
+            ax.plot(plan.flat[:, 4 * i], plan.flat[:, 4 * j], "--", color="k", lw=0.9, label="planned")
+            ax.plot(sim.payload[:, i], sim.payload[:, j], "-", color=MODEL_COLORS[model], lw=1.1,
+                    label="simulated")
+            if hit.any():
+                ax.plot(sim.payload[hit, i], sim.payload[hit, j], "x", color="red", ms=3,
+                        label=f"collision ({hit.sum()} samples)")
+            _markers(ax, scenario, (i, j))
+        _label_views(axs[r, 0], axs[r, 1], scenario)
+        axs[r, 0].set_title(f"{model}: top view")
+        axs[r, 1].set_title(f"{model}: side view")
+        axs[r, 0].legend(loc="best", framealpha=0.8)
+    fig.suptitle(f"{scenario.name}: planned (target) vs simulated payload", fontsize=8)
+    return _save(fig, path)
+
+
+def friction_profiles(scenario: Scenario, profiles: Sequence[dict], path: Path) -> list[Path]:
+    """Paper Fig. 7: randomized dry-friction profiles vs nominal CM and the SM constant.
+
+    ``profiles``: dicts from ``simulation.uncertainty.dry_profiles`` plus ``"variation"``.
+    """
+    cm = friction_laws(scenario, "CM")
+    sm = friction_laws(scenario, "SM")
+    fig, axs = plt.subplots(2, 2, figsize=(7.0, 4.4), sharex="col")
+    cmap = plt.get_cmap("viridis")
+    pmax = max([p["variation"] for p in profiles] + [1e-9])
+    for c, (axis, law, sm_law, lim) in enumerate((("x", cm.x, sm.x, scenario.limits.trolley_x),
+                                                  ("y", cm.y, sm.y, scenario.limits.trolley_y))):
+        q = np.linspace(lim[0], lim[1], 201)
+        for r, (direction, coeffs) in enumerate((("pos", law.dry_pos), ("neg", law.dry_neg))):
+            ax = axs[r, c]
+            for prof in profiles:
+                ax.plot(prof[f"{axis}_position"], prof[f"{axis}_dry_{direction}"], lw=0.5, alpha=0.6,
+                        color=cmap(prof["variation"] / pmax))
+            ax.plot(q, polynomial(np.asarray(coeffs), q), "k-", lw=1.6, label="nominal (CM)")
+            ax.axhline(sm_law.dry_pos[0], color="0.5", ls=":", lw=1.4, label="simplified (SM)")
+            sign = "+" if direction == "pos" else "-"
+            ax.set_ylabel(f"$C_{axis}^{sign}$ [N]")
+            if r == 1:
+                ax.set_xlabel(f"${axis}_t$ [m]")
+    axs[0, 0].legend(loc="best", framealpha=0.8)
+    sm_map = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 100 * pmax))
+    fig.colorbar(sm_map, ax=axs, label="friction variation [%]", shrink=0.8)
+    fig.suptitle(f"{scenario.name}: randomized dry-friction profiles", fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = [path.with_suffix(".png"), path.with_suffix(".svg")]
+    for p in out:
+        fig.savefig(p)
+    plt.close(fig)
+    return out
+
+
+def _by_model(records: Sequence[dict], key: str):
+    out = {}
+    for m in MODELS:
+        rows = [r for r in records if r["model"] == m and r.get(key) is not None]
+        if rows:
+            out[m] = (np.array([r["variation"] for r in rows]), np.array([r[key] for r in rows], float))
+    return out
+
+
+def sweep(scenario_name: str, records: Sequence[dict], path: Path, box_up_to: float = 1.0) -> list[Path]:
+    """Paper Fig. 8: stop time and residual oscillation vs friction variation, with box plots
+    aggregated up to ``box_up_to`` (100 %)."""
+    fig, axs = plt.subplots(2, 2, figsize=(7.0, 4.6), gridspec_kw={"width_ratios": [2.2, 1]})
+    for r, (key, label) in enumerate((("stop_time", "stop time [s]"),
+                                      ("residual_oscillation", "residual oscillation [mm]"))):
+        scale = 1000.0 if key == "residual_oscillation" else 1.0
+        data = _by_model(records, key)
+        ax = axs[r, 0]
+        for m, (p, v) in data.items():
+            order = np.argsort(p)
+            ax.plot(100 * p[order], scale * v[order], "o-", ms=2, lw=0.7, color=MODEL_COLORS[m], label=m)
+        ax.set_xlabel("dry-friction variation [%]")
+        ax.set_ylabel(label)
+        ax.axvline(100 * box_up_to, color="0.6", lw=0.6, ls="--")
+        ax.legend(loc="best", framealpha=0.8)
+        box = axs[r, 1]
+        names = list(data)
+        values = [scale * v[p <= box_up_to + 1e-12] for m, (p, v) in data.items()]
+        if names:
+            bp = box.boxplot(values, patch_artist=True)
+            box.set_xticks(range(1, len(names) + 1), names)
+            for patch, m in zip(bp["boxes"], names):
+                patch.set_facecolor(MODEL_COLORS[m])
+                patch.set_alpha(0.6)
+        box.set_title(f"variation <= {100 * box_up_to:.0f} %")
+        box.set_ylabel(label)
+    fig.suptitle(f"{scenario_name}: robustness to dry-friction uncertainty", fontsize=8)
+    return _save(fig, path)
+
+
+def collision_rate(scenario_name: str, records: Sequence[dict], path: Path, bins: int = 6) -> list[Path]:
+    """Share of runs with a payload or rope collision, per model and variation bin."""
+    fig, ax = plt.subplots(figsize=(3.5, 2.4))
+    variations = np.array([r["variation"] for r in records]) if records else np.array([0.0, 1.5])
+    edges = np.linspace(variations.min(), variations.max() + 1e-9, bins + 1)
+    centers = 0.5 * (edges[1:] + edges[:-1])
+    width = (edges[1] - edges[0]) / 4
+    for k, m in enumerate(MODELS):
+        rows = [r for r in records if r["model"] == m]
+        if not rows:
+            continue
+        p = np.array([r["variation"] for r in rows])
+        hit = np.array([bool(r["collision"]) for r in rows])
+        rate = [hit[(p >= a) & (p < b)].mean() if np.any((p >= a) & (p < b)) else np.nan
+                for a, b in zip(edges[:-1], edges[1:])]
+        ax.bar(100 * (centers + (k - 1) * width), 100 * np.array(rate), width=100 * width,
+               color=MODEL_COLORS[m], label=m)
+    ax.set_xlabel("dry-friction variation [%]")
+    ax.set_ylabel("runs with a collision [%]")
+    ax.set_ylim(0, 105)
+    ax.legend(loc="best", framealpha=0.8)
+    ax.set_title(f"{scenario_name}: collision rate", fontsize=8)
+    return _save(fig, path)

@@ -1,0 +1,46 @@
+"""Shared pytest configuration and fixtures.
+
+Hypothesis profiles (select with the environment variable ``HYPOTHESIS_PROFILE``):
+
+* ``ci`` (default): few examples per property, no deadline -- keeps the default run fast.
+* ``slow``: many more examples, for a thorough run, e.g.
+  ``HYPOTHESIS_PROFILE=slow pytest -m "slow or not slow"``.
+* ``dev``: a handful of examples, for quick local iteration.
+
+Keep this file small: it is shared by every test module.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+settings.register_profile("ci", max_examples=8, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("dev", max_examples=3, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("slow", max_examples=200, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_SCENARIOS = REPO.parent / "shared" / "scenarios"
+
+
+@pytest.fixture(scope="session")
+def shared_scenarios_dir() -> Path:
+    """``<repo>/../shared/scenarios``; skips the test when the shared folder is absent."""
+    if not SHARED_SCENARIOS.is_dir():
+        pytest.skip(f"shared scenario folder not found at {SHARED_SCENARIOS} "
+                    "(only present in the project workspace)")
+    return SHARED_SCENARIOS
+
+
+@pytest.fixture(scope="session")
+def three_obstacles():
+    """The built-in ``three_obstacles`` scenario (validated)."""
+    from drake_crane.scenario import load_scenario
+    return load_scenario("three_obstacles")
