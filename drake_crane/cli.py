@@ -56,6 +56,8 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("simulations", nargs="*", help="simulation files (.npz) to replay beside the plan")
     view.add_argument("--html", help="write a self-contained HTML replay here instead of serving")
     view.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free from 7000)")
+    view.add_argument("--side-by-side", action="store_true",
+                      help="show the simulations next to each other instead of overlaid")
     view.set_defaults(handler="drake_crane.visualization:run_view")
 
     study = sub.add_parser("study", help="the full comparative study: CM vs SM vs NFM, sweep, figures")

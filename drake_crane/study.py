@@ -273,7 +273,7 @@ def run_main(args) -> int:
     out = Path(args.output)
     began = time.perf_counter()
     study = study_scenario(scenario, out, runs=0, seed=args.seed, tune=True, tuning_evaluations=40)
-    html = write_html_replay(scenario, study.plans["CM"], study.nominal, out / "replay.html")
+    html = write_html_replay(scenario, study.plans, study.nominal, out / "replay.html")
     total = time.perf_counter() - began
     report = write_study_report(out, [study], total_wall_time=total, versions=versions(),
                                 html_replay=html, flat=True)
