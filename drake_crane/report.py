@@ -56,7 +56,7 @@ def nominal_rows(study) -> list[dict]:
 def _nominal_table(rows: list[dict]) -> str:
     head = ("| model | T [s] | solve [s] | collision (payload/rope samples, depth mm) | stop time [s] | "
             "residual osc. [mm] | max / RMS error [mm] | saturation x/y/hoist [s] | "
-            "RMS |u - u_ff| [N] | summed IAE [m s] |\n|---|---|---|---|---|---|---|---|---|---|")
+            "RMS(u - u_ff) [N] | summed IAE [m s] |\n|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         col = "no" if not r["collision"] else f"YES ({r['payload_samples']}/{r['rope_samples']}, {_fmt(r['depth'], 1000, 1)})"

@@ -45,7 +45,7 @@ class TuningResult:
 
 
 def _gains_from_vector(z: np.ndarray) -> PIGains:
-    g = np.exp(z)
+    g = [float(v) for v in np.exp(z)]
     return PIGains(x=AxisGains(kp=g[0], ki=g[1]), y=AxisGains(kp=g[2], ki=g[3]),
                    hoist=AxisGains(kp=g[4], ki=g[5]))
 

@@ -1,0 +1,27 @@
+"""The closed-loop simulator (the paper's Crane3DSim): true stick-slip friction, PI with
+anti-windup, plan feedforward, metrics.
+
+Python API::
+
+    from drake_crane.simulation import simulate_plan
+    sim = simulate_plan(scenario, plan, gains=None, friction_variation=0.0, seed=0)
+    sim.metrics["max_tracking_error"]
+
+Modules: ``stick_slip`` (friction law block, stick-slip plant), ``controller`` (PI +
+anti-windup, gains), ``feedforward`` (plan -> reference and u_ff), ``uncertainty``
+(seeded friction perturbation), ``closed_loop`` (the one DiagramBuilder function and the
+runner), ``metrics``, ``command`` (``drake-crane simulate``), ``diagram`` (Graphviz).
+"""
+
+from .closed_loop import (ACCURACY, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, ClosedLoop, build_closed_loop,
+                          run_closed_loop, simulate_plan)
+from .controller import AxisGains, PIController, PIGains
+from .feedforward import FeedforwardSource
+from .metrics import compute_metrics
+from .stick_slip import FrictionLawSystem, SimFrictionLaws, StickSlipCranePlant
+from .uncertainty import simulator_friction
+
+__all__ = ["ACCURACY", "MAX_STEP", "SAMPLE_PERIOD", "SETTLE", "WITNESS_ISOLATION", "AxisGains", "ClosedLoop",
+           "FeedforwardSource", "FrictionLawSystem", "PIController", "PIGains", "SimFrictionLaws",
+           "StickSlipCranePlant", "build_closed_loop", "compute_metrics", "run_closed_loop",
+           "simulate_plan", "simulator_friction"]

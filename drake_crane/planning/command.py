@@ -1,0 +1,36 @@
+"""``drake-crane plan``: optimize a trajectory for a scenario and write the plan file."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import PlanningFailed
+from ..io import save_plan
+from ..scenario import load_scenario
+from .initial_guess import GuessFailed
+from .planner import plan_trajectory
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    """Plan, print the summary, write the plan only if it is a verified success."""
+    scenario = load_scenario(args.scenario)
+    quiet = bool(getattr(args, "quiet", False))
+    progress = None if quiet else print
+    try:
+        result = plan_trajectory(scenario, args.model, seed=int(args.seed), progress=progress,
+                                 solver=getattr(args, "solver", "ipopt"))
+    except GuessFailed as e:
+        raise PlanningFailed(f"no initial guess: {e}") from None
+    print(f"T = {result.T:.4f} s")
+    print(f"solve time = {result.solve_time:.2f} s (total {result.total_time:.2f} s)")
+    print(f"iterations = {result.iterations}")
+    print(f"knots = {result.knots}")
+    print(f"solver status = {result.status}")
+    print(result.recheck.summary())
+    if not result.success:
+        worst = "; ".join(c.line().strip() for c in result.recheck.failures) or "none"
+        raise PlanningFailed(f"no verified plan (solver status: {result.status}, converged: "
+                             f"{result.converged}; violated constraints: {worst}); no file written")
+    path = save_plan(args.output, result.plan)
+    print(f"wrote {path}")
+    return 0

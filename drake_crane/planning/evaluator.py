@@ -1,0 +1,273 @@
+"""Vectorized path-constraint evaluation for the trajectory NLP, with exact-enough Jacobians.
+
+The optimizer's path constraints inside interval k (trolley and rope limits, actuator
+forces, rope tension, obstacle clearance) depend only on that interval's local variables
+``z_k = [y_k (12), w_k (3), c_k (1)]`` (normalized flat state at knot k, normalized snap,
+time scale c = T / T0; see :mod:`drake_crane.planning.problem`). This module evaluates them
+for many intervals at once with numpy:
+
+1. the physical payload derivatives at sub-samples ``tau = sigma * h0`` follow exactly from
+   the quartic piece (linear in y, w; powers of 1/c);
+2. the flat map (:func:`drake_crane.flatness.flat_map`, same code as the plan's forces) gives
+   trolley position, rope length and forces; its Jacobian w.r.t. the 15 payload derivatives
+   of a sample is taken by central differences, all 15 directions stacked into one numpy
+   pass;
+3. the obstacle clearance of the rope segment (trolley -> payload) is the exact
+   segment-box distance (closed form, piecewise quadratic in the segment parameter), its
+   gradient by the envelope theorem (closest point held fixed);
+4. the chain rule to the 16 local variables is an einsum.
+
+Units: m, s, N. Derivative arrays have shape (..., 3, 5) = axis by order (FORMAT.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..flatness import flat_map
+from ..friction import FrictionLaws
+from ..geometry import box_bounds
+from ..scenario import Scenario
+
+FACTORIAL = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
+N_LOCAL = 16  # y (3 axes x 4 orders), w (3), c
+
+
+def quartic_weights(tau: np.ndarray) -> np.ndarray:
+    """M[s, i, j] = d(order-i derivative at tau_s)/d(order-j value at 0), j = 0..4 (j = 4 snap)."""
+    tau = np.asarray(tau, dtype=float)
+    M = np.zeros(tau.shape + (5, 5))
+    for i in range(5):
+        for j in range(i, 5):
+            M[..., i, j] = tau ** (j - i) / FACTORIAL[j - i]
+    return M
+
+
+def sample_derivatives(Y: np.ndarray, W: np.ndarray, c: np.ndarray, M: np.ndarray):
+    """Physical payload derivatives at sub-samples and their Jacobian w.r.t. the locals.
+
+    ``Y`` (K, 3, 4) normalized knot derivatives, ``W`` (K, 3) normalized snap, ``c`` (K,);
+    ``M`` (S, 5, 5) from :func:`quartic_weights` at the normalized sub-sample times.
+    Returns D (K, S, 3, 5) and dD (K, S, 15, 16) with D flattened axis-major.
+    """
+    K = Y.shape[0]
+    S = M.shape[0]
+    full = np.concatenate([Y, W[:, :, None]], axis=2)  # (K, 3, 5) normalized orders 0..4
+    Dn = np.einsum("sij,kaj->ksai", M, full)  # normalized derivatives at the samples
+    inv = c[:, None] ** -np.arange(5.0)[None, :]  # (K, 5): 1 / c^i
+    D = Dn * inv[:, None, None, :]
+    dD = np.zeros((K, S, 3, 5, N_LOCAL))
+    for a in range(3):
+        # y_k columns of axis a: indices 4a..4a+3; snap column 12 + a.
+        dD[:, :, a, :, 4 * a:4 * a + 4] = M[None, :, :, :4] * inv[:, None, :, None]
+        dD[:, :, a, :, 12 + a] = M[None, :, :, 4] * inv[:, None, :]
+    dD[..., 15] = -np.arange(5.0) * D / c[:, None, None, None]
+    return D, dD.reshape(K, S, 15, N_LOCAL)
+
+
+def segment_box_closest(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Exact distance from segments a->b (..., 3) to a box and the closest segment parameter.
+
+    The squared distance is convex and piecewise quadratic in the parameter s, with
+    breakpoints where a coordinate crosses a box face; minimizing each piece in closed form
+    gives the exact minimum. Returns (distance, s*, closest segment point, box point).
+    """
+    e = b - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = np.concatenate([(lo - a) / e, (hi - a) / e], axis=-1)  # (..., 6)
+    cross = np.where(np.isfinite(cross), np.clip(cross, 0.0, 1.0), 0.0)
+    knots = np.sort(np.concatenate([np.zeros(a.shape[:-1] + (1,)), cross,
+                                    np.ones(a.shape[:-1] + (1,))], axis=-1), axis=-1)  # (..., 8)
+    s0, s1 = knots[..., :-1], knots[..., 1:]  # 7 pieces
+    mid = 0.5 * (s0 + s1)
+    pm = a[..., None, :] + mid[..., None] * e[..., None, :]  # (..., 7, 3)
+    below = pm < lo
+    above = pm > hi
+    target = np.where(below, lo, np.where(above, hi, 0.0))
+    active = below | above
+    r0 = np.where(active, a[..., None, :] - target, 0.0)
+    ev = np.where(active, e[..., None, :], 0.0)
+    A = np.sum(ev * ev, axis=-1)
+    B = np.sum(ev * r0, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_opt = np.where(A > 0, -B / A, s0)
+    s_opt = np.clip(s_opt, s0, s1)
+    cand = np.concatenate([s_opt, s0[..., :1], s1[..., -1:]], axis=-1)  # (..., 9)
+    pc = a[..., None, :] + cand[..., None] * e[..., None, :]
+    q = np.clip(pc, lo, hi)
+    dist = np.linalg.norm(pc - q, axis=-1)
+    k = np.argmin(dist, axis=-1)
+    s_star = np.take_along_axis(cand, k[..., None], -1)[..., 0]
+    d_star = np.take_along_axis(dist, k[..., None], -1)[..., 0]
+    p_star = a + s_star[..., None] * e
+    return d_star, s_star, p_star, np.clip(p_star, lo, hi)
+
+
+@dataclass
+class PathSpec:
+    """What the path constraints contain and where they are sampled (fractions of h)."""
+
+    force_sigmas: tuple[float, ...] = (0.0, 0.5, 1.0)  # force rows; 0 and 1 = both knot sides
+    limit_sigmas: tuple[float, ...] = (0.0,)  # x_t, y_t, L, z_p'' + g rows
+    obstacle_sigmas: tuple[float, ...] = (0.0, 0.5)  # clearance rows
+    obstacle_mode: str = "segment"  # "segment" (whole rope), "points" (paper's N_r), "payload"
+    q_min_fraction: float = 0.25  # z_p'' + g >= q_min_fraction * g
+    sign_shift: float = 5.0  # conservative dry-friction sign shift, in units of v_eps
+    force_backoff: float = 0.002  # tighten force limits by this much [N] (between-sample margin)
+    clearance_extra: float = 0.0  # require safety_margin + this [m]
+
+
+@dataclass
+class PathEvaluator:
+    """Path constraints of one scenario and friction model, vectorized over intervals."""
+
+    scenario: Scenario
+    laws: FrictionLaws
+    v_eps: float
+    spec: PathSpec = field(default_factory=PathSpec)
+
+    def __post_init__(self) -> None:
+        s = self.scenario
+        sp = self.spec
+        self.sigmas = np.array(sorted(set(sp.force_sigmas) | set(sp.limit_sigmas) | set(sp.obstacle_sigmas)))
+
+        def where(values):
+            return [int(np.argmin(abs(self.sigmas - x))) for x in values]
+
+        self.boxes = [box_bounds(b) for b in s.obstacles]
+        if sp.obstacle_mode not in ("segment", "points", "payload"):
+            raise ValueError(f"unknown obstacle_mode {sp.obstacle_mode!r}")
+        n_pts = s.planner.rope_points if sp.obstacle_mode == "points" else 1
+        self.n_obstacle_rows = len(self.boxes) * n_pts
+        lim = s.limits
+        flo, fhi = lim.force_bounds()
+        back = sp.force_backoff
+        g = s.crane.gravity
+        clearance = s.planner.safety_margin + sp.clearance_extra
+        # Per-sample outputs: 0-2 F_up, 3-5 F_lo, 6 x_t, 7 y_t, 8 L, 9 q_z, 10.. clearances.
+        # Rows: (sample index, output index, lower, upper, name).
+        rows = []
+        for si in where(sp.force_sigmas):
+            for a in range(3):
+                rows.append((si, a, -np.inf, fhi[a] - back))
+            for a in range(3):
+                rows.append((si, 3 + a, flo[a] + back, np.inf))
+        for si in where(sp.limit_sigmas):
+            rows.append((si, 6, lim.trolley_x[0], lim.trolley_x[1]))
+            rows.append((si, 7, lim.trolley_y[0], lim.trolley_y[1]))
+            rows.append((si, 8, lim.rope_length[0], lim.rope_length[1]))
+            rows.append((si, 9, sp.q_min_fraction * g, np.inf))
+        for si in where(sp.obstacle_sigmas):
+            for j in range(self.n_obstacle_rows):
+                rows.append((si, 10 + j, clearance, np.inf))
+        self.row_sample = np.array([r[0] for r in rows], dtype=int)
+        self.row_output = np.array([r[1] for r in rows], dtype=int)
+        self.lower = np.array([r[2] for r in rows])
+        self.upper = np.array([r[3] for r in rows])
+        self.n_rows = len(rows)
+
+    # -- flat map pieces on float arrays ------------------------------------------------
+    def _flat_outputs(self, D: np.ndarray) -> np.ndarray:
+        """(..., 10) = [F_up (3), F_lo (3), x_t, y_t, L, q_z] from derivatives (..., 3, 5)."""
+        crane = self.scenario.crane
+        fm = flat_map(crane, self.laws, D, smooth=True, v_eps=self.v_eps)
+        base = fm.forces - fm.friction  # forces without friction
+        st = fm.state
+        pos = (st[..., 0], st[..., 2], st[..., 4])
+        vel = (st[..., 1], st[..., 3], st[..., 5])
+        shift = self.spec.sign_shift * self.v_eps
+        out = []
+        for sgn in (1.0, -1.0):
+            for law, p, v in zip(self.laws.axes, pos, vel):
+                s = np.tanh(v * (1.0 / self.v_eps))
+                visc = (0.5 * (1 + s) * law.viscous_pos + 0.5 * (1 - s) * law.viscous_neg) * v
+                su = np.tanh((v + sgn * shift) * (1.0 / self.v_eps))
+                c_pos, c_neg = law.dry_bounds(p)
+                dry = 0.5 * (1 + su) * c_pos - 0.5 * (1 - su) * c_neg
+                out.append(visc + dry)
+        f = np.stack(out, axis=-1)  # (..., 6)
+        forces = np.concatenate([base, base], axis=-1) + f
+        qz = D[..., 2, 2] + crane.gravity
+        return np.concatenate([forces, st[..., 0:1], st[..., 2:3], st[..., 4:5], qz[..., None]], axis=-1)
+
+    def _obstacles(self, D: np.ndarray, trolley_xy: np.ndarray, dtrolley: np.ndarray | None):
+        """Clearance rows (..., n_obstacle_rows) and their gradient w.r.t. D (..., rows, 15)."""
+        p = D[..., :, 0]  # (..., 3)
+        shape = p.shape[:-1]
+        trolley = np.concatenate([trolley_xy, np.zeros(shape + (1,))], axis=-1)
+        values = []
+        grads = []
+        mode = self.spec.obstacle_mode
+        n_pts = self.scenario.planner.rope_points
+        dp = np.zeros(shape + (3, 15))
+        for a in range(3):
+            dp[..., a, 5 * a] = 1.0
+        dt3 = None
+        if dtrolley is not None:
+            dt3 = np.concatenate([dtrolley, np.zeros(shape + (1, 15))], axis=-2)  # (..., 3, 15)
+        for lo, hi in self.boxes:
+            if mode == "segment":
+                d, s, pc, q = segment_box_closest(trolley, p, lo, hi)
+                ws = [(1.0 - s, s)]
+                ds = [(d, pc, q)]
+            elif mode == "payload":
+                q = np.clip(p, lo, hi)
+                d = np.linalg.norm(p - q, axis=-1)
+                ws = [(np.zeros(shape), np.ones(shape))]
+                ds = [(d, p, q)]
+            else:
+                ws, ds = [], []
+                for j in range(n_pts):
+                    lam = j / (n_pts - 1)
+                    pt = (1 - lam) * trolley + lam * p
+                    q = np.clip(pt, lo, hi)
+                    ws.append((np.full(shape, 1 - lam), np.full(shape, lam)))
+                    ds.append((np.linalg.norm(pt - q, axis=-1), pt, q))
+            for (wt, wp), (d, pc, q) in zip(ws, ds):
+                values.append(d)
+                if dt3 is not None:
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        n = np.where(d[..., None] > 0, (pc - q) / d[..., None], 0.0)
+                    grad = np.einsum("...a,...ab->...b", n * wt[..., None], dt3) + \
+                        np.einsum("...a,...ab->...b", n * wp[..., None], dp)
+                    grads.append(grad)
+        if not values:
+            return np.zeros(shape + (0,)), np.zeros(shape + (0, 15))
+        v = np.stack(values, axis=-1)
+        g = np.stack(grads, axis=-2) if grads else None
+        return v, g
+
+    # -- public --------------------------------------------------------------------------
+    def evaluate(self, Y: np.ndarray, W: np.ndarray, c: np.ndarray, h0: float,
+                 jacobian: bool = True):
+        """Rows (K, n_rows) and, if asked, Jacobians (K, n_rows, 16) w.r.t. the locals.
+
+        ``Y`` (K, 3, 4), ``W`` (K, 3), ``c`` (K,) in physical units per normalized time;
+        ``h0`` normalized interval length [s].
+        """
+        M = quartic_weights(self.sigmas * h0)
+        D, dD = sample_derivatives(Y, W, c, M)  # (K, S, 3, 5), (K, S, 15, 16)
+        K, S = D.shape[:2]
+        if jacobian:
+            flat = D.reshape(K, S, 15)
+            step = 2e-6 * np.maximum(np.abs(flat), np.array([0.1, 0.1, 1.0, 10.0, 100.0] * 3))
+            pert = np.broadcast_to(flat, (31, K, S, 15)).copy()
+            idx = np.arange(15)
+            pert[1 + idx, :, :, idx] += step.transpose(2, 0, 1)
+            pert[16 + idx, :, :, idx] -= step.transpose(2, 0, 1)
+            out = self._flat_outputs(pert.reshape(31, K, S, 3, 5))  # (31, K, S, 10)
+            base = out[0]
+            dflat = (out[1:16] - out[16:31]) / (2.0 * step.transpose(2, 0, 1)[..., None])  # (15, K, S, 10)
+            dflat = np.moveaxis(dflat, 0, -1)  # (K, S, 10, 15)
+            obst, dobst = self._obstacles(D, base[..., 6:8], dflat[..., 6:8, :])
+        else:
+            base = self._flat_outputs(D)
+            obst, _ = self._obstacles(D, base[..., 6:8], None)
+        per_sample = np.concatenate([base, obst], axis=-1)  # (K, S, n_out)
+        rows = per_sample[:, self.row_sample, self.row_output]
+        if not jacobian:
+            return rows, None
+        Js = np.matmul(np.concatenate([dflat, dobst], axis=-2), dD)  # (K, S, n_out, 16)
+        return rows, Js[:, self.row_sample, self.row_output]

@@ -1,0 +1,297 @@
+"""Initial guess (paper Sec. III-D): an RRT* payload path, smoothed into a rest-to-rest trajectory.
+
+1. **Path**: OMPL's ``RRTstar`` in the payload's workspace (x in the trolley X travel, y in
+   the trolley Y travel, z within the rope reach). A state is valid when the payload and
+   the *hanging* rope above it (vertical segment to the trolley plane) clear every box by
+   the safety margin plus ``extra`` (room for the swing of the moving rope and the corner
+   cutting of the smoothing). Deterministic: OMPL's RNG is seeded and the planner stops
+   after a fixed number of iterations. The path is then shortcut greedily (deterministic).
+2. **Smoothing**: the polyline, resampled every ``spacing`` metres, is the control polygon
+   of a clamped quintic B-spline p(u) (C^4, so the snap is continuous), traversed with the
+   degree-9 smoothstep u = beta(t / T) whose derivatives 1..4 vanish at both ends: the
+   result is rest to rest with zero snap at start and end and keeps moving through every
+   waypoint (no stops: ``tanh(v / v_eps)`` is hardest at v = 0).
+3. **Duration**: the smallest T on a geometric grid for which the flat map of the guess
+   keeps trolley, rope length and forces inside their limits (forces with a safety factor)
+   and the moving rope and payload clear every box by the margin.
+
+Units: m, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from ..flatness import flat_map
+from ..friction import DEFAULT_V_EPS, FrictionLaws
+from ..geometry import box_bounds, point_box_distance, segment_box_distance
+from ..scenario import Scenario
+
+
+class GuessFailed(RuntimeError):
+    """No collision-free path or no admissible duration was found."""
+
+
+@dataclass
+class Guess:
+    """A smooth rest-to-rest payload trajectory and where it came from."""
+
+    T: float  # duration [s]
+    waypoints: np.ndarray  # (M, 3) shortcut RRT* path [m]
+    rrt_path: np.ndarray  # (M0, 3) raw RRT* path [m]
+    spline: BSpline  # p(u), u in [0, 1]
+
+    def derivatives(self, t: np.ndarray) -> np.ndarray:
+        """Payload derivatives (..., 3, 5) at times ``t`` [s] (orders 0..4)."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.T)
+        return _compose(self.spline, t / self.T, self.T)
+
+
+# ---------------------------------------------------------------------------- validity
+def hanging_clearance(scenario: Scenario, p: np.ndarray, payload_only: bool = False) -> np.ndarray:
+    """Clearance [m] of payload points (..., 3) and the vertical rope above them, min over boxes.
+
+    ``payload_only`` ignores the rope (only for demonstrating why the rope matters).
+    """
+    p = np.asarray(p, dtype=float)
+    if payload_only:
+        best = np.full(p.shape[:-1], np.inf)
+        for box in scenario.obstacles:
+            best = np.minimum(best, point_box_distance(p, *box_bounds(box)))
+        return best
+    trolley = p.copy()
+    trolley[..., 2] = 0.0
+    best = np.full(p.shape[:-1], np.inf)
+    for box in scenario.obstacles:
+        lo, hi = box_bounds(box)
+        # The vertical segment's distance is exact in closed form: horizontal offset and the
+        # vertical gap between [z_p, 0] and [z_lo, z_hi].
+        dxy = np.maximum(0.0, np.maximum(lo[:2] - p[..., :2], p[..., :2] - hi[:2]))
+        gap = np.maximum(0.0, np.maximum(lo[2] - 0.0, p[..., 2] - hi[2]))
+        d = np.sqrt(np.sum(dxy * dxy, axis=-1) + gap * gap)
+        best = np.minimum(best, d)
+        best = np.minimum(best, point_box_distance(p, lo, hi))
+    return best
+
+
+def _segment_valid(scenario: Scenario, a: np.ndarray, b: np.ndarray, clearance: float,
+                   step: float = 0.002, payload_only: bool = False) -> bool:
+    n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return bool(np.all(hanging_clearance(scenario, a + s * (b - a), payload_only) >= clearance))
+
+
+def _workspace(scenario: Scenario) -> np.ndarray:
+    lim = scenario.limits
+    return np.array([lim.trolley_x, lim.trolley_y, [-lim.rope_length[1], -lim.rope_length[0]]], float)
+
+
+# ---------------------------------------------------------------------------- RRT*
+def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, iterations: int = 4000,
+                  step: float = 0.05, payload_only: bool = False) -> np.ndarray:
+    """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded)."""
+    import ompl.base as ob
+    import ompl.geometric as og
+    import ompl.util as ou
+
+    clearance = scenario.planner.safety_margin + extra
+    start = np.asarray(scenario.start, float)
+    goal = np.asarray(scenario.goal, float)
+    if _segment_valid(scenario, start, goal, clearance, payload_only=payload_only):
+        return np.stack([start, goal])
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed) + 1)  # OMPL needs a non-zero seed
+    finally:
+        ou.setLogLevel(level)
+    ou.setLogLevel(ou.LOG_WARN)
+    box = _workspace(scenario)
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    for i in range(3):
+        bounds.setLow(i, float(box[i, 0]))
+        bounds.setHigh(i, float(box[i, 1]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+
+    def valid(state) -> bool:
+        p = np.array([state[0], state[1], state[2]])
+        return bool(hanging_clearance(scenario, p, payload_only) >= clearance)
+
+    ss.setStateValidityChecker(valid)
+    s0 = space.allocState()
+    s1 = space.allocState()
+    for i in range(3):
+        s0[i] = float(start[i])
+        s1[i] = float(goal[i])
+    ss.setStartAndGoalStates(s0, s1)
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(0.002)
+    planner = og.RRTstar(si)
+    planner.setRange(step)
+    planner.setGoalBias(0.05)
+    ss.setPlanner(planner)
+    count = [0]
+
+    def done() -> bool:
+        count[0] += 1
+        return count[0] > iterations
+
+    ss.solve(ob.PlannerTerminationCondition(done))
+    if not ss.haveExactSolutionPath():
+        raise GuessFailed(f"RRT* found no collision-free payload path in {iterations} iterations "
+                          f"(clearance {clearance * 1000:.0f} mm)")
+    path = ss.getSolutionPath()
+    pts = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
+    pts[0], pts[-1] = start, goal
+    return pts
+
+
+def shortcut(scenario: Scenario, path: np.ndarray, clearance: float,
+             payload_only: bool = False) -> np.ndarray:
+    """Greedy deterministic shortcutting: from each waypoint jump to the farthest visible one."""
+    out = [path[0]]
+    i = 0
+    while i < len(path) - 1:
+        j = len(path) - 1
+        while j > i + 1 and not _segment_valid(scenario, path[i], path[j], clearance,
+                                               payload_only=payload_only):
+            j -= 1
+        out.append(path[j])
+        i = j
+    return np.array(out)
+
+
+# ---------------------------------------------------------------------------- smoothing
+def _smoothstep9() -> np.ndarray:
+    """Coefficients (ascending) of beta(s) = 126 s^5 - 420 s^6 + 540 s^7 - 315 s^8 + 70 s^9.
+
+    beta(0) = 0, beta(1) = 1 and derivatives 1..4 vanish at both ends.
+    """
+    return np.array([0, 0, 0, 0, 0, 126.0, -420.0, 540.0, -315.0, 70.0])
+
+
+_BETA = _smoothstep9()
+
+
+def _beta_derivs(s: np.ndarray) -> np.ndarray:
+    """beta and its derivatives 1..4 w.r.t. s, shape (5,) + s.shape."""
+    out = []
+    c = _BETA.copy()
+    for _ in range(5):
+        out.append(np.polynomial.polynomial.polyval(s, c))
+        c = np.polynomial.polynomial.polyder(c)
+    return np.array(out)
+
+
+def _compose(spline: BSpline, s: np.ndarray, T: float) -> np.ndarray:
+    """Derivatives (..., 3, 5) in time of p(beta(t / T)), by Faa di Bruno to order 4."""
+    b = _beta_derivs(s)
+    u = b[0]
+    u1, u2, u3, u4 = (b[k] / T ** k for k in range(1, 5))
+    P = [spline(u, nu=k) for k in range(5)]  # (..., 3) each
+    d = np.empty(s.shape + (3, 5))
+    d[..., 0] = P[0]
+    d[..., 1] = P[1] * u1[..., None]
+    d[..., 2] = P[2] * (u1 ** 2)[..., None] + P[1] * u2[..., None]
+    d[..., 3] = P[3] * (u1 ** 3)[..., None] + 3 * P[2] * (u1 * u2)[..., None] + P[1] * u3[..., None]
+    d[..., 4] = (P[4] * (u1 ** 4)[..., None] + 6 * P[3] * (u1 ** 2 * u2)[..., None]
+                 + P[2] * (3 * u2 ** 2 + 4 * u1 * u3)[..., None] + P[1] * u4[..., None])
+    return d
+
+
+def smooth_path(waypoints: np.ndarray, spacing: float = 0.01, degree: int = 5) -> BSpline:
+    """Clamped B-spline p(u), u in [0, 1], whose control polygon is the resampled polyline."""
+    pts = [waypoints[0]]
+    for a, b in zip(waypoints[:-1], waypoints[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
+        for k in range(1, n + 1):
+            pts.append(a + (b - a) * k / n)
+    ctrl = np.array(pts)
+    # At least degree + 1 control points; repeat the ends (keeps rest-to-rest clamping).
+    while len(ctrl) < degree + 1:
+        ctrl = np.concatenate([ctrl[:1], ctrl, ctrl[-1:]])
+    n = len(ctrl)
+    inner = np.linspace(0.0, 1.0, n - degree + 1)
+    knots = np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+    return BSpline(knots, ctrl, degree)
+
+
+# ---------------------------------------------------------------------------- duration
+def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_eps: float,
+                     force_factor: float = 0.9, samples_per_second: int = 400,
+                     payload_only: bool = False) -> dict:
+    """Worst limit violations of a guess (<= 0 means satisfied), for choosing its duration."""
+    n = max(50, int(guess.T * samples_per_second))
+    t = np.linspace(0.0, guess.T, n)
+    d = guess.derivatives(t)
+    fm = flat_map(scenario.crane, laws, d, smooth=True, v_eps=v_eps)
+    lim = scenario.limits
+    lo, hi = lim.force_bounds()
+    # Force limits are shrunk about the holding point so the guess leaves room for the optimizer.
+    hold = np.array([0.0, 0.0, -scenario.crane.mass_payload * scenario.crane.gravity])
+    lo_s = hold + force_factor * (lo - hold)
+    hi_s = hold + force_factor * (hi - hold)
+    F = fm.forces
+    st = fm.state
+    out = {
+        "force": float(np.max(np.maximum(F - hi_s, lo_s - F))),
+        "trolley_x": float(np.max(np.maximum(st[:, 0] - lim.trolley_x[1], lim.trolley_x[0] - st[:, 0]))),
+        "trolley_y": float(np.max(np.maximum(st[:, 2] - lim.trolley_y[1], lim.trolley_y[0] - st[:, 2]))),
+        "rope_length": float(np.max(np.maximum(st[:, 4] - lim.rope_length[1], lim.rope_length[0] - st[:, 4]))),
+        "tension": float(np.max(0.5 * scenario.crane.gravity - (d[:, 2, 2] + scenario.crane.gravity))),
+    }
+    clearance = np.inf
+    payload = d[..., 0]
+    trolley = np.stack([st[:, 0], st[:, 2], np.zeros(n)], axis=-1)
+    for box in scenario.obstacles:
+        blo, bhi = box_bounds(box)
+        if payload_only:
+            dist = point_box_distance(payload, blo, bhi)
+        else:
+            dist, _ = segment_box_distance(trolley, payload, blo, bhi)
+        clearance = min(clearance, float(np.min(dist)))
+    out["clearance"] = scenario.planner.safety_margin + 0.004 - clearance
+    return out
+
+
+def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
+                       v_eps: float = DEFAULT_V_EPS, extra: float = 0.02,
+                       rrt_iterations: int = 4000, progress=None,
+                       payload_only: bool = False) -> Guess:
+    """RRT* path -> shortcut -> quintic B-spline -> smallest admissible duration.
+
+    ``payload_only`` ignores the rope in every clearance check (the formulation the paper
+    improves on; used to show that the rope matters).
+    """
+    clearance = scenario.planner.safety_margin + extra
+    raw = rrt_star_path(scenario, seed, extra=extra, iterations=rrt_iterations, payload_only=payload_only)
+    waypoints = shortcut(scenario, raw, clearance, payload_only=payload_only)
+    # The coarsest control polygon whose (hanging) curve keeps half of the extra clearance:
+    # coarser polygons round the corners more, so the guess needs less acceleration.
+    spline = None
+    for spacing in (0.10, 0.07, 0.05, 0.035, 0.025, 0.015, 0.01):
+        spline = smooth_path(waypoints, spacing=spacing)
+        curve = spline(np.linspace(0.0, 1.0, 2000))
+        if np.min(hanging_clearance(scenario, curve, payload_only)) >= \
+                scenario.planner.safety_margin + 0.5 * extra:
+            break
+    length = float(np.sum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)))
+    T = max(0.5, length / 1.0)
+    T_max = max(60.0, 10.0 * T)
+    while T <= T_max:
+        guess = Guess(T=T, waypoints=waypoints, rrt_path=raw, spline=spline)
+        v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only)
+        if max(v.values()) <= 0.0:
+            if progress:
+                progress(f"guess: RRT* {len(raw)} states -> {len(waypoints)} waypoints, "
+                         f"path {length:.3f} m, T = {T:.3f} s")
+            return guess
+        T *= 1.08
+    worst = {k: round(x, 4) for k, x in v.items() if x > 0}
+    raise GuessFailed(f"no duration up to {T_max:.0f} s makes the smoothed RRT* path respect the "
+                      f"limits (violations at the longest: {worst})")

@@ -1,0 +1,246 @@
+"""Orchestration: initial guess -> NLP solves (coarse to fine) -> dense re-check -> :class:`io.Plan`.
+
+``success`` is true only if the solver converged **and** the dense re-check passed.
+
+Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spacing):
+
+1. coarse solves with knot spacing ``coarse_levels`` x dt (default 80 ms, then 40 ms): the
+   quasi-Newton iterations that take the slow RRT* guess to the neighbourhood of the
+   optimum are cheap there (39-200 intervals instead of 300-500);
+2. the fine solve with N = round(T / dt) intervals (spacing within 10 % of ``planner.dt``),
+   started from the previous solution resampled exactly (a piecewise quartic is also one on
+   the finer mesh), with warm-start IPOPT options and, by default, only the path rows that
+   are near active within a few intervals (``screen``); if the dense re-check then fails,
+   the fine problem is solved again with every row;
+3. re-mesh: if the optimum's spacing T / N is more than ``remesh_tolerance`` from dt, the
+   solution is resampled onto N = round(T / dt) intervals and solved again.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import io
+from ..flatness import flat_map
+from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
+from ..scenario import Scenario, scenario_to_text
+from .evaluator import PathEvaluator, PathSpec
+from .initial_guess import Guess, GuessFailed, make_initial_guess
+from .problem import Mesh, SolveOutput, Trajectory, TrajectoryProblem, screen_rows
+from .recheck import RecheckReport, recheck
+
+# Scales of the decision variables by derivative order (position, velocity, acceleration,
+# jerk, snap), in m, m/s, ..., measured on the shared scenarios' optima.
+DEFAULT_SCALES = np.array([0.3, 0.3, 1.0, 2.0, 30.0])
+
+
+# IPOPT options for a solve that starts from a (resampled) solution: a small initial barrier
+# parameter and small pushes keep the start near its active constraints.
+WARM_START_OPTIONS: dict[str, object] = {
+    "mu_init": 1e-5,
+    "bound_push": 1e-6,
+    "bound_frac": 1e-6,
+    "slack_bound_push": 1e-6,
+    "slack_bound_frac": 1e-6,
+}
+
+
+@dataclass
+class PlanResult:
+    """Everything a caller needs: the plan, its verdict and how it was obtained."""
+
+    plan: io.Plan
+    success: bool
+    converged: bool
+    status: str
+    recheck: RecheckReport
+    iterations: int  # solver iterations, all solves
+    solve_time: float  # wall time of the solver calls [s]
+    total_time: float  # including guess, setup and re-check [s]
+    guess: Guess
+    solves: list[dict] = field(default_factory=list)
+    logs: list[str] = field(default_factory=list)  # solver output of each solve
+
+    @property
+    def T(self) -> float:
+        return self.plan.duration
+
+    @property
+    def knots(self) -> int:
+        return len(self.plan.t)
+
+    def summary(self) -> str:
+        lines = [f"model {self.plan.model}: T = {self.T:.4f} s, knots {self.knots}, "
+                 f"iterations {self.iterations}, solve time {self.solve_time:.2f} s "
+                 f"(total {self.total_time:.2f} s), solver status: {self.status}",
+                 self.recheck.summary(),
+                 f"success: {self.success}"]
+        return "\n".join(lines)
+
+
+def guess_on_mesh(guess: Guess, N: int) -> Trajectory:
+    """The guess sampled at N + 1 equally spaced knots over its own duration."""
+    t = np.linspace(0.0, guess.T, N + 1)
+    d = guess.derivatives(t)
+    mid = guess.derivatives(0.5 * (t[1:] + t[:-1]))
+    snap = mid[..., 4]
+    snap[-1] = 0.0
+    return Trajectory(t=t, flat=d[..., :4].reshape(N + 1, 12), snap=snap)
+
+
+def resample(traj: Trajectory, N: int) -> Trajectory:
+    """A trajectory moved onto N equal intervals: exact quartic values at the new knots."""
+    plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=np.zeros((len(traj.t), 10)),
+                   forces=np.zeros((len(traj.t), 3)), model="CM", scenario="", solve_time=0.0,
+                   success=False)
+    t = np.linspace(0.0, traj.T, N + 1)
+    d = plan.derivatives_at(t)
+    mid = plan.derivatives_at(0.5 * (t[1:] + t[:-1]))
+    snap = mid[..., 4]
+    snap[-1] = 0.0
+    return Trajectory(t=t, flat=d[..., :4].reshape(N + 1, 12), snap=snap)
+
+
+def knot_forces(scenario: Scenario, model, traj: Trajectory, v_eps: float):
+    """Plant states and planned feedforward forces at the knots (snap of the interval that starts
+    there; zero snap at the final knot)."""
+    laws = friction_laws(scenario, model)
+    snap = np.concatenate([traj.snap, np.zeros((1, 3))], axis=0)
+    d = np.concatenate([traj.flat.reshape(-1, 3, 4), snap[:, :, None]], axis=2)
+    fm = flat_map(scenario.crane, laws, d, smooth=True, v_eps=v_eps)
+    return fm.state, fm.forces
+
+
+def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", seed: int = 0, *,
+                    progress=print, solver: str = "ipopt", options: dict | None = None,
+                    spec: PathSpec | None = None, v_eps: float = DEFAULT_V_EPS,
+                    mesh_ratio: float = 0.7, remesh_tolerance: float = 0.08,
+                    max_remesh: int = 3, scales: np.ndarray | None = None,
+                    guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4),
+                    screen: bool = True) -> PlanResult:
+    """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
+
+    ``progress`` receives one-line status messages (``None`` for silence). Raises
+    :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists;
+    a failed optimization or re-check is reported through ``PlanResult.success``.
+    """
+    say = progress or (lambda *_: None)
+    model = FrictionModel.parse(model)
+    laws = friction_laws(scenario, model)
+    spec = spec or PathSpec()
+    scales = DEFAULT_SCALES if scales is None else np.asarray(scales, float)
+    t_start = time.perf_counter()
+    if guess is None:
+        guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say)
+    dt = scenario.planner.dt
+    solves: list[dict] = []
+    logs: list[str] = []
+
+    evaluator = PathEvaluator(scenario, laws, v_eps, spec)
+
+    def run(N: int, h: float, start: Trajectory, opts: dict | None, label: str,
+            screened: bool = False) -> SolveOutput:
+        mesh = Mesh(N, N * h)
+        mask = screen_rows(evaluator, start, mesh) if screened else None
+        problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=scales, spec=spec,
+                                    row_mask=mask)
+        res = problem.solve(start, solver=solver, options=opts)
+        res.details["screened"] = screened
+        if mask is not None:
+            label += f" ({mask.mean():.0%} of path rows)"
+        logs.append(res.details.get("log", ""))
+        T = res.trajectory.T
+        solves.append({"stage": label, "N": N, "T": T, "iterations": res.iterations,
+                       "solve_time": res.solve_time, "status": res.status, "converged": res.converged,
+                       "path_time": res.details.get("path_time")})
+        say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "
+            f"{res.iterations} iterations, {res.solve_time:.2f} s, {res.status}")
+        return res
+
+    N = max(4, int(round(mesh_ratio * guess.T / dt)))
+    current = guess_on_mesh(guess, N)
+    fine_options = options
+    previous: Trajectory | None = None
+    for level, factor in enumerate(coarse_levels):
+        # Coarse stages: cheap iterations do the long way from the slow guess; each stage
+        # starts from the previous one's solution, resampled exactly.
+        hc = factor * dt
+        if previous is None:
+            Nc = max(8, int(round(mesh_ratio * guess.T / hc)))
+            start, opts = guess_on_mesh(guess, Nc), options
+        else:
+            Nc = max(8, int(round(previous.T / hc)))
+            start, opts = resample(previous, Nc), fine_options
+        coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)")
+        if not coarse.converged:
+            break
+        previous = coarse.trajectory
+        fine_options = dict(WARM_START_OPTIONS)
+        fine_options.update(options or {})
+    if previous is not None:
+        N = max(4, int(round(previous.T / dt)))
+        current = resample(previous, N)
+    else:
+        fine_options = options
+    warm = fine_options is not options
+    out: SolveOutput | None = None
+    for attempt in range(max_remesh + 1):
+        out = run(N, dt, current, fine_options, f"solve {attempt + 1}", screened=screen and warm)
+        T = out.trajectory.T
+        spacing = T / N
+        if not out.converged:
+            break
+        if abs(spacing - dt) <= remesh_tolerance * dt or attempt == max_remesh:
+            break
+        N = max(4, int(round(T / dt)))
+        current = resample(out.trajectory, N)
+        fine_options = dict(WARM_START_OPTIONS)
+        fine_options.update(options or {})
+        warm = True
+        say(f"re-mesh: knot spacing {spacing * 1000:.2f} ms is more than "
+            f"{remesh_tolerance:.0%} from dt = {dt * 1000:.1f} ms; N -> {N}")
+    assert out is not None
+    traj = out.trajectory
+    report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
+                     q_min_fraction=spec.q_min_fraction)
+    if out.converged and not report.passed and out.details.get("screened"):
+        say("re-check failed on the screened problem; solving again with every path row")
+        opts = dict(WARM_START_OPTIONS)
+        opts.update(options or {})
+        out = run(len(traj.snap), dt, traj, opts, "full solve")
+        traj = out.trajectory
+        report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
+                         q_min_fraction=spec.q_min_fraction)
+    success = bool(out.converged and report.passed)
+    states, forces = knot_forces(scenario, model, traj, v_eps)
+    iterations = int(sum(max(0, s["iterations"]) for s in solves))
+    solve_time = float(sum(s["solve_time"] for s in solves))
+    gt = np.linspace(0.0, guess.T, max(2, int(round(guess.T / dt)) + 1))
+    gd = guess.derivatives(gt)
+    extras = {
+        "guess_t": gt,
+        "guess_flat": gd[..., :4].reshape(len(gt), 12),
+        "guess_waypoints": guess.waypoints,
+        "v_eps": np.array(float(v_eps)),
+        "iterations": np.array(iterations),
+        "solver_status": np.array(out.status),
+        "solver": np.array(solver),
+        "recheck": np.array(report.to_json()),
+        "versions": np.array(json.dumps(io.versions(), sort_keys=True)),
+        "seed": np.array(int(seed)),
+        "solves": np.array(json.dumps(solves, sort_keys=True)),
+    }
+    plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
+                   model=model.value, scenario=scenario_to_text(scenario), solve_time=solve_time,
+                   success=success, extras=extras)
+    return PlanResult(plan=plan, success=success, converged=out.converged, status=out.status,
+                      recheck=report, iterations=iterations, solve_time=solve_time,
+                      total_time=time.perf_counter() - t_start, guess=guess, solves=solves,
+                      logs=logs)
+
+
+__all__ = ["PlanResult", "plan_trajectory", "GuessFailed", "resample", "guess_on_mesh"]

@@ -1,0 +1,405 @@
+"""The trajectory NLP (paper Sec. III) as a Drake ``MathematicalProgram``, solved with IPOPT.
+
+Reformulation (same problem, stated in normalized time)
+-------------------------------------------------------
+The final time is T = c * T0 with a fixed reference T0 (the mesh duration) and a free
+scale c. In normalized time tau = t / c the flat output y(tau) = r_p(c tau) has
+derivatives y^(i) = c^i r_p^(i), and the chain of integrators keeps its form with the
+normalized snap w = c^4 r_p^(4). With N intervals of fixed normalized length h0 = T0 / N and
+w constant per interval, the exact discretization (RK4 is exact here; so is the Taylor
+polynomial) is *linear*:
+
+    y_{k+1,i} = sum_{j=i..3} h0^(j-i)/(j-i)! y_{k,j} + h0^(4-i)/(4-i)! w_k     (i = 0..3)
+
+so the dynamics are sparse linear equalities evaluated in C++. Physical quantities are
+r_p^(i) = y^(i) / c^i, the knot spacing is h = c h0 and the cost is
+
+    T + lambda int |snap|^2 dt = c T0 + lambda h0 sum_k |w_k|^2 / c^7 .
+
+Following DRAKE_NOTES, c is duplicated per interval (c_k = c_{k+1} as linear equalities) so
+that no single variable is a dense Jacobian column. Variables are scaled by derivative
+order (scales from the guess) and c ~ 1.
+
+Path constraints (per interval, one Python binding per chunk of intervals with an explicit
+gradient sparsity pattern, see :mod:`.evaluator`): actuator-force limits at 5 sub-samples
+including both one-sided limits at each knot, with a conservative dry-friction sign (exact
+sign feasibility), trolley x/y, rope length, z_p'' + g >= q_min and rope/payload clearance
+at 2 sub-samples. Boundary conditions: rest at start and goal (all 12 flat states), zero snap
+in the last interval.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.autodiffutils import ExtractValue, InitializeAutoDiff
+from pydrake.solvers import (IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions)
+
+from ..friction import FrictionLaws
+from ..scenario import Scenario
+from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
+
+# IPOPT options (measured on the shared scenarios; see docs in planner.py / the report).
+IPOPT_OPTIONS: dict[str, object] = {
+    "hessian_approximation": "limited-memory",  # Drake passes no Hessian
+    "limited_memory_max_history": 3,
+    "linear_solver": "spral",
+    "spral_scaling": "none",  # SPRAL's default scaling dominated run time (DRAKE_NOTES)
+    "spral_nemin": 4,  # small supernodes: 2x faster factorization than the default 32 here
+    "mu_strategy": "monotone",
+    "mu_init": 1e-3,  # the guess is feasible and interior; a large mu only pushes it away
+    "tol": 1e-6,
+    "constr_viol_tol": 1e-7,
+    # Stop early ("acceptable") once the iterate is feasible to 1e-7 and the objective has
+    # changed by less than 1e-6 (relative) for 5 iterations: the tail iterations of the
+    # quasi-Newton method only polish the multipliers.
+    "acceptable_tol": 1e-2,
+    "acceptable_constr_viol_tol": 1e-7,
+    "acceptable_compl_inf_tol": 1e-6,
+    "acceptable_obj_change_tol": 1e-6,
+    "acceptable_iter": 5,
+    "max_iter": 3000,
+    "print_level": 0,
+}
+
+
+def _read_ipopt_log(path: str) -> tuple[int, str]:
+    """(iterations, log text) from an IPOPT output file."""
+    try:
+        text = open(path).read()
+    except OSError:
+        return -1, ""
+    m = re.search(r"Number of Iterations\.*:\s*(\d+)", text)
+    return (int(m.group(1)) if m else -1), text
+
+
+@dataclass
+class Mesh:
+    """N intervals over the reference duration T0 [s]."""
+
+    N: int
+    T0: float
+
+    @property
+    def h0(self) -> float:
+        return self.T0 / self.N
+
+
+@dataclass
+class Trajectory:
+    """A discrete flat trajectory in physical units: knots, flat states, snaps."""
+
+    t: np.ndarray  # (N+1,) [s]
+    flat: np.ndarray  # (N+1, 12) [x, x', x'', x''', y, ..., z''']
+    snap: np.ndarray  # (N, 3) [m/s^4]
+
+    @property
+    def T(self) -> float:
+        return float(self.t[-1])
+
+
+@dataclass
+class SolveOutput:
+    trajectory: Trajectory
+    converged: bool
+    status: str
+    iterations: int
+    solve_time: float  # wall time of the solver call [s]
+    cost: float
+    details: dict = field(default_factory=dict)
+
+
+def _normalize(traj: Trajectory, mesh: Mesh):
+    """Normalized (Y (N+1,3,4), W (N,3), c) for a trajectory whose duration defines c."""
+    c = traj.T / mesh.T0
+    Y = traj.flat.reshape(-1, 3, 4) * (c ** np.arange(4.0))
+    W = traj.snap * c ** 4
+    return Y, W, c
+
+
+def screen_rows(evaluator: PathEvaluator, traj: Trajectory, mesh: Mesh, *, window: int = 6,
+                force_fraction: float = 0.5, limit_fraction: float = 0.25,
+                clearance_distance: float = 0.06) -> np.ndarray:
+    """(N, R) mask of the path rows worth keeping near a reference trajectory on ``mesh``.
+
+    A row is kept if, within ``window`` intervals, its slack is below ``force_fraction`` (force
+    rows) or ``limit_fraction`` (trolley/rope/tension rows) of the limit range, or the
+    clearance is below margin + ``clearance_distance`` (obstacle rows). The caller re-checks
+    the result densely and re-solves with every row if a dropped row is violated.
+    """
+    Y, W, c = _normalize(traj, mesh)
+    rows, _ = evaluator.evaluate(Y[:-1], W, np.full(mesh.N, c), mesh.h0, jacobian=False)
+    lo, hi = evaluator.lower, evaluator.upper
+    out = evaluator.row_output
+    slack = np.minimum(rows - lo, hi - rows)
+    rng = np.where(np.isfinite(hi - lo), hi - lo, np.nan)
+    lim = evaluator.scenario.limits
+    force_range = np.array([np.diff(lim.force_x)[0], np.diff(lim.force_y)[0], np.diff(lim.force_hoist)[0]])
+    scale = np.ones_like(lo)
+    thresh = np.ones_like(lo)
+    for r, o in enumerate(out):
+        if o < 6:
+            scale[r], thresh[r] = force_range[o % 3], force_fraction
+        elif o < 9:
+            scale[r], thresh[r] = rng[r], limit_fraction
+        elif o == 9:
+            scale[r], thresh[r] = evaluator.scenario.crane.gravity, limit_fraction
+        else:
+            scale[r], thresh[r] = 1.0, clearance_distance
+    near = slack / scale < thresh
+    keep = near.copy()
+    for s in range(1, window + 1):
+        keep[s:] |= near[:-s]
+        keep[:-s] |= near[s:]
+    keep[0] = True  # the first interval keeps everything (its snap is free and forces jump)
+    return keep
+
+
+class TrajectoryProblem:
+    """The NLP on one mesh; build once, solve from a guess."""
+
+    def __init__(self, scenario: Scenario, laws: FrictionLaws, mesh: Mesh, *, v_eps: float,
+                 scales: np.ndarray, spec: PathSpec | None = None, chunk: int = 40,
+                 row_mask: np.ndarray | None = None):
+        """``row_mask`` (N, R) bool keeps only some path rows per interval (screening of rows
+        that are far from active; ``None`` keeps all)."""
+        self.scenario = scenario
+        self.mesh = mesh
+        self.scales = np.asarray(scales, dtype=float)  # per derivative order 0..4
+        self.evaluator = PathEvaluator(scenario, laws, v_eps, spec or PathSpec())
+        self.chunk = chunk
+        R = self.evaluator.n_rows
+        self.row_mask = np.ones((mesh.N, R), bool) if row_mask is None else np.asarray(row_mask, bool)
+        assert self.row_mask.shape == (mesh.N, R)
+        self.stats = {"path_calls": 0, "path_time": 0.0}
+        self._build()
+
+    # -- construction --------------------------------------------------------------------
+    def _build(self) -> None:
+        N, h0 = self.mesh.N, self.mesh.h0
+        prog = MathematicalProgram()
+        self.prog = prog
+        # Interleaved per interval: [y_k (12), w_k (3), c_k], then y_N.
+        # Created in this order, so that the program's variable order is the interleaved one.
+        self.vy, self.vw, self.vc = [], [], []
+        for k in range(N):
+            self.vy.append(prog.NewContinuousVariables(12, f"y{k}"))
+            self.vw.append(prog.NewContinuousVariables(3, f"w{k}"))
+            self.vc.append(prog.NewContinuousVariables(1, f"c{k}")[0])
+        self.vy.append(prog.NewContinuousVariables(12, f"y{N}"))
+        order = []
+        for k in range(N):
+            order += list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
+        order += list(self.vy[N])
+        self.all_vars = np.array(order)
+        assert all(a.EqualTo(b) for a, b in zip(self.all_vars, prog.decision_variables()))
+        s = self.scales
+        sy = np.tile(s[:4], 3)
+        self.col_scale = np.concatenate([sy, np.full(3, s[4]), [1.0]])  # scale of each of the 12 flat entries (axis-major)
+        self.sy, self.sw = sy, s[4]
+        # Dynamics: y_{k+1} = Phi y_k + Gamma w_k, in scaled variables; c_k = c_{k+1}.
+        Phi = np.zeros((4, 4))
+        Gam = np.zeros(4)
+        for i in range(4):
+            for j in range(i, 4):
+                Phi[i, j] = h0 ** (j - i) / FACTORIAL[j - i]
+            Gam[i] = h0 ** (4 - i) / FACTORIAL[4 - i]
+        from scipy.sparse import lil_matrix
+        nv = len(self.all_vars)
+        index = {v.get_id(): i for i, v in enumerate(self.all_vars)}
+        rows = 12 * N + (N - 1)
+        A = lil_matrix((rows, nv))
+        r = 0
+        for k in range(N):
+            iy0 = [index[v.get_id()] for v in self.vy[k]]
+            iy1 = [index[v.get_id()] for v in self.vy[k + 1]]
+            iw = [index[v.get_id()] for v in self.vw[k]]
+            for a in range(3):
+                for i in range(4):
+                    A[r, iy1[4 * a + i]] = sy[4 * a + i]
+                    for j in range(i, 4):
+                        A[r, iy0[4 * a + j]] -= Phi[i, j] * sy[4 * a + j]
+                    A[r, iw[a]] -= Gam[i] * self.sw
+                    r += 1
+        for k in range(N - 1):
+            A[r, index[self.vc[k].get_id()]] = 1.0
+            A[r, index[self.vc[k + 1].get_id()]] = -1.0
+            r += 1
+        prog.AddLinearEqualityConstraint(A.tocsr(), np.zeros(rows), self.all_vars)
+        # Boundary conditions: rest at start and goal, zero final snap.
+        start = np.zeros(12)
+        goal = np.zeros(12)
+        start[[0, 4, 8]] = self.scenario.start
+        goal[[0, 4, 8]] = self.scenario.goal
+        prog.AddBoundingBoxConstraint(start / sy, start / sy, self.vy[0])
+        prog.AddBoundingBoxConstraint(goal / sy, goal / sy, self.vy[N])
+        prog.AddBoundingBoxConstraint(np.zeros(3), np.zeros(3), self.vw[N - 1])
+        prog.AddBoundingBoxConstraint(0.2, 5.0, np.array(self.vc))
+        # Cost: c T0 (c_0 only) + per interval lambda h0 |w|^2 / c^7.
+        lam = self.scenario.planner.snap_weight
+        prog.AddLinearCost(np.array([self.mesh.T0]), 0.0, [self.vc[0]])
+        if lam > 0:
+            k_cost = lam * h0 * self.sw ** 2
+            for k in range(N):
+                w, c = self.vw[k], self.vc[k]
+                prog.AddCost(k_cost * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * c ** -7)
+        # Path constraints. Python calls are expensive and so are AutoDiff conversions that
+        # grow with (rows x binding variables); so each chunk of intervals has a *leader*
+        # binding (the chunk's variables; rows of its first interval only, gradient pattern on
+        # its own 16 columns) that evaluates the whole chunk in one vectorized pass and caches
+        # it, and one *follower* binding per other interval (its own 16 variables) that
+        # returns its rows from the cache (or evaluates itself if the cache does not match).
+        # Drake evaluates generic constraints in insertion order, leader first.
+        ev = self.evaluator
+        R = ev.n_rows
+        self.path_bindings = []
+        for k0 in range(0, N, self.chunk):
+            ks = list(range(k0, min(N, k0 + self.chunk)))
+            cache: dict = {}
+            variables = []
+            for k in ks:
+                variables += list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
+            mask = self.row_mask[k0]
+            pattern = [(row, col) for row in range(int(mask.sum())) for col in range(N_LOCAL)]
+            b = prog.AddConstraint(self._leader(len(ks), cache, mask), ev.lower[mask], ev.upper[mask],
+                                   np.array(variables))
+            b.evaluator().SetGradientSparsityPattern(pattern)
+            b.evaluator().set_description(f"path[{ks[0]}] (leader of {ks[0]}:{ks[-1] + 1})")
+            self.path_bindings.append(b)
+            for i, k in enumerate(ks[1:], start=1):
+                own = list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
+                mask = self.row_mask[k]
+                b = prog.AddConstraint(self._follower(i, cache, mask), ev.lower[mask], ev.upper[mask],
+                                       np.array(own))
+                b.evaluator().set_description(f"path[{k}]")
+                self.path_bindings.append(b)
+
+    def _compute(self, v: np.ndarray, m: int, jacobian: bool):
+        """Rows (m, R) and Jacobians (m, R, 16) w.r.t. the scaled locals of m intervals."""
+        z = v.reshape(m, N_LOCAL) * self.col_scale
+        rows, J = self.evaluator.evaluate(z[:, :12].reshape(m, 3, 4), z[:, 12:15], z[:, 15],
+                                          self.mesh.h0, jacobian=jacobian)
+        if J is not None:
+            J = J * self.col_scale
+        return rows, J
+
+    def _leader(self, m: int, cache: dict, mask: np.ndarray):
+        stats = self.stats
+
+        def f(x):
+            t0 = time.perf_counter()
+            ad = x.dtype == object
+            v = ExtractValue(x)[:, 0] if ad else np.asarray(x, dtype=float)
+            rows, J = self._compute(v, m, ad)
+            cache["x"] = v.reshape(m, N_LOCAL)
+            cache["rows"] = rows
+            cache["J"] = J
+            stats["path_calls"] += 1
+            out = InitializeAutoDiff(rows[0][mask, None], J[0][mask]).reshape(-1) if ad else rows[0][mask]
+            stats["path_time"] += time.perf_counter() - t0
+            return out
+
+        return f
+
+    def _follower(self, i: int, cache: dict, mask: np.ndarray):
+        stats = self.stats
+
+        def f(x):
+            t0 = time.perf_counter()
+            ad = x.dtype == object
+            v = ExtractValue(x)[:, 0] if ad else np.asarray(x, dtype=float)
+            if "x" in cache and np.array_equal(cache["x"][i], v) and (cache["J"] is not None or not ad):
+                rows, J = cache["rows"][i], (cache["J"][i] if ad else None)
+            else:
+                stats["misses"] = stats.get("misses", 0) + 1
+                r, j = self._compute(v, 1, ad)
+                rows, J = r[0], (j[0] if ad else None)
+            out = InitializeAutoDiff(rows[mask, None], J[mask]).reshape(-1) if ad else rows[mask]
+            stats["path_time"] += time.perf_counter() - t0
+            return out
+
+        return f
+
+    # -- guess and solution --------------------------------------------------------------
+    def decision_values(self, traj: Trajectory) -> np.ndarray:
+        """Scaled decision vector (in ``all_vars`` order) from a trajectory on this mesh.
+
+        ``traj`` must have N + 1 knots; its own duration defines c.
+        """
+        Y, W, c = _normalize(traj, self.mesh)
+        out = []
+        for k in range(self.mesh.N):
+            out += list(Y[k].reshape(12) / self.sy) + list(W[k] / self.sw) + [c]
+        out += list(Y[-1].reshape(12) / self.sy)
+        return np.array(out)
+
+    def trajectory_from(self, values: np.ndarray) -> Trajectory:
+        """Physical trajectory from a scaled decision vector."""
+        N, h0 = self.mesh.N, self.mesh.h0
+        cols = 16
+        head = values[:N * cols].reshape(N, cols)
+        Y = np.concatenate([head[:, :12], values[N * cols:][None, :]], axis=0) * self.sy
+        W = head[:, 12:15] * self.sw
+        c = float(np.mean(head[:, 15]))
+        powers = c ** -np.arange(4.0)
+        flat = (Y.reshape(N + 1, 3, 4) * powers).reshape(N + 1, 12)
+        snap = W / c ** 4
+        t = c * h0 * np.arange(N + 1)
+        return Trajectory(t=t, flat=flat, snap=snap)
+
+    def solve(self, guess: Trajectory, *, solver: str = "ipopt", options: dict | None = None,
+              progress=None) -> SolveOutput:
+        """Solve from ``guess`` (N + 1 knots). Returns the trajectory and solver status."""
+        x0 = self.decision_values(guess)
+        opts = SolverOptions()
+        if solver == "snopt":
+            slv = SnoptSolver()
+            sid = SnoptSolver.id()
+            for k, v in {"Major iterations limit": 3000, "Iterations limit": 200000,
+                         "Major optimality tolerance": 1e-6,
+                         "Major feasibility tolerance": 1e-7}.items():
+                opts.SetOption(sid, k, v)
+        else:
+            slv = IpoptSolver()
+            sid = IpoptSolver.id()
+            merged = dict(IPOPT_OPTIONS)
+            merged.update(options or {})
+            log = tempfile.NamedTemporaryFile(prefix="drake_crane_ipopt_", suffix=".log", delete=False)
+            log.close()
+            merged.setdefault("output_file", log.name)
+            merged.setdefault("file_print_level", 5)
+            for k, v in merged.items():
+                opts.SetOption(sid, k, v)
+        if not slv.available() or not slv.enabled():
+            raise RuntimeError(f"solver {solver} is not available in this Drake build")
+        self.stats.update(path_calls=0, path_time=0.0, misses=0)
+        t0 = time.perf_counter()
+        result = slv.Solve(self.prog, x0, opts)
+        wall = time.perf_counter() - t0
+        values = result.GetSolution(self.all_vars)
+        traj = self.trajectory_from(values)
+        if solver == "snopt":
+            info = int(result.get_solver_details().info)
+            status = f"SNOPT info {info}"
+            iterations = -1
+            log_text = ""
+        else:
+            det = result.get_solver_details()
+            status = str(det.ConvertStatusToString())
+            iterations, log_text = _read_ipopt_log(merged["output_file"])
+            if merged["output_file"] == log.name:
+                os.unlink(log.name)
+        return SolveOutput(trajectory=traj, converged=bool(result.is_success()), status=status,
+                           iterations=iterations, solve_time=wall,
+                           cost=float(result.get_optimal_cost()),
+                           details={"path_calls": self.stats["path_calls"],
+                                    "path_time": self.stats["path_time"],
+                                    "cache_misses": self.stats.get("misses", 0),
+                                    "n_vars": self.prog.num_vars(),
+                                    "solution_result": str(result.get_solution_result()),
+                                    "log": log_text if solver != "snopt" else ""})

@@ -1,0 +1,171 @@
+"""Dense re-check of a planned trajectory, independent of the optimizer's formulation.
+
+Every interval is sampled at ``sub + 1`` points ``tau = j h / sub`` (j = 0..sub) of its exact
+quartic polynomial, so both one-sided limits at every knot are included (forces jump at
+knots with piecewise-constant snap). At each sample the flat map is evaluated with the
+plan's friction model and the **exact** sign of the velocity (not the optimizer's tanh), and
+every constraint is checked:
+
+* trolley travel x_t, y_t, rope length L, actuator forces F_x, F_y, F_l: within their
+  limits up to ``rel_tol`` times the largest bound magnitude;
+* rope tension positive and z_p'' + g >= ``q_min`` (the flat map's condition);
+* obstacle clearance of the **whole rope segment** trolley -> payload (exact segment-box
+  distance, :func:`drake_crane.geometry.segment_box_distance`, which contains the payload and
+  the paper's N_r rope points) >= safety margin - ``clearance_tol``;
+* rest at start and goal, zero final snap, knot-to-knot consistency of the piecewise
+  quartic (the discrete dynamics), and knot spacing within 10 % of ``planner.dt``.
+
+The report keeps, per constraint, the worst value, where (interval, sub-sample) and when.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..flatness import flat_map
+from ..friction import friction_laws
+from ..geometry import box_bounds, segment_box_distance
+from ..scenario import Scenario
+
+
+@dataclass
+class CheckResult:
+    """The worst sample of one constraint."""
+
+    name: str
+    ok: bool
+    violation: float  # amount beyond the bound (<= 0: satisfied with that much slack)
+    tolerance: float  # allowed violation
+    value: float  # the worst value
+    bound: float  # the bound it is compared with
+    time: float  # [s]
+    interval: int
+    unit: str = ""
+
+    def line(self) -> str:
+        status = "ok  " if self.ok else "FAIL"
+        return (f"  {status} {self.name:<22s} worst {self.value:+.6g} {self.unit} vs bound "
+                f"{self.bound:+.6g} (violation {self.violation:+.3g}, tol {self.tolerance:.3g}) "
+                f"at t = {self.time:.4f} s, interval {self.interval}")
+
+
+@dataclass
+class RecheckReport:
+    passed: bool
+    checks: list[CheckResult] = field(default_factory=list)
+    samples: int = 0
+    model: str = ""
+
+    def worst(self, name: str) -> CheckResult:
+        return next(c for c in self.checks if c.name == name)
+
+    @property
+    def failures(self) -> list[CheckResult]:
+        return [c for c in self.checks if not c.ok]
+
+    def summary(self) -> str:
+        head = (f"dense re-check ({self.samples} samples, model {self.model}, exact friction sign): "
+                f"{'PASSED' if self.passed else 'FAILED'}")
+        return "\n".join([head] + [c.line() for c in self.checks])
+
+    def to_json(self) -> str:
+        return json.dumps({"passed": self.passed, "samples": self.samples, "model": self.model,
+                           "checks": [asdict(c) for c in self.checks]}, sort_keys=True)
+
+
+def dense_samples(t: np.ndarray, flat: np.ndarray, snap: np.ndarray, sub: int = 10):
+    """Times (N, sub+1), interval index and derivatives (N, sub+1, 3, 5) on each closed interval."""
+    N = len(snap)
+    h = np.diff(t)
+    frac = np.arange(sub + 1) / sub
+    tau = h[:, None] * frac[None, :]  # (N, S)
+    f = flat[:-1].reshape(N, 3, 4)
+    s = snap
+    p, v, a, j = (f[..., i][:, None, :] for i in range(4))  # (N, 1, 3)
+    tt = tau[..., None]
+    d = np.empty((N, sub + 1, 3, 5))
+    d[..., 0] = p + tt * (v + tt * (a / 2 + tt * (j / 6 + tt * s[:, None] / 24)))
+    d[..., 1] = v + tt * (a + tt * (j / 2 + tt * s[:, None] / 6))
+    d[..., 2] = a + tt * (j + tt * s[:, None] / 2)
+    d[..., 3] = j + tt * s[:, None]
+    d[..., 4] = np.broadcast_to(s[:, None, :], (N, sub + 1, 3))
+    times = t[:-1, None] + tau
+    return times, np.broadcast_to(np.arange(N)[:, None], (N, sub + 1)), d
+
+
+def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, snap: np.ndarray, *,
+            sub: int = 10, rel_tol: float = 1e-3, clearance_tol: float = 1e-3,
+            q_min_fraction: float = 0.25, rest_tol: float = 1e-6) -> RecheckReport:
+    """Check every constraint of the plan (t, flat, snap) densely; see the module docstring."""
+    laws = friction_laws(scenario, model)
+    crane = scenario.crane
+    lim = scenario.limits
+    times, intervals, d = dense_samples(np.asarray(t, float), np.asarray(flat, float),
+                                        np.asarray(snap, float), sub)
+    fm = flat_map(crane, laws, d, smooth=False)
+    st = fm.state
+    checks: list[CheckResult] = []
+
+    def limit_check(name: str, values: np.ndarray, lo: float, hi: float, unit: str) -> None:
+        tol = rel_tol * max(abs(lo), abs(hi))
+        viol = np.maximum(values - hi, lo - values)
+        i = np.unravel_index(int(np.argmax(viol)), viol.shape)
+        bound = hi if values[i] - hi >= lo - values[i] else lo
+        checks.append(CheckResult(name, bool(viol[i] <= tol), float(viol[i]), tol, float(values[i]),
+                                  float(bound), float(times[i]), int(intervals[i]), unit))
+
+    limit_check("trolley_x", st[..., 0], *lim.trolley_x, "m")
+    limit_check("trolley_y", st[..., 2], *lim.trolley_y, "m")
+    limit_check("rope_length", st[..., 4], *lim.rope_length, "m")
+    limit_check("force_x", fm.forces[..., 0], *lim.force_x, "N")
+    limit_check("force_y", fm.forces[..., 1], *lim.force_y, "N")
+    limit_check("force_hoist", fm.forces[..., 2], *lim.force_hoist, "N")
+    q_min = q_min_fraction * crane.gravity
+    qz = d[..., 2, 2] + crane.gravity
+    limit_check("z_acc_plus_g", qz, q_min, np.inf, "m/s^2")
+    tension = np.asarray(fm.tension, float)
+    i = np.unravel_index(int(np.argmin(tension)), tension.shape)
+    checks.append(CheckResult("rope_tension", bool(tension[i] > 0), float(-tension[i]), 0.0,
+                              float(tension[i]), 0.0, float(times[i]), int(intervals[i]), "N"))
+    margin = scenario.planner.safety_margin
+    trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
+    payload = d[..., 0]
+    for k, box in enumerate(scenario.obstacles):
+        lo, hi = box_bounds(box)
+        dist, _ = segment_box_distance(trolley, payload, lo, hi)
+        i = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        label = box.name or f"obstacles[{k}]"
+        checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= margin - clearance_tol),
+                                  float(margin - dist[i]), clearance_tol, float(dist[i]), margin,
+                                  float(times[i]), int(intervals[i]), "m"))
+    # Rest to rest, zero final snap.
+    start = np.zeros(12)
+    goal = np.zeros(12)
+    start[[0, 4, 8]] = scenario.start
+    goal[[0, 4, 8]] = scenario.goal
+    err_start = float(np.max(np.abs(flat[0] - start)))
+    err_goal = float(np.max(np.abs(flat[-1] - goal)))
+    err_snap = float(np.max(np.abs(snap[-1])))
+    T = float(t[-1])
+    checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0, 0))
+    checks.append(CheckResult("rest_goal", err_goal <= rest_tol, err_goal, rest_tol, err_goal, 0.0, T,
+                              len(snap) - 1))
+    checks.append(CheckResult("final_snap", err_snap <= rest_tol, err_snap, rest_tol, err_snap, 0.0, T,
+                              len(snap) - 1, "m/s^4"))
+    # Continuity of the piecewise quartic: the end of interval k is knot k+1.
+    end = d[:, -1, :, :4].reshape(len(snap), 12)
+    scale = np.maximum(1.0, np.abs(flat[1:]))
+    cont = np.abs(end - flat[1:]) / scale
+    i = int(np.argmax(np.max(cont, axis=1)))
+    cont_max = float(np.max(cont))
+    checks.append(CheckResult("knot_continuity", cont_max <= 1e-6, cont_max, 1e-6, cont_max, 0.0,
+                              float(t[i + 1]), i))
+    h = np.diff(t)
+    dt = scenario.planner.dt
+    dev = float(np.max(np.abs(h - dt)) / dt)
+    checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), dt, 0.0, 0, "s"))
+    return RecheckReport(passed=all(c.ok for c in checks), checks=checks, samples=int(times.size),
+                         model=laws.model.value)

@@ -1,0 +1,283 @@
+"""THE closed loop: feedforward -> PI -> saturation -> stick-slip plant <- friction law.
+
+``build_closed_loop`` is the one place where the ``DiagramBuilder`` is wired;
+``simulate_plan`` runs it and returns an :class:`io.Simulation`.
+
+Choices (measured, see ``tests/test_simulation_closed_loop.py`` and
+``examples/benchmarks/simulation_speed.py``):
+
+* Settling horizon ``SETTLE = 3.0 s`` after the plan's end: about two swing periods of the
+  payload at the longest rope (2 pi sqrt(0.7 / 9.81) = 1.7 s), enough to see the axes stick
+  for good and to measure the residual swing (undamped in this model).
+* Integrator: Drake's error-controlled RK3 (``runge_kutta3``), target accuracy
+  ``ACCURACY = 1e-4``, max step ``MAX_STEP = 20 ms``.
+* Knots are step boundaries: u_ff jumps at every knot of the plan (piecewise-constant snap).
+  ``run_closed_loop`` advances the Simulator knot by knot, switches the feedforward source
+  to the next piece exactly at the knot and re-checks the stick modes there, so no
+  integration step ever straddles a jump. (With the jumps inside steps, RK3 at accuracy 1e-4
+  was off by 0.15 mm on a planner plan; now 4e-7 m against an accuracy-1e-7 reference, and
+  a jump falling exactly on a step limit trapped Drake's witness isolation.)
+* Sampling: the logger is published by the runner (forced publish) at every knot and, in
+  knot intervals longer than 12.5 ms, at equally spaced points in between; after the plan's
+  end every ``SAMPLE_PERIOD = 10 ms`` (100 Hz). A sample at a knot holds the values just
+  after the knot. Tightening the accuracy and the isolation 10x changes the payload path by
+  < 1e-6 m (test ``test_accuracy_tightened_10x_does_not_change_results``).
+* Witness isolation: Drake isolates a mode switch to ``0.01 * (context accuracy) * 1 s``.
+  The context accuracy is set to ``WITNESS_ISOLATION / 0.01`` *before* ``Initialize`` and the
+  integrator's target accuracy to ``accuracy`` *after* it, so switches are isolated to
+  ``WITNESS_ISOLATION = 1e-5 s`` independently of the integration accuracy (isolation steps
+  dominated the cost when both were tied together).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from pydrake.systems.analysis import InitializeParams, ResetIntegratorFromFlags, Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Saturation
+
+from ..dynamics import payload_position_from_state
+from ..io import Plan, Simulation, versions
+from ..scenario import Scenario, scenario_from_text
+from .controller import PIController, PIGains
+from .feedforward import FeedforwardSource, plan_exact_rope_reaction, plan_v_eps
+from .metrics import compute_metrics
+from .stick_slip import FrictionLawSystem, SimFrictionLaws, StickSlipCranePlant
+from .uncertainty import simulator_friction
+
+SETTLE = 3.0  # settling horizon after the plan's end [s]
+ACCURACY = 1e-4
+WITNESS_ISOLATION = 1e-5  # [s]
+_ISOLATION_SCALE = 0.01  # Drake: isolation window = 0.01 * context accuracy * 1 s
+MAX_STEP = 0.02  # [s]
+SAMPLE_PERIOD = 0.01  # output sampling after the plan (and at most 1.25x this during it) [s]
+INTEGRATOR = "runge_kutta3"
+
+# Logged ports (payload position and unsaturated command are derived from these afterwards:
+# payload = dynamics.payload_position_from_state(state), command = u_ff + u_fb).
+LOGGED = ("state", "applied", "feedback", "reference", "feedforward", "friction", "mode", "error")
+
+
+@dataclass
+class ClosedLoop:
+    """The wired diagram, its blocks and its logger."""
+
+    diagram: Diagram
+    plant: StickSlipCranePlant
+    friction: FrictionLawSystem
+    controller: PIController
+    feedforward: FeedforwardSource
+    saturation: Saturation
+    logger: object  # the VectorLogSink of all LOGGED signals
+    layout: dict[str, tuple[int, int]]  # columns of each signal in the log
+    initial_payload: np.ndarray
+
+    def signals(self, context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(sample times (M,), {signal name: (M, k) array}) from the logger in ``context``."""
+        log = self.logger.FindLog(context)
+        data = log.data()
+        return log.sample_times().copy(), {name: data[a:b].T.copy() for name, (a, b) in self.layout.items()}
+
+
+_PARSED: dict[str, Scenario] = {}  # embedded scenario texts already parsed (YAML is slow)
+
+
+@functools.lru_cache(maxsize=1)
+def _versions_json() -> str:
+    """``io.versions()`` as JSON, once per process (package metadata lookups are slow)."""
+    return json.dumps(versions(), sort_keys=True)
+
+
+def plan_scenario(plan: Plan, fallback: Scenario) -> Scenario:
+    """The scenario the plan was made for (its embedded YAML), else ``fallback``."""
+    text = plan.scenario
+    if not text.strip() or text == fallback.source_text:
+        return fallback
+    if text not in _PARSED:
+        try:
+            _PARSED[text] = scenario_from_text(text, source="<plan scenario>")
+        except Exception:  # a plan with a broken embedded scenario: use the simulated one
+            return fallback
+    return _PARSED[text]
+
+
+def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = None, *,
+                      friction: SimFrictionLaws | None = None, friction_variation: float = 0.0,
+                      seed: int = 0, exact_rope_reaction: bool | None = None,
+                      planning_scenario: Scenario | None = None) -> ClosedLoop:
+    """Wire the closed loop for simulating ``plan`` on the crane of ``scenario``.
+
+    ``friction`` overrides the simulator's friction laws (default: the scenario's CM,
+    perturbed by ``friction_variation``/``seed``). ``planning_scenario`` provides the model
+    the feedforward is computed with (default: the plan's embedded scenario). Run it with
+    :func:`run_closed_loop`, which drives the feedforward knot by knot and the logger.
+    """
+    gains = gains or PIGains()
+    era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else bool(exact_rope_reaction)
+    laws = friction or simulator_friction(scenario, friction_variation, seed)
+    planning_scenario = planning_scenario or plan_scenario(plan, scenario)
+    initial_payload = plan.flat[0].reshape(3, 4)[:, 0].copy()
+    lower, upper = scenario.limits.force_bounds()
+
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
+    controller = builder.AddNamedSystem("pi_controllers", PIController(gains, lower, upper))
+    saturation = builder.AddNamedSystem("saturation", Saturation(lower, upper))
+    plant = builder.AddNamedSystem("crane", StickSlipCranePlant(scenario.crane, era, initial_payload))
+    law = builder.AddNamedSystem("friction_law", FrictionLawSystem(laws))
+
+    builder.Connect(source.GetOutputPort("reference"), controller.GetInputPort("reference"))
+    builder.Connect(source.GetOutputPort("feedforward"), controller.GetInputPort("feedforward"))
+    builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("command"), saturation.get_input_port())
+    builder.Connect(saturation.get_output_port(), plant.GetInputPort("actuation"))
+    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
+    builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
+
+    ports = {"state": plant.GetOutputPort("state"), "applied": saturation.get_output_port(),
+             "feedback": controller.GetOutputPort("feedback"), "reference": source.GetOutputPort("reference"),
+             "feedforward": source.GetOutputPort("feedforward"), "friction": plant.GetOutputPort("friction"),
+             "mode": plant.GetOutputPort("mode"), "error": controller.GetOutputPort("error")}
+    # One logger of all signals (a Multiplexer in front): one publish event per sample.
+    sizes = [ports[name].size() for name in LOGGED]
+    signals = builder.AddNamedSystem("logged_signals", Multiplexer(sizes))
+    for i, name in enumerate(LOGGED):
+        builder.Connect(ports[name], signals.get_input_port(i))
+    logger = LogVectorOutput(signals.get_output_port(), builder, {TriggerType.kForced})
+    logger.set_name("logger")
+    diagram = builder.Build()
+    diagram.set_name("closed_loop")
+    bounds = np.cumsum([0] + sizes)
+    layout = {name: (int(bounds[i]), int(bounds[i + 1])) for i, name in enumerate(LOGGED)}
+    return ClosedLoop(diagram=diagram, plant=plant, friction=law, controller=controller,
+                      feedforward=source, saturation=saturation, logger=logger, layout=layout,
+                      initial_payload=initial_payload)
+
+
+def sample_schedule(knots: Sequence[float], end_time: float, sample_period: float = SAMPLE_PERIOD
+                    ) -> list[tuple[float, int | None]]:
+    """Sample times after 0 and, for those that are knots, the knot interval starting there.
+
+    During the plan every knot is a sample, and a knot interval longer than
+    ``1.25 * sample_period`` gets equally spaced samples in between; after the plan's end,
+    every ``sample_period`` up to ``end_time``. Entries: (time, k) where k is the index of
+    the interval starting at that knot (``len(knots) - 1`` at the plan's end), else None.
+    """
+    out: list[tuple[float, int | None]] = []
+    n = len(knots) - 1
+    for k in range(n):
+        a, b = knots[k], knots[k + 1]
+        parts = max(1, int(np.ceil((b - a) / (1.25 * sample_period) - 1e-9)))
+        for j in range(1, parts):
+            out.append((a + (b - a) * j / parts, None))
+        out.append((b, k + 1))
+    T = knots[-1]
+    count = int(np.floor((end_time - T) / sample_period + 1e-9))
+    out.extend((T + j * sample_period, None) for j in range(1, count + 1))
+    if end_time > out[-1][0] + 1e-12:
+        out.append((end_time, None))
+    return out
+
+
+def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCURACY,
+                    max_step: float = MAX_STEP, integrator: str = INTEGRATOR,
+                    witness_isolation: float = WITNESS_ISOLATION, sample_period: float = SAMPLE_PERIOD
+                    ) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
+    """Simulate from rest to ``end_time`` [s]: returns (t, signals, solver statistics, wall [s]).
+
+    The simulation advances sample by sample (``sample_schedule``): at each knot the
+    feedforward source switches to the next piece and the plant re-checks its stick modes
+    (a stuck axis whose bound the jump of u_ff exceeded breaks away right there), then the
+    logger is published (so a sample at a knot holds the values just after it).
+    """
+    simulator = Simulator(loop.diagram)
+    ResetIntegratorFromFlags(simulator, integrator, max_step)
+    integ = simulator.get_mutable_integrator()
+    context = simulator.get_mutable_context()
+    context.SetAccuracy(witness_isolation / _ISOLATION_SCALE)
+    plant_context = loop.plant.GetMyMutableContextFromRoot(context)
+    source_context = loop.feedforward.GetMyMutableContextFromRoot(context)
+    loop.plant.SetRestState(plant_context, loop.initial_payload)
+    loop.feedforward.SetSegment(source_context, 0)
+    loop.plant.ClearEvents()
+    stats = {"steps": 0, "derivative_evaluations": 0, "reinitializations": 0}
+
+    def collect() -> None:
+        stats["steps"] += integ.get_num_steps_taken()
+        stats["derivative_evaluations"] += integ.get_num_derivative_evaluations()
+
+    wall = time.perf_counter()
+    simulator.Initialize()
+    integ.set_target_accuracy(accuracy)  # after Initialize, which copies the context accuracy
+    loop.diagram.ForcedPublish(context)
+    for t, knot in sample_schedule(loop.feedforward.knots, end_time, sample_period):
+        simulator.AdvanceTo(t)
+        if knot is not None:
+            loop.feedforward.SetSegment(source_context, knot)
+            if loop.plant.ResolveIfInconsistent(plant_context):
+                # Modes changed outside an event: the Simulator must re-read the witnesses.
+                collect()
+                simulator.Initialize(InitializeParams(suppress_initialization_events=True))
+                integ.set_target_accuracy(accuracy)
+                stats["reinitializations"] += 1
+        loop.diagram.ForcedPublish(context)
+    collect()
+    wall = time.perf_counter() - wall
+    t, data = loop.signals(context)
+    return t, data, stats, wall
+
+
+def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
+                  friction_variation: float = 0.0, seed: int = 0, *, settle: float = SETTLE,
+                  accuracy: float = ACCURACY, max_step: float = MAX_STEP,
+                  witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
+                  friction: SimFrictionLaws | None = None) -> Simulation:
+    """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
+
+    Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
+    payload, friction, modes, stick-slip events, settings, versions).
+    """
+    loop = build_closed_loop(scenario, plan, gains, friction=friction,
+                             friction_variation=friction_variation, seed=seed,
+                             exact_rope_reaction=exact_rope_reaction)
+    end_time = plan.duration + float(settle)
+    t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
+                                           witness_isolation=witness_isolation, sample_period=sample_period)
+    data["payload"] = payload_position_from_state(data["state"])
+    data["command"] = data["feedforward"] + data["feedback"]
+    planned = plan.derivatives_at(t)[..., 0]
+    events = loop.plant.events
+    metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
+                              data["command"], data["error"], plan.duration, events,
+                              final_modes=[int(m) for m in data["mode"][-1]])
+    metrics["solver"] = {"integrator": INTEGRATOR, "accuracy": accuracy, "max_step": max_step,
+                         "witness_isolation": witness_isolation,
+                         "sample_period": sample_period, "settle": float(settle),
+                         "steps": int(stats["steps"]),
+                         "derivative_evaluations": int(stats["derivative_evaluations"]),
+                         "reinitializations": int(stats["reinitializations"]),
+                         "mode_switches": len(events), "wall_time": wall,
+                         "real_time_factor": end_time / wall if wall > 0 else float("inf")}
+    gains = loop.controller.gains
+    extras = {
+        "reference": data["reference"], "u_ff": data["feedforward"], "u_fb": data["feedback"],
+        "u_command": data["command"], "planned_payload": planned, "friction": data["friction"],
+        "modes": data["mode"].astype(np.int8),
+        "switch_events": np.array([[e[0], *e[1], *e[2]] for e in events], dtype=float).reshape(-1, 7),
+        "scenario": np.array(scenario.source_text), "plan_model": np.array(plan.model),
+        "friction_variation": np.array(float(friction_variation)), "seed": np.array(int(seed)),
+        "gains": np.array(json.dumps(gains.to_dict(), sort_keys=True)),
+        "sample_period": np.array(float(sample_period)), "settle": np.array(float(settle)),
+        "plan_duration": np.array(plan.duration),
+        "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
+        "v_eps": np.array(plan_v_eps(plan)),
+        "versions": np.array(_versions_json()),
+    }
+    return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
+                      metrics=metrics, extras=extras)

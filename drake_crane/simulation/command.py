@@ -1,0 +1,68 @@
+"""``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
+[--gains FILE] [--force]``: closed-loop simulation of a plan, written as a FORMAT.md file.
+
+Without ``--gains`` the documented defaults of :class:`controller.PIGains` are used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from ..errors import PlanFileError, UserInputError
+from ..io import load_plan, save_simulation
+from ..scenario import load_scenario
+from .closed_loop import simulate_plan
+from .controller import PIGains
+from .uncertainty import MAX_VARIATION
+
+
+def _summary(metrics: dict) -> str:
+    c = metrics["collisions"]
+    stop = metrics["stop_time"]
+
+    def fmt(v, unit="", digits=4):
+        return "never" if v is None else f"{v:.{digits}g}{unit}"
+
+    lines = [
+        f"collisions      payload {c['payload']['samples']} samples (max depth "
+        f"{c['payload']['max_depth'] * 1000:.2f} mm, first {fmt(c['payload']['first_time'], ' s')}), "
+        f"rope {c['rope']['samples']} samples (max depth {c['rope']['max_depth'] * 1000:.2f} mm, "
+        f"first {fmt(c['rope']['first_time'], ' s')})",
+        f"stop time       trolley {fmt(stop['trolley'], ' s')}, rope {fmt(stop['rope'], ' s')} "
+        f"(plan ends at {metrics['plan_duration']:.3f} s)",
+        f"residual swing  {metrics['residual_oscillation'] * 1000:.3f} mm (since "
+        f"{metrics['residual_oscillation_since']:.3f} s)",
+        f"tracking error  max {metrics['tracking']['max'] * 1000:.3f} mm, rms "
+        f"{metrics['tracking']['rms'] * 1000:.3f} mm",
+        "saturation      " + ", ".join(f"{k} {v:.2f} s" for k, v in metrics["saturation_time"].items()),
+        "IAE             " + ", ".join(f"{k} {v:.4g} m s" for k, v in metrics["iae"].items()),
+        f"final rest      {metrics['final']['goal_error'] * 1000:.3f} mm from the goal",
+        f"solver          {metrics['solver']['integrator']}, accuracy {metrics['solver']['accuracy']:g}, "
+        f"{metrics['solver']['steps']} steps, {metrics['solver']['mode_switches']} mode switches, "
+        f"{metrics['solver']['real_time_factor']:.0f}x real time",
+    ]
+    return "\n".join(lines)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    """The ``simulate`` sub-command; returns the exit status."""
+    scenario = load_scenario(args.scenario)
+    plan = load_plan(args.plan)
+    if not plan.success and not getattr(args, "force", False):
+        raise PlanFileError("the plan is marked failed (success = false); use --force to simulate it "
+                            "anyway", source=str(args.plan))
+    p = float(args.friction_variation)
+    if not math.isfinite(p) or not (0.0 <= p <= MAX_VARIATION):
+        raise UserInputError(f"must be between 0 and {MAX_VARIATION} (a fraction of the nominal dry "
+                             f"friction), got {args.friction_variation}", field="--friction-variation")
+    gains = PIGains.load(args.gains) if getattr(args, "gains", None) else PIGains()
+    sim = simulate_plan(scenario, plan, gains=gains, friction_variation=p, seed=int(args.seed))
+    sim.extras["plan_file"] = str(args.plan)
+    save_simulation(args.output, sim)
+    print(f"simulated {plan.model} plan '{args.plan}' on '{scenario.name or args.scenario}' "
+          f"(friction variation {p:g}, seed {args.seed}) -> {args.output}")
+    print(_summary(sim.metrics))
+    print("metrics JSON: " + json.dumps(sim.metrics, sort_keys=True))
+    return 0

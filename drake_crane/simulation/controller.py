@@ -1,0 +1,172 @@
+"""Three independent PI controllers with back-calculation anti-windup (paper Sec. IV-A).
+
+One PI law per actuated coordinate q = (x_t, y_t, L), vectorized in one block for speed
+(the three channels share nothing but the block):
+
+    e      = q_ref - q                                  [m]
+    u_fb   = kp e + I                                   [N]
+    u      = u_ff + u_fb            (output ``command``, unsaturated)
+    u_sat  = sat(u)                 (a Drake ``Saturation`` block at the scenario's limits)
+    dI/dt  = ki e + kb (u_sat - u)  (back-calculation anti-windup)
+
+Anti-windup scheme: **back-calculation** (Astrom & Hagglund). While the actuator is
+unsaturated ``u_sat = u`` and the law is a plain PI. While saturated, the extra term drives
+the integrator toward the value at which the command sits at the limit; the integrator
+settles at ``I`` such that ``ki e = kb (u - u_sat)`` instead of growing without bound. It
+keeps the right-hand side continuous (no events needed). Default tracking gain
+``kb = 1 / Tt`` with ``Tt = Ti / 2 = kp / (2 ki)``.
+
+Defaults (no gains file): x kp 200 N/m, ki 200 N/(m s); y and hoist kp 100, ki 100; kb
+= 2 ki / kp. With the viscous friction as damping, each loop M s^3 + D s^2 + kp s + ki is
+stable (Routh: D kp > M ki) for the shared crane; the study re-tunes them (IAE on NFM).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, Integrator, MatrixGain, Multiplexer, Saturation
+
+from ..errors import UserInputError
+
+GAIN_AXES = ("x", "y", "hoist")
+
+
+@dataclass(frozen=True)
+class AxisGains:
+    """PI gains of one axis: kp [N/m], ki [N/(m s)], kb [1/s] (anti-windup tracking gain)."""
+
+    kp: float
+    ki: float
+    kb: float | None = None  # default 2 ki / kp (Tt = Ti / 2)
+
+    @property
+    def tracking_gain(self) -> float:
+        if self.kb is not None:
+            return float(self.kb)
+        return 2.0 * self.ki / self.kp if self.kp > 0 else 10.0
+
+
+@dataclass(frozen=True)
+class PIGains:
+    """Gains of the three PI controllers (x_t, y_t, L)."""
+
+    x: AxisGains = field(default_factory=lambda: AxisGains(kp=200.0, ki=200.0))
+    y: AxisGains = field(default_factory=lambda: AxisGains(kp=100.0, ki=100.0))
+    hoist: AxisGains = field(default_factory=lambda: AxisGains(kp=100.0, ki=100.0))
+
+    @property
+    def axes(self) -> tuple[AxisGains, AxisGains, AxisGains]:
+        return self.x, self.y, self.hoist
+
+    def to_dict(self) -> dict:
+        return {name: {"kp": a.kp, "ki": a.ki, "kb": a.tracking_gain}
+                for name, a in zip(GAIN_AXES, self.axes)}
+
+    @staticmethod
+    def from_dict(data: dict, source: str = "<gains>") -> "PIGains":
+        """From ``{"x": {"kp": .., "ki": .., "kb": ..(optional)}, "y": .., "hoist": ..}``.
+
+        Missing axes keep their defaults; unknown keys and negative gains are errors.
+        """
+        if not isinstance(data, dict):
+            raise UserInputError("the gains file must hold a JSON object", source=source)
+        unknown = sorted(set(data) - set(GAIN_AXES))
+        if unknown:
+            raise UserInputError(f"unknown axes {unknown} (expected x, y, hoist)", source=source)
+        default = PIGains()
+        axes = {}
+        for name, d in zip(GAIN_AXES, default.axes):
+            entry = data.get(name, {})
+            if not isinstance(entry, dict):
+                raise UserInputError("must be an object with kp, ki (and optionally kb)",
+                                     field=name, source=source)
+            bad = sorted(set(entry) - {"kp", "ki", "kb"})
+            if bad:
+                raise UserInputError(f"unknown keys {bad} (expected kp, ki, kb)", field=name, source=source)
+            values = {}
+            for key in ("kp", "ki", "kb"):
+                if key not in entry:
+                    continue
+                v = entry[key]
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                    raise UserInputError(f"must be a finite number >= 0, got {v!r}",
+                                         field=f"{name}.{key}", source=source)
+                values[key] = float(v)
+            axes[name] = AxisGains(kp=values.get("kp", d.kp), ki=values.get("ki", d.ki), kb=values.get("kb"))
+        return PIGains(**axes)
+
+    @staticmethod
+    def load(path: str | Path) -> "PIGains":
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise UserInputError("no such gains file", source=str(path)) from None
+        except (OSError, json.JSONDecodeError) as e:
+            raise UserInputError(f"not a readable JSON gains file: {e}", source=str(path)) from None
+        return PIGains.from_dict(data, source=str(path))
+
+
+class PIController(Diagram):
+    """Three PI controllers with back-calculation anti-windup, as a Drake sub-diagram.
+
+    Input ports: ``reference`` [x_t, y_t, L] [m], ``feedforward`` u_ff [N], ``state``
+    (plant 10-state). Output ports: ``command`` u = u_ff + u_fb (unsaturated) [N],
+    ``feedback`` u_fb [N], ``error`` e = q_ref - q [m], ``integral`` I [N].
+
+    Inside (all C++ primitives, the simulator's hot path): a ``Multiplexer`` of
+    [reference, feedforward, state, I], a ``MatrixGain`` giving [command, feedback, error],
+    a ``Saturation`` at the actuator limits ``lower``/``upper`` [N] (the same as the
+    ``Saturation`` block after the controller: the controller knows its actuator for the
+    anti-windup term), a ``MatrixGain`` giving dI/dt = ki e + kb (sat(u) - u), and an
+    ``Integrator`` holding I.
+    """
+
+    def __init__(self, gains: PIGains, lower: Sequence[float], upper: Sequence[float]):
+        super().__init__()
+        self.gains = gains
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        kp = np.array([a.kp for a in gains.axes], dtype=float)
+        ki = np.array([a.ki for a in gains.axes], dtype=float)
+        kb = np.array([a.tracking_gain for a in gains.axes], dtype=float)
+        eye = np.eye(3)
+        select = np.zeros((3, 10))
+        select[[0, 1, 2], [0, 2, 4]] = 1.0  # q = (x_t, y_t, L) from the 10-state
+        # [command; feedback; error] = D @ [reference; feedforward; state; I]
+        error = np.hstack([eye, np.zeros((3, 3)), -select, np.zeros((3, 3))])
+        feedback = np.diag(kp) @ error + np.hstack([np.zeros((3, 16)), eye])
+        command = feedback + np.hstack([np.zeros((3, 3)), eye, np.zeros((3, 13))])
+        D = np.vstack([command, feedback, error])
+        # dI/dt = W @ [error; command; saturated command]
+        W = np.hstack([np.diag(ki), -np.diag(kb), np.diag(kb)])
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([3, 3, 10, 3]))
+        law = builder.AddNamedSystem("pi_law", MatrixGain(D))
+        split = builder.AddNamedSystem("split", Demultiplexer([3, 3, 3]))
+        saturation = builder.AddNamedSystem("actuator_model", Saturation(self.lower, self.upper))
+        windup = builder.AddNamedSystem("windup_inputs", Multiplexer([3, 3, 3]))
+        rate = builder.AddNamedSystem("integrator_rate", MatrixGain(W))
+        self.integrator = builder.AddNamedSystem("integrator", Integrator(3))
+        builder.Connect(inputs.get_output_port(), law.get_input_port())
+        builder.Connect(law.get_output_port(), split.get_input_port())
+        builder.Connect(split.get_output_port(0), saturation.get_input_port())
+        builder.Connect(split.get_output_port(2), windup.get_input_port(0))
+        builder.Connect(split.get_output_port(0), windup.get_input_port(1))
+        builder.Connect(saturation.get_output_port(), windup.get_input_port(2))
+        builder.Connect(windup.get_output_port(), rate.get_input_port())
+        builder.Connect(rate.get_output_port(), self.integrator.get_input_port())
+        builder.Connect(self.integrator.get_output_port(), inputs.get_input_port(3))
+        for i, name in enumerate(("reference", "feedforward", "state")):
+            builder.ExportInput(inputs.get_input_port(i), name)
+        for i, name in enumerate(("command", "feedback", "error")):
+            builder.ExportOutput(split.get_output_port(i), name)
+        builder.ExportOutput(self.integrator.get_output_port(), "integral")
+        builder.BuildInto(self)

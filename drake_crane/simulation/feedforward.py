@@ -1,0 +1,252 @@
+"""The feedforward source: a plan's reference [x_t, y_t, L] and feedforward forces u_ff.
+
+Values come from the plan's exact quartic pieces (piecewise-constant snap, FORMAT.md)
+through the flat map with the plan's friction model in its smooth form (``v_eps`` from
+``plan.extras['v_eps']`` if present, else ``friction.DEFAULT_V_EPS``), i.e. the forces the
+planner computed. For speed they are tabulated once: on every knot interval the six
+channels are sampled with that interval's own piece at 6 Chebyshev-Lobatto nodes
+(endpoints included, so the one-sided values at the knots, where u_ff jumps, are exact)
+and interpolated by a degree-5 polynomial; segments are halved until the interpolant
+matches the exact map to 1e-9 (m or N) between the nodes (near velocity reversals, where
+tanh(v / v_eps) turns within a fraction of a knot interval). The tests check the
+reproduction at random times. After the plan's end the source holds the final reference
+and the static holding force (the flat map of the final payload position at rest:
+[0, 0, -m_p g]). Which knot interval is output is the source's discrete state, switched by
+the runner exactly at the knots (see :class:`FeedforwardSource`).
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import OrderedDict
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.polynomial import Polynomial
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPortIndex
+from pydrake.systems.primitives import Demultiplexer, PortSwitch, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from ..flatness import flat_map
+from ..friction import DEFAULT_V_EPS, friction_laws
+from ..io import Plan
+from ..scenario import Crane, Scenario
+
+NODES = 6  # Chebyshev-Lobatto nodes per segment (interpolation degree NODES - 1)
+TOLERANCE = 1e-9  # max interpolation error at the check points [m or N]
+
+
+def piece_derivatives(plan: Plan, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Payload derivatives (..., 3, 5) of quartic piece ``k`` at local time ``tau`` [s]."""
+    f = plan.flat[k].reshape(k.shape + (3, 4))
+    s = plan.snap[k]
+    tau = tau[..., None]
+    p, v, a, j = (f[..., i] for i in range(4))
+    out = np.empty(k.shape + (3, 5))
+    out[..., 0] = p + tau * (v + tau * (a / 2 + tau * (j / 6 + tau * s / 24)))
+    out[..., 1] = v + tau * (a + tau * (j / 2 + tau * s / 6))
+    out[..., 2] = a + tau * (j + tau * s / 2)
+    out[..., 3] = j + tau * s
+    out[..., 4] = s
+    return out
+
+
+def plan_v_eps(plan: Plan) -> float:
+    """The smoothing velocity the plan was made with [m/s]."""
+    return float(plan.extras["v_eps"]) if "v_eps" in plan.extras else DEFAULT_V_EPS
+
+
+def plan_exact_rope_reaction(plan: Plan) -> bool:
+    return bool(plan.extras["exact_rope_reaction"]) if "exact_rope_reaction" in plan.extras else False
+
+
+def exact_feedforward(plan: Plan, crane: Crane, scenario: Scenario, times: np.ndarray,
+                      exact_rope_reaction: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Reference (..., 3) and u_ff (..., 3) at ``times`` straight from the flat map (slow path)."""
+    times = np.asarray(times, dtype=float)
+    era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else exact_rope_reaction
+    d = plan.derivatives_at(times)
+    after = times >= plan.duration
+    if np.any(after):
+        d[after, :, 1:] = 0.0  # at rest at the goal after the end
+    fm = flat_map(crane, friction_laws(scenario, plan.model), d, smooth=True, v_eps=plan_v_eps(plan),
+                  exact_rope_reaction=era)
+    return fm.state[..., 0:5:2], fm.forces
+
+
+def _channels(plan: Plan, scenario: Scenario, laws, era: bool, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """[x_t, y_t, L, F_x, F_y, F_l] (..., 6) on piece ``k`` at local times ``tau``."""
+    fm = flat_map(scenario.crane, laws, piece_derivatives(plan, k, tau), smooth=True,
+                  v_eps=plan_v_eps(plan), exact_rope_reaction=era)
+    return np.concatenate([fm.state[..., 0:5:2], fm.forces], axis=-1)
+
+
+def feedforward_segments(plan: Plan, scenario: Scenario, exact_rope_reaction: bool | None = None,
+                         tolerance: float = TOLERANCE) -> tuple[list[list[tuple]], np.ndarray]:
+    """Polynomial segments of [x_t, y_t, L, F_x, F_y, F_l] per knot interval, and the rest values.
+
+    Per knot interval k: a list of ``(a, b, coefficients)`` with the degree-5 polynomial in
+    ``s = (t - a) / (b - a)`` (coefficients (NODES, 6), highest degree first) interpolating
+    the exact piece at NODES Chebyshev-Lobatto nodes of [a, b]; a segment whose interpolant
+    misses the exact map by more than ``tolerance`` at the midpoints between nodes is halved
+    (where ``tanh(v / v_eps)`` turns quickly, near a velocity reversal), up to 12 times.
+    """
+    era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else exact_rope_reaction
+    laws = friction_laws(scenario, plan.model)
+    nodes = 0.5 * (1.0 - np.cos(np.pi * np.arange(NODES) / (NODES - 1)))
+    checks = 0.5 * (nodes[:-1] + nodes[1:])
+    basis = np.array([[np.prod([(c - nodes[m]) / (nodes[j] - nodes[m]) for m in range(NODES) if m != j])
+                       for j in range(NODES)] for c in checks])
+    inverse_vandermonde = np.linalg.inv(np.vander(nodes, NODES))  # values -> coefficients
+    k = np.arange(len(plan.snap))
+    a = plan.t[:-1].copy()
+    b = plan.t[1:].copy()
+    segments: list[list[tuple]] = [[] for _ in range(len(plan.snap))]
+    for level in range(13):
+        times = a[:, None] + (b - a)[:, None] * nodes
+        start = plan.t[k][:, None]
+        values = _channels(plan, scenario, laws, era, np.repeat(k, NODES), (times - start).ravel())
+        values = values.reshape(len(k), NODES, 6)
+        check_times = a[:, None] + (b - a)[:, None] * checks
+        exact = _channels(plan, scenario, laws, era, np.repeat(k, NODES - 1),
+                          (check_times - start).ravel()).reshape(len(k), NODES - 1, 6)
+        error = np.abs(np.einsum("cj,sjv->scv", basis, values) - exact).max(axis=(1, 2))
+        good = (error <= tolerance) | (level == 12)
+        coefficients = np.einsum("ij,sjv->siv", inverse_vandermonde, values)
+        for i in np.flatnonzero(good):
+            segments[k[i]].append((float(a[i]), float(b[i]), coefficients[i]))
+        bad = ~good
+        if not np.any(bad):
+            break
+        mid = 0.5 * (a[bad] + b[bad])
+        k = np.repeat(k[bad], 2)
+        a, b = np.stack([a[bad], mid], 1).ravel(), np.stack([mid, b[bad]], 1).ravel()
+    for pieces in segments:
+        pieces.sort(key=lambda seg: seg[0])
+    rest = np.zeros((3, 5))
+    rest[:, 0] = plan.flat[-1].reshape(3, 4)[:, 0]
+    final = flat_map(scenario.crane, laws, rest, smooth=True, v_eps=plan_v_eps(plan), exact_rope_reaction=era)
+    return segments, np.concatenate([final.state[0:5:2], final.forces])
+
+
+def _segment_polynomials(coefficients: np.ndarray, width: float) -> np.ndarray:
+    """A (6, 1) matrix of Drake ``Polynomial`` in local time t - a from coefficients in
+    s = (t - a) / width (highest degree first)."""
+    scale = width ** -np.arange(NODES)  # c_j s^j = (c_j / width^j) (t - a)^j
+    ascending = coefficients[::-1] * scale[:, None]
+    return np.array([[Polynomial(ascending[:, v])] for v in range(6)])
+
+
+_TABLES: "OrderedDict[tuple, tuple]" = OrderedDict()  # the study simulates a plan many times
+
+
+def _tables(plan: Plan, scenario: Scenario, exact_rope_reaction: bool | None):
+    """(segments, held values, (even, odd) PiecewisePolynomial) for a plan, memoized on the
+    plan object and the model inputs (a few entries; the cache keeps the plan alive, so its
+    id is not reused while cached)."""
+    era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else exact_rope_reaction
+    key = (id(plan), plan.model, plan.duration, len(plan.t), scenario.source_text, bool(era),
+           plan_v_eps(plan))
+    if key in _TABLES:
+        _TABLES.move_to_end(key)
+        return _TABLES[key][1:]
+    segments, held_values = feedforward_segments(plan, scenario, era)
+    n = len(segments)
+    T = float(plan.t[-1])
+    far = T + 1e4
+    held = np.array([[Polynomial([float(v)])] for v in held_values])
+    trajectories = []
+    for parity in (0, 1):
+        breaks, matrices = [], []
+        for k in range(parity, n + 1, 2):
+            if k == n:  # after the end: the held rest values
+                breaks.append(T)
+                matrices.append(held)
+                continue
+            for a, b, c in segments[k]:
+                breaks.append(a)
+                matrices.append(_segment_polynomials(c, b - a))
+            # The last segment of piece k runs on to the next break: the start of the next
+            # piece of this parity, t_k+2 (or `far`), so piece k covers [t_k, t_k+1].
+        breaks.append(far)
+        trajectories.append(PiecewisePolynomial(matrices, breaks))
+    _TABLES[key] = (plan, segments, held_values, tuple(trajectories))
+    while len(_TABLES) > 8:
+        _TABLES.popitem(last=False)
+    return segments, held_values, tuple(trajectories)
+
+
+class FeedforwardSource(Diagram):
+    """Outputs ``reference`` [x_t, y_t, L] [m] and ``feedforward`` u_ff [N] of a plan over time.
+
+    u_ff jumps at the knots (piecewise-constant snap). The runner
+    (``closed_loop.run_closed_loop``) advances the simulation knot by knot and calls
+    :meth:`SetSegment` at each knot, so that every integration step sees one smooth piece,
+    including the one-sided value at its end (a jump inside a step costs explicit RK methods
+    their order -- measured 0.15 mm of payload error at accuracy 1e-4 on a planner plan --
+    and can trap Drake's witness isolation).
+
+    Inside (C++ only in the loop): two ``TrajectorySource`` -- the even and the odd knot
+    intervals, each piece continued up to the start of the next piece of the same parity, so
+    piece k is valid on all of [t_k, t_k+1] -- a ``PortSwitch`` selecting the current
+    parity (its selector input is fixed in the context by :meth:`SetSegment`), and a
+    ``Demultiplexer``. ``scenario`` provides the crane and the friction of the plan's model.
+    """
+
+    def __init__(self, plan: Plan, scenario: Scenario, exact_rope_reaction: bool | None = None):
+        super().__init__()
+        self.plan = plan
+        self._segments, self._held, trajectories = _tables(plan, scenario, exact_rope_reaction)
+        self._starts = [[seg[0] for seg in pieces] for pieces in self._segments]
+        self._knots = plan.t.tolist()
+        builder = DiagramBuilder()
+        self._switch = builder.AddNamedSystem("piece_switch", PortSwitch(6))
+        ports = []
+        for parity, name in ((0, "even_pieces"), (1, "odd_pieces")):
+            source = builder.AddNamedSystem(name, TrajectorySource(trajectories[parity]))
+            port = self._switch.DeclareInputPort(name)
+            builder.Connect(source.get_output_port(), port)
+            ports.append(port.get_index())
+        self._parity_ports = ports
+        split = builder.AddNamedSystem("split", Demultiplexer([3, 3]))
+        builder.Connect(self._switch.get_output_port(), split.get_input_port())
+        builder.ExportOutput(split.get_output_port(0), "reference")
+        builder.ExportOutput(split.get_output_port(1), "feedforward")
+        builder.BuildInto(self)
+
+    @property
+    def knots(self) -> list[float]:
+        """Knot times of the plan [s]."""
+        return self._knots
+
+    @property
+    def hold_segment(self) -> int:
+        return len(self._segments)
+
+    def segment_at(self, t: float) -> int:
+        """The knot interval containing ``t`` (right-continuous; ``hold_segment`` from T on)."""
+        if t >= self._knots[-1]:
+            return self.hold_segment
+        return max(0, bisect.bisect_right(self._knots, t) - 1)
+
+    def SetSegment(self, context, k: int) -> None:
+        """Output knot interval ``k`` (``hold_segment``: after the end) from now on; ``context``
+        is this diagram's context. Fixes the piece switch's selector (an input of the
+        switch left unconnected on purpose) in the context."""
+        switch_context = self.GetMutableSubsystemContext(self._switch, context)
+        selector = InputPortIndex(self._parity_ports[int(k) % 2])
+        self._switch.get_port_selector_input_port().FixValue(switch_context, AbstractValue.Make(selector))
+
+    def values(self, t: float, k: int | None = None) -> np.ndarray:
+        """[x_t, y_t, L, F_x, F_y, F_l] at time ``t`` [s] on piece ``k`` (default: the piece
+        containing t, right-continuous at the knots), evaluated in Python."""
+        k = self.segment_at(t) if k is None else int(k)
+        if k >= len(self._segments):
+            return self._held
+        pieces = self._segments[k]
+        a, b, c = pieces[max(0, bisect.bisect_right(self._starts[k], t) - 1)] if len(pieces) > 1 else pieces[0]
+        s = (t - a) / (b - a)
+        value = c[0]
+        for row in c[1:]:
+            value = value * s + row
+        return value

@@ -1,0 +1,147 @@
+"""Metrics of a closed-loop run (JSON-ready dict, stored in the simulation file).
+
+Definitions (times in s, lengths in m, forces in N; samples at the logger period):
+
+* ``collisions``: per obstacle box and in total, for the payload (a point) and for the rope
+  (``ROPE_SAMPLES = 50`` equidistant points from trolley to payload, both ends included),
+  over every sample of the whole run: ``samples`` = number of samples with a point strictly
+  inside the box, ``max_depth`` = largest penetration depth (minus the signed distance),
+  ``first_time`` = first such sample (null if none), ``min_clearance`` = smallest signed
+  distance (negative inside).
+* ``stop_time``: per axis (x, y, hoist), the time of the last switch into *stuck* after
+  which the axis stays stuck to the end (from the plant's exact switch record; null if the
+  axis is moving at the end). ``trolley`` = max of x and y, ``rope`` = hoist, ``crane`` =
+  max of all three (null if any is null).
+* ``residual_oscillation``: max over samples at or after the crane's stop time (the plan's
+  end if the crane never stops) of the distance from the payload to its final rest point
+  ``[x_t, y_t, -L]`` (the point below the trolley at the final trolley position and rope
+  length). This is the paper's "maximum payload displacement after the trolley stops".
+* ``tracking``: Euclidean distance between the planned payload (held at the goal after the
+  plan's end) and the simulated one: ``max`` and ``rms`` over the whole run, ``max_during_plan``
+  over [0, T].
+* ``saturation_time``: per axis, the total length of the sample intervals that start with
+  the command beyond a force limit (left Riemann sum over the samples).
+* ``iae``: per axis, the integral of |q_ref - q| over the run [m s] (trapezoidal rule on the
+  samples).
+* ``final``: final payload rest point, its distance to the goal, final payload speed.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..geometry import rope_points
+from ..scenario import Scenario
+
+ROPE_SAMPLES = 50
+AXES = ("x", "y", "hoist")
+
+
+def signed_distance(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Signed point-box distance [m] (positive outside, minus the penetration depth inside);
+    the same values as ``geometry.point_box_signed_distance`` (tested), in one pass."""
+    d = np.maximum(lo - points, points - hi)  # per axis: > 0 outside that slab
+    worst = d.max(axis=-1)
+    outside = np.sqrt(np.square(np.maximum(d, 0.0)).sum(axis=-1))
+    return np.where(worst > 0.0, outside, worst)
+
+
+def _collision_summary(t: np.ndarray, signed: np.ndarray) -> dict:
+    """``signed``: (M,) smallest signed distance per sample."""
+    inside = signed < 0.0
+    return {"samples": int(np.count_nonzero(inside)),
+            "max_depth": float(max(0.0, -float(np.min(signed)))) if len(signed) else 0.0,
+            "first_time": float(t[np.argmax(inside)]) if np.any(inside) else None,
+            "min_clearance": float(np.min(signed)) if len(signed) else None}
+
+
+def collisions(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
+               rope_samples: int = ROPE_SAMPLES) -> dict:
+    """Payload and rope collisions with every obstacle (see the module docstring)."""
+    trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(t))], axis=-1)
+    rope = rope_points(trolley, payload, rope_samples)  # (M, R, 3)
+    boxes = {}
+    payload_min = np.full(len(t), np.inf)
+    rope_min = np.full(len(t), np.inf)
+    for i, box in enumerate(scenario.obstacles):
+        lo = np.array([box.x[0], box.y[0], box.z[0]], float)
+        hi = np.array([box.x[1], box.y[1], box.z[1]], float)
+        sd_payload = signed_distance(payload, lo, hi)
+        sd_rope = signed_distance(rope, lo, hi).min(axis=1)
+        payload_min = np.minimum(payload_min, sd_payload)
+        rope_min = np.minimum(rope_min, sd_rope)
+        boxes[box.name or f"box_{i}"] = {"payload": _collision_summary(t, sd_payload),
+                                         "rope": _collision_summary(t, sd_rope)}
+    if not scenario.obstacles:
+        empty = {"samples": 0, "max_depth": 0.0, "first_time": None, "min_clearance": None}
+        return {"payload": dict(empty), "rope": dict(empty), "any": False, "boxes": {},
+                "rope_samples": rope_samples}
+    total_payload = _collision_summary(t, payload_min)
+    total_rope = _collision_summary(t, rope_min)
+    return {"payload": total_payload, "rope": total_rope,
+            "any": bool(total_payload["samples"] or total_rope["samples"]),
+            "boxes": boxes, "rope_samples": rope_samples}
+
+
+def stop_times(events: Sequence[tuple], end_time: float, final_modes: Sequence[int]) -> dict:
+    """Per-axis stop times from the plant's switch record (see the module docstring)."""
+    out = {}
+    for k, name in enumerate(AXES):
+        if final_modes[k] != 0:
+            out[name] = None
+            continue
+        last = 0.0
+        for time_, old, new in events:
+            if new[k] == 0 and old[k] != 0:
+                last = time_
+        out[name] = float(last)
+    trolley = None if out["x"] is None or out["y"] is None else max(out["x"], out["y"])
+    out["trolley"] = trolley
+    out["rope"] = out["hoist"]
+    out["crane"] = None if trolley is None or out["hoist"] is None else max(trolley, out["hoist"])
+    return out
+
+
+def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
+                    planned_payload: np.ndarray, applied: np.ndarray, command: np.ndarray,
+                    axis_error: np.ndarray, plan_duration: float, events: Sequence[tuple], *,
+                    final_modes: Sequence[int] | None = None) -> dict:
+    """All metrics of one run as a JSON-ready dict; ``axis_error`` (M, 3) is q_ref - q [m]."""
+    t = np.asarray(t, float)
+    end_time = float(t[-1])
+    if final_modes is None:
+        final_modes = events[-1][2] if events else (0, 0, 0)
+    stops = stop_times(events, end_time, final_modes)
+    rest = np.array([states[-1, 0], states[-1, 2], -states[-1, 4]])
+    since = stops["crane"] if stops["crane"] is not None else plan_duration
+    after = t >= since - 1e-12
+    displacement = np.linalg.norm(payload[after] - rest, axis=1)
+    error = np.linalg.norm(payload - planned_payload, axis=1)
+    during = t <= plan_duration + 1e-12
+    lower, upper = scenario.limits.force_bounds()
+    saturated = (command < lower - 1e-12) | (command > upper + 1e-12)
+    goal = np.asarray(scenario.goal, float)
+    velocity = float(np.linalg.norm(payload[-1] - payload[-2]) / (t[-1] - t[-2])) if len(t) > 1 else 0.0
+    hold = np.diff(t, append=t[-1])  # each sample stands for the interval up to the next one
+    return {
+        "collisions": collisions(scenario, t, states, payload),
+        "stop_time": stops,
+        "stopped": stops["crane"] is not None,
+        "residual_oscillation": float(displacement.max()) if displacement.size else None,
+        "residual_oscillation_since": float(since),
+        "tracking": {"max": float(error.max()), "rms": float(np.sqrt(np.mean(error ** 2))),
+                     "max_during_plan": float(error[during].max()),
+                     "time_of_max": float(t[np.argmax(error)])},
+        "max_tracking_error": float(error.max()),
+        "saturation_time": {name: float(np.sum(hold[saturated[:, k]])) for k, name in enumerate(AXES)},
+        "iae": {name: float(np.trapezoid(np.abs(axis_error[:, k]), t)) if len(t) > 1 else 0.0
+                for k, name in enumerate(("x_t", "y_t", "L"))},
+        "final": {"rest_point": rest.tolist(), "goal_error": float(np.linalg.norm(rest - goal)),
+                  "payload_goal_error": float(np.linalg.norm(payload[-1] - goal)),
+                  "payload_speed": float(velocity)},
+        "plan_duration": float(plan_duration),
+        "end_time": end_time,
+        "samples": int(len(t)),
+    }

@@ -1,0 +1,500 @@
+"""True stick-slip friction for the simulator (no ``tanh``): the friction law block and the
+hybrid crane plant that owns the per-axis stick/slip mode.
+
+Why the mode lives in the plant
+  When an axis sticks, its velocity must be set to exactly zero, and Drake lets an event
+  change only the state of the system that owns it. The plant owns the velocities, so it
+  owns the mode (discrete state, one value per axis: ``STUCK = 0``, ``SLIP_POS = +1``,
+  ``SLIP_NEG = -1``), the witness functions and the reset. The stiction force of a stuck
+  axis is a constraint (reaction) force: the plant solves for it. The friction *law*
+  (viscous and dry terms, the position- and direction-dependent dry bounds) stays its own
+  block, :class:`FrictionLawSystem`, so that the simulated law can be swapped (nominal CM,
+  perturbed CM, ...) without touching the plant.
+
+Mode logic (per axis k with velocity v_k)
+  * slipping + : friction ``f = D+ v + C_pos(x)``; witness ``v + eps_v`` (positive then
+    non-positive) -> velocity reached zero -> stick.
+  * slipping - : friction ``f = D- v - C_neg(x)``; witness ``-v + eps_v``.
+  * stuck      : ``v = 0`` exactly, position derivative and acceleration exactly zero; the
+    friction ``f_k`` is the force that keeps every stuck axis still (a small linear solve,
+    since ``dynamics.accelerations`` is affine in the friction forces). Witness
+    ``min(C_pos(x) - f_k, C_neg(x) + f_k) + eps_f``: non-positive once the push exceeds the
+    bound toward + (C_pos) or toward - (C_neg).
+  * At every switch :func:`resolve_modes` recomputes a consistent mode set: axes whose
+    velocity reached zero stick; a stuck axis whose required force exceeds its bound
+    (by eps_f or more) breaks away in the direction it is pushed (the worst one first, then the rest
+    re-solved), and an axis released at zero velocity whose acceleration points backwards
+    sticks again. So a velocity reversal passes through stick (possibly for zero time).
+
+``eps_v = 1e-12 m/s`` and ``eps_f = 1e-9 N`` make the witnesses strictly positive
+right after a switch (Drake triggers on positive -> non-positive) and are the tolerances of
+the switch conditions (a slipping axis may carry a velocity of the wrong sign up to eps_v
+before it sticks); they are far below any physical scale.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from pydrake.symbolic import Expression, MakeVectorVariable
+from pydrake.symbolic import max as smax
+from pydrake.symbolic import min as smin
+from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem,
+                                       UnrestrictedUpdateEvent, WitnessFunctionDirection)
+from pydrake.systems.primitives import SymbolicVectorSystem
+
+from ..dynamics import rest_state
+from ..friction import AxisLaw, FrictionLaws
+from ..scenario import Crane
+
+STUCK, SLIP_POS, SLIP_NEG = 0, 1, -1
+AXES = ("x", "y", "hoist")
+VELOCITY_INDEX = (1, 3, 5)  # x_t', y_t', L' in the 10-state
+POSITION_INDEX = (0, 2, 4)
+EPS_V = 1e-12  # [m/s] witness offset after a switch
+EPS_F = 1e-9  # [N] witness offset of the break-away bounds
+NO_MARGIN = 1e30  # margin reported for a slipping axis [N]
+
+
+def _horner(coefficients: Sequence[float], x: float) -> float:
+    result = coefficients[-1]
+    for c in coefficients[-2::-1]:
+        result = result * x + c
+    return result
+
+
+@dataclass(frozen=True)
+class DryFunction:
+    """A dry-friction magnitude C(p) >= 0 [N] of the axis position p [m].
+
+    ``C(p) = max(0, poly(coefficients, p) * (1 + variation * r(xi)))`` with
+    ``r(xi) = sum_j shape[j] T_j(xi)`` (Chebyshev polynomials) of the normalized position
+    ``xi = clip((2 p - lo - hi) / (hi - lo), -1, 1)`` over the travel range [lo, hi]. With
+    ``variation = 0`` (the default) it is exactly the nominal polynomial (the clamp is
+    inactive on the travel range, where scenarios guarantee C >= 0). See ``uncertainty.py``.
+    """
+
+    coefficients: tuple[float, ...]
+    variation: float = 0.0
+    shape: tuple[float, ...] = ()
+    lo: float = 0.0
+    hi: float = 1.0
+
+    def factor(self, p: float) -> float:
+        """The multiplicative perturbation 1 + variation r(xi) (1 when nominal)."""
+        if self.variation == 0.0 or not self.shape:
+            return 1.0
+        xi = (2.0 * p - self.lo - self.hi) / (self.hi - self.lo) if self.hi > self.lo else 0.0
+        xi = min(1.0, max(-1.0, xi))
+        # Chebyshev recurrence T0 = 1, T1 = xi, T_{j+1} = 2 xi T_j - T_{j-1}.
+        t_prev, t_cur, r = 1.0, xi, self.shape[0]
+        for c in self.shape[1:]:
+            r += c * t_cur
+            t_prev, t_cur = t_cur, 2.0 * xi * t_cur - t_prev
+        return 1.0 + self.variation * r
+
+    def __call__(self, p: float) -> float:
+        value = _horner(self.coefficients, p)
+        if self.variation != 0.0:
+            value *= self.factor(p)
+        return max(0.0, value) if self.variation != 0.0 else value
+
+    def expression(self, p: Expression) -> Expression:
+        """The same function as a ``symbolic.Expression`` of ``p`` (evaluated in C++)."""
+        value = _horner([Expression(c) for c in self.coefficients], p)
+        if self.variation == 0.0 or not self.shape:
+            return value
+        if self.hi > self.lo:
+            xi = smin(Expression(1.0), smax(Expression(-1.0), (2.0 * p - self.lo - self.hi) / (self.hi - self.lo)))
+        else:
+            xi = Expression(0.0)
+        t_prev, t_cur, r = Expression(1.0), xi, Expression(self.shape[0])
+        for c in self.shape[1:]:
+            r = r + c * t_cur
+            t_prev, t_cur = t_cur, 2.0 * xi * t_cur - t_prev
+        return smax(Expression(0.0), value * (1.0 + self.variation * r))
+
+
+@dataclass(frozen=True)
+class SimAxisFriction:
+    """Friction law of one axis as the simulator uses it (exact sign, stick handled apart)."""
+
+    viscous_pos: float  # D+ [N s/m]
+    viscous_neg: float  # D- [N s/m]
+    dry_pos: DryFunction  # C_pos(p) [N], bound toward +
+    dry_neg: DryFunction  # C_neg(p) [N], bound toward -
+
+    @staticmethod
+    def from_axis_law(law: AxisLaw) -> "SimAxisFriction":
+        return SimAxisFriction(float(law.viscous_pos), float(law.viscous_neg),
+                               DryFunction(tuple(float(c) for c in law.dry_pos)),
+                               DryFunction(tuple(float(c) for c in law.dry_neg)))
+
+    def evaluate(self, p: float, v: float) -> tuple[float, float, float, float]:
+        """(C_pos, C_neg, f if slipping +, f if slipping -) [N] at position p, velocity v."""
+        c_pos, c_neg = self.dry_pos(p), self.dry_neg(p)
+        return c_pos, c_neg, self.viscous_pos * v + c_pos, self.viscous_neg * v - c_neg
+
+
+@dataclass(frozen=True)
+class SimFrictionLaws:
+    """The simulator's friction laws of X, Y and the hoist."""
+
+    x: SimAxisFriction
+    y: SimAxisFriction
+    hoist: SimAxisFriction
+
+    @property
+    def axes(self) -> tuple[SimAxisFriction, SimAxisFriction, SimAxisFriction]:
+        return self.x, self.y, self.hoist
+
+    @staticmethod
+    def from_laws(laws: FrictionLaws) -> "SimFrictionLaws":
+        return SimFrictionLaws(*(SimAxisFriction.from_axis_law(a) for a in laws.axes))
+
+    def law_vector(self, state: Sequence[float]) -> list[float]:
+        """The 12-vector of :class:`FrictionLawSystem` for a plant state."""
+        out: list[float] = []
+        for axis, i in zip(self.axes, POSITION_INDEX):
+            out.extend(axis.evaluate(state[i], state[i + 1]))
+        return out
+
+
+class FrictionLawSystem(Diagram):
+    """The friction law block (paper eqs. 6-10, exact sign).
+
+    Input ``state`` (10). Output ``friction_law`` (12): per axis (x, y, hoist)
+    ``[C_pos(p), C_neg(p), D+ v + C_pos(p), D- v - C_neg(p)]`` [N]: the break-away bounds
+    and the friction while slipping in + / - direction. Which applies is the plant's mode.
+    Inside: one ``SymbolicVectorSystem`` ("law") built from ``laws`` (C++ evaluation; the
+    same functions as :meth:`SimFrictionLaws.law_vector`, checked in the tests).
+    """
+
+    def __init__(self, laws: SimFrictionLaws):
+        super().__init__()
+        self.laws = laws
+        x = MakeVectorVariable(10, "x")
+        outputs = []
+        for axis, i in zip(laws.axes, POSITION_INDEX):
+            p, v = Expression(x[i]), Expression(x[i + 1])
+            c_pos, c_neg = axis.dry_pos.expression(p), axis.dry_neg.expression(p)
+            outputs.extend([c_pos, c_neg, axis.viscous_pos * v + c_pos, axis.viscous_neg * v - c_neg])
+        builder = DiagramBuilder()
+        # Drake's SymbolicVectorSystem needs a state to be simulated (its derivative calculation
+        # asserts non-empty dynamics), so the law carries one dummy state with zero derivative.
+        dummy = MakeVectorVariable(1, "unused")
+        law = builder.AddNamedSystem("law", SymbolicVectorSystem(
+            state=dummy, input=x, dynamics=np.array([Expression(0.0)]), output=np.array(outputs)))
+        builder.ExportInput(law.get_input_port(), "state")
+        builder.ExportOutput(law.get_output_port(), "friction_law")
+        builder.BuildInto(self)
+
+
+def affine_accelerations(crane: Crane, state: Sequence[float], exact_rope_reaction: bool
+                         ) -> tuple[list[float], list[list[float]]]:
+    """``dynamics.accelerations`` as an affine map of the net forces G = F - f (floats).
+
+    Returns (c, B) with accelerations ``acc = c + B @ G``, acc = (x_t'', y_t'', L'',
+    alpha'', beta''), G = (F_x - f_x, F_y - f_y, F_l - f_l). Same equations as
+    ``dynamics.accelerations`` (checked against it in the tests), written with ``math`` on
+    Python floats because it is the simulator's hot path.
+    """
+    x_t, xd, y_t, yd, L, Ld, a, ad, b, bd = state
+    g, m_p, J_l = crane.gravity, crane.mass_payload, crane.inertia_hoist
+    M_x, M_y = crane.mass_x, crane.mass_y
+    sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+    s1 = sa * sb
+    # Each acceleration as constant (..0) and coefficients of G_x, G_y, G_l (..x, ..y, ..l).
+    xx = 1.0 / M_x
+    xl = -s1 * xx  # x_t'' = xx G_x + xl G_l (paper form)
+    yy = 1.0 / M_y
+    yl = -ca * yy  # y_t'' = yy G_y + yl G_l
+    n0 = m_p * L * (ad * ad + bd * bd * sa * sa) + m_p * g * cb * sa  # eq. (3) numerator
+    nx, ny, nl = -m_p * s1 * xx, -m_p * ca * yy, 1.0 - m_p * (ca * yl + s1 * xl)
+    if exact_rope_reaction:
+        k_x, k_y = J_l * s1 * xx, J_l * ca * yy
+        inv = 1.0 / ((m_p + J_l) + m_p * (ca * k_y + s1 * k_x))
+        L0, Lx, Ly, Ll = n0 * inv, nx * inv, ny * inv, nl * inv
+        X0, Xx, Xy, Xl = k_x * L0, xx + k_x * Lx, k_x * Ly, xl + k_x * Ll
+        Y0, Yx, Yy, Yl = k_y * L0, k_y * Lx, yy + k_y * Ly, yl + k_y * Ll
+    else:
+        inv = 1.0 / (m_p + J_l)
+        L0, Lx, Ly, Ll = n0 * inv, nx * inv, ny * inv, nl * inv
+        X0, Xx, Xy, Xl = 0.0, xx, 0.0, xl
+        Y0, Yx, Yy, Yl = 0.0, 0.0, yy, yl
+    pa, pb = sa / L, ca * sb / L  # alpha'' = pa y_t'' - pb x_t'' + ...
+    A0 = pa * Y0 - pb * X0 + (g * ca * cb + L * bd * bd * ca * sa - 2.0 * Ld * ad) / L
+    q = -cb / (L * sa)  # beta'' = q x_t'' + ...
+    B0 = q * X0 + (-g * sb - 2.0 * Ld * bd * sa - 2.0 * L * ad * bd * ca) / (L * sa)
+    return ([X0, Y0, L0, A0, B0],
+            [[Xx, Xy, Xl], [Yx, Yy, Yl], [Lx, Ly, Ll],
+             [pa * Yx - pb * Xx, pa * Yy - pb * Xy, pa * Yl - pb * Xl], [q * Xx, q * Xy, q * Xl]])
+
+
+def _solve_small(A: list[list[float]], b: list[float]) -> list[float]:
+    """Solve a 2 x 2 or 3 x 3 linear system (Cramer's rule; the matrices are well conditioned:
+    they are minus the inverse-mass coupling of the stuck axes)."""
+    if len(b) == 2:
+        (a, c), (d, e) = A
+        det = a * e - c * d
+        return [(b[0] * e - c * b[1]) / det, (a * b[1] - d * b[0]) / det]
+    (a, c, d), (e, f, g), (h, i, j) = A
+    m1, m2, m3 = f * j - g * i, e * j - g * h, e * i - f * h
+    det = a * m1 - c * m2 + d * m3
+    x0 = (b[0] * m1 - c * (b[1] * j - g * b[2]) + d * (b[1] * i - f * b[2])) / det
+    x1 = (a * (b[1] * j - g * b[2]) - b[0] * m2 + d * (e * b[2] - b[1] * h)) / det
+    x2 = (a * (f * b[2] - b[1] * i) - c * (e * b[2] - b[1] * h) + b[0] * m3) / det
+    return [x0, x1, x2]
+
+
+def constrained_dynamics(crane: Crane, state: Sequence[float], actuation: Sequence[float],
+                         law: Sequence[float], modes: Sequence[int], exact_rope_reaction: bool
+                         ) -> tuple[list[float], list[float], list[float]]:
+    """Accelerations (5), friction (3) and break-away margins (6) under ``modes``.
+
+    Slipping axes take the law's friction for their direction; stuck axes take the friction
+    that makes their accelerations exactly zero (a linear solve: the accelerations are
+    affine in the friction forces). Margins per axis are ``(C_pos - f, C_neg + f)`` for
+    stuck axes (>= 0 while the stick is consistent) and ``NO_MARGIN`` for slipping ones.
+    """
+    f = [0.0, 0.0, 0.0]
+    stuck = []
+    for k in range(3):
+        m = modes[k]
+        if m > 0:
+            f[k] = law[4 * k + 2]
+        elif m < 0:
+            f[k] = law[4 * k + 3]
+        else:
+            stuck.append(k)
+    c, B = affine_accelerations(crane, state, exact_rope_reaction)
+    G = [actuation[k] - f[k] for k in range(3)]
+    acc = [c[i] + B[i][0] * G[0] + B[i][1] * G[1] + B[i][2] * G[2] for i in range(5)]
+    margins = [NO_MARGIN] * 6
+    if not stuck:
+        return acc, f, margins
+    # acc_i = r_i - sum_{k in S} B_ik f_k with r the accelerations at zero stuck friction.
+    if len(stuck) == 1:
+        k = stuck[0]
+        solution = [acc[k] / B[k][k]]
+    else:
+        solution = _solve_small([[B[i][k] for k in stuck] for i in stuck], [acc[i] for i in stuck])
+    for j, k in enumerate(stuck):
+        f[k] = solution[j]
+        for i in range(5):
+            acc[i] -= B[i][k] * solution[j]
+    for k in stuck:
+        acc[k] = 0.0
+        margins[2 * k] = law[4 * k] - f[k]
+        margins[2 * k + 1] = law[4 * k + 1] + f[k]
+    return acc, f, margins
+
+
+def resolve_modes(crane: Crane, state: Sequence[float], actuation: Sequence[float],
+                  law: Sequence[float], modes: Sequence[int], exact_rope_reaction: bool
+                  ) -> tuple[list[int], list[float]]:
+    """A consistent mode set and state at a switching instant (see the module docstring).
+
+    Returns (modes, state) with the velocities of stuck axes set to exactly zero.
+    """
+    x = [float(v) for v in state]
+    modes = [int(m) for m in modes]
+    for k, i in enumerate(VELOCITY_INDEX):
+        if modes[k] == STUCK and x[i] != 0.0:  # a velocity set from outside (initial state)
+            modes[k] = SLIP_POS if x[i] > 0.0 else SLIP_NEG
+        elif modes[k] != STUCK and modes[k] * x[i] <= 0.0:
+            modes[k] = STUCK
+        if modes[k] == STUCK:
+            x[i] = 0.0
+    for _ in range(8):
+        acc, f, margins = constrained_dynamics(crane, x, actuation, law, modes, exact_rope_reaction)
+        # Break away the stuck axis with the largest violation, beyond its bound by at least
+        # eps_f (the witness condition; keeps an axis whose bound is 0, possible under a large
+        # friction perturbation, from "breaking away" under rounding noise of 1e-16 N).
+        worst, worst_value, direction = -1, -EPS_F, STUCK
+        for k in range(3):
+            if modes[k] != STUCK:
+                continue
+            for d, margin in ((SLIP_POS, margins[2 * k]), (SLIP_NEG, margins[2 * k + 1])):
+                if margin <= worst_value:
+                    worst, worst_value, direction = k, margin, d
+        if worst >= 0:
+            modes[worst] = direction
+            continue
+        # An axis at zero velocity whose acceleration opposes its slip direction sticks.
+        back = [k for k in range(3) if modes[k] != STUCK and x[VELOCITY_INDEX[k]] == 0.0
+                and modes[k] * acc[k] < 0.0]
+        if not back:
+            break
+        modes[back[0]] = STUCK
+    return modes, x
+
+
+class StickSlipCranePlant(LeafSystem):
+    """The crane of eqs. (1)-(5) with per-axis stick-slip (mode in discrete state).
+
+    Input ports
+      * ``actuation``: [F_x, F_y, F_l] [N].
+      * ``friction_law``: the 12-vector of :class:`FrictionLawSystem`.
+    Output ports
+      * ``state``: the 10-state (FORMAT.md order).
+      * ``payload_position``: [x_p, y_p, z_p] [m].
+      * ``mode``: [m_x, m_y, m_hoist] in {-1, 0, +1} (0 = stuck).
+      * ``friction``: the friction forces actually applied [f_x, f_y, f_l] [N].
+      * ``breakaway_margin``: per axis (C_pos - f, C_neg + f) [N] (1e30 while slipping).
+    """
+
+    def __init__(self, crane: Crane, exact_rope_reaction: bool = False,
+                 initial_payload: Sequence[float] = (0.0, 0.0, -0.45)):
+        super().__init__()
+        self.crane = crane
+        self.exact_rope_reaction = bool(exact_rope_reaction)
+        self.initial_payload = tuple(float(v) for v in initial_payload)
+        self._actuation = self.DeclareVectorInputPort("actuation", 3)
+        self._law = self.DeclareVectorInputPort("friction_law", 12)
+        self._xc = self.DeclareContinuousState(BasicVector(rest_state(self.initial_payload)), 5, 5, 0)
+        self._mode_index = self.DeclareDiscreteState(3)
+        self.DeclareStateOutputPort("state", self._xc)
+        self.DeclareVectorOutputPort("payload_position", 3, self._calc_payload,
+                                     prerequisites_of_calc={self.xc_ticket()})
+        self.DeclareStateOutputPort("mode", self._mode_index)
+        # Cache of the constrained dynamics (computed once per context, shared by the
+        # derivatives, the witnesses and the loggers): [xdot (10), friction (3), margins (6)].
+        self._resolved = self.DeclareVectorOutputPort("resolved_dynamics", 19, self._calc_resolved)
+        self.DeclareVectorOutputPort("friction", 3, self._calc_friction)
+        self.DeclareVectorOutputPort("breakaway_margin", 6, self._calc_margin)
+        event = UnrestrictedUpdateEvent(self._on_switch)
+        direction = WitnessFunctionDirection.kPositiveThenNonPositive
+        self._witnesses = {}
+        for k, name in enumerate(AXES):
+            i = VELOCITY_INDEX[k]
+            self._witnesses[(k, SLIP_POS)] = [self.MakeWitnessFunction(
+                f"{name} slipping + stops", direction, self._velocity_witness(i, 1.0), event)]
+            self._witnesses[(k, SLIP_NEG)] = [self.MakeWitnessFunction(
+                f"{name} slipping - stops", direction, self._velocity_witness(i, -1.0), event)]
+            # One witness for both directions: min(C_pos - f, C_neg + f) + eps_f (continuous,
+            # non-positive as soon as either bound is exceeded; the update finds which).
+            self._witnesses[(k, STUCK)] = [self.MakeWitnessFunction(
+                f"{name} breaks away", direction, self._margin_witness(k), event)]
+        self._active: dict[tuple[int, ...], list] = {}  # witnesses per mode tuple (memo)
+        self._memo_key, self._memo_value = None, None
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
+        # Mode changes of the last simulation: (time [s], old modes, new modes). A record kept
+        # on the system (the runner clears it before a run, see ClearEvents), not state.
+        self.events: list[tuple[float, tuple[int, ...], tuple[int, ...]]] = []
+
+    # --- ports ---------------------------------------------------------------------------
+    def get_actuation_input_port(self):
+        return self._actuation
+
+    def get_friction_law_input_port(self):
+        return self._law
+
+    def SetRestState(self, context, payload) -> None:
+        """Rest with the payload at ``payload`` [m], all axes stuck."""
+        context.SetContinuousState(rest_state(payload))
+        context.SetDiscreteState(self._mode_index, np.zeros(3))
+
+    # --- dynamics ------------------------------------------------------------------------
+    def _modes(self, context) -> list[int]:
+        return [int(m) for m in context.get_discrete_state(self._mode_index).value()]
+
+    def _calc_resolved(self, context, output) -> None:
+        # The result is a pure function of (state, modes, actuation); the integrators rewrite
+        # the context at the start of every step (invalidating Drake's cache) with the values
+        # the witnesses and loggers just evaluated at the end of the previous one, so an
+        # exact-equality memo of the last evaluation saves one solve per step.
+        x = context.get_continuous_state_vector().CopyToVector().tolist()
+        modes = context.get_discrete_state(self._mode_index).value().tolist()
+        F = self._actuation.Eval(context).tolist()
+        key = (x, modes, F)
+        if key == self._memo_key:
+            output.SetFromVector(self._memo_value)
+            return
+        acc, f, margins = constrained_dynamics(self.crane, x, F, self._law.Eval(context).tolist(), modes,
+                                               self.exact_rope_reaction)
+        xdot = [x[1], acc[0], x[3], acc[1], x[5], acc[2], x[7], acc[3], x[9], acc[4]]
+        for k in range(3):
+            if modes[k] == STUCK:  # exactly still (acc[k] is already exactly 0)
+                xdot[2 * k] = 0.0
+        value = xdot + f + margins
+        self._memo_key, self._memo_value = key, value
+        output.SetFromVector(value)
+
+    def _calc_friction(self, context, output) -> None:
+        output.SetFromVector(self._resolved.Eval(context)[10:13])
+
+    def _calc_margin(self, context, output) -> None:
+        output.SetFromVector(self._resolved.Eval(context)[13:19])
+
+    def _calc_payload(self, context, output) -> None:
+        x_t, _, y_t, _, L, _, a, _, b, _ = context.get_continuous_state_vector().CopyToVector().tolist()
+        sa = math.sin(a)  # dynamics.payload_position on floats
+        output.SetFromVector([x_t + L * sa * math.sin(b), y_t + L * math.cos(a), -L * sa * math.cos(b)])
+
+    def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        derivatives.get_mutable_vector().SetFromVector(self._resolved.Eval(context)[:10])
+
+    # --- hybrid logic --------------------------------------------------------------------
+    def _velocity_witness(self, index: int, sign: float):
+        def calc(context) -> float:
+            return sign * context.get_continuous_state_vector()[index] + EPS_V
+        return calc
+
+    def _margin_witness(self, axis: int):
+        def calc(context) -> float:
+            r = self._resolved.Eval(context)
+            return min(r[13 + 2 * axis], r[14 + 2 * axis]) + EPS_F
+        return calc
+
+    def DoGetWitnessFunctions(self, context):
+        modes = tuple(int(m) for m in context.get_discrete_state(self._mode_index).value())
+        witnesses = self._active.get(modes)
+        if witnesses is None:
+            witnesses = [w for k, m in enumerate(modes) for w in self._witnesses[(k, m)]]
+            self._active[modes] = witnesses
+        return witnesses
+
+    def _apply(self, context, state) -> None:
+        old = self._modes(context)
+        modes, x = resolve_modes(self.crane, context.get_continuous_state_vector().CopyToVector(),
+                                 self._actuation.Eval(context).tolist(), self._law.Eval(context).tolist(),
+                                 old, self.exact_rope_reaction)
+        state.get_mutable_continuous_state().SetFromVector(np.array(x))
+        state.get_mutable_discrete_state(self._mode_index).SetFromVector(np.array(modes, dtype=float))
+        if modes != old:
+            self.events.append((float(context.get_time()), tuple(old), tuple(modes)))
+
+    def _on_switch(self, context, event, state):
+        self._apply(context, state)
+        return EventStatus.Succeeded()
+
+    def _on_initialize(self, context, state):
+        self._apply(context, state)
+        return EventStatus.Succeeded()
+
+    def ClearEvents(self) -> None:
+        """Forget the switch record (call before a new simulation)."""
+        self.events = []
+
+    def ResolveIfInconsistent(self, context) -> bool:
+        """Re-check the modes in this system's ``context`` after an input jumped (the
+        feedforward at a knot): a stuck axis pushed beyond its bound by eps_f or more breaks
+        away now. Returns True if the state changed (the caller must re-initialize the
+        Simulator so that it re-reads the active witnesses)."""
+        margins = self._resolved.Eval(context)[13:19]
+        if min(margins) + EPS_F > 0.0:
+            return False
+        old = self._modes(context)
+        modes, x = resolve_modes(self.crane, context.get_continuous_state_vector().CopyToVector(),
+                                 self._actuation.Eval(context).tolist(), self._law.Eval(context).tolist(),
+                                 old, self.exact_rope_reaction)
+        if modes == old:
+            return False
+        context.SetContinuousState(np.array(x))
+        context.SetDiscreteState(self._mode_index, np.array(modes, dtype=float))
+        self.events.append((float(context.get_time()), tuple(old), tuple(modes)))
+        return True

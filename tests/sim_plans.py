@@ -1,0 +1,53 @@
+"""Test plans for the simulator, independent of the planner (test data, not a stub).
+
+The payload follows a degree-9 rest-to-rest polynomial per axis from ``start`` to ``goal``
+(zero velocity, acceleration, jerk and snap at both ends), optionally lifted in the middle
+by ``lift * 1024 (tau (1 - tau))^5`` (smooth to the 4th derivative, 0 at both ends). The
+plan's knot flat states are the exact polynomial values; the snap on each interval is the
+interval average ``(jerk(t_k+1) - jerk(t_k)) / h``. States and forces (at knot k with the
+snap of piece k, the last knot with the last piece's) come from
+``flatness.flat_map`` with the plan's model (smooth form), as a planner would write them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_crane.flatness import flat_map
+from drake_crane.friction import friction_laws
+from drake_crane.io import Plan
+from drake_crane.scenario import Scenario
+
+_S = np.polynomial.Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+_BUMP = np.polynomial.Polynomial([0, 1, -1]) ** 5 * 1024.0
+
+
+def polynomial_derivatives(start, goal, times, duration: float, lift: float = 0.0) -> np.ndarray:
+    """(..., 3, 5) payload derivatives of the rest-to-rest polynomial at ``times`` [s]."""
+    tau = np.clip(np.asarray(times, float) / duration, 0.0, 1.0)
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    out = np.empty(tau.shape + (3, 5))
+    for order in range(5):
+        s = _S.deriv(order)(tau) / duration ** order
+        b = _BUMP.deriv(order)(tau) / duration ** order
+        out[..., :, order] = (goal - start) * s[..., None]
+        out[..., 2, order] += lift * b
+    out[..., :, 0] += start
+    return out
+
+
+def make_plan(scenario: Scenario, duration: float = 3.0, dt: float = 0.01, model: str = "CM",
+              lift: float = 0.0, start=None, goal=None) -> Plan:
+    """A rest-to-rest plan with knots every ``dt`` [s] (model's smooth flat map)."""
+    start = scenario.start if start is None else start
+    goal = scenario.goal if goal is None else goal
+    n = int(round(duration / dt))
+    t = np.linspace(0.0, duration, n + 1)
+    d = polynomial_derivatives(start, goal, t, duration, lift)
+    snap = np.diff(d[..., 3], axis=0) / np.diff(t)[:, None]
+    d[:-1, :, 4] = snap  # forces at a knot with the snap of the piece that starts there
+    d[-1, :, 4] = snap[-1]
+    fm = flat_map(scenario.crane, friction_laws(scenario, model), d)
+    return Plan(t=t, flat=d[..., :4].reshape(n + 1, 12), snap=snap, states=fm.state,
+                forces=fm.forces, model=model, scenario=scenario.source_text,
+                solve_time=0.0, success=True)

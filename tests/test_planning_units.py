@@ -1,0 +1,191 @@
+"""Fast unit tests of the planning building blocks (no NLP solve)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+from drake_crane.flatness import flat_map
+from drake_crane.friction import friction_laws
+from drake_crane.geometry import segment_box_distance
+from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weights, \
+    sample_derivatives, segment_box_closest
+from drake_crane.planning.initial_guess import Guess, hanging_clearance, make_initial_guess, \
+    rrt_star_path
+from drake_crane.planning.planner import guess_on_mesh, resample
+from drake_crane.planning.problem import Mesh, TrajectoryProblem
+from drake_crane.planning.recheck import dense_samples, recheck
+from drake_crane.scenario import load_scenario
+
+coord = st.floats(-1.0, 1.0, allow_nan=False)
+
+
+@given(st.lists(coord, min_size=6, max_size=6))
+def test_segment_box_closed_form_matches_golden_section(v):
+    a, b = np.array(v[:3]), np.array(v[3:])
+    lo, hi = np.array([-0.2, -0.1, -0.3]), np.array([0.1, 0.3, 0.05])
+    d, s, p, q = segment_box_closest(a, b, lo, hi)
+    ref, _ = segment_box_distance(a, b, lo, hi)
+    assert d == pytest.approx(float(ref), abs=1e-9)
+    assert np.allclose(p, a + s * (b - a))
+    assert np.linalg.norm(p - q) == pytest.approx(float(d), abs=1e-12)
+
+
+def test_sample_derivatives_are_the_exact_quartic():
+    rng = np.random.default_rng(1)
+    Y = rng.standard_normal((4, 3, 4))
+    W = rng.standard_normal((4, 3))
+    c = np.array([0.8, 1.0, 1.3, 2.0])
+    tau = np.array([0.0, 0.004, 0.01])
+    D, dD = sample_derivatives(Y, W, c, quartic_weights(tau))
+    # Physical time t = c tau; derivatives of y(tau) scaled by 1/c^i.
+    for k in range(4):
+        for s, ts in enumerate(tau):
+            for a in range(3):
+                coeffs = list(Y[k, a]) + [W[k, a]]
+                poly = np.polynomial.Polynomial([coeffs[j] / np.prod(np.arange(1, j + 1)) for j in range(5)])
+                for i in range(5):
+                    assert D[k, s, a, i] == pytest.approx(poly.deriv(i)(ts) / c[k] ** i, rel=1e-12, abs=1e-12)
+    # Jacobian by finite differences.
+    eps = 1e-7
+    for j in range(16):
+        z = np.concatenate([Y.reshape(4, 12), W, c[:, None]], axis=1)
+        zp, zm = z.copy(), z.copy()
+        zp[:, j] += eps
+        zm[:, j] -= eps
+        Dp, _ = sample_derivatives(zp[:, :12].reshape(4, 3, 4), zp[:, 12:15], zp[:, 15], quartic_weights(tau))
+        Dm, _ = sample_derivatives(zm[:, :12].reshape(4, 3, 4), zm[:, 12:15], zm[:, 15], quartic_weights(tau))
+        fd = ((Dp - Dm) / (2 * eps)).reshape(4, 3, 15)
+        assert np.allclose(dD[..., j], fd, atol=1e-5, rtol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def hoist():
+    return load_scenario("hoist_over")
+
+
+@pytest.fixture(scope="module")
+def hoist_guess(hoist):
+    return make_initial_guess(hoist, friction_laws(hoist, "CM"), seed=0)
+
+
+def _locals(traj, k):
+    return traj.flat[k].reshape(1, 3, 4), traj.snap[k:k + 1], np.ones(1)
+
+
+@pytest.mark.parametrize("model", ["CM", "SM", "NFM"])
+def test_path_jacobian_matches_finite_differences(hoist, hoist_guess, model):
+    laws = friction_laws(hoist, model)
+    ev = PathEvaluator(hoist, laws, 2e-3, PathSpec(obstacle_mode="segment"))
+    traj = guess_on_mesh(hoist_guess, 200)
+    rng = np.random.default_rng(0)
+    for k in (0, 37, 120, 199):
+        Y, W, c = _locals(traj, k)
+        Y = Y + 1e-3 * rng.standard_normal(Y.shape)
+        rows, J = ev.evaluate(Y, W, c, 0.01)
+        z = np.concatenate([Y.reshape(12), W[0], c])
+        fd = np.zeros_like(J[0])
+        for j in range(16):
+            e = np.zeros(16)
+            e[j] = 1e-6 * max(1.0, abs(z[j]))
+            zp, zm = z + e, z - e
+            rp, _ = ev.evaluate(zp[:12].reshape(1, 3, 4), zp[None, 12:15], zp[15:], 0.01, jacobian=False)
+            rm, _ = ev.evaluate(zm[:12].reshape(1, 3, 4), zm[None, 12:15], zm[15:], 0.01, jacobian=False)
+            fd[:, j] = (rp[0] - rm[0]) / (2 * e[j])
+        scale = np.maximum(1.0, np.abs(fd).max(axis=1, keepdims=True))
+        assert np.max(np.abs(J[0] - fd) / scale) < 1e-4
+
+
+def test_conservative_force_rows_bound_the_exact_sign(hoist):
+    """F_up >= exact force >= F_lo at every velocity, and they agree away from v = 0."""
+    laws = friction_laws(hoist, "CM")
+    ev = PathEvaluator(hoist, laws, 2e-3, PathSpec(force_backoff=0.0))
+    rng = np.random.default_rng(3)
+    d = np.zeros((4000, 3, 5))
+    d[:, :, 0] = [0.25, 0.3, -0.5]
+    d[:, :, 1:] = rng.standard_normal((4000, 3, 4)) * np.array([0.05, 0.5, 3.0, 30.0])
+    d[:, :, 1] *= rng.choice([1e-4, 1e-2, 1.0], size=(4000, 3))  # many slow samples
+    out = ev._flat_outputs(d)
+    exact = flat_map(hoist.crane, laws, d, smooth=False).forces
+    up, lo = out[:, 0:3], out[:, 3:6]
+    assert np.all(up >= exact - 1e-3)
+    assert np.all(lo <= exact + 1e-3)
+    fm = flat_map(hoist.crane, laws, d, smooth=True)
+    fast = np.abs(np.stack([fm.state[:, 1], fm.state[:, 3], fm.state[:, 5]], axis=1)) > 0.02
+    assert np.allclose(up[fast], exact[fast], atol=1e-3)
+    assert np.allclose(lo[fast], exact[fast], atol=1e-3)
+
+
+def test_problem_roundtrip_and_linear_dynamics(hoist, hoist_guess):
+    laws = friction_laws(hoist, "CM")
+    N = 60
+    problem = TrajectoryProblem(hoist, laws, Mesh(N, 3.0), v_eps=2e-3,
+                                scales=np.array([0.3, 0.3, 1.0, 2.0, 30.0]))
+    # An exactly piecewise-quartic trajectory: integrate random snaps from rest at the start.
+    from drake_crane.planning.problem import Trajectory
+    rng = np.random.default_rng(2)
+    h = 3.0 * 1.1 / N  # c = 1.1
+    snap = rng.standard_normal((N, 3)) * 10
+    flat = np.zeros((N + 1, 3, 4))
+    flat[0, :, 0] = hoist.start
+    M = quartic_weights(np.array([h]))[0]
+    for k in range(N):
+        full = np.concatenate([flat[k], snap[k][:, None]], axis=1)
+        flat[k + 1] = (full @ M.T)[:, :4]
+    traj = Trajectory(t=h * np.arange(N + 1), flat=flat.reshape(N + 1, 12), snap=snap)
+    x = problem.decision_values(traj)
+    back = problem.trajectory_from(x)
+    assert np.allclose(back.t, traj.t) and np.allclose(back.flat, traj.flat) and np.allclose(back.snap, traj.snap)
+    lin = problem.prog.linear_equality_constraints()[0]
+    A = lin.evaluator().GetDenseA()
+    assert np.max(np.abs(A @ x - lin.evaluator().lower_bound())) < 1e-9
+
+
+def test_rrt_star_is_seeded_and_clear(hoist):
+    a = rrt_star_path(hoist, seed=5, iterations=1500)
+    b = rrt_star_path(hoist, seed=7, iterations=1500)
+    c = rrt_star_path(hoist, seed=5, iterations=1500)
+    assert np.array_equal(a, c)
+    assert not (a.shape == b.shape and np.array_equal(a, b))
+    assert np.all(hanging_clearance(hoist, a) >= hoist.planner.safety_margin + 0.02 - 1e-12)
+
+
+def test_guess_is_rest_to_rest_and_clear(hoist, hoist_guess):
+    g: Guess = hoist_guess
+    d0, d1 = g.derivatives(np.array([0.0, g.T]))
+    assert np.allclose(d0[:, 0], hoist.start) and np.allclose(d1[:, 0], hoist.goal)
+    assert np.allclose(d0[:, 1:], 0.0, atol=1e-9) and np.allclose(d1[:, 1:], 0.0, atol=1e-9)
+    t = np.linspace(0, g.T, 3000)
+    d = g.derivatives(t)
+    fm = flat_map(hoist.crane, friction_laws(hoist, "CM"), d, smooth=True)
+    trolley = np.stack([fm.state[:, 0], fm.state[:, 2], 0 * t], axis=1)
+    from drake_crane.geometry import box_bounds
+    for box in hoist.obstacles:
+        dist, _ = segment_box_distance(trolley, d[:, :, 0], *box_bounds(box))
+        assert dist.min() > hoist.planner.safety_margin  # strictly outside, with the margin
+
+
+def test_recheck_catches_a_rope_through_a_box_and_force_jumps(hoist, hoist_guess):
+    # A slow straight line at the payload's height: the payload passes under nothing, but the
+    # wall (z up to -0.36) is hit by the payload at z = -0.6: clearance must fail.
+    from drake_crane.planning.problem import Trajectory
+    N = 100
+    t = np.linspace(0, 8.0, N + 1)
+    s = t / 8.0
+    beta = 126 * s ** 5 - 420 * s ** 6 + 540 * s ** 7 - 315 * s ** 8 + 70 * s ** 9
+    flat = np.zeros((N + 1, 12))
+    start, goal = np.array(hoist.start), np.array(hoist.goal)
+    for a in range(3):
+        flat[:, 4 * a] = start[a] + (goal[a] - start[a]) * beta
+    # Only positions (derivatives zero): the plan is not even consistent -> continuity fails too.
+    rep = recheck(hoist, "CM", t, flat, np.zeros((N, 3)))
+    assert not rep.passed
+    assert not rep.worst("clearance[wall]").ok
+    assert not rep.worst("knot_continuity").ok
+    # One-sided force limits: a snap jump at a knot shows on one side only.
+    traj = resample(guess_on_mesh(hoist_guess, 40), 400)
+    good = recheck(hoist, "CM", traj.t, traj.flat, traj.snap)
+    assert good.worst("force_x").ok
+    times, _, d = dense_samples(traj.t, traj.flat, traj.snap)
+    assert times.shape == (400, 11)

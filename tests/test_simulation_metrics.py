@@ -1,0 +1,89 @@
+"""Metric definitions on synthetic runs with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drake_crane.scenario import load_scenario
+from drake_crane.simulation.metrics import collisions, compute_metrics, stop_times
+
+SCENARIO = load_scenario("hoist_over")  # one wall: x [0.20, 0.28], y [0, 0.6], z [-0.75, -0.36]
+
+
+def straight_run(z_payload: float, n: int = 101):
+    """Trolley at x = 0.05 .. 0.45, y = 0.3; payload hanging straight below at z_payload."""
+    t = np.linspace(0.0, 1.0, n)
+    states = np.zeros((n, 10))
+    states[:, 0] = np.linspace(0.05, 0.45, n)
+    states[:, 2] = 0.3
+    states[:, 4] = -z_payload
+    states[:, 6] = np.pi / 2
+    payload = np.stack([states[:, 0], states[:, 2], np.full(n, z_payload)], axis=1)
+    return t, states, payload
+
+
+def test_payload_through_the_wall_is_counted():
+    t, states, payload = straight_run(-0.5)
+    c = collisions(SCENARIO, t, states, payload)
+    inside = (payload[:, 0] > 0.20) & (payload[:, 0] < 0.28)
+    assert c["payload"]["samples"] == int(inside.sum())
+    assert c["payload"]["first_time"] == pytest.approx(t[np.argmax(inside)])
+    # deepest point: centre of the wall in x (0.04 from both faces), z -0.5 is 0.14 deep
+    assert c["payload"]["max_depth"] == pytest.approx(0.04, abs=2e-3)
+    assert c["rope"]["samples"] == int(inside.sum())  # the rope end is the payload
+    assert c["any"] and c["boxes"]["wall"]["payload"]["samples"] == c["payload"]["samples"]
+
+
+def test_rope_only_collision():
+    """Payload well below the wall bottom? No: payload below z = -0.75 is impossible here,
+    so hang the payload above the wall top: no collision at all; then a long rope whose
+    middle crosses the wall while the payload is below it."""
+    t, states, payload = straight_run(-0.30)
+    c = collisions(SCENARIO, t, states, payload)
+    assert not c["any"] and c["payload"]["min_clearance"] == pytest.approx(0.06, abs=1e-9)
+    t, states, payload = straight_run(-0.80)  # payload under the wall's bottom face
+    c = collisions(SCENARIO, t, states, payload)
+    assert c["payload"]["samples"] == 0 and c["rope"]["samples"] > 0
+
+
+def test_stop_times_from_switch_events():
+    events = [(0.1, (0, 0, 0), (1, 0, 0)), (0.2, (1, 0, 0), (1, 0, -1)), (1.5, (1, 0, -1), (0, 0, -1)),
+              (1.7, (0, 0, -1), (0, 0, 0)), (2.0, (0, 0, 0), (1, 0, 0)), (2.1, (1, 0, 0), (0, 0, 0))]
+    s = stop_times(events, 3.0, (0, 0, 0))
+    assert s == {"x": 2.1, "y": 0.0, "hoist": 1.7, "trolley": 2.1, "rope": 1.7, "crane": 2.1}
+    s = stop_times(events[:5], 3.0, (1, 0, 0))
+    assert s["x"] is None and s["trolley"] is None and s["crane"] is None and s["rope"] == 1.7
+
+
+def test_residual_oscillation_tracking_and_saturation():
+    n = 301
+    t = np.linspace(0.0, 3.0, n)
+    states = np.zeros((n, 10))
+    states[:, 0], states[:, 2], states[:, 4], states[:, 6] = 0.45, 0.3, 0.6, np.pi / 2
+    goal = np.array(SCENARIO.goal)
+    swing = 0.004 * np.sin(2 * np.pi * t / 1.5)
+    payload = np.tile([0.45, 0.3, -0.6], (n, 1))
+    payload[:, 0] += np.where(t >= 1.0, swing, 0.02)  # 2 cm off before the stop at t = 1
+    planned = np.tile(goal, (n, 1))
+    command = np.tile([0.0, 0.0, -4.9], (n, 1))
+    command[:50, 0] = 9.0  # beyond the 8 N limit for 50 samples
+    applied = np.clip(command, *SCENARIO.limits.force_bounds())
+    events = [(0.0, (0, 0, 0), (1, 0, 0)), (1.0, (1, 0, 0), (0, 0, 0))]
+    error = np.tile([0.1, -0.2, 0.3], (n, 1)) / 3.0  # constant |e| over 3 s
+    m = compute_metrics(SCENARIO, t, states, payload, planned, applied, command, error, 0.8,
+                        events, final_modes=(0, 0, 0))
+    assert m["stop_time"]["crane"] == 1.0
+    assert m["residual_oscillation"] == pytest.approx(0.004, rel=1e-3)  # after the stop only
+    assert m["tracking"]["max"] == pytest.approx(0.02 + np.linalg.norm([0.45, 0.3, -0.6] - goal), abs=1e-9)
+    assert m["saturation_time"] == {"x": 0.5, "y": 0.0, "hoist": 0.0}
+    assert m["iae"] == pytest.approx({"x_t": 0.1, "y_t": 0.2, "L": 0.3})
+
+
+def test_signed_distance_matches_geometry():
+    from drake_crane.geometry import point_box_signed_distance
+    from drake_crane.simulation.metrics import signed_distance
+    points = np.random.default_rng(2).uniform(-0.2, 1.0, (2000, 3))
+    lo, hi = np.array([0.1, 0.2, 0.3]), np.array([0.5, 0.6, 0.9])
+    np.testing.assert_allclose(signed_distance(points, lo, hi), point_box_signed_distance(points, lo, hi),
+                               atol=1e-15)
