@@ -8,6 +8,7 @@ maps errors to exit codes: user mistakes -> 2, planning failures -> 1, Ctrl-C ->
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from importlib import import_module
 
@@ -38,6 +39,8 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--solver", default="ipopt", choices=("ipopt", "snopt"),
                       help="NLP solver (default: ipopt)")
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
+    plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                      help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
     plan.set_defaults(handler="drake_crane.planning.command:run_plan")
 
     sim = sub.add_parser("simulate", help="simulate a plan in the closed loop with stick-slip friction")
@@ -87,6 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"drake-crane {args.command}: interrupted; finished results are kept", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # stdout closed early (e.g. `| head`): stop quietly, like SIGPIPE
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except OSError as e:  # a file or folder the user named cannot be read or written
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"drake-crane {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

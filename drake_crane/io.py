@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import PlanFileError
+from .errors import PlanFileError, UserInputError
 
 PLAN_KEYS = ("t", "flat", "snap", "states", "forces", "model", "scenario", "solve_time", "success")
 SIM_KEYS = ("t", "states", "forces", "payload", "metrics")
@@ -34,36 +34,58 @@ def versions() -> dict[str, str]:
     return out
 
 
-def write_npz_atomic(path: str | Path, arrays: dict) -> Path:
-    """Write ``arrays`` to ``path`` (.npz) atomically; returns the path."""
+def check_output_path(path: str | Path) -> Path:
+    """Raise :class:`UserInputError` now if ``path`` cannot be written later (creates nothing)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    if path.is_dir():
+        raise UserInputError("is a folder; give the name of the file to write", field="--output",
+                             source=str(path))
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UserInputError(f"cannot create the file: '{parent}' is not a folder", field="--output",
+                             source=str(path))
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UserInputError(f"cannot create the file: folder '{parent}' is not writable",
+                             field="--output", source=str(path))
+    return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _write_atomic(path: str | Path, write, mode: str) -> Path:
+    """Temporary file in the target folder, then ``os.replace``; nothing is left on failure."""
+    path = Path(path)
+    tmp = None
     try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; results are ordinary files
+        with os.fdopen(fd, mode) as f:
+            write(f)
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as e:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise UserInputError(f"cannot write the file: {e.strerror or e}", source=str(path)) from None
         raise
     return path
+
+
+def write_npz_atomic(path: str | Path, arrays: dict) -> Path:
+    """Write ``arrays`` to ``path`` (.npz) atomically; returns the path."""
+    return _write_atomic(path, lambda f: np.savez(f, **arrays), "wb")
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write a text file atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return _write_atomic(path, lambda f: f.write(text), "w")
 
 
 def _read_npz(path: str | Path, required: tuple[str, ...], kind: str) -> dict:
@@ -77,7 +99,19 @@ def _read_npz(path: str | Path, required: tuple[str, ...], kind: str) -> dict:
         raise PlanFileError(f"not a readable {kind} file (.npz): {e}", source=str(path)) from None
     missing = [k for k in required if k not in arrays]
     if missing:
-        raise PlanFileError(f"not a {kind} file: missing keys {missing}", source=str(path))
+        other = {"plan": ("simulation", SIM_KEYS), "simulation": ("plan", PLAN_KEYS)}[kind]
+        hint = ""
+        if all(k in arrays for k in other[1]):
+            hint = f" (it is a {other[0]} file; pass a {kind} file here)"
+        raise PlanFileError(f"not a {kind} file: missing keys {missing}{hint}", source=str(path))
+    for key in required:
+        a = arrays[key]
+        if a.dtype.kind in "biuf" and not np.all(np.isfinite(a)):
+            raise PlanFileError(f"key '{key}' holds non-finite values (NaN or inf)", source=str(path))
+        if a.dtype.kind in "USO" and a.shape != ():
+            raise PlanFileError(f"key '{key}' must be a single text, got shape {a.shape}", source=str(path))
+    if arrays["t"].ndim != 1:
+        raise PlanFileError(f"key 't' must be one-dimensional, got shape {arrays['t'].shape}", source=str(path))
     return arrays
 
 
@@ -151,6 +185,10 @@ def load_plan(path: str | Path) -> Plan:
     model = str(a["model"])
     if model not in ("CM", "SM", "NFM"):
         raise PlanFileError(f"key 'model' is '{model}', expected CM, SM or NFM", source=str(path))
+    for key, kinds in (("success", "b"), ("solve_time", "iuf")):
+        if a[key].shape != () or a[key].dtype.kind not in kinds:
+            raise PlanFileError(f"key '{key}' must be a single {'boolean' if key == 'success' else 'number'}, "
+                                f"got {a[key].dtype} of shape {a[key].shape}", source=str(path))
     extras = {k: v for k, v in a.items() if k not in PLAN_KEYS}
     return Plan(t=a["t"], flat=a["flat"], snap=a["snap"], states=a["states"], forces=a["forces"],
                 model=model, scenario=str(a["scenario"]), solve_time=float(a["solve_time"]),

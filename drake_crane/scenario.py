@@ -144,7 +144,9 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     try:
         text = path.read_text()
     except OSError as e:
-        raise ScenarioError(f"cannot read: {e}", source=str(path)) from None
+        raise ScenarioError(f"cannot read: {e.strerror or e}", source=str(path)) from None
+    except UnicodeDecodeError as e:  # e.g. a plan file given where a scenario belongs
+        raise ScenarioError(f"not a text (YAML) file: {e.reason} at byte {e.start}", source=str(path)) from None
     return scenario_from_text(text, source=str(path))
 
 
@@ -153,7 +155,10 @@ def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
     try:
         raw = pyyaml.safe_load(text)
     except pyyaml.YAMLError as e:
-        raise ScenarioError(f"malformed YAML: {e}", source=source) from None
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        what = " ".join(str(x) for x in (getattr(e, "context", None), getattr(e, "problem", None)) if x)
+        raise ScenarioError(f"malformed YAML{where}: {what or e}", source=source) from None
     if not isinstance(raw, dict):
         raise ScenarioError("the top level must be a mapping of fields", source=source)
     _check_unknown(raw, Scenario, "", source)

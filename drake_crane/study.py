@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -91,6 +92,8 @@ _WORKER: dict = {}
 
 
 def _init_worker(scenario_text: str, plan_paths: dict[str, str], gains: dict) -> None:
+    if mp.parent_process() is not None:  # a pool worker: Ctrl-C is the parent's to handle
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # (else every worker prints a traceback)
     _WORKER["scenario"] = scenario_from_text(scenario_text)
     _WORKER["plans"] = {m: load_plan(p) for m, p in plan_paths.items()}
     _WORKER["gains"] = PIGains.from_dict(gains)

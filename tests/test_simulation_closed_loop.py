@@ -116,11 +116,19 @@ def test_sample_schedule_has_every_knot():
     from drake_crane.simulation.closed_loop import sample_schedule
     knots = [0.0, 0.01, 0.02, 0.05, 0.06]
     schedule = sample_schedule(knots, 0.1, 0.01)
-    times = [t for t, _ in schedule]
+    times = [t for t, _, _ in schedule]
     assert all(k in times for k in knots[1:])
-    assert [k for _, k in schedule if k is not None] == [1, 2, 3, 4]
+    assert [k for _, k, _ in schedule if k is not None] == [1, 2, 3, 4]
     assert np.all(np.diff(times) > 0) and max(np.diff([0.0] + times)) <= 0.0125 + 1e-12
-    assert times[-1] == pytest.approx(0.1)
+    assert times[-1] == pytest.approx(0.1) and all(p for _, _, p in schedule)
+    # Dense knots (1 ms): every knot is a stop, every 5th is recorded, the end always.
+    dense = list(np.linspace(0.0, 0.1, 101))
+    schedule = sample_schedule(dense, 0.1, 0.01)
+    recorded = [t for t, _, p in schedule if p]
+    assert len(schedule) == 100 and len(recorded) == 20 and recorded[-1] == pytest.approx(0.1)
+    # Knots a little closer than the period (planner plans: T / N): all recorded.
+    near = list(np.arange(0, 27) * 0.00987)
+    assert all(p for _, _, p in sample_schedule(near, near[-1], 0.01))
 
 
 def test_break_away_caused_by_a_feedforward_jump_at_a_knot():

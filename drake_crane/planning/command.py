@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ..errors import PlanningFailed
-from ..io import save_plan
+from ..errors import PlanningFailed, UserInputError
+from ..io import check_output_path, save_plan
 from ..scenario import load_scenario
 from .initial_guess import GuessFailed
 from .planner import plan_trajectory
@@ -14,11 +14,16 @@ from .planner import plan_trajectory
 def run_plan(args: argparse.Namespace) -> int:
     """Plan, print the summary, write the plan only if it is a verified success."""
     scenario = load_scenario(args.scenario)
+    check_output_path(args.output)  # before minutes of planning, not after
     quiet = bool(getattr(args, "quiet", False))
     progress = None if quiet else print
+    max_iter = getattr(args, "max_iterations", None)
+    if max_iter is not None and max_iter < 1:
+        raise UserInputError(f"must be a positive integer, got {max_iter}", field="--max-iterations")
+    options = None if max_iter is None else {"max_iter": int(max_iter)}
     try:
         result = plan_trajectory(scenario, args.model, seed=int(args.seed), progress=progress,
-                                 solver=getattr(args, "solver", "ipopt"))
+                                 solver=getattr(args, "solver", "ipopt"), options=options)
     except GuessFailed as e:
         raise PlanningFailed(f"no initial guess: {e}") from None
     print(f"T = {result.T:.4f} s")

@@ -30,6 +30,7 @@ from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
 from .evaluator import PathEvaluator, PathSpec
 from .initial_guess import Guess, GuessFailed, make_initial_guess
+from .precheck import check_boundary_feasibility
 from .problem import Mesh, SolveOutput, Trajectory, TrajectoryProblem, screen_rows
 from .recheck import RecheckReport, recheck
 
@@ -118,14 +119,15 @@ def knot_forces(scenario: Scenario, model, traj: Trajectory, v_eps: float):
 def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", seed: int = 0, *,
                     progress=print, solver: str = "ipopt", options: dict | None = None,
                     spec: PathSpec | None = None, v_eps: float = DEFAULT_V_EPS,
-                    mesh_ratio: float = 0.7, remesh_tolerance: float = 0.08,
+                    mesh_ratio: float = 0.5, remesh_tolerance: float = 0.08,
                     max_remesh: int = 3, scales: np.ndarray | None = None,
                     guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4),
                     screen: bool = True) -> PlanResult:
     """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
 
     ``progress`` receives one-line status messages (``None`` for silence). Raises
-    :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists;
+    :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists and
+    :class:`~drake_crane.errors.PlanningFailed` when the limits are infeasible at the goal;
     a failed optimization or re-check is reported through ``PlanResult.success``.
     """
     say = progress or (lambda *_: None)
@@ -134,6 +136,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     spec = spec or PathSpec()
     scales = DEFAULT_SCALES if scales is None else np.asarray(scales, float)
     t_start = time.perf_counter()
+    # Infeasible at the fixed goal knot (e.g. no force room for the dry friction): fail now.
+    check_boundary_feasibility(PathEvaluator(scenario, laws, v_eps, spec))
     if guess is None:
         guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say)
     dt = scenario.planner.dt

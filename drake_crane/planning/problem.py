@@ -44,20 +44,27 @@ from ..friction import FrictionLaws
 from ..scenario import Scenario
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
 
-# IPOPT options (measured on the shared scenarios; see docs in planner.py / the report).
+# IPOPT options, each measured on the shared scenarios (hoist_over / three_obstacles, CM):
 IPOPT_OPTIONS: dict[str, object] = {
     "hessian_approximation": "limited-memory",  # Drake passes no Hessian
+    # Each L-BFGS pair costs two extra back-solves per iteration; 3 pairs were as fast to
+    # converge as 6 or 12 here (44-49 iterations) and cheapest per iteration.
     "limited_memory_max_history": 3,
-    "linear_solver": "spral",
+    "linear_solver": "spral",  # the only one bundled
     "spral_scaling": "none",  # SPRAL's default scaling dominated run time (DRAKE_NOTES)
-    "spral_nemin": 4,  # small supernodes: 2x faster factorization than the default 32 here
+    # Small supernodes: factorization 2x faster than the default 32 (128: 10x slower).
+    "spral_nemin": 4,
+    # The guess is feasible and strictly interior: the adaptive mu strategy pushed it away
+    # (T grew from 5.1 s to 7.7 s in 40 iterations); monotone from 1e-3 converged.
     "mu_strategy": "monotone",
-    "mu_init": 1e-3,  # the guess is feasible and interior; a large mu only pushes it away
+    "mu_init": 1e-3,
     "tol": 1e-6,
     "constr_viol_tol": 1e-7,
-    # Stop early ("acceptable") once the iterate is feasible to 1e-7 and the objective has
-    # changed by less than 1e-6 (relative) for 5 iterations: the tail iterations of the
-    # quasi-Newton method only polish the multipliers.
+    # Stop early ("acceptable") once the iterate is feasible to 1e-7, the complementarity is
+    # below 1e-6 (i.e. the barrier parameter is small, so no premature stop at a large mu:
+    # with 1e-3 the fine stage stopped 0.9 % above the optimum) and the objective changed by
+    # less than 1e-6 (relative) for 5 iterations: the tail of the quasi-Newton method only
+    # polishes the multipliers. T agrees with a tol = 1e-6 solve to 1e-5.
     "acceptable_tol": 1e-2,
     "acceptable_constr_viol_tol": 1e-7,
     "acceptable_compl_inf_tol": 1e-6,
@@ -379,7 +386,12 @@ class TrajectoryProblem:
             raise RuntimeError(f"solver {solver} is not available in this Drake build")
         self.stats.update(path_calls=0, path_time=0.0, misses=0)
         t0 = time.perf_counter()
-        result = slv.Solve(self.prog, x0, opts)
+        try:
+            result = slv.Solve(self.prog, x0, opts)
+        except BaseException:  # e.g. Ctrl-C inside a constraint callback: do not leak the log file
+            if solver != "snopt" and merged["output_file"] == log.name and os.path.exists(log.name):
+                os.unlink(log.name)
+            raise
         wall = time.perf_counter() - t0
         values = result.GetSolution(self.all_vars)
         traj = self.trajectory_from(values)

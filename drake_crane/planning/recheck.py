@@ -110,7 +110,7 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     checks: list[CheckResult] = []
 
     def limit_check(name: str, values: np.ndarray, lo: float, hi: float, unit: str) -> None:
-        tol = rel_tol * max(abs(lo), abs(hi))
+        tol = rel_tol * max(abs(b) for b in (lo, hi) if np.isfinite(b))  # (an infinite bound gave tol = inf)
         viol = np.maximum(values - hi, lo - values)
         i = np.unravel_index(int(np.argmax(viol)), viol.shape)
         bound = hi if values[i] - hi >= lo - values[i] else lo

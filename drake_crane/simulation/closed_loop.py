@@ -17,10 +17,11 @@ Choices (measured, see ``tests/test_simulation_closed_loop.py`` and
   integration step ever straddles a jump. (With the jumps inside steps, RK3 at accuracy 1e-4
   was off by 0.15 mm on a planner plan; now 4e-7 m against an accuracy-1e-7 reference, and
   a jump falling exactly on a step limit trapped Drake's witness isolation.)
-* Sampling: the logger is published by the runner (forced publish) at every knot and, in
-  knot intervals longer than 12.5 ms, at equally spaced points in between; after the plan's
-  end every ``SAMPLE_PERIOD = 10 ms`` (100 Hz). A sample at a knot holds the values just
-  after the knot. Tightening the accuracy and the isolation 10x changes the payload path by
+* Sampling: the logger is published by the runner (forced publish) at the knots (those at
+  least ``SAMPLE_PERIOD / 2`` after the previous sample, and the plan's end) and, in knot
+  intervals longer than 12.5 ms, at equally spaced points in between; after the plan's end
+  every ``SAMPLE_PERIOD = 10 ms`` (100 Hz). A sample at a knot holds the values just after
+  the knot. Tightening the accuracy and the isolation 10x changes the payload path by
   < 1e-6 m (test ``test_accuracy_tightened_10x_does_not_change_results``).
 * Witness isolation: Drake isolates a mode switch to ``0.01 * (context accuracy) * 1 s``.
   The context accuracy is set to ``WITNESS_ISOLATION / 0.01`` *before* ``Initialize`` and the
@@ -161,27 +162,34 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
 
 
 def sample_schedule(knots: Sequence[float], end_time: float, sample_period: float = SAMPLE_PERIOD
-                    ) -> list[tuple[float, int | None]]:
-    """Sample times after 0 and, for those that are knots, the knot interval starting there.
+                    ) -> list[tuple[float, int | None, bool]]:
+    """The times the runner stops at: (time, k, publish) after t = 0.
 
-    During the plan every knot is a sample, and a knot interval longer than
-    ``1.25 * sample_period`` gets equally spaced samples in between; after the plan's end,
-    every ``sample_period`` up to ``end_time``. Entries: (time, k) where k is the index of
-    the interval starting at that knot (``len(knots) - 1`` at the plan's end), else None.
+    Every knot is a stop (k = index of the interval starting there, ``len(knots) - 1`` at the
+    plan's end; None for other stops). A knot interval longer than ``1.25 * sample_period``
+    gets equally spaced stops in between. After the plan's end: every ``sample_period`` up to
+    ``end_time``. ``publish`` says whether the logger records there: every stop, except knots
+    closer than ``sample_period / 2`` to the previous recorded one (plans with dense knots
+    keep 100-200 Hz output; the plan's end is always recorded).
     """
-    out: list[tuple[float, int | None]] = []
+    out: list[tuple[float, int | None, bool]] = []
     n = len(knots) - 1
+    last = knots[0]
     for k in range(n):
         a, b = knots[k], knots[k + 1]
         parts = max(1, int(np.ceil((b - a) / (1.25 * sample_period) - 1e-9)))
         for j in range(1, parts):
-            out.append((a + (b - a) * j / parts, None))
-        out.append((b, k + 1))
+            out.append((a + (b - a) * j / parts, None, True))
+            last = out[-1][0]
+        publish = (b - last) >= 0.5 * sample_period - 1e-12 or k + 1 == n
+        out.append((b, k + 1, publish))
+        if publish:
+            last = b
     T = knots[-1]
     count = int(np.floor((end_time - T) / sample_period + 1e-9))
-    out.extend((T + j * sample_period, None) for j in range(1, count + 1))
+    out.extend((T + j * sample_period, None, True) for j in range(1, count + 1))
     if end_time > out[-1][0] + 1e-12:
-        out.append((end_time, None))
+        out.append((end_time, None, True))
     return out
 
 
@@ -216,7 +224,7 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
     simulator.Initialize()
     integ.set_target_accuracy(accuracy)  # after Initialize, which copies the context accuracy
     loop.diagram.ForcedPublish(context)
-    for t, knot in sample_schedule(loop.feedforward.knots, end_time, sample_period):
+    for t, knot, publish in sample_schedule(loop.feedforward.knots, end_time, sample_period):
         simulator.AdvanceTo(t)
         if knot is not None:
             loop.feedforward.SetSegment(source_context, knot)
@@ -226,7 +234,8 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
                 simulator.Initialize(InitializeParams(suppress_initialization_events=True))
                 integ.set_target_accuracy(accuracy)
                 stats["reinitializations"] += 1
-        loop.diagram.ForcedPublish(context)
+        if publish:
+            loop.diagram.ForcedPublish(context)
     collect()
     wall = time.perf_counter() - wall
     t, data = loop.signals(context)

@@ -7,12 +7,14 @@ Without ``--gains`` the documented defaults of :class:`controller.PIGains` are u
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import sys
 
 from ..errors import PlanFileError, UserInputError
-from ..io import load_plan, save_simulation
-from ..scenario import load_scenario
+from ..io import check_output_path, load_plan, save_simulation
+from ..scenario import load_scenario, scenario_from_text
 from .closed_loop import simulate_plan
 from .controller import PIGains
 from .uncertainty import MAX_VARIATION
@@ -46,13 +48,59 @@ def _summary(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def _differences(a, b, prefix: str = "") -> list[str]:
+    """Dotted paths of the leaves where two scenario dicts differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in a.keys() | b.keys():
+            out += _differences(a.get(key), b.get(key), f"{prefix}{key}.")
+        return sorted(out)
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+def _check_plan_scenario(scenario, plan, args) -> None:
+    """A plan made for another task (start, goal, obstacles) is an error unless ``--force``;
+    one made for the same task on another crane (or other limits) is simulated with a warning
+    (the feedforward uses the plan's crane, the simulated crane is SCENARIO's)."""
+    force = bool(getattr(args, "force", False))
+    if not plan.scenario.strip() or plan.scenario == scenario.source_text:
+        return
+    try:
+        made_for = scenario_from_text(plan.scenario, source=f"{args.plan} (key 'scenario')")
+    except UserInputError as e:
+        if not force:
+            raise PlanFileError(f"its embedded scenario is not valid ({e.problem}); use --force to "
+                                "simulate it anyway", source=str(args.plan)) from None
+        print(f"drake-crane simulate: warning: {args.plan}: embedded scenario not valid: {e}", file=sys.stderr)
+        return
+    a, b = dataclasses.asdict(made_for), dataclasses.asdict(scenario)
+    for d in (a, b):
+        d.pop("source_text", None)
+    task = [f for f in _differences(a, b) if f.split(".")[0] in ("start", "goal", "obstacles")]
+    other = [f for f in _differences(a, b) if f not in task and f != "name"]
+    if task:
+        detail = "; ".join(f"{f}: plan {a[f]} vs scenario {b[f]}" if f in a else f for f in task[:4])
+        message = (f"the plan was made for another task than {args.scenario} (differs in {detail}); "
+                   "give the scenario it was planned for")
+        if not force:
+            raise PlanFileError(message + ", or use --force to simulate it anyway", source=str(args.plan))
+        print(f"drake-crane simulate: warning: {args.plan}: {message}", file=sys.stderr)
+    if other:
+        shown = ", ".join(other[:8]) + (f" and {len(other) - 8} more" if len(other) > 8 else "")
+        print(f"drake-crane simulate: warning: {args.plan}: the plan was made for a different crane or "
+              f"limits ({shown}); its feedforward uses the plan's values, the simulated crane is "
+              f"{args.scenario}'s", file=sys.stderr)
+
+
 def run_simulate(args: argparse.Namespace) -> int:
     """The ``simulate`` sub-command; returns the exit status."""
     scenario = load_scenario(args.scenario)
     plan = load_plan(args.plan)
+    check_output_path(args.output)
     if not plan.success and not getattr(args, "force", False):
         raise PlanFileError("the plan is marked failed (success = false); use --force to simulate it "
                             "anyway", source=str(args.plan))
+    _check_plan_scenario(scenario, plan, args)
     p = float(args.friction_variation)
     if not math.isfinite(p) or not (0.0 <= p <= MAX_VARIATION):
         raise UserInputError(f"must be between 0 and {MAX_VARIATION} (a fraction of the nominal dry "
