@@ -174,12 +174,20 @@ class ScenarioStudy:
 
 def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, jobs: int | None = None,
                    tune: bool = True, tuning_evaluations: int = 120,
+                   plans: dict[str, Plan] | None = None,
                    progress: Callable[[str], None] = say) -> ScenarioStudy:
-    """Plans, tuning, nominal comparison, sweep and figures of one scenario into ``out``."""
+    """Plans, tuning, nominal comparison, sweep and figures of one scenario into ``out``.
+
+    ``plans`` (successful CM, SM and NFM plans) skips the planning step, e.g. to re-run
+    the study on plans made earlier.
+    """
     out.mkdir(parents=True, exist_ok=True)
     wall = {}
     t0 = time.perf_counter()
-    plans = plan_models(scenario, seed, progress)
+    if plans is None:
+        plans = plan_models(scenario, seed, progress)
+    elif set(plans) != set(MODELS) or not all(p.success for p in plans.values()):
+        raise PlanningFailed("the study needs successful CM, SM and NFM plans")
     wall["planning"] = time.perf_counter() - t0
     plan_paths = {m: save_plan(out / f"plan_{m}.npz", p) for m, p in plans.items()}
     t0 = time.perf_counter()

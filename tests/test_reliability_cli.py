@@ -365,3 +365,16 @@ def test_results_are_ordinary_readable_files(tmp_path, open_floor):
         os.umask(mask)
     assert out.stat().st_mode & 0o777 == 0o644
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+@pytest.mark.parametrize("command", ["study", "run"])
+def test_study_and_run_with_infeasible_limits_exit_1_and_write_no_result(tmp_path, capsys, command):
+    path = tmp_path / "stiff_hoist.yaml"
+    path.write_text(edit("force_hoist: [-7.5, -2.0]", "force_hoist: [-4.92, -4.89]", OPEN_FLOOR))
+    out = tmp_path / "out"
+    argv = [command, path, "-o", out] + (["--runs", "2"] if command == "study" else [])
+    began = time.perf_counter()
+    rc, _, err = run_cli(argv, capsys)
+    assert rc == 1 and "infeasible limits" in err and "force_hoist" in err
+    assert time.perf_counter() - began < 10.0
+    assert [p for p in out.rglob("*") if p.is_file()] == []  # no plan, report or runs file

@@ -367,8 +367,8 @@ class TrajectoryProblem:
         if solver == "snopt":
             slv = SnoptSolver()
             sid = SnoptSolver.id()
-            for k, v in {"Major iterations limit": 3000, "Iterations limit": 200000,
-                         "Major optimality tolerance": 1e-6,
+            for k, v in {"Major iterations limit": int((options or {}).get("max_iter", 3000)),
+                         "Iterations limit": 200000, "Major optimality tolerance": 1e-6,
                          "Major feasibility tolerance": 1e-7}.items():
                 opts.SetOption(sid, k, v)
         else:
@@ -398,7 +398,7 @@ class TrajectoryProblem:
         if solver == "snopt":
             info = int(result.get_solver_details().info)
             status = f"SNOPT info {info}"
-            iterations = -1
+            iterations = -1  # Drake's SNOPT wrapper reports no iteration count
             log_text = ""
         else:
             det = result.get_solver_details()
@@ -414,4 +414,4 @@ class TrajectoryProblem:
                                     "cache_misses": self.stats.get("misses", 0),
                                     "n_vars": self.prog.num_vars(),
                                     "solution_result": str(result.get_solution_result()),
-                                    "log": log_text if solver != "snopt" else ""})
+                                    "log": log_text})

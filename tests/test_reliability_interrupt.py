@@ -1,0 +1,150 @@
+"""Reliability (issue 7): Ctrl-C leaves finished results readable and no partial file.
+
+Ctrl-C in a terminal sends SIGINT to the whole foreground process group (the command *and*
+its sweep workers), so the tests start the command in its own session and signal the group.
+
+* default run: an interrupted ``drake-crane plan`` (inside the optimizer) exits 130 with one
+  line on stderr, no traceback, and leaves no plan, no temporary file and no IPOPT log; an
+  interrupted robustness sweep (two spawn workers) keeps ``runs.jsonl`` with whole lines only.
+* slow: the same for a whole ``drake-crane study`` (planning + tuning take ~1 min first).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from drake_crane.io import save_plan
+from drake_crane.scenario import scenario_from_text
+
+from sim_plans import make_plan
+from test_reliability_cli import OPEN_FLOOR
+
+BIN = Path(sys.executable).parent
+
+
+def _interrupt_when(proc: subprocess.Popen, ready, timeout: float) -> None:
+    began = time.monotonic()
+    while not ready():
+        assert proc.poll() is None, f"finished before it could be interrupted: {proc.communicate()}"
+        assert time.monotonic() - began < timeout, "never reached the point to interrupt"
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
+
+
+def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path):
+    scenario = tmp_path / "three.yaml"
+    scenario.write_text(scenario_from_text(OPEN_FLOOR).source_text.replace(
+        "obstacles: []", "obstacles:\n  - {name: wall, x: [0.16, 0.19], y: [0.0, 0.6], z: [-0.75, -0.38]}"))
+    out = tmp_path / "plan.npz"
+    private_tmp = tmp_path / "tmp"  # the solver's log goes to TMPDIR (not shared with others)
+    private_tmp.mkdir()
+    env = dict(os.environ, PYTHONUNBUFFERED="1", TMPDIR=str(private_tmp))
+    proc = subprocess.Popen([str(BIN / "drake-crane"), "plan", str(scenario), "-o", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    lines: list[str] = []
+
+    def in_the_optimizer() -> bool:  # the guess is printed just before the first solve
+        line = proc.stdout.readline()
+        lines.append(line)
+        if line.startswith("guess:"):
+            time.sleep(0.5)  # then inside IPOPT's iterations (Python constraint callbacks)
+            return True
+        return False
+
+    try:
+        _interrupt_when(proc, in_the_optimizer, timeout=120)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (lines, stdout, stderr)
+    assert stderr.strip().splitlines()[-1] == "drake-crane plan: interrupted; finished results are kept"
+    assert "Traceback" not in stderr
+    assert "wrote" not in stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["three.yaml", "tmp"]  # no plan, no .tmp
+    assert list(private_tmp.iterdir()) == []  # the solver's log file was removed too
+
+
+SWEEP_DRIVER = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    from drake_crane.io import load_plan
+    from drake_crane.scenario import load_scenario
+    from drake_crane.simulation.controller import PIGains
+    from drake_crane.study import run_sweep
+    scenario = load_scenario(sys.argv[1])
+    plans = {"CM": Path(sys.argv[2]), "SM": Path(sys.argv[3])}
+    try:
+        run_sweep(scenario, plans, PIGains(), int(sys.argv[4]), jobs=2, log_path=Path(sys.argv[5]),
+                  progress=False)
+    except KeyboardInterrupt:
+        sys.exit(130)
+""")
+
+
+def _check_jsonl(path: Path, expect_at_least: int) -> list[dict]:
+    text = path.read_text()
+    assert text.endswith("\n"), "a partial last line"
+    rows = [json.loads(line) for line in text.splitlines()]  # every line is a whole JSON row
+    assert len(rows) >= expect_at_least
+    for r in rows:
+        assert r["model"] in ("CM", "SM", "NFM") and 0.02 <= r["variation"] <= 1.5 + 1e-12
+    return rows
+
+
+def test_interrupted_sweep_keeps_whole_lines_and_no_worker_tracebacks(tmp_path):
+    scenario = tmp_path / "open.yaml"
+    scenario.write_text(OPEN_FLOOR)
+    s = scenario_from_text(OPEN_FLOOR)
+    cm = save_plan(tmp_path / "cm.npz", make_plan(s, duration=2.0, dt=0.02, model="CM"))
+    sm = save_plan(tmp_path / "sm.npz", make_plan(s, duration=2.0, dt=0.02, model="SM"))
+    log = tmp_path / "runs.jsonl"
+    runs = 40  # 80 simulations: far more than can finish before the signal
+    proc = subprocess.Popen([sys.executable, "-c", SWEEP_DRIVER, str(scenario), str(cm), str(sm), str(runs),
+                             str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        _interrupt_when(proc, lambda: log.exists() and log.read_text().count("\n") >= 2, timeout=180)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr  # workers too
+    rows = _check_jsonl(log, 2)
+    assert len(rows) < 2 * runs
+
+
+@pytest.mark.slow
+def test_interrupted_study_exits_130_with_readable_runs(tmp_path):
+    scenario = tmp_path / "open.yaml"
+    scenario.write_text(OPEN_FLOOR)
+    out = tmp_path / "study"
+    log = out / "three_obstacles" / "runs.jsonl"  # the scenario's name is three_obstacles
+    proc = subprocess.Popen([str(BIN / "drake-crane"), "study", str(scenario), "-o", str(out), "--runs", "30",
+                             "--jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        _interrupt_when(proc, lambda: log.exists() and log.read_text().count("\n") >= 3, timeout=900)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr[-3000:]
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1] == "drake-crane study: interrupted; finished results are kept"
+    rows = _check_jsonl(log, 3)
+    assert len(rows) < 3 * 30
+    assert not (out / "runs.csv").exists()  # the study did not pretend to finish
+    leftovers = [p for p in out.rglob("*.tmp")]
+    assert leftovers == []

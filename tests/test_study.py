@@ -1,0 +1,127 @@
+"""The comparative study end to end on real plans, reduced (3 sweep runs per model).
+
+Checks that every output exists and is consistent: every run is present once, metrics are
+finite, figures are written as PNG and SVG, the report has its tables, claims and
+versions, and the gains file is the tuned one and loads in ``simulate``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from drake_crane.report import evaluate_claims, nominal_rows, sweep_summary
+from drake_crane.scenario import load_scenario
+from drake_crane.simulation.controller import PIGains
+from drake_crane.study import MODELS, study_scenario, variation_levels, write_runs_csv
+
+RUNS = 3
+
+
+@pytest.fixture(scope="module")
+def reduced_study(tmp_path_factory, planned):
+    scenario = load_scenario("hoist_over")
+    plans = {m: planned("hoist_over", m) for m in MODELS}
+    out = tmp_path_factory.mktemp("study")
+    study = study_scenario(scenario, out, runs=RUNS, seed=7, jobs=2, tuning_evaluations=12,
+                           plans=plans, progress=lambda m: None)
+    return study, out
+
+
+def test_variation_levels_span_the_paper_range():
+    levels = variation_levels(75)
+    assert len(levels) == 75
+    assert levels[0] == pytest.approx(0.02) and levels[-1] == pytest.approx(1.5)
+    assert np.allclose(np.diff(levels), np.diff(levels)[0])
+
+
+def test_every_run_present_once_with_finite_metrics(reduced_study):
+    study, out = reduced_study
+    keys = {(r["model"], r["run"]) for r in study.records}
+    assert keys == {(m, i) for m in MODELS for i in range(RUNS)}
+    assert len(study.records) == 3 * RUNS
+    for r in study.records:
+        for name in ("max_tracking_error", "rms_tracking_error", "iae_sum", "max_penetration",
+                     "saturation_x", "saturation_y", "saturation_hoist"):
+            assert math.isfinite(r[name]), (name, r)
+        assert r["residual_oscillation"] is None or math.isfinite(r["residual_oscillation"])
+    # Same run index -> same perturbation seed and level for every model (a fair comparison).
+    for i in range(RUNS):
+        rows = [r for r in study.records if r["run"] == i]
+        assert len({(r["seed"], r["variation"]) for r in rows}) == 1
+    lines = (out / "runs.jsonl").read_text().splitlines()
+    assert len(lines) == 3 * RUNS and all(json.loads(line)["scenario"] == "hoist_over" for line in lines)
+
+
+def test_files_figures_and_gains(reduced_study):
+    study, out = reduced_study
+    for model in MODELS:
+        assert (out / f"plan_{model}.npz").exists() and (out / f"sim_{model}.npz").exists()
+    for name in ("guess_vs_optimized", "forces", "trajectories", "friction_profiles", "sweep",
+                 "collision_rate"):
+        for ext in ("png", "svg"):
+            path = out / f"fig_{name}.{ext}"
+            assert path.exists() and path.stat().st_size > 5000, path
+    gains = PIGains.load(out / "gains.json")
+    assert gains.to_dict() == study.gains.to_dict()
+    assert study.tuning.iae <= study.tuning.initial_iae
+    # The tuned gains reproduce the reported IAE on the NFM plan (a real re-simulation).
+    nfm_iae = sum(study.nominal["NFM"].metrics["iae"].values())
+    assert nfm_iae == pytest.approx(study.tuning.iae, rel=1e-6)
+
+
+def test_report_tables_claims_and_versions(reduced_study, tmp_path):
+    from drake_crane.io import versions
+    from drake_crane.report import write_study_report
+
+    study, out = reduced_study
+    report = write_study_report(tmp_path, [study], total_wall_time=1.0, versions=versions()).read_text()
+    assert "### Nominal case" in report and "### Robustness sweep" in report
+    assert "### The paper's claims" in report
+    assert report.count("reproduced**") == 5
+    assert '"drake": "1.51' in report
+    assert "name: hoist_over" in report
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["scenarios"]["hoist_over"]["sweep"]) == set(MODELS)
+    write_runs_csv(tmp_path / "runs.csv", study.records)
+    assert len((tmp_path / "runs.csv").read_text().splitlines()) == 1 + 3 * RUNS
+
+
+def test_claims_follow_the_numbers():
+    """The verdicts are computed from the numbers: flip the numbers, flip the verdict."""
+    def row(model, sat, dev, collision, error):
+        return {"model": model, "saturation_total": sat, "force_deviation_rms": dev,
+                "collision": collision, "max_error": error}
+
+    good = [row("CM", 0.0, 0.1, False, 0.001), row("SM", 0.0, 0.2, False, 0.002),
+            row("NFM", 1.5, 1.0, True, 0.03)]
+    records = []
+    for i, p in enumerate(variation_levels(10)):
+        for m, osc, stop, hit in (("CM", 0.001, 3.0, p > 1.0), ("SM", 0.0012, 3.05, p > 0.5),
+                                  ("NFM", 0.004, 3.1, True)):
+            records.append({"model": m, "variation": p, "collision": hit, "stop_time": stop,
+                            "residual_oscillation": osc, "max_tracking_error": 0.01})
+    claims = evaluate_claims(good, sweep_summary(records))
+    assert [c["verdict"] for c in claims] == [True] * 5
+    bad = [row("CM", 2.0, 1.0, True, 0.05), row("SM", 0.0, 0.2, False, 0.002),
+           row("NFM", 0.0, 0.1, False, 0.001)]
+    for r in records:
+        if r["model"] == "NFM":
+            r["residual_oscillation"] = 0.001
+            r["stop_time"] = 9.0
+        if r["model"] == "CM":
+            r["collision"] = True
+    claims = evaluate_claims(bad, sweep_summary(records))
+    assert [c["verdict"] for c in claims] == [False] * 5
+
+
+def test_nominal_rows_come_from_the_simulations(reduced_study):
+    study, _ = reduced_study
+    rows = {r["model"]: r for r in nominal_rows(study)}
+    for m in MODELS:
+        metrics = study.nominal[m].metrics
+        assert rows[m]["max_error"] == metrics["tracking"]["max"]
+        assert rows[m]["T"] == study.plans[m].duration
