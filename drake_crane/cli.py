@@ -17,6 +17,17 @@ from .errors import DrakeCraneError
 MODELS = ("CM", "SM", "NFM")
 
 
+def _seed(text: str) -> int:
+    """A random seed: a non-negative integer (numpy refuses negative seeds)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drake-crane",
@@ -27,7 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", nargs="?", default="three_obstacles",
                      help="YAML path or built-in scenario name (default: three_obstacles)")
     run.add_argument("-o", "--output", default="results", help="results folder (default: results)")
-    run.add_argument("--seed", type=int, default=0, help="seed of the RRT* initial guess")
+    run.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
     run.set_defaults(handler="drake_crane.study:run_main")
 
     plan = sub.add_parser("plan", help="optimize a trajectory and write a plan file")
@@ -35,7 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--model", default="CM", type=str.upper, choices=MODELS,
                       help="friction model the planner uses (default: CM)")
     plan.add_argument("-o", "--output", required=True, help="plan file to write (.npz)")
-    plan.add_argument("--seed", type=int, default=0, help="seed of the RRT* initial guess")
+    plan.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
     plan.add_argument("--solver", default="ipopt", choices=("ipopt", "snopt"),
                       help="NLP solver (default: ipopt)")
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
@@ -49,9 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("-o", "--output", required=True, help="simulation file to write (.npz)")
     sim.add_argument("--friction-variation", type=float, default=0.0,
                      help="random dry-friction perturbation, fraction of nominal (0.02..1.5; default 0)")
-    sim.add_argument("--seed", type=int, default=0, help="seed of the friction perturbation")
+    sim.add_argument("--seed", type=_seed, default=0, help="seed of the friction perturbation")
     sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning")
-    sim.add_argument("--force", action="store_true", help="simulate a plan even if it is marked failed")
+    sim.add_argument("--force", action="store_true",
+                     help="simulate a plan even if it is marked failed or was made for another task")
     sim.set_defaults(handler="drake_crane.simulation.command:run_simulate")
 
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations")
@@ -69,7 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("-o", "--output", default="study", help="output folder (default: study)")
     study.add_argument("--runs", type=int, default=75, help="sweep runs per model (default: 75)")
     study.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
-    study.add_argument("--seed", type=int, default=0, help="base seed")
+    study.add_argument("--seed", type=_seed, default=0, help="base seed")
     study.set_defaults(handler="drake_crane.study:run_study")
     return parser
 

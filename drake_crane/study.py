@@ -130,6 +130,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
     rows: list[dict] = []
     began = time.perf_counter()
     log = open(log_path, "a") if log_path else None
+    pool = None  # (Ctrl-C while the pool starts must not turn into a NameError below)
     try:
         if jobs == 1:
             _init_worker(*init_args)
@@ -151,6 +152,8 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
     except BaseException:
         if jobs > 1 and pool is not None:
             pool.terminate()
+        if progress and rows:
+            sys.stderr.write("\n")  # end the progress bar's line before the error message
         raise
     finally:
         if log:

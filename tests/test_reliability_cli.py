@@ -227,9 +227,15 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
         assert rc == 2, (argv, err)
         assert words in err, (argv, err)
     assert files_in(tmp_path) == {"open.yaml", "plan.npz", "gains.json"}
-    with pytest.raises(SystemExit) as e:  # argparse's own usage errors
-        main(["plan", str(scenario), "-o", str(tmp_path / "p.npz"), "--model", "XYZ"])
-    assert e.value.code == 2
+    for argv in (["plan", scenario, "-o", tmp_path / "p.npz", "--model", "XYZ"],
+                 ["simulate", scenario, plan, "-o", sim, "--friction-variation", "0.5", "--seed", "-1"],
+                 ["plan", scenario, "-o", tmp_path / "p.npz", "--seed", "one"]):
+        with pytest.raises(SystemExit) as e:  # argparse's own usage errors
+            main([str(a) for a in argv])
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert "error: argument" in err and "Traceback" not in err
+    assert files_in(tmp_path) == {"open.yaml", "plan.npz", "gains.json"}
 
 
 # ----------------------------------------------------------------------------- plan files

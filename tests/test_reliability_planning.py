@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from drake_crane.cli import main
@@ -143,6 +143,7 @@ def _plan_layout(tmp: Path, text: str, model: str) -> None:
         rc = main(["plan", str(path), "--model", model, "-o", str(out), "--quiet"])
     err = se.getvalue()
     assert rc in (0, 1), (rc, err, text)
+    event(f"exit {rc}")  # pytest --hypothesis-show-statistics shows how many planned / failed
     if rc == 0:
         plan = load_plan(out)
         assert plan.success and plan.model == model

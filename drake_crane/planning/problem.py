@@ -58,6 +58,11 @@ IPOPT_OPTIONS: dict[str, object] = {
     # (T grew from 5.1 s to 7.7 s in 40 iterations); monotone from 1e-3 converged.
     "mu_strategy": "monotone",
     "mu_init": 1e-3,
+    # Decrease mu once the barrier problem is solved to 100 mu (default 10 mu): with 10, a
+    # warm-started fine solve (three_obstacles, SM) crawled for 500 iterations at mu = 1e-5
+    # with its dual infeasibility stuck at 1.4e-4, just above the 1e-4 needed; with 100 it
+    # converged in 58 iterations to a slightly better T.
+    "barrier_tol_factor": 100,
     "tol": 1e-6,
     "constr_viol_tol": 1e-7,
     # Stop early ("acceptable") once the iterate is feasible to 1e-7, the complementarity is
