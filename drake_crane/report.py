@@ -189,7 +189,7 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
     summary_json = {"versions": versions, "total_wall_time": total_wall_time, "scenarios": {}}
     for study in studies:
         s = study.scenario
-        folder = Path(".") if flat else Path(s.name)
+        folder = Path(".") if flat else Path(study.folder or s.name)
         rows = nominal_rows(study)
         sweep = sweep_summary(study.records)
         claims = evaluate_claims(rows, sweep)

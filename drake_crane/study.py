@@ -173,6 +173,7 @@ class ScenarioStudy:
     records: list[dict] = field(default_factory=list)
     figures: dict[str, list[Path]] = field(default_factory=dict)
     wall_time: dict[str, float] = field(default_factory=dict)
+    folder: str = ""  # output sub-folder in a multi-scenario report ("" = the report's own)
 
 
 def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, jobs: int | None = None,
@@ -254,6 +255,18 @@ def write_runs_csv(path: Path, records: list[dict]) -> None:
 
 
 # ----------------------------------------------------------------------------- commands
+def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
+    """One output folder per scenario: its name (else its file name), made unique."""
+    names: list[str] = []
+    for scenario, source in zip(scenarios, sources):
+        base = scenario.name or Path(source).stem or "scenario"
+        name, k = base, 2
+        while name in names:
+            name, k = f"{base}_{k}", k + 1
+        names.append(name)
+    return names
+
+
 def run_study(args) -> int:
     """``drake-crane study``: the full study over one or more scenarios."""
     from .report import write_study_report
@@ -265,9 +278,10 @@ def run_study(args) -> int:
     out = Path(args.output)
     began = time.perf_counter()
     studies = []
-    for scenario in scenarios:
-        studies.append(study_scenario(scenario, out / scenario.name, runs=args.runs, seed=args.seed,
-                                      jobs=args.jobs))
+    for scenario, folder in zip(scenarios, _folder_names(scenarios, args.scenarios)):
+        study = study_scenario(scenario, out / folder, runs=args.runs, seed=args.seed, jobs=args.jobs)
+        study.folder = folder
+        studies.append(study)
     all_records = [r for s in studies for r in s.records]
     write_runs_csv(out / "runs.csv", all_records)
     write_text_atomic(out / "runs.json", json.dumps(all_records, indent=1))

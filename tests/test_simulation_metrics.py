@@ -87,3 +87,15 @@ def test_signed_distance_matches_geometry():
     lo, hi = np.array([0.1, 0.2, 0.3]), np.array([0.5, 0.6, 0.9])
     np.testing.assert_allclose(signed_distance(points, lo, hi), point_box_signed_distance(points, lo, hi),
                                atol=1e-15)
+
+
+def test_travel_excess_flags_leaving_the_rails():
+    from drake_crane.simulation.metrics import travel_excess
+
+    t, states, payload = straight_run(-0.5)
+    assert travel_excess(SCENARIO, states) == {"x_t": 0.0, "y_t": 0.0, "L": 0.0}
+    states[40, 0] = 0.5 + 0.15  # trolley 15 cm past the end of its 0.5 m travel
+    states[60, 4] = 0.1  # rope 5 cm shorter than its 0.15 m minimum
+    excess = travel_excess(SCENARIO, states)
+    assert excess["x_t"] == pytest.approx(0.15) and excess["L"] == pytest.approx(0.05)
+    assert excess["y_t"] == 0.0

@@ -125,3 +125,28 @@ def test_nominal_rows_come_from_the_simulations(reduced_study):
         metrics = study.nominal[m].metrics
         assert rows[m]["max_error"] == metrics["tracking"]["max"]
         assert rows[m]["T"] == study.plans[m].duration
+
+
+@pytest.mark.slow
+def test_cli_study_end_to_end(tmp_path):
+    """``drake-crane study`` from the scenario name: planning included."""
+    from drake_crane.cli import main
+
+    assert main(["study", "hoist_over", "--runs", "3", "--jobs", "2", "-o", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "runs.json").read_text())
+    assert len(rows) == 9 and {r["model"] for r in rows} == set(MODELS)
+    report = (tmp_path / "report.md").read_text()
+    assert "hoist_over/fig_sweep.png" in report and (tmp_path / "hoist_over" / "fig_sweep.png").exists()
+
+
+@pytest.mark.slow
+def test_cli_main_job(tmp_path, capsys):
+    """``drake-crane run``: three plans, simulations, report and the HTML replay."""
+    from drake_crane.cli import main
+
+    assert main(["run", "hoist_over", "-o", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert str(tmp_path / "report.md") in out
+    for name in ("report.md", "replay.html", "gains.json", "fig_forces.png", "plan_NFM.npz", "sim_CM.npz"):
+        assert (tmp_path / name).exists(), name
+    assert (tmp_path / "replay.html").stat().st_size > 1_000_000

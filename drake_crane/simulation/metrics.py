@@ -24,6 +24,9 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
 * ``iae``: per axis, the integral of |q_ref - q| over the run [m s] (trapezoidal rule on the
   samples).
 * ``final``: final payload rest point, its distance to the goal, final payload speed.
+* ``travel_excess``: per coordinate (x_t, y_t, L), the largest excursion beyond the
+  scenario's travel limits (0 if it stays inside) [m]. The simulated crane has no end
+  stops, so a run that leaves the rails is flagged here rather than stopped.
 """
 
 from __future__ import annotations
@@ -104,6 +107,17 @@ def stop_times(events: Sequence[tuple], end_time: float, final_modes: Sequence[i
     return out
 
 
+def travel_excess(scenario: Scenario, states: np.ndarray) -> dict:
+    """Largest excursion [m] of x_t, y_t and L beyond their limits (0 inside)."""
+    lim = scenario.limits
+    out = {}
+    for name, column, (lo, hi) in (("x_t", 0, lim.trolley_x), ("y_t", 2, lim.trolley_y),
+                                   ("L", 4, lim.rope_length)):
+        q = states[:, column]
+        out[name] = float(max(0.0, lo - q.min(), q.max() - hi)) if len(q) else 0.0
+    return out
+
+
 def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
                     planned_payload: np.ndarray, applied: np.ndarray, command: np.ndarray,
                     axis_error: np.ndarray, plan_duration: float, events: Sequence[tuple], *,
@@ -141,6 +155,7 @@ def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, paylo
         "final": {"rest_point": rest.tolist(), "goal_error": float(np.linalg.norm(rest - goal)),
                   "payload_goal_error": float(np.linalg.norm(payload[-1] - goal)),
                   "payload_speed": float(velocity)},
+        "travel_excess": travel_excess(scenario, states),
         "plan_duration": float(plan_duration),
         "end_time": end_time,
         "samples": int(len(t)),
