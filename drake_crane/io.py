@@ -144,17 +144,23 @@ class Plan:
         raw = np.asarray(times, dtype=float)
         times = np.clip(raw, 0.0, self.duration)
         k = np.clip(np.searchsorted(self.t, times, side="right") - 1, 0, len(self.snap) - 1)
-        tau = (times - self.t[k])[..., None]
-        f = self.flat[k].reshape(times.shape + (3, 4))
+        out = self.piece_derivatives(k, times - self.t[k])
+        out[..., 1:] = np.where(((raw < 0.0) | (raw > self.duration))[..., None, None], 0.0, out[..., 1:])
+        return out
+
+    def piece_derivatives(self, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Payload derivatives (..., 3, 5) of quartic piece ``k`` at local time ``tau`` [s]."""
+        k = np.asarray(k)
+        f = self.flat[k].reshape(k.shape + (3, 4))
         s = self.snap[k]
+        tau = np.asarray(tau, dtype=float)[..., None]
         p, v, a, j = (f[..., i] for i in range(4))
-        out = np.empty(times.shape + (3, 5))
+        out = np.empty(k.shape + (3, 5))
         out[..., 0] = p + tau * (v + tau * (a / 2 + tau * (j / 6 + tau * s / 24)))
         out[..., 1] = v + tau * (a + tau * (j / 2 + tau * s / 6))
         out[..., 2] = a + tau * (j + tau * s / 2)
         out[..., 3] = j + tau * s
         out[..., 4] = s
-        out[..., 1:] = np.where(((raw < 0.0) | (raw > self.duration))[..., None, None], 0.0, out[..., 1:])
         return out
 
     def to_arrays(self) -> dict:

@@ -36,21 +36,6 @@ NODES = 6  # Chebyshev-Lobatto nodes per segment (interpolation degree NODES - 1
 TOLERANCE = 1e-9  # max interpolation error at the check points [m or N]
 
 
-def piece_derivatives(plan: Plan, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Payload derivatives (..., 3, 5) of quartic piece ``k`` at local time ``tau`` [s]."""
-    f = plan.flat[k].reshape(k.shape + (3, 4))
-    s = plan.snap[k]
-    tau = tau[..., None]
-    p, v, a, j = (f[..., i] for i in range(4))
-    out = np.empty(k.shape + (3, 5))
-    out[..., 0] = p + tau * (v + tau * (a / 2 + tau * (j / 6 + tau * s / 24)))
-    out[..., 1] = v + tau * (a + tau * (j / 2 + tau * s / 6))
-    out[..., 2] = a + tau * (j + tau * s / 2)
-    out[..., 3] = j + tau * s
-    out[..., 4] = s
-    return out
-
-
 def plan_v_eps(plan: Plan) -> float:
     """The smoothing velocity the plan was made with [m/s]."""
     return float(plan.extras["v_eps"]) if "v_eps" in plan.extras else DEFAULT_V_EPS
@@ -76,7 +61,7 @@ def exact_feedforward(plan: Plan, crane: Crane, scenario: Scenario, times: np.nd
 
 def _channels(plan: Plan, scenario: Scenario, laws, era: bool, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """[x_t, y_t, L, F_x, F_y, F_l] (..., 6) on piece ``k`` at local times ``tau``."""
-    fm = flat_map(scenario.crane, laws, piece_derivatives(plan, k, tau), smooth=True,
+    fm = flat_map(scenario.crane, laws, plan.piece_derivatives(k, tau), smooth=True,
                   v_eps=plan_v_eps(plan), exact_rope_reaction=era)
     return np.concatenate([fm.state[..., 0:5:2], fm.forces], axis=-1)
 
