@@ -108,6 +108,13 @@ def _run_task(task: tuple[str, int, float, int]) -> dict:
 
 
 def _progress_bar(done: int, total: int, began: float, label: str) -> None:
+    """A one-line progress bar on a terminal; on a pipe or log file, one line per 10 %."""
+    if not sys.stderr.isatty():
+        if done == total or done * 10 // total != (done - 1) * 10 // total:
+            elapsed = time.perf_counter() - began
+            sys.stderr.write(f"{label}: {done}/{total} runs, {elapsed:.0f} s\n")
+            sys.stderr.flush()
+        return
     width = 30
     filled = int(width * done / max(total, 1))
     elapsed = time.perf_counter() - began
@@ -152,7 +159,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
     except BaseException:
         if jobs > 1 and pool is not None:
             pool.terminate()
-        if progress and rows:
+        if progress and rows and sys.stderr.isatty():
             sys.stderr.write("\n")  # end the progress bar's line before the error message
         raise
     finally:

@@ -58,11 +58,12 @@ IPOPT_OPTIONS: dict[str, object] = {
     # (T grew from 5.1 s to 7.7 s in 40 iterations); monotone from 1e-3 converged.
     "mu_strategy": "monotone",
     "mu_init": 1e-3,
-    # Decrease mu once the barrier problem is solved to 100 mu (default 10 mu): with 10, a
-    # warm-started fine solve (three_obstacles, SM) crawled for 500 iterations at mu = 1e-5
-    # with its dual infeasibility stuck at 1.4e-4, just above the 1e-4 needed; with 100 it
-    # converged in 58 iterations to a slightly better T.
-    "barrier_tol_factor": 100,
+    # Decrease mu once the barrier problem is solved to 1000 mu (default 10 mu): with 10,
+    # warm-started fine solves crawled at mu = 1e-5 with the dual infeasibility stuck just
+    # above 10 mu (three_obstacles SM: 545 iterations; hoist_over SM: 1349). Fine-stage
+    # iterations, same starts: hoist_over SM 1349 / 480 / 111 / 93 for 10 / 30 / 100 / 1000;
+    # three_obstacles SM 545 / - / 58 / 51, CM 62 / - / - / 51; T equal or slightly better.
+    "barrier_tol_factor": 1000,
     "tol": 1e-6,
     "constr_viol_tol": 1e-7,
     # Stop early ("acceptable") once the iterate is feasible to 1e-7, the complementarity is
