@@ -46,25 +46,9 @@ def three_obstacles():
     return load_scenario("three_obstacles")
 
 
-_PLANS: dict = {}
-
-
 @pytest.fixture(scope="session")
 def planned():
-    """``planned(name, model)``: a verified plan of a built-in scenario, solved once per session.
+    """``planned(name, model)``: a verified plan of a built-in scenario, solved once per session."""
+    from plan_cache import solved_plan
 
-    Planning costs seconds to a minute per solve on 2 cores; tests that only need *a*
-    real plan share these instead of solving again.
-    """
-    from drake_crane.planning import plan_trajectory
-    from drake_crane.scenario import load_scenario
-
-    def get(name: str, model: str):
-        key = (name, model)
-        if key not in _PLANS:
-            result = plan_trajectory(load_scenario(name), model, seed=0, progress=None)
-            assert result.success, result.summary()
-            _PLANS[key] = result.plan
-        return _PLANS[key]
-
-    return get
+    return solved_plan

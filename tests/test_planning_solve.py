@@ -23,17 +23,8 @@ from drake_crane.planning import plan_trajectory, recheck
 from drake_crane.planning.evaluator import PathSpec
 from drake_crane.planning.initial_guess import make_initial_guess
 from drake_crane.scenario import load_scenario, scenario_from_text
-
-_plans: dict = {}
-
-
-def _plan(name: str, model: str) -> Plan:
-    key = (name, model)
-    if key not in _plans:
-        result = plan_trajectory(load_scenario(name), model, seed=0, progress=None)
-        assert result.success, result.summary()
-        _plans[key] = result.plan
-    return _plans[key]
+from plan_cache import remember
+from plan_cache import solved_plan as _plan
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +33,7 @@ def cli_plan(tmp_path_factory) -> Plan:
     path = tmp_path_factory.mktemp("plans") / "hoist_over_CM.npz"
     assert cli_main(["plan", "hoist_over", "--model", "CM", "-o", str(path), "--seed", "0", "--quiet"]) == 0
     plan = load_plan(path)
-    _plans[("hoist_over", "CM")] = plan
+    remember("hoist_over", "CM", plan)
     return plan
 
 
