@@ -289,3 +289,22 @@ def test_side_by_side_panels(meshcat):
     # Inside its panel, each crane moves in the scenario's own coordinates.
     _, positions = mh.track(msgs, "/sim/NFM/plan/crane/payload", ".position")
     np.testing.assert_allclose(positions[0], scenario.start, atol=1e-9)
+
+
+def test_closed_loop_run_watched_live(meshcat):
+    """``simulate_plan(..., meshcat=...)`` wires the live visualizer into the closed loop."""
+    from drake_crane.simulation import simulate_plan
+
+    scenario = load_scenario("hoist_over")
+    plan = make_plan(scenario, duration=2.5, model="CM")
+    viz.clear_scene(meshcat)
+    watched = simulate_plan(scenario, plan, meshcat=meshcat, settle=0.5)
+    for path in ("/live/crane/payload/sphere", "/live/crane/rope/line", "/live/trail",
+                 "/obstacles/wall/box"):
+        assert meshcat.HasPath(path), path
+    # The last live frame shows the payload where the run ended.
+    matrix = mh.decode(meshcat._GetPackedTransform("/live/crane/payload"))["matrix"]
+    np.testing.assert_allclose(matrix[12:15], watched.payload[-1], atol=2e-3)
+    # Watching does not change the run beyond the integration accuracy.
+    plain = simulate_plan(scenario, plan, settle=0.5)
+    np.testing.assert_allclose(watched.payload[-1], plain.payload[-1], atol=1e-5)

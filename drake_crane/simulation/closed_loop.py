@@ -111,13 +111,15 @@ def plan_scenario(plan: Plan, fallback: Scenario) -> Scenario:
 def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = None, *,
                       friction: SimFrictionLaws | None = None, friction_variation: float = 0.0,
                       seed: int = 0, exact_rope_reaction: bool | None = None,
-                      planning_scenario: Scenario | None = None) -> ClosedLoop:
+                      planning_scenario: Scenario | None = None, meshcat=None) -> ClosedLoop:
     """Wire the closed loop for simulating ``plan`` on the crane of ``scenario``.
 
     ``friction`` overrides the simulator's friction laws (default: the scenario's CM,
     perturbed by ``friction_variation``/``seed``). ``planning_scenario`` provides the model
     the feedforward is computed with (default: the plan's embedded scenario). Run it with
     :func:`run_closed_loop`, which drives the feedforward knot by knot and the logger.
+    With a ``pydrake.geometry.Meshcat``, a ``visualization.CraneVisualizer`` on the plant's
+    state shows the run live (path ``/live``).
     """
     gains = gains or PIGains()
     era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else bool(exact_rope_reaction)
@@ -140,6 +142,9 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     builder.Connect(saturation.get_output_port(), plant.GetInputPort("actuation"))
     builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
+    if meshcat is not None:
+        from ..visualization import add_visualizer  # Meshcat only when asked for
+        add_visualizer(builder, plant.GetOutputPort("state"), meshcat, scenario)
 
     ports = {"state": plant.GetOutputPort("state"), "applied": saturation.get_output_port(),
              "feedback": controller.GetOutputPort("feedback"), "reference": source.GetOutputPort("reference"),
@@ -246,13 +251,15 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   friction_variation: float = 0.0, seed: int = 0, *, settle: float = SETTLE,
                   accuracy: float = ACCURACY, max_step: float = MAX_STEP,
                   witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
-                  friction: SimFrictionLaws | None = None) -> Simulation:
+                  friction: SimFrictionLaws | None = None, meshcat=None) -> Simulation:
     """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
+
+    ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
 
     Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
     payload, friction, modes, stick-slip events, settings, versions).
     """
-    loop = build_closed_loop(scenario, plan, gains, friction=friction,
+    loop = build_closed_loop(scenario, plan, gains, friction=friction, meshcat=meshcat,
                              friction_variation=friction_variation, seed=seed,
                              exact_rope_reaction=exact_rope_reaction)
     end_time = plan.duration + float(settle)
