@@ -17,9 +17,9 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from .friction import friction_laws  # noqa: E402
-from .geometry import point_box_signed_distance, rope_points  # noqa: E402
 from .io import Plan, Simulation  # noqa: E402
 from .scenario import Scenario, polynomial  # noqa: E402
+from .simulation.metrics import box_clearances  # noqa: E402
 
 MODEL_COLORS = {"CM": "#1f77b4", "SM": "#ff7f0e", "NFM": "#d62728"}
 MODELS = ("CM", "SM", "NFM")
@@ -120,16 +120,12 @@ def forces(scenario: Scenario, simulations: dict[str, Simulation], path: Path) -
     return _save(fig, path)
 
 
-def colliding_samples(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
-                      rope_samples: int = 50) -> np.ndarray:
-    """Mask (M,) of samples where the payload or any rope point is inside a box."""
-    trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=-1)
-    rope = rope_points(trolley, payload, rope_samples)
+def colliding_samples(scenario: Scenario, states: np.ndarray, payload: np.ndarray) -> np.ndarray:
+    """Mask (M,) of samples where the payload or any rope point is inside a box (the
+    simulation metrics' own clearances; the rope's last point is the payload)."""
     hit = np.zeros(len(states), dtype=bool)
-    for box in scenario.obstacles:
-        lo = np.array([box.x[0], box.y[0], box.z[0]])
-        hi = np.array([box.x[1], box.y[1], box.z[1]])
-        hit |= (point_box_signed_distance(rope, lo, hi) < 0).any(axis=1)
+    for _, _, rope in box_clearances(scenario, states, payload):
+        hit |= rope < 0
     return hit
 
 

@@ -150,3 +150,16 @@ def test_cli_main_job(tmp_path, capsys):
     for name in ("report.md", "replay.html", "gains.json", "fig_forces.png", "plan_NFM.npz", "sim_CM.npz"):
         assert (tmp_path / name).exists(), name
     assert (tmp_path / "replay.html").stat().st_size > 1_000_000
+
+
+def test_trajectory_figure_marks_the_metrics_collisions():
+    """The collision markers of the trajectory figure are the samples the metrics count."""
+    from sim_plans import make_plan
+
+    from drake_crane.figures import colliding_samples
+    from drake_crane.simulation import simulate_plan
+
+    scenario = load_scenario("hoist_over")
+    sim = simulate_plan(scenario, make_plan(scenario, duration=2.0), settle=0.2)  # straight through the wall
+    hit = colliding_samples(scenario, sim.states, sim.payload)
+    assert hit.sum() == sim.metrics["collisions"]["rope"]["samples"] > 0

@@ -83,14 +83,19 @@ class PlanResult:
         return "\n".join(lines)
 
 
-def guess_on_mesh(guess: Guess, N: int) -> Trajectory:
-    """The guess sampled at N + 1 equally spaced knots over its own duration."""
-    t = np.linspace(0.0, guess.T, N + 1)
-    d = guess.derivatives(t)
-    mid = guess.derivatives(0.5 * (t[1:] + t[:-1]))
-    snap = mid[..., 4]
+def _on_mesh(derivatives, T: float, N: int) -> Trajectory:
+    """Knots on N equal intervals of [0, T] from ``derivatives(t) -> (..., 3, 5)``; the snap of
+    each interval is its midpoint value, and the last one is zero."""
+    t = np.linspace(0.0, T, N + 1)
+    d = derivatives(t)
+    snap = derivatives(0.5 * (t[1:] + t[:-1]))[..., 4]
     snap[-1] = 0.0
     return Trajectory(t=t, flat=d[..., :4].reshape(N + 1, 12), snap=snap)
+
+
+def guess_on_mesh(guess: Guess, N: int) -> Trajectory:
+    """The guess sampled at N + 1 equally spaced knots over its own duration."""
+    return _on_mesh(guess.derivatives, guess.T, N)
 
 
 def resample(traj: Trajectory, N: int) -> Trajectory:
@@ -98,12 +103,7 @@ def resample(traj: Trajectory, N: int) -> Trajectory:
     plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=np.zeros((len(traj.t), 10)),
                    forces=np.zeros((len(traj.t), 3)), model="CM", scenario="", solve_time=0.0,
                    success=False)
-    t = np.linspace(0.0, traj.T, N + 1)
-    d = plan.derivatives_at(t)
-    mid = plan.derivatives_at(0.5 * (t[1:] + t[:-1]))
-    snap = mid[..., 4]
-    snap[-1] = 0.0
-    return Trajectory(t=t, flat=d[..., :4].reshape(N + 1, 12), snap=snap)
+    return _on_mesh(plan.derivatives_at, traj.T, N)
 
 
 def knot_forces(scenario: Scenario, model, traj: Trajectory, v_eps: float):

@@ -35,7 +35,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..geometry import rope_points
+from ..geometry import box_bounds, rope_points
 from ..scenario import Scenario
 
 ROPE_SAMPLES = 50
@@ -60,23 +60,28 @@ def _collision_summary(t: np.ndarray, signed: np.ndarray) -> dict:
             "min_clearance": float(np.min(signed)) if len(signed) else None}
 
 
+def box_clearances(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
+                   rope_samples: int = ROPE_SAMPLES):
+    """Per obstacle: (name, payload signed distance (M,), smallest rope signed distance (M,))
+    [m], the rope sampled at ``rope_samples`` points from trolley to payload (both included)."""
+    trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=-1)
+    rope = rope_points(trolley, payload, rope_samples)  # (M, R, 3)
+    for i, box in enumerate(scenario.obstacles):
+        lo, hi = box_bounds(box)
+        yield (box.name or f"box_{i}", signed_distance(payload, lo, hi),
+               signed_distance(rope, lo, hi).min(axis=1))
+
+
 def collisions(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
                rope_samples: int = ROPE_SAMPLES) -> dict:
     """Payload and rope collisions with every obstacle (see the module docstring)."""
-    trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(t))], axis=-1)
-    rope = rope_points(trolley, payload, rope_samples)  # (M, R, 3)
     boxes = {}
     payload_min = np.full(len(t), np.inf)
     rope_min = np.full(len(t), np.inf)
-    for i, box in enumerate(scenario.obstacles):
-        lo = np.array([box.x[0], box.y[0], box.z[0]], float)
-        hi = np.array([box.x[1], box.y[1], box.z[1]], float)
-        sd_payload = signed_distance(payload, lo, hi)
-        sd_rope = signed_distance(rope, lo, hi).min(axis=1)
+    for name, sd_payload, sd_rope in box_clearances(scenario, states, payload, rope_samples):
         payload_min = np.minimum(payload_min, sd_payload)
         rope_min = np.minimum(rope_min, sd_rope)
-        boxes[box.name or f"box_{i}"] = {"payload": _collision_summary(t, sd_payload),
-                                         "rope": _collision_summary(t, sd_rope)}
+        boxes[name] = {"payload": _collision_summary(t, sd_payload), "rope": _collision_summary(t, sd_rope)}
     if not scenario.obstacles:
         empty = {"samples": 0, "max_depth": 0.0, "first_time": None, "min_clearance": None}
         return {"payload": dict(empty), "rope": dict(empty), "any": False, "boxes": {},
