@@ -8,11 +8,11 @@ from hypothesis import given, strategies as st
 
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
-from drake_crane.geometry import segment_box_distance
+from drake_crane.geometry import box_bounds, point_box_distance, segment_box_distance
 from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weights, \
     sample_derivatives, segment_box_closest
 from drake_crane.planning.initial_guess import Guess, hanging_clearance, make_initial_guess, \
-    rrt_star_path
+    point_clearance, rrt_star_path
 from drake_crane.planning.planner import guess_on_mesh, resample
 from drake_crane.planning.problem import Mesh, TrajectoryProblem
 from drake_crane.planning.recheck import dense_samples, recheck
@@ -140,6 +140,21 @@ def test_problem_roundtrip_and_linear_dynamics(hoist, hoist_guess):
     lin = problem.prog.linear_equality_constraints()[0]
     A = lin.evaluator().GetDenseA()
     assert np.max(np.abs(A @ x - lin.evaluator().lower_bound())) < 1e-9
+
+
+@given(st.floats(-0.1, 1.1), st.floats(-0.1, 1.1), st.floats(-1.0, -0.05))
+def test_rrt_validity_clearance_is_the_hanging_rope_distance(x, y, z):
+    """The scalar RRT* check equals the vectorized one and the exact distance of the vertical
+    rope segment (trolley plane -> payload) computed independently."""
+    scenario = load_scenario("three_obstacles")
+    boxes = [box_bounds(b) for b in scenario.obstacles]
+    tuples = [(tuple(lo), tuple(hi)) for lo, hi in boxes]
+    p = np.array([x, y, z])
+    rope = min(float(segment_box_distance(np.array([x, y, 0.0]), p, lo, hi)[0]) for lo, hi in boxes)
+    payload = min(float(point_box_distance(p, lo, hi)) for lo, hi in boxes)
+    assert point_clearance(tuples, x, y, z) == pytest.approx(float(hanging_clearance(scenario, p)), abs=1e-12)
+    assert point_clearance(tuples, x, y, z) == pytest.approx(rope, abs=1e-7)
+    assert point_clearance(tuples, x, y, z, payload_only=True) == pytest.approx(payload, abs=1e-12)
 
 
 def test_rrt_star_is_seeded_and_clear(hoist):

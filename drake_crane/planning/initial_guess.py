@@ -20,6 +20,7 @@ Units: m, s.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +78,23 @@ def hanging_clearance(scenario: Scenario, p: np.ndarray, payload_only: bool = Fa
     return best
 
 
+def point_clearance(boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]],
+                    x: float, y: float, z: float, payload_only: bool = False) -> float:
+    """:func:`hanging_clearance` of one payload point [m], in plain floats (RRT*'s validity
+    check calls it ~10^5 times; numpy's per-call overhead made it 4 s of a plan).
+
+    ``boxes`` are (lo, hi) corner tuples. The hanging rope contains the payload, so its
+    distance is the minimum of the two.
+    """
+    best = math.inf
+    for (x0, y0, z0), (x1, y1, z1) in boxes:
+        dx = max(0.0, x0 - x, x - x1)
+        dy = max(0.0, y0 - y, y - y1)
+        dz = max(0.0, z0 - z, z - z1) if payload_only else max(0.0, z0, z - z1)
+        best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz))
+    return best
+
+
 def _segment_valid(scenario: Scenario, a: np.ndarray, b: np.ndarray, clearance: float,
                    step: float = 0.002, payload_only: bool = False) -> bool:
     n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
@@ -118,9 +136,10 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
 
+    boxes = [(tuple(lo), tuple(hi)) for lo, hi in map(box_bounds, scenario.obstacles)]
+
     def valid(state) -> bool:
-        p = np.array([state[0], state[1], state[2]])
-        return bool(hanging_clearance(scenario, p, payload_only) >= clearance)
+        return point_clearance(boxes, state[0], state[1], state[2], payload_only) >= clearance
 
     ss.setStateValidityChecker(valid)
     s0 = space.allocState()

@@ -4,9 +4,11 @@
 
 Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spacing):
 
-1. coarse solves with knot spacing ``coarse_levels`` x dt (default 80 ms, then 40 ms): the
+1. coarse solves with knot spacing ``coarse_levels`` x dt (default 80, 40 and 20 ms): the
    quasi-Newton iterations that take the slow RRT* guess to the neighbourhood of the
-   optimum are cheap there (39-200 intervals instead of 300-500);
+   optimum are cheap there (19-250 intervals instead of 260-500). The 20 ms level halved
+   the fine solve's iterations (hoist_over SM: 99 -> 33 fine iterations, solve 19.6 s ->
+   12.8 s; T 0.01 % higher);
 2. the fine solve with N = round(T / dt) intervals (spacing within 10 % of ``planner.dt``),
    started from the previous solution resampled exactly (a piecewise quartic is also one on
    the finer mesh), with warm-start IPOPT options and, by default, only the path rows that
@@ -121,7 +123,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                     spec: PathSpec | None = None, v_eps: float = DEFAULT_V_EPS,
                     mesh_ratio: float = 0.5, remesh_tolerance: float = 0.08,
                     max_remesh: int = 3, scales: np.ndarray | None = None,
-                    guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4),
+                    guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4, 2),
                     screen: bool = True) -> PlanResult:
     """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
 
