@@ -23,6 +23,22 @@ from .geometry import box_bounds, point_box_distance, segment_box_distance
 NAN = float("nan")
 
 
+class _StrictLoader(pyyaml.SafeLoader):
+    """PyYAML's safe loader, but a key given twice in one mapping is an error (PyYAML and
+    ``yaml_load_typed`` silently keep the last value)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise pyyaml.constructor.ConstructorError(
+                    None, None, f"key '{key}' is given twice (first at line {seen[key] + 1})",
+                    key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
 @dataclass
 class AxisFriction:
     """Friction of a travel axis (X or Y): direction-dependent viscous and dry parts."""
@@ -153,7 +169,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
     """Parse YAML text into a validated :class:`Scenario`."""
     try:
-        raw = pyyaml.safe_load(text)
+        raw = pyyaml.load(text, Loader=_StrictLoader)
     except pyyaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""

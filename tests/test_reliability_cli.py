@@ -57,6 +57,8 @@ def edit(old: str, new: str, text: str = BASE) -> str:
 BAD_SCENARIOS = [
     ("malformed_yaml", edit("  gravity: 9.81\n", "  gravity: [9.81\n"), None, "malformed YAML at line 7, column 12"),
     ("not_a_mapping", "- just\n- a list\n", None, "top level must be a mapping"),
+    ("duplicate_key", edit("  mass_payload: 0.5\n", "  mass_payload: 0.5\n  mass_payload: 5.0\n"), None,
+     "key 'mass_payload' is given twice"),
     ("unknown_field", edit("  mass_payload: 0.5\n", "  mass_payload: 0.5\n  mass_hook: 0.1\n"),
      "crane.mass_hook", "unknown field"),
     ("unknown_nested_field", edit("      dry: 1.0\n", "      dry: 1.0\n      drag: 2.0\n"),
@@ -122,7 +124,11 @@ def test_bad_scenario_plan_exits_2_naming_file_field_problem(tmp_path, capsys, c
     assert files_in(tmp_path) == {"scenario.yaml"}  # no plan, no temporary file
 
 
-@pytest.mark.parametrize("case", [BAD_SCENARIOS[2], BAD_SCENARIOS[16]], ids=["unknown_field", "start_inside_box"])
+BAD_BY_ID = {c[0]: c for c in BAD_SCENARIOS}
+
+
+@pytest.mark.parametrize("case", [BAD_BY_ID["unknown_field"], BAD_BY_ID["start_inside_box"]],
+                         ids=["unknown_field", "start_inside_box"])
 @pytest.mark.parametrize("command", ["simulate", "study", "run"])
 def test_bad_scenario_other_commands_exit_2(tmp_path, capsys, case, command):
     _, text, field, problem = case
