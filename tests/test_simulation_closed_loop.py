@@ -74,13 +74,30 @@ def test_simulation_file_content(cm_sim, tmp_path):
 def test_accuracy_tightened_10x_does_not_change_results(cm_plan, cm_sim):
     tight = simulate_plan(SCENARIO, cm_plan, accuracy=ACCURACY / 10, witness_isolation=1e-6)
     a, b = cm_sim.metrics, tight.metrics
-    assert abs(a["max_tracking_error"] - b["max_tracking_error"]) < 1e-6  # measured 2e-12
-    assert abs(a["residual_oscillation"] - b["residual_oscillation"]) < 1e-6  # measured 1e-7
-    assert abs(a["stop_time"]["crane"] - b["stop_time"]["crane"]) < 1e-4  # measured 5e-6 s
+    # Measured with the switch forecast (without it: 2e-12, 1.1e-7, 5e-6 s, 1.2e-7 m).
+    assert abs(a["max_tracking_error"] - b["max_tracking_error"]) < 1e-6  # measured 3e-12
+    assert abs(a["residual_oscillation"] - b["residual_oscillation"]) < 1e-6  # measured 5e-9
+    assert abs(a["stop_time"]["crane"] - b["stop_time"]["crane"]) < 1e-4  # measured 7e-8 s
     assert abs(a["final"]["goal_error"] - b["final"]["goal_error"]) < 1e-6
     for k in a["iae"]:
         assert abs(a["iae"][k] - b["iae"][k]) < 1e-7
-    np.testing.assert_allclose(cm_sim.payload, tight.payload, atol=1e-6)  # measured 1.2e-7 m
+    np.testing.assert_allclose(cm_sim.payload, tight.payload, atol=1e-6)  # measured 3.8e-8 m
+
+
+def test_switch_forecast_only_moves_the_integrator_stops(cm_plan, cm_sim):
+    """The runner's forecast stops (just short of predicted mode switches, so that Drake
+    isolates them from a short bracket) change where the integrator stops, nothing else:
+    the same switches at the same times (to the isolation window), the same payload path to
+    integration accuracy, far fewer steps."""
+    plain = simulate_plan(SCENARIO, cm_plan, switch_forecast=False)
+    fast, slow = cm_sim.metrics["solver"], plain.metrics["solver"]
+    assert fast["switch_forecast"] and fast["forecast_stops"] > 0 and slow["forecast_stops"] == 0
+    assert fast["steps"] < 0.9 * slow["steps"]  # measured 870 vs 1017
+    a, b = cm_sim.extras["switch_events"], plain.extras["switch_events"]
+    np.testing.assert_array_equal(a[:, 1:], b[:, 1:])
+    np.testing.assert_allclose(a[:, 0], b[:, 0], rtol=0, atol=2e-5)  # measured 5e-6 s
+    np.testing.assert_allclose(cm_sim.payload, plain.payload, rtol=0, atol=1e-6)  # measured 1.2e-7 m
+    assert abs(cm_sim.metrics["max_tracking_error"] - plain.metrics["max_tracking_error"]) < 1e-6
 
 
 def test_friction_variation_is_seeded_and_matters(cm_plan, cm_sim):

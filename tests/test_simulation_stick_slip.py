@@ -127,6 +127,44 @@ def test_stuck_friction_zeroes_stuck_accelerations_exactly():
         np.testing.assert_allclose(acc[3:], reference[3:], atol=1e-12)
 
 
+def test_one_witness_per_mode_set_is_the_minimum_of_the_axis_conditions():
+    """The active witness of a mode set is the minimum of the per-axis switch conditions
+    (+-v + eps_v slipping, min(C_pos - f, C_neg + f) + eps_f stuck), which the plant also
+    reports with their rates (SwitchConditions, for the runner's forecast)."""
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(StickSlipCranePlant(CRANE, False, [0.3, 0.3, -0.6]))
+    law = builder.AddSystem(FrictionLawSystem(LAWS))
+    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
+    builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
+    builder.ExportInput(plant.GetInputPort("actuation"), "actuation")
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    rng = np.random.default_rng(5)
+    for modes in ([0, 0, 0], [1, 0, -1], [-1, 1, 1], [0, -1, 0]):
+        x = rest_state([0.3, 0.3, -0.6])
+        x[6] += 0.04
+        x[7] = 0.1
+        for k, m in enumerate(modes):
+            x[2 * k + 1] = 0.0 if m == STUCK else m * rng.uniform(1e-3, 0.2)
+        pctx.SetContinuousState(x)
+        pctx.SetDiscreteState(0, np.asarray(modes, float))
+        F = [rng.uniform(-2, 2), rng.uniform(-2, 2), HOLD + rng.uniform(-0.5, 0.5)]
+        diagram.GetInputPort("actuation").FixValue(ctx, F)
+        assert len(plant.GetWitnessFunctions(pctx)) == 1
+        got_modes, terms, rates = plant.SwitchConditions(pctx)
+        assert got_modes == tuple(modes)
+        acc, f, margins = constrained_dynamics(CRANE, x.tolist(), F, LAWS.law_vector(x), modes, False)
+        for k, m in enumerate(modes):
+            if m == STUCK:
+                assert terms[k] == pytest.approx(min(margins[2 * k], margins[2 * k + 1]) + 1e-9, abs=1e-12)
+                assert rates[k] is None
+            else:
+                assert terms[k] == pytest.approx(m * x[2 * k + 1] + 1e-12, abs=0, rel=1e-15)
+                assert rates[k] == pytest.approx(m * acc[k], rel=1e-12, abs=1e-12)
+        assert plant._switch_witness(tuple(modes))(pctx) == min(terms)
+
+
 def test_resolve_modes_reversal_goes_through_stick():
     """At a velocity zero crossing the axis sticks (v = 0 exactly) and breaks away only if
     pushed beyond its bound, in the direction it is pushed."""

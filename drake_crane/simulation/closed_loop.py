@@ -28,12 +28,26 @@ Choices (measured, see ``tests/test_simulation_closed_loop.py`` and
   integrator's target accuracy to ``accuracy`` *after* it, so switches are isolated to
   ``WITNESS_ISOLATION = 1e-5 s`` independently of the integration accuracy (isolation steps
   dominated the cost when both were tied together).
+* Switch forecast (``switch_forecast=True``): Drake's isolation only bisects leftward from
+  the end of the step in which a witness triggered and, each time the midpoint has not
+  triggered yet, carries on from there with a full step again, so a switch cost ~25 steps
+  (a third to 40 % of all steps on three_obstacles). At every stop the runner predicts the
+  next switch from the plant's switch conditions (linear: exact rates for the velocities, a
+  secant between stops for the stick margins, ``StickSlipCranePlant.SwitchConditions``) and,
+  if it falls before the next stop, stops ``FORECAST_LEAD = 0.1`` of the predicted gap
+  short of it (at least one isolation window), up to ``FORECAST_STOPS = 8`` times per
+  interval, and finally one window past it: Drake then isolates the switch from a bracket
+  of a few windows. Only where the integrator stops changes (same isolation window, same
+  accuracy): 7-43 % fewer steps on planner plans; against accuracy-1e-7 references the
+  payload path error is the same as without it (and one marginal re-stick that the plain
+  stepping missed is found). See docs/SIMULATION.md.
 """
 
 from __future__ import annotations
 
 import functools
 import json
+import math
 import time
 from dataclasses import dataclass
 from typing import Sequence
@@ -59,6 +73,8 @@ _ISOLATION_SCALE = 0.01  # Drake: isolation window = 0.01 * context accuracy * 1
 MAX_STEP = 0.02  # [s]
 SAMPLE_PERIOD = 0.01  # output sampling after the plan (and at most 1.25x this during it) [s]
 INTEGRATOR = "runge_kutta3"
+FORECAST_LEAD = 0.1  # stop this fraction of the predicted time to a switch short of it
+FORECAST_STOPS = 8  # at most this many forecast stops per sample interval
 
 # Logged ports (payload position and unsaturated command are derived from these afterwards:
 # payload = dynamics.payload_position_from_state(state), command = u_ff + u_fb).
@@ -198,16 +214,60 @@ def sample_schedule(knots: Sequence[float], end_time: float, sample_period: floa
     return out
 
 
+class _SwitchForecast:
+    """Linear forecast of the next mode switch from the plant's switch conditions
+    (``StickSlipCranePlant.SwitchConditions``) at the runner's stops: the time at which the
+    first decreasing term reaches zero, with the exact rate of a slipping axis's term
+    (its acceleration) and, for a stuck axis, the secant through the last two stops in the
+    same mode set (inf when nothing is predicted)."""
+
+    def __init__(self, plant: StickSlipCranePlant, plant_context):
+        self._plant, self._context = plant, plant_context
+        self._last: tuple | None = None
+        self.time = math.inf
+
+    def observe(self, t: float) -> None:
+        modes, terms, rates = self._plant.SwitchConditions(self._context)
+        last = self._last
+        best = math.inf
+        secant = last is not None and last[0] == modes and t > last[1]
+        if secant:
+            dt, previous = t - last[1], last[2]
+            for w, rate, w0 in zip(terms, rates, previous):
+                if rate is None:
+                    rate = (w - w0) / dt
+                if rate < 0.0 and w > 0.0:
+                    best = min(best, t - w / rate)
+        else:
+            for w, rate in zip(terms, rates):
+                if rate is not None and rate < 0.0 and w > 0.0:
+                    best = min(best, t - w / rate)
+        self._last = (modes, t, terms)
+        self.time = best
+
+    def stop_before(self, now: float, target: float, isolation: float) -> float | None:
+        """Where to stop before advancing to ``target`` (None: go straight there): a lead
+        of FORECAST_LEAD times the predicted gap (at least ``isolation``) short of the
+        predicted switch, or ``isolation`` past it once it is within two isolation windows
+        (then Drake isolates it from a bracket of a few windows)."""
+        gap = self.time - now
+        stop = self.time - max(FORECAST_LEAD * gap, isolation) if gap > 2.0 * isolation else self.time + isolation
+        return stop if now < stop < target - isolation else None
+
+
 def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCURACY,
                     max_step: float = MAX_STEP, integrator: str = INTEGRATOR,
-                    witness_isolation: float = WITNESS_ISOLATION, sample_period: float = SAMPLE_PERIOD
-                    ) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
+                    witness_isolation: float = WITNESS_ISOLATION, sample_period: float = SAMPLE_PERIOD,
+                    switch_forecast: bool = True) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
     """Simulate from rest to ``end_time`` [s]: returns (t, signals, solver statistics, wall [s]).
 
     The simulation advances sample by sample (``sample_schedule``): at each knot the
     feedforward source switches to the next piece and the plant re-checks its stick modes
     (a stuck axis whose bound the jump of u_ff exceeded breaks away right there), then the
-    logger is published (so a sample at a knot holds the values just after it).
+    logger is published (so a sample at a knot holds the values just after it). With
+    ``switch_forecast`` it also stops just short of predicted mode switches (see the module
+    docstring; no samples there). Statistics: integrator steps and derivative evaluations,
+    re-initializations after a knot check, forecast stops.
     """
     simulator = Simulator(loop.diagram)
     ResetIntegratorFromFlags(simulator, integrator, max_step)
@@ -219,7 +279,7 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
     loop.plant.SetRestState(plant_context, loop.initial_payload)
     loop.feedforward.SetSegment(source_context, 0)
     loop.plant.ClearEvents()
-    stats = {"steps": 0, "derivative_evaluations": 0, "reinitializations": 0}
+    stats = {"steps": 0, "derivative_evaluations": 0, "reinitializations": 0, "forecast_stops": 0}
 
     def collect() -> None:
         stats["steps"] += integ.get_num_steps_taken()
@@ -229,7 +289,18 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
     simulator.Initialize()
     integ.set_target_accuracy(accuracy)  # after Initialize, which copies the context accuracy
     loop.diagram.ForcedPublish(context)
+    forecast = _SwitchForecast(loop.plant, plant_context) if switch_forecast else None
+    if forecast is not None:
+        forecast.observe(context.get_time())
     for t, knot, publish in sample_schedule(loop.feedforward.knots, end_time, sample_period):
+        if forecast is not None:
+            for _ in range(FORECAST_STOPS):
+                stop = forecast.stop_before(context.get_time(), t, witness_isolation)
+                if stop is None:
+                    break
+                simulator.AdvanceTo(stop)
+                stats["forecast_stops"] += 1
+                forecast.observe(stop)
         simulator.AdvanceTo(t)
         if knot is not None:
             loop.feedforward.SetSegment(source_context, knot)
@@ -239,6 +310,8 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
                 simulator.Initialize(InitializeParams(suppress_initialization_events=True))
                 integ.set_target_accuracy(accuracy)
                 stats["reinitializations"] += 1
+        if forecast is not None:
+            forecast.observe(t)
         if publish:
             loop.diagram.ForcedPublish(context)
     collect()
@@ -251,10 +324,11 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   friction_variation: float = 0.0, seed: int = 0, *, settle: float = SETTLE,
                   accuracy: float = ACCURACY, max_step: float = MAX_STEP,
                   witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
-                  friction: SimFrictionLaws | None = None, meshcat=None) -> Simulation:
+                  friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True) -> Simulation:
     """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
 
     ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
+    ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
 
     Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
     payload, friction, modes, stick-slip events, settings, versions).
@@ -264,7 +338,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                              exact_rope_reaction=exact_rope_reaction)
     end_time = plan.duration + float(settle)
     t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
-                                           witness_isolation=witness_isolation, sample_period=sample_period)
+                                           witness_isolation=witness_isolation, sample_period=sample_period,
+                                           switch_forecast=switch_forecast)
     data["payload"] = payload_position_from_state(data["state"])
     data["command"] = data["feedforward"] + data["feedback"]
     planned = plan.derivatives_at(t)[..., 0]
@@ -278,6 +353,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                          "steps": int(stats["steps"]),
                          "derivative_evaluations": int(stats["derivative_evaluations"]),
                          "reinitializations": int(stats["reinitializations"]),
+                         "switch_forecast": bool(switch_forecast),
+                         "forecast_stops": int(stats["forecast_stops"]),
                          "mode_switches": len(events), "wall_time": wall,
                          "real_time_factor": end_time / wall if wall > 0 else float("inf")}
     gains = loop.controller.gains

@@ -114,12 +114,23 @@ def feedforward_segments(plan: Plan, scenario: Scenario, exact_rope_reaction: bo
     return segments, np.concatenate([final.state[0:5:2], final.forces])
 
 
-def _segment_polynomials(coefficients: np.ndarray, width: float) -> np.ndarray:
-    """A (6, 1) matrix of Drake ``Polynomial`` in local time t - a from coefficients in
-    s = (t - a) / width (highest degree first)."""
-    scale = width ** -np.arange(NODES)  # c_j s^j = (c_j / width^j) (t - a)^j
-    ascending = coefficients[::-1] * scale[:, None]
-    return np.array([[Polynomial(ascending[:, v])] for v in range(6)])
+def _segment_polynomials(segments: list[tuple]) -> list[np.ndarray]:
+    """Per segment ``(a, b, coefficients)``: a (6, 1) matrix of Drake ``Polynomial`` in local
+    time t - a, from the coefficients in s = (t - a) / (b - a) (highest degree first). The
+    scaling is done for all segments at once (numpy), the Polynomials one by one."""
+    if not segments:
+        return []
+    coefficients = np.stack([c for _, _, c in segments])  # (S, NODES, 6)
+    widths = np.array([b - a for a, b, _ in segments])
+    scale = widths[:, None] ** -np.arange(NODES)  # c_j s^j = (c_j / width^j) (t - a)^j
+    ascending = np.ascontiguousarray((coefficients[:, ::-1, :] * scale[:, :, None]).transpose(0, 2, 1))
+    out = []
+    for rows in ascending:  # (6 channels, NODES)
+        matrix = np.empty((6, 1), dtype=object)
+        for v in range(6):
+            matrix[v, 0] = Polynomial(rows[v])
+        out.append(matrix)
+    return out
 
 
 _TABLES: "OrderedDict[tuple, tuple]" = OrderedDict()  # the study simulates a plan many times
@@ -142,17 +153,14 @@ def _tables(plan: Plan, scenario: Scenario, exact_rope_reaction: bool | None):
     held = np.array([[Polynomial([float(v)])] for v in held_values])
     trajectories = []
     for parity in (0, 1):
-        breaks, matrices = [], []
-        for k in range(parity, n + 1, 2):
-            if k == n:  # after the end: the held rest values
-                breaks.append(T)
-                matrices.append(held)
-                continue
-            for a, b, c in segments[k]:
-                breaks.append(a)
-                matrices.append(_segment_polynomials(c, b - a))
-            # The last segment of piece k runs on to the next break: the start of the next
-            # piece of this parity, t_k+2 (or `far`), so piece k covers [t_k, t_k+1].
+        pieces = [seg for k in range(parity, n, 2) for seg in segments[k]]
+        matrices = _segment_polynomials(pieces)
+        breaks = [a for a, _, _ in pieces]
+        # The last segment of piece k runs on to the next break: the start of the next piece
+        # of this parity, t_k+2 (or the held values), so piece k covers [t_k, t_k+1].
+        if (n - parity) % 2 == 0:  # this parity holds the rest values after the end (k = n)
+            breaks.append(T)
+            matrices.append(held)
         breaks.append(far)
         trajectories.append(PiecewisePolynomial(matrices, breaks))
     _TABLES[key] = (plan, segments, held_values, tuple(trajectories))
@@ -182,7 +190,7 @@ class FeedforwardSource(Diagram):
         super().__init__()
         self.plan = plan
         self._segments, self._held, trajectories = _tables(plan, scenario, exact_rope_reaction)
-        self._starts = [[seg[0] for seg in pieces] for pieces in self._segments]
+        self._starts = None  # segment start times per piece, for values() (made on first use)
         self._knots = plan.t.tolist()
         builder = DiagramBuilder()
         self._switch = builder.AddNamedSystem("piece_switch", PortSwitch(6))
@@ -193,6 +201,8 @@ class FeedforwardSource(Diagram):
             builder.Connect(source.get_output_port(), port)
             ports.append(port.get_index())
         self._parity_ports = ports
+        # The selector values of the two parities, made once (SetSegment runs at every knot).
+        self._selectors = [AbstractValue.Make(InputPortIndex(int(p))) for p in ports]
         split = builder.AddNamedSystem("split", Demultiplexer([3, 3]))
         builder.Connect(self._switch.get_output_port(), split.get_input_port())
         builder.ExportOutput(split.get_output_port(0), "reference")
@@ -219,8 +229,7 @@ class FeedforwardSource(Diagram):
         is this diagram's context. Fixes the piece switch's selector (an input of the
         switch left unconnected on purpose) in the context."""
         switch_context = self.GetMutableSubsystemContext(self._switch, context)
-        selector = InputPortIndex(self._parity_ports[int(k) % 2])
-        self._switch.get_port_selector_input_port().FixValue(switch_context, AbstractValue.Make(selector))
+        self._switch.get_port_selector_input_port().FixValue(switch_context, self._selectors[int(k) % 2])
 
     def values(self, t: float, k: int | None = None) -> np.ndarray:
         """[x_t, y_t, L, F_x, F_y, F_l] at time ``t`` [s] on piece ``k`` (default: the piece
@@ -229,6 +238,8 @@ class FeedforwardSource(Diagram):
         if k >= len(self._segments):
             return self._held
         pieces = self._segments[k]
+        if self._starts is None:
+            self._starts = [[seg[0] for seg in p] for p in self._segments]
         a, b, c = pieces[max(0, bisect.bisect_right(self._starts[k], t) - 1)] if len(pieces) > 1 else pieces[0]
         s = (t - a) / (b - a)
         value = c[0]

@@ -12,14 +12,18 @@ Why the mode lives in the plant
   perturbed CM, ...) without touching the plant.
 
 Mode logic (per axis k with velocity v_k)
-  * slipping + : friction ``f = D+ v + C_pos(x)``; witness ``v + eps_v`` (positive then
-    non-positive) -> velocity reached zero -> stick.
-  * slipping - : friction ``f = D- v - C_neg(x)``; witness ``-v + eps_v``.
+  * slipping + : friction ``f = D+ v + C_pos(x)``; switch condition ``v + eps_v`` (positive
+    then non-positive) -> velocity reached zero -> stick.
+  * slipping - : friction ``f = D- v - C_neg(x)``; condition ``-v + eps_v``.
   * stuck      : ``v = 0`` exactly, position derivative and acceleration exactly zero; the
     friction ``f_k`` is the force that keeps every stuck axis still (a small linear solve,
-    since ``dynamics.accelerations`` is affine in the friction forces). Witness
+    since ``dynamics.accelerations`` is affine in the friction forces). Condition
     ``min(C_pos(x) - f_k, C_neg(x) + f_k) + eps_f``: non-positive once the push exceeds the
     bound toward + (C_pos) or toward - (C_neg).
+  * One witness function per mode set (27, declared in the constructor): the minimum of the
+    three axes' conditions. It goes positive -> non-positive exactly when the first axis
+    condition does, and the event re-resolves all axes whichever switched, so this is the
+    same hybrid logic as one witness per axis with a third of the witness evaluations.
   * At every switch :func:`resolve_modes` recomputes a consistent mode set: axes whose
     velocity reached zero stick; a stuck axis whose required force exceeds its bound
     (by eps_f or more) breaks away in the direction it is pushed (the worst one first, then the rest
@@ -34,6 +38,7 @@ before it sticks); they are far below any physical scale.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -57,6 +62,7 @@ POSITION_INDEX = (0, 2, 4)
 EPS_V = 1e-12  # [m/s] witness offset after a switch
 EPS_F = 1e-9  # [N] witness offset of the break-away bounds
 NO_MARGIN = 1e30  # margin reported for a slipping axis [N]
+_MODE_NAMES = {STUCK: "stuck", SLIP_POS: "slipping +", SLIP_NEG: "slipping -"}
 
 
 def _horner(coefficients: Sequence[float], x: float) -> float:
@@ -193,24 +199,21 @@ class FrictionLawSystem(Diagram):
         builder.BuildInto(self)
 
 
-def affine_accelerations(crane: Crane, state: Sequence[float], exact_rope_reaction: bool
-                         ) -> tuple[list[float], list[list[float]]]:
-    """``dynamics.accelerations`` as an affine map of the net forces G = F - f (floats).
+def _crane_constants(crane: Crane) -> tuple[float, float, float, float, float]:
+    """(g, m_p, J_l, 1 / M_x, 1 / M_y) of a crane: the constants of the hot path."""
+    return (float(crane.gravity), float(crane.mass_payload), float(crane.inertia_hoist),
+            1.0 / crane.mass_x, 1.0 / crane.mass_y)
 
-    Returns (c, B) with accelerations ``acc = c + B @ G``, acc = (x_t'', y_t'', L'',
-    alpha'', beta''), G = (F_x - f_x, F_y - f_y, F_l - f_l). Same equations as
-    ``dynamics.accelerations`` (checked against it in the tests), written with ``math`` on
-    Python floats because it is the simulator's hot path.
-    """
+
+def _affine(constants: tuple[float, ...], state: Sequence[float], exact_rope_reaction: bool) -> tuple[float, ...]:
+    """The affine map of :func:`affine_accelerations` as one flat tuple
+    ``(c (5), B row by row (15))`` (no nested lists: the simulator's hot path)."""
+    g, m_p, J_l, xx, yy = constants
     x_t, xd, y_t, yd, L, Ld, a, ad, b, bd = state
-    g, m_p, J_l = crane.gravity, crane.mass_payload, crane.inertia_hoist
-    M_x, M_y = crane.mass_x, crane.mass_y
     sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
     s1 = sa * sb
     # Each acceleration as constant (..0) and coefficients of G_x, G_y, G_l (..x, ..y, ..l).
-    xx = 1.0 / M_x
     xl = -s1 * xx  # x_t'' = xx G_x + xl G_l (paper form)
-    yy = 1.0 / M_y
     yl = -ca * yy  # y_t'' = yy G_y + yl G_l
     n0 = m_p * L * (ad * ad + bd * bd * sa * sa) + m_p * g * cb * sa  # eq. (3) numerator
     nx, ny, nl = -m_p * s1 * xx, -m_p * ca * yy, 1.0 - m_p * (ca * yl + s1 * xl)
@@ -229,25 +232,99 @@ def affine_accelerations(crane: Crane, state: Sequence[float], exact_rope_reacti
     A0 = pa * Y0 - pb * X0 + (g * ca * cb + L * bd * bd * ca * sa - 2.0 * Ld * ad) / L
     q = -cb / (L * sa)  # beta'' = q x_t'' + ...
     B0 = q * X0 + (-g * sb - 2.0 * Ld * bd * sa - 2.0 * L * ad * bd * ca) / (L * sa)
-    return ([X0, Y0, L0, A0, B0],
-            [[Xx, Xy, Xl], [Yx, Yy, Yl], [Lx, Ly, Ll],
-             [pa * Yx - pb * Xx, pa * Yy - pb * Xy, pa * Yl - pb * Xl], [q * Xx, q * Xy, q * Xl]])
+    return (X0, Y0, L0, A0, B0, Xx, Xy, Xl, Yx, Yy, Yl, Lx, Ly, Ll,
+            pa * Yx - pb * Xx, pa * Yy - pb * Xy, pa * Yl - pb * Xl, q * Xx, q * Xy, q * Xl)
 
 
-def _solve_small(A: list[list[float]], b: list[float]) -> list[float]:
-    """Solve a 2 x 2 or 3 x 3 linear system (Cramer's rule; the matrices are well conditioned:
+def affine_accelerations(crane: Crane, state: Sequence[float], exact_rope_reaction: bool
+                         ) -> tuple[list[float], list[list[float]]]:
+    """``dynamics.accelerations`` as an affine map of the net forces G = F - f (floats).
+
+    Returns (c, B) with accelerations ``acc = c + B @ G``, acc = (x_t'', y_t'', L'',
+    alpha'', beta''), G = (F_x - f_x, F_y - f_y, F_l - f_l). Same equations as
+    ``dynamics.accelerations`` (checked against it in the tests), written with ``math`` on
+    Python floats because it is the simulator's hot path.
+    """
+    r = _affine(_crane_constants(crane), state, exact_rope_reaction)
+    return list(r[:5]), [list(r[5 + 3 * i:8 + 3 * i]) for i in range(5)]
+
+
+def _solve2(a: float, c: float, d: float, e: float, b0: float, b1: float) -> tuple[float, float]:
+    """Solve [[a, c], [d, e]] s = [b0, b1] (Cramer's rule; the matrices are well conditioned:
     they are minus the inverse-mass coupling of the stuck axes)."""
-    if len(b) == 2:
-        (a, c), (d, e) = A
-        det = a * e - c * d
-        return [(b[0] * e - c * b[1]) / det, (a * b[1] - d * b[0]) / det]
-    (a, c, d), (e, f, g), (h, i, j) = A
+    det = a * e - c * d
+    return (b0 * e - c * b1) / det, (a * b1 - d * b0) / det
+
+
+def _solve3(a: float, c: float, d: float, e: float, f: float, g: float, h: float, i: float, j: float,
+            b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """Solve [[a, c, d], [e, f, g], [h, i, j]] s = [b0, b1, b2] (Cramer's rule)."""
     m1, m2, m3 = f * j - g * i, e * j - g * h, e * i - f * h
     det = a * m1 - c * m2 + d * m3
-    x0 = (b[0] * m1 - c * (b[1] * j - g * b[2]) + d * (b[1] * i - f * b[2])) / det
-    x1 = (a * (b[1] * j - g * b[2]) - b[0] * m2 + d * (e * b[2] - b[1] * h)) / det
-    x2 = (a * (f * b[2] - b[1] * i) - c * (e * b[2] - b[1] * h) + b[0] * m3) / det
-    return [x0, x1, x2]
+    x0 = (b0 * m1 - c * (b1 * j - g * b2) + d * (b1 * i - f * b2)) / det
+    x1 = (a * (b1 * j - g * b2) - b0 * m2 + d * (e * b2 - b1 * h)) / det
+    x2 = (a * (f * b2 - b1 * i) - c * (e * b2 - b1 * h) + b0 * m3) / det
+    return x0, x1, x2
+
+
+def _resolved(constants: tuple[float, ...], state: Sequence[float], actuation: Sequence[float],
+              law: Sequence[float], modes: Sequence[float], exact_rope_reaction: bool) -> list[float]:
+    """The constrained dynamics under ``modes`` as one list: state derivative (10), friction
+    (3), break-away margins (6). See :func:`constrained_dynamics` (the same numbers); written
+    out per stuck set on Python floats (the simulator's hot path)."""
+    (X0, Y0, L0, A0, B0, Xx, Xy, Xl, Yx, Yy, Yl, Lx, Ly, Ll, Ax, Ay, Al, Bx, By, Bl
+     ) = _affine(constants, state, exact_rope_reaction)
+    mx, my, ml = modes
+    # Slipping axes take the law's friction for their direction; stuck ones 0 for now.
+    fx = law[2] if mx > 0 else law[3] if mx < 0 else 0.0
+    fy = law[6] if my > 0 else law[7] if my < 0 else 0.0
+    fl = law[10] if ml > 0 else law[11] if ml < 0 else 0.0
+    Gx, Gy, Gl = actuation[0] - fx, actuation[1] - fy, actuation[2] - fl
+    ax = X0 + Xx * Gx + Xy * Gy + Xl * Gl
+    ay = Y0 + Yx * Gx + Yy * Gy + Yl * Gl
+    al = L0 + Lx * Gx + Ly * Gy + Ll * Gl
+    aa = A0 + Ax * Gx + Ay * Gy + Al * Gl
+    ab = B0 + Bx * Gx + By * Gy + Bl * Gl
+    sx, sy, sl = mx == 0, my == 0, ml == 0
+    if not (sx or sy or sl):
+        return [state[1], ax, state[3], ay, state[5], al, state[7], aa, state[9], ab,
+                fx, fy, fl, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN]
+    # Stuck friction: acc_i = r_i - sum_{k stuck} B_ik f_k with r the accelerations above
+    # (zero stuck friction); solve acc_k = 0 for the stuck k.
+    if sx and sy and sl:
+        fx, fy, fl = _solve3(Xx, Xy, Xl, Yx, Yy, Yl, Lx, Ly, Ll, ax, ay, al)
+    elif sx and sy:
+        fx, fy = _solve2(Xx, Xy, Yx, Yy, ax, ay)
+    elif sx and sl:
+        fx, fl = _solve2(Xx, Xl, Lx, Ll, ax, al)
+    elif sy and sl:
+        fy, fl = _solve2(Yy, Yl, Ly, Ll, ay, al)
+    elif sx:
+        fx = ax / Xx
+    elif sy:
+        fy = ay / Yy
+    else:
+        fl = al / Ll
+    # Subtract the stuck forces' contributions (x, then y, then hoist).
+    if sx:
+        ax, ay, al, aa, ab = ax - Xx * fx, ay - Yx * fx, al - Lx * fx, aa - Ax * fx, ab - Bx * fx
+    if sy:
+        ax, ay, al, aa, ab = ax - Xy * fy, ay - Yy * fy, al - Ly * fy, aa - Ay * fy, ab - By * fy
+    if sl:
+        ax, ay, al, aa, ab = ax - Xl * fl, ay - Yl * fl, al - Ll * fl, aa - Al * fl, ab - Bl * fl
+    out = [state[1], ax, state[3], ay, state[5], al, state[7], aa, state[9], ab,
+           fx, fy, fl, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN]
+    # A stuck axis is exactly still: position derivative and acceleration exactly 0.
+    if sx:
+        out[0] = out[1] = 0.0
+        out[13], out[14] = law[0] - fx, law[1] + fx
+    if sy:
+        out[2] = out[3] = 0.0
+        out[15], out[16] = law[4] - fy, law[5] + fy
+    if sl:
+        out[4] = out[5] = 0.0
+        out[17], out[18] = law[8] - fl, law[9] + fl
+    return out
 
 
 def constrained_dynamics(crane: Crane, state: Sequence[float], actuation: Sequence[float],
@@ -260,37 +337,9 @@ def constrained_dynamics(crane: Crane, state: Sequence[float], actuation: Sequen
     affine in the friction forces). Margins per axis are ``(C_pos - f, C_neg + f)`` for
     stuck axes (>= 0 while the stick is consistent) and ``NO_MARGIN`` for slipping ones.
     """
-    f = [0.0, 0.0, 0.0]
-    stuck = []
-    for k in range(3):
-        m = modes[k]
-        if m > 0:
-            f[k] = law[4 * k + 2]
-        elif m < 0:
-            f[k] = law[4 * k + 3]
-        else:
-            stuck.append(k)
-    c, B = affine_accelerations(crane, state, exact_rope_reaction)
-    G = [actuation[k] - f[k] for k in range(3)]
-    acc = [c[i] + B[i][0] * G[0] + B[i][1] * G[1] + B[i][2] * G[2] for i in range(5)]
-    margins = [NO_MARGIN] * 6
-    if not stuck:
-        return acc, f, margins
-    # acc_i = r_i - sum_{k in S} B_ik f_k with r the accelerations at zero stuck friction.
-    if len(stuck) == 1:
-        k = stuck[0]
-        solution = [acc[k] / B[k][k]]
-    else:
-        solution = _solve_small([[B[i][k] for k in stuck] for i in stuck], [acc[i] for i in stuck])
-    for j, k in enumerate(stuck):
-        f[k] = solution[j]
-        for i in range(5):
-            acc[i] -= B[i][k] * solution[j]
-    for k in stuck:
-        acc[k] = 0.0
-        margins[2 * k] = law[4 * k] - f[k]
-        margins[2 * k + 1] = law[4 * k + 1] + f[k]
-    return acc, f, margins
+    r = _resolved(_crane_constants(crane), [float(v) for v in state], actuation, law, modes,
+                  exact_rope_reaction)
+    return r[1:10:2], r[10:13], r[13:19]
 
 
 def resolve_modes(crane: Crane, state: Sequence[float], actuation: Sequence[float],
@@ -343,8 +392,13 @@ class StickSlipCranePlant(LeafSystem):
       * ``state``: the 10-state (FORMAT.md order).
       * ``payload_position``: [x_p, y_p, z_p] [m].
       * ``mode``: [m_x, m_y, m_hoist] in {-1, 0, +1} (0 = stuck).
+      * ``resolved_dynamics``: [state derivative (10), friction (3), margins (6)].
       * ``friction``: the friction forces actually applied [f_x, f_y, f_l] [N].
       * ``breakaway_margin``: per axis (C_pos - f, C_neg + f) [N] (1e30 while slipping).
+
+    The ``friction_law`` input must be a function of this plant's state (as the
+    :class:`FrictionLawSystem` fed by the ``state`` port is): the plant reuses its last
+    evaluation while (state, modes, actuation) are unchanged (see ``_evaluate``).
     """
 
     def __init__(self, crane: Crane, exact_rope_reaction: bool = False,
@@ -361,26 +415,23 @@ class StickSlipCranePlant(LeafSystem):
         self.DeclareVectorOutputPort("payload_position", 3, self._calc_payload,
                                      prerequisites_of_calc={self.xc_ticket()})
         self.DeclareStateOutputPort("mode", self._mode_index)
-        # Cache of the constrained dynamics (computed once per context, shared by the
-        # derivatives, the witnesses and the loggers): [xdot (10), friction (3), margins (6)].
+        # The constrained dynamics [xdot (10), friction (3), margins (6)] (Drake's cache of
+        # this port serves the witnesses, the knot check and the loggers; the derivatives
+        # take the same values from the plant's memo, see _evaluate).
         self._resolved = self.DeclareVectorOutputPort("resolved_dynamics", 19, self._calc_resolved)
         self.DeclareVectorOutputPort("friction", 3, self._calc_friction)
         self.DeclareVectorOutputPort("breakaway_margin", 6, self._calc_margin)
+        # One witness function per mode set: the minimum of the per-axis switch conditions
+        # (see the module docstring).
         event = UnrestrictedUpdateEvent(self._on_switch)
         direction = WitnessFunctionDirection.kPositiveThenNonPositive
-        self._witnesses = {}
-        for k, name in enumerate(AXES):
-            i = VELOCITY_INDEX[k]
-            self._witnesses[(k, SLIP_POS)] = [self.MakeWitnessFunction(
-                f"{name} slipping + stops", direction, self._velocity_witness(i, 1.0), event)]
-            self._witnesses[(k, SLIP_NEG)] = [self.MakeWitnessFunction(
-                f"{name} slipping - stops", direction, self._velocity_witness(i, -1.0), event)]
-            # One witness for both directions: min(C_pos - f, C_neg + f) + eps_f (continuous,
-            # non-positive as soon as either bound is exceeded; the update finds which).
-            self._witnesses[(k, STUCK)] = [self.MakeWitnessFunction(
-                f"{name} breaks away", direction, self._margin_witness(k), event)]
-        self._active: dict[tuple[int, ...], list] = {}  # witnesses per mode tuple (memo)
-        self._memo_key, self._memo_value = None, None
+        self._witnesses: dict[tuple[int, ...], list] = {}
+        for modes in itertools.product((STUCK, SLIP_POS, SLIP_NEG), repeat=3):
+            self._witnesses[modes] = [self.MakeWitnessFunction(
+                "switch from " + ", ".join(f"{name} {_MODE_NAMES[m]}" for name, m in zip(AXES, modes)),
+                direction, self._switch_witness(modes), event)]
+        self._constants = _crane_constants(crane)
+        self._memo_x = self._memo_F = self._memo_modes = self._memo_value = None
         self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
         # Mode changes of the last simulation: (time [s], old modes, new modes). A record kept
         # on the system (the runner clears it before a run, see ClearEvents), not state.
@@ -402,27 +453,28 @@ class StickSlipCranePlant(LeafSystem):
     def _modes(self, context) -> list[int]:
         return [int(m) for m in context.get_discrete_state(self._mode_index).value()]
 
-    def _calc_resolved(self, context, output) -> None:
-        # The result is a pure function of (state, modes, actuation); the integrators rewrite
-        # the context at the start of every step (invalidating Drake's cache) with the values
-        # the witnesses and loggers just evaluated at the end of the previous one, so an
-        # exact-equality memo of the last evaluation saves one solve per step.
-        x = context.get_continuous_state_vector().CopyToVector().tolist()
+    def _evaluate(self, context) -> list[float]:
+        """The constrained dynamics at ``context`` as a list: state derivative (10), friction
+        (3), break-away margins (6).
+
+        A pure function of (state, modes, actuation) (the friction law input is a function
+        of the state). The integrators take a mutable reference to the state at the start of
+        every step (which invalidates Drake's caches) and then evaluate the derivative at the
+        state the witnesses and loggers just saw at the end of the previous one, so an
+        exact-equality memo of the last evaluation saves one solve per step.
+        """
+        x = context.get_continuous_state().CopyToVector().tolist()
         modes = context.get_discrete_state(self._mode_index).value().tolist()
         F = self._actuation.Eval(context).tolist()
-        key = (x, modes, F)
-        if key == self._memo_key:
-            output.SetFromVector(self._memo_value)
-            return
-        acc, f, margins = constrained_dynamics(self.crane, x, F, self._law.Eval(context).tolist(), modes,
-                                               self.exact_rope_reaction)
-        xdot = [x[1], acc[0], x[3], acc[1], x[5], acc[2], x[7], acc[3], x[9], acc[4]]
-        for k in range(3):
-            if modes[k] == STUCK:  # exactly still (acc[k] is already exactly 0)
-                xdot[2 * k] = 0.0
-        value = xdot + f + margins
-        self._memo_key, self._memo_value = key, value
-        output.SetFromVector(value)
+        if x == self._memo_x and F == self._memo_F and modes == self._memo_modes:
+            return self._memo_value
+        value = _resolved(self._constants, x, F, self._law.Eval(context).tolist(), modes,
+                          self.exact_rope_reaction)
+        self._memo_x, self._memo_F, self._memo_modes, self._memo_value = x, F, modes, value
+        return value
+
+    def _calc_resolved(self, context, output) -> None:
+        output.SetFromVector(self._evaluate(context))
 
     def _calc_friction(self, context, output) -> None:
         output.SetFromVector(self._resolved.Eval(context)[10:13])
@@ -431,32 +483,41 @@ class StickSlipCranePlant(LeafSystem):
         output.SetFromVector(self._resolved.Eval(context)[13:19])
 
     def _calc_payload(self, context, output) -> None:
-        x_t, _, y_t, _, L, _, a, _, b, _ = context.get_continuous_state_vector().CopyToVector().tolist()
+        x_t, _, y_t, _, L, _, a, _, b, _ = context.get_continuous_state().CopyToVector().tolist()
         sa = math.sin(a)  # dynamics.payload_position on floats
         output.SetFromVector([x_t + L * sa * math.sin(b), y_t + L * math.cos(a), -L * sa * math.cos(b)])
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
-        derivatives.get_mutable_vector().SetFromVector(self._resolved.Eval(context)[:10])
+        # Straight from the memo, not through the resolved_dynamics port: the integrator's
+        # stage states are seen once, so Drake's cache of the port would not be reused.
+        derivatives.SetFromVector(self._evaluate(context)[:10])
 
     # --- hybrid logic --------------------------------------------------------------------
-    def _velocity_witness(self, index: int, sign: float):
-        def calc(context) -> float:
-            return sign * context.get_continuous_state_vector()[index] + EPS_V
-        return calc
+    def _switch_witness(self, modes: tuple[int, ...]):
+        """The witness function of mode set ``modes``: the minimum over the axes of
+        ``+-v + eps_v`` (slipping +/-) and ``min(C_pos - f, C_neg + f) + eps_f`` (stuck)."""
+        stuck = [13 + 2 * k for k in range(3) if modes[k] == STUCK]  # margins in the resolved vector
+        slipping = [(2 * k, float(modes[k])) for k in range(3) if modes[k] != STUCK]  # velocity index
 
-    def _margin_witness(self, axis: int):
-        def calc(context) -> float:
-            r = self._resolved.Eval(context)
-            return min(r[13 + 2 * axis], r[14 + 2 * axis]) + EPS_F
-        return calc
+        def calc_with_stuck(context) -> float:
+            # Through the resolved_dynamics port: its cached value serves the witness value at
+            # the start of a step, the knot check and the loggers (its velocity entries are
+            # the state's velocities, copied).
+            r = self._resolved.Eval(context).tolist()
+            w = min(min(r[i], r[i + 1]) for i in stuck) + EPS_F
+            for i, sign in slipping:
+                w = min(w, sign * r[i] + EPS_V)
+            return w
+
+        def calc_slipping(context) -> float:
+            x = context.get_continuous_state().CopyToVector().tolist()
+            return min(sign * x[i + 1] for i, sign in slipping) + EPS_V
+
+        return calc_with_stuck if stuck else calc_slipping
 
     def DoGetWitnessFunctions(self, context):
-        modes = tuple(int(m) for m in context.get_discrete_state(self._mode_index).value())
-        witnesses = self._active.get(modes)
-        if witnesses is None:
-            witnesses = [w for k, m in enumerate(modes) for w in self._witnesses[(k, m)]]
-            self._active[modes] = witnesses
-        return witnesses
+        # Keyed by ints; the discrete state holds the same values as floats (equal keys).
+        return self._witnesses[tuple(context.get_discrete_state(self._mode_index).value().tolist())]
 
     def _apply(self, context, state) -> None:
         old = self._modes(context)
@@ -480,13 +541,30 @@ class StickSlipCranePlant(LeafSystem):
         """Forget the switch record (call before a new simulation)."""
         self.events = []
 
+    def SwitchConditions(self, context) -> tuple[tuple[float, ...], list[float], list[float | None]]:
+        """(modes, terms, rates): per axis the term of the active witness function (whose
+        value is their minimum) and its time derivative where it is known exactly. Slipping
+        +/-: ``+-v + eps_v`` and ``+-v'``; stuck: ``min(C_pos - f, C_neg + f) + eps_f`` and
+        None. For the runner's switch forecast (``closed_loop.run_closed_loop``)."""
+        modes = tuple(context.get_discrete_state(self._mode_index).value().tolist())
+        r = self._resolved.Eval(context).tolist()
+        terms: list[float] = []
+        rates: list[float | None] = []
+        for k, m in enumerate(modes):
+            if m == STUCK:
+                terms.append(min(r[13 + 2 * k], r[14 + 2 * k]) + EPS_F)
+                rates.append(None)
+            else:
+                terms.append(m * r[2 * k] + EPS_V)
+                rates.append(m * r[2 * k + 1])
+        return modes, terms, rates
+
     def ResolveIfInconsistent(self, context) -> bool:
         """Re-check the modes in this system's ``context`` after an input jumped (the
         feedforward at a knot): a stuck axis pushed beyond its bound by eps_f or more breaks
         away now. Returns True if the state changed (the caller must re-initialize the
         Simulator so that it re-reads the active witnesses)."""
-        margins = self._resolved.Eval(context)[13:19]
-        if min(margins) + EPS_F > 0.0:
+        if min(self._resolved.Eval(context).tolist()[13:19]) + EPS_F > 0.0:
             return False
         old = self._modes(context)
         modes, x = resolve_modes(self.crane, context.get_continuous_state_vector().CopyToVector(),
