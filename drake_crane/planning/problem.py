@@ -374,6 +374,7 @@ class TrajectoryProblem:
         """Solve from ``guess`` (N + 1 knots). Returns the trajectory and solver status."""
         x0 = self.decision_values(guess)
         opts = SolverOptions()
+        own_log = None  # the IPOPT log file this call creates (and always removes)
         if solver == "snopt":
             slv = SnoptSolver()
             sid = SnoptSolver.id()
@@ -386,36 +387,35 @@ class TrajectoryProblem:
             sid = IpoptSolver.id()
             merged = dict(IPOPT_OPTIONS)
             merged.update(options or {})
-            log = tempfile.NamedTemporaryFile(prefix="drake_crane_ipopt_", suffix=".log", delete=False)
-            log.close()
-            merged.setdefault("output_file", log.name)
+            if "output_file" not in merged:
+                with tempfile.NamedTemporaryFile(prefix="drake_crane_ipopt_", suffix=".log", delete=False) as log:
+                    own_log = merged["output_file"] = log.name
             merged.setdefault("file_print_level", 5)
             for k, v in merged.items():
                 opts.SetOption(sid, k, v)
-        if not slv.available() or not slv.enabled():
-            raise RuntimeError(f"solver {solver} is not available in this Drake build")
-        self.stats.update(path_calls=0, path_time=0.0, misses=0)
-        t0 = time.perf_counter()
+        # From here on the log file is removed however the call ends (a Ctrl-C can arrive
+        # inside a constraint callback or between the solve and the read of the log).
         try:
+            if not slv.available() or not slv.enabled():
+                raise RuntimeError(f"solver {solver} is not available in this Drake build")
+            self.stats.update(path_calls=0, path_time=0.0, misses=0)
+            t0 = time.perf_counter()
             result = slv.Solve(self.prog, x0, opts)
-        except BaseException:  # e.g. Ctrl-C inside a constraint callback: do not leak the log file
-            if solver != "snopt" and merged["output_file"] == log.name and os.path.exists(log.name):
-                os.unlink(log.name)
-            raise
-        wall = time.perf_counter() - t0
-        values = result.GetSolution(self.all_vars)
-        traj = self.trajectory_from(values)
-        if solver == "snopt":
-            info = int(result.get_solver_details().info)
-            status = f"SNOPT info {info}"
-            iterations = -1  # Drake's SNOPT wrapper reports no iteration count
-            log_text = ""
-        else:
-            det = result.get_solver_details()
-            status = str(det.ConvertStatusToString())
-            iterations, log_text = _read_ipopt_log(merged["output_file"])
-            if merged["output_file"] == log.name:
-                os.unlink(log.name)
+            wall = time.perf_counter() - t0
+            values = result.GetSolution(self.all_vars)
+            traj = self.trajectory_from(values)
+            if solver == "snopt":
+                info = int(result.get_solver_details().info)
+                status = f"SNOPT info {info}"
+                iterations = -1  # Drake's SNOPT wrapper reports no iteration count
+                log_text = ""
+            else:
+                det = result.get_solver_details()
+                status = str(det.ConvertStatusToString())
+                iterations, log_text = _read_ipopt_log(merged["output_file"])
+        finally:
+            if own_log is not None and os.path.exists(own_log):
+                os.unlink(own_log)
         return SolveOutput(trajectory=traj, converged=bool(result.is_success()), status=status,
                            iterations=iterations, solve_time=wall,
                            cost=float(result.get_optimal_cost()),
