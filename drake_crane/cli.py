@@ -64,6 +64,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
+    sim.add_argument("--meshcat", action="store_true",
+                     help="watch the run live in Meshcat: waits for a browser, runs at --realtime-rate, "
+                          "then keeps serving the recorded replay until Ctrl-C")
+    sim.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free from 7000)")
+    sim.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
+                     help="with --meshcat: simulated seconds per wall-clock second (default 1)")
     sim.set_defaults(handler="drake_crane.simulation.command:run_simulate")
 
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations")

@@ -927,6 +927,36 @@ def _wait_forever() -> None:  # replaced in tests
         time.sleep(1.0)
 
 
+def serve_until_interrupted() -> None:
+    """Keep the process (and so the Meshcat server thread) alive until Ctrl-C."""
+    try:
+        _wait_forever()
+    except KeyboardInterrupt:
+        print("stopped", file=sys.stderr)
+
+
+def wait_for_browser(meshcat: Meshcat, timeout: float | None = None, poll: float = 0.1) -> bool:
+    """Block until a browser has the Meshcat page open, or ``timeout`` [s] passed; returns
+    whether one has (Ctrl-C raises KeyboardInterrupt). Call it from the thread that made
+    ``meshcat`` (Drake's Meshcat methods are single-threaded)."""
+    end = math.inf if timeout is None else time.monotonic() + timeout
+    while meshcat.GetNumActiveConnections() == 0:
+        if time.monotonic() >= end:
+            return False
+        time.sleep(poll)
+    return True
+
+
+def start_meshcat(port: int | None = None) -> Meshcat:
+    """A Meshcat server on localhost (``port``, or the first free one from 7000); a port in
+    use is a :class:`UserInputError`."""
+    try:
+        return Meshcat(MeshcatParams(host="localhost", port=port, show_stats_plot=False))
+    except RuntimeError as e:
+        where = f"port {port}" if port else "a free port in 7000-7099"
+        raise UserInputError(f"cannot start Meshcat on {where} (in use?): {e}") from None
+
+
 def run_view(args) -> int:
     """``drake-crane view PLAN.npz [SIM.npz ...] [--html OUT.html] [--port N]``.
 
@@ -943,24 +973,18 @@ def run_view(args) -> int:
         size = out.stat().st_size / 1e6
         print(f"wrote {out} ({size:.1f} MB, {time.perf_counter() - start:.1f} s); open it in a browser")
         return 0
-    try:
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=args.port, show_stats_plot=False))
-    except RuntimeError as e:
-        where = f"port {args.port}" if args.port else "a free port in 7000-7099"
-        raise UserInputError(f"cannot start Meshcat on {where} (in use?): {e}") from None
+    meshcat = start_meshcat(args.port)
     info = replay(meshcat, scenario, plan, sims, side_by_side=side_by_side)
     print(f"Meshcat: {meshcat.web_url()}  (replay {info.duration:.2f} s"
           f"{', simulations: ' + ', '.join(info.simulations) if info.simulations else ''}; "
           f"Ctrl-C to quit)", flush=True)
-    try:
-        _wait_forever()
-    except KeyboardInterrupt:
-        print("stopped", file=sys.stderr)
+    serve_until_interrupted()
     return 0
 
 
-__all__ = ["CraneVisualizer", "ReplayInfo", "add_crane", "add_label", "add_visualizer", "build_scene",
-           "camera_for", "clear_scene", "collision_intervals", "crane_poses", "default_camera",
-           "label_rotation", "panel_spacing", "plan_payload", "plan_states", "replay", "run_view",
-           "sampled_collision_intervals", "set_crane_state", "simulation_name", "simulation_states",
-           "text_mesh", "tube_mesh", "write_html_replay"]
+__all__ = ["CraneVisualizer", "ReplayInfo", "add_crane", "add_label", "add_visualizer",
+           "build_scene", "camera_for", "clear_scene", "collision_intervals", "crane_poses",
+           "default_camera", "label_rotation", "panel_spacing", "plan_payload", "plan_states",
+           "replay", "run_view", "sampled_collision_intervals", "serve_until_interrupted",
+           "set_crane_state", "simulation_name", "simulation_states", "start_meshcat", "text_mesh",
+           "tube_mesh", "wait_for_browser", "write_html_replay"]

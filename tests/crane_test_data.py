@@ -1,8 +1,14 @@
-"""Test data: smooth rest-to-rest plans and fake simulations, independent of the planner.
+"""Test data, independent of the planner: smooth rest-to-rest plans and fake simulations.
 
-The payload follows a degree-9 polynomial per axis from the scenario's start to its goal
-(zero velocity, acceleration, jerk and snap at both ends); states and forces come from the
-flat map. A "simulation" is the same trajectory sampled more densely with a small offset.
+The payload follows a degree-9 rest-to-rest polynomial per axis from ``start`` to ``goal``
+(zero velocity, acceleration, jerk and snap at both ends), optionally lifted in the middle
+by ``lift * 1024 (tau (1 - tau))^5`` (smooth to the 4th derivative, 0 at both ends). A
+plan's knot flat states are the exact polynomial values; the snap on each interval is the
+interval average ``(jerk(t_k+1) - jerk(t_k)) / h``. States and forces (at knot k with the
+snap of piece k, the last knot with the last piece's) come from ``flatness.flat_map`` with
+the plan's model (smooth form), as a planner would write them. A "simulation" is the same
+trajectory sampled more densely with a small trolley offset (for the figures and Meshcat
+tests, which need a run but not a simulator).
 """
 
 from __future__ import annotations
@@ -17,38 +23,37 @@ from drake_crane.friction import friction_laws
 from drake_crane.io import Plan, Simulation
 from drake_crane.scenario import Scenario, scenario_to_text
 
-# s(tau) = 126 tau^5 - 420 tau^6 + 540 tau^7 - 315 tau^8 + 70 tau^9 and its derivatives.
 _S = np.polynomial.Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
+_BUMP = np.polynomial.Polynomial([0, 1, -1]) ** 5 * 1024.0
 
 
-def payload_derivatives(scenario: Scenario, times, duration: float, lift: float = 0.0) -> np.ndarray:
-    """Payload derivatives (..., 3, 5) of the rest-to-rest polynomial at ``times`` [s].
-
-    ``lift`` [m] raises the middle of the path by a bump 4 lift s (1 - s) (a smooth detour).
-    """
-    times = np.clip(np.asarray(times, dtype=float), 0.0, duration)
-    start, goal = np.asarray(scenario.start, float), np.asarray(scenario.goal, float)
-    tau = times / duration
-    out = np.empty(times.shape + (3, 5))
-    bump = 4.0 * _S * (1 - _S)
+def polynomial_derivatives(start, goal, times, duration: float, lift: float = 0.0) -> np.ndarray:
+    """(..., 3, 5) payload derivatives of the rest-to-rest polynomial at ``times`` [s]."""
+    tau = np.clip(np.asarray(times, float) / duration, 0.0, 1.0)
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    out = np.empty(tau.shape + (3, 5))
     for order in range(5):
-        s = _S.deriv(order)(tau) / duration ** order if order else _S(tau)
-        b = bump.deriv(order)(tau) / duration ** order if order else bump(tau)
-        for axis in range(3):
-            out[..., axis, order] = (goal[axis] - start[axis]) * s + (order == 0) * start[axis]
+        s = _S.deriv(order)(tau) / duration ** order
+        b = _BUMP.deriv(order)(tau) / duration ** order
+        out[..., :, order] = (goal - start) * s[..., None]
         out[..., 2, order] += lift * b
+    out[..., :, 0] += start
     return out
 
 
-def make_plan(scenario: Scenario, duration: float = 3.0, dt: float = 0.02, model: str = "CM",
-              lift: float = 0.0) -> Plan:
-    """A plan file's content for the polynomial trajectory (knots every ``dt``)."""
+def make_plan(scenario: Scenario, duration: float = 3.0, dt: float = 0.01, model: str = "CM",
+              lift: float = 0.0, start=None, goal=None) -> Plan:
+    """A rest-to-rest plan with knots every ``dt`` [s] (model's smooth flat map)."""
+    start = scenario.start if start is None else start
+    goal = scenario.goal if goal is None else goal
     n = int(round(duration / dt))
     t = np.linspace(0.0, duration, n + 1)
-    d = payload_derivatives(scenario, t, duration, lift)
-    mid = payload_derivatives(scenario, 0.5 * (t[:-1] + t[1:]), duration, lift)
+    d = polynomial_derivatives(start, goal, t, duration, lift)
+    snap = np.diff(d[..., 3], axis=0) / np.diff(t)[:, None]
+    d[:-1, :, 4] = snap  # forces at a knot with the snap of the piece that starts there
+    d[-1, :, 4] = snap[-1]
     fm = flat_map(scenario.crane, friction_laws(scenario, model), d)
-    return Plan(t=t, flat=d[..., :4].reshape(n + 1, 12), snap=mid[..., 4], states=fm.state,
+    return Plan(t=t, flat=d[..., :4].reshape(n + 1, 12), snap=snap, states=fm.state,
                 forces=fm.forces, model=model, scenario=scenario_to_text(scenario),
                 solve_time=0.0, success=True)
 
@@ -56,12 +61,11 @@ def make_plan(scenario: Scenario, duration: float = 3.0, dt: float = 0.02, model
 def make_simulation(scenario: Scenario, plan: Plan, offset: float = 0.01, settle: float = 0.5,
                     dt: float = 0.005, collisions: dict | None = None, model: str | None = None,
                     lift: float = 0.0) -> Simulation:
-    """A fake closed-loop run: the plan's states with a small trolley offset [m].
-
-    It runs ``settle`` [s] past the plan; ``collisions`` goes into ``metrics``.
-    """
+    """A fake closed-loop run of ``plan`` (made with the same ``lift``): its states with a
+    trolley offset of up to ``offset`` [m], ``settle`` [s] past the plan; ``collisions`` goes
+    into ``metrics``."""
     t = np.arange(0.0, plan.duration + settle + 0.5 * dt, dt)
-    d = payload_derivatives(scenario, t, plan.duration, lift)
+    d = polynomial_derivatives(scenario.start, scenario.goal, t, plan.duration, lift)
     fm = flat_map(scenario.crane, friction_laws(scenario, plan.model), d)
     states = fm.state.copy()
     bump = np.sin(np.pi * np.clip(t / plan.duration, 0, 1))

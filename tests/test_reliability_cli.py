@@ -26,7 +26,7 @@ from drake_crane.cli import main
 from drake_crane.io import Simulation, load_plan, load_simulation, save_plan, save_simulation
 from drake_crane.scenario import builtin_path, load_scenario, scenario_from_text
 
-from sim_plans import make_plan
+from crane_test_data import make_plan
 
 BASE = builtin_path("three_obstacles").read_text()
 

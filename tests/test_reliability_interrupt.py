@@ -25,7 +25,7 @@ import pytest
 from drake_crane.io import save_plan
 from drake_crane.scenario import scenario_from_text
 
-from sim_plans import make_plan
+from crane_test_data import make_plan
 from test_reliability_cli import OPEN_FLOOR
 
 BIN = Path(sys.executable).parent

@@ -34,7 +34,7 @@ from drake_crane.io import load_plan
 from drake_crane.planning.recheck import recheck
 from drake_crane.scenario import load_scenario, scenario_from_text
 
-from sim_plans import make_plan
+from crane_test_data import make_plan
 from test_reliability_cli import OPEN_FLOOR
 
 PLAN_KEYS = ("t", "flat", "snap", "states", "forces")

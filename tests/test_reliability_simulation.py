@@ -20,7 +20,7 @@ from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
 from drake_crane.simulation.uncertainty import dry_profiles, simulator_friction
 
-from sim_plans import make_plan
+from crane_test_data import make_plan
 
 SCENARIOS = ("three_obstacles", "hoist_over")
 MODELS = ("CM", "SM", "NFM")

@@ -12,7 +12,7 @@ from drake_crane.io import load_simulation, save_simulation
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import ACCURACY, simulate_plan
 from drake_crane.simulation.stick_slip import STUCK
-from sim_plans import make_plan
+from crane_test_data import make_plan
 
 SCENARIO = load_scenario("hoist_over")
 
@@ -120,7 +120,7 @@ def test_feedforward_jump_on_a_publish_time_does_not_abort(tmp_path):
         "import sys; sys.path.insert(0, %r)\n"
         "from drake_crane.scenario import load_scenario\n"
         "from drake_crane.simulation import simulate_plan\n"
-        "from sim_plans import make_plan\n"
+        "from crane_test_data import make_plan\n"
         "s = load_scenario('three_obstacles')\n"
         "sim = simulate_plan(s, make_plan(s, duration=3.0, model='NFM'), friction_variation=0.5, seed=1)\n"
         "print(sim.metrics['solver']['mode_switches'])\n" % str(Path(__file__).parent))

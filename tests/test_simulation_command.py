@@ -10,7 +10,7 @@ import pytest
 from drake_crane.cli import main
 from drake_crane.io import load_simulation, save_plan
 from drake_crane.scenario import load_scenario
-from sim_plans import make_plan
+from crane_test_data import make_plan
 
 SCENARIO = load_scenario("hoist_over")
 
@@ -59,3 +59,52 @@ def test_user_errors_exit_2(plan_file, tmp_path, capsys, extra, message):
 def test_missing_plan_and_scenario(tmp_path, capsys):
     assert main(["simulate", "hoist_over", str(tmp_path / "none.npz"), "-o", str(tmp_path / "s.npz")]) == 2
     assert main(["simulate", "no_such_scenario", str(tmp_path / "none.npz"), "-o", str(tmp_path / "s.npz")]) == 2
+
+
+def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan_file, tmp_path, capsys,
+                                                                            monkeypatch):
+    """--meshcat: URL printed, the crane drawn live from the plant state into a recording
+    (a replay afterwards), the run paced to --realtime-rate, the same file as without it."""
+    import time
+
+    from drake_crane import visualization as viz
+
+    started = []
+    real_start = viz.start_meshcat
+
+    def start(port=None):  # the real Meshcat, kept for the assertions
+        started.append(real_start(port))
+        return started[-1]
+
+    def leave():
+        raise KeyboardInterrupt  # what the user does after watching the replay
+
+    monkeypatch.setattr(viz, "start_meshcat", start)
+    monkeypatch.setattr(viz, "wait_for_browser", lambda meshcat, timeout=None: True)  # no browser here
+    monkeypatch.setattr(viz, "_wait_forever", leave)
+    plain, live = tmp_path / "plain.npz", tmp_path / "live.npz"
+    assert main(["simulate", "hoist_over", str(plan_file), "-o", str(plain)]) == 0
+    capsys.readouterr()
+    began = time.perf_counter()
+    assert main(["simulate", "hoist_over", str(plan_file), "-o", str(live), "--meshcat",
+                 "--realtime-rate", "10"]) == 0
+    wall = time.perf_counter() - began
+    printed = capsys.readouterr().out
+    assert printed.count("http://localhost:") == 2 and "replay" in printed
+    a, b = load_simulation(plain), load_simulation(live)
+    assert wall >= a.t[-1] / 10.0  # paced: 5.5 s simulated at 10x real time
+    # Watching does not change the run beyond the integration accuracy (the visualizer's
+    # publish events only add integrator stops; measured 4.7e-7 m).
+    assert (a.t == b.t).all() and abs(a.payload - b.payload).max() < 1e-5
+    meshcat = started[0]
+    assert meshcat.HasPath("/live/crane/payload") and meshcat.HasPath("/workspace/floor")
+    html = meshcat.StaticHtml()
+    assert "animation" in html.lower()
+
+
+@pytest.mark.parametrize("rate", ["0", "-1", "nan"])
+def test_live_view_needs_a_positive_rate(plan_file, tmp_path, capsys, rate):
+    code = main(["simulate", "hoist_over", str(plan_file), "-o", str(tmp_path / "s.npz"), "--meshcat",
+                 "--realtime-rate", rate])
+    assert code == 2 and "--realtime-rate" in capsys.readouterr().err
+    assert not (tmp_path / "s.npz").exists()

@@ -8,7 +8,7 @@ import pytest
 
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation.feedforward import FeedforwardSource, exact_feedforward
-from sim_plans import make_plan
+from crane_test_data import make_plan
 
 SCENARIO = load_scenario("hoist_over")
 

@@ -154,7 +154,7 @@ def test_cli_main_job(tmp_path, capsys):
 
 def test_trajectory_figure_marks_the_metrics_collisions():
     """The collision markers of the trajectory figure are the samples the metrics count."""
-    from sim_plans import make_plan
+    from crane_test_data import make_plan
 
     from drake_crane.figures import colliding_samples
     from drake_crane.simulation import simulate_plan

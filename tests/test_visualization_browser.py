@@ -123,3 +123,21 @@ def test_animation_plays_to_the_end(chromium, tmp_path):
     assert moved > 0.002, "the crane does not move between the first and last frame"
     assert np.abs(pictures["played"] - pictures["end"]).mean() < 0.2 * moved, \
         "after playing, the animation does not show its last frame"
+
+
+def test_live_view_waits_for_a_real_browser(chromium, tmp_path):
+    """``simulate --meshcat`` waits (``wait_for_browser``) until a browser has the page open:
+    headless Chromium opening the Meshcat URL releases it."""
+    meshcat = viz.start_meshcat()
+    assert not viz.wait_for_browser(meshcat, timeout=0.5)  # no browser yet
+    command = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync",
+               "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}", "--remote-debugging-port=0",
+               meshcat.web_url()]
+    browser = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        assert viz.wait_for_browser(meshcat, timeout=60.0), "the browser's connection was not seen within 60 s"
+        assert meshcat.GetNumActiveConnections() >= 1
+    finally:
+        browser.kill()
+        browser.wait(timeout=30)

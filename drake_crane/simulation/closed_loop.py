@@ -258,7 +258,8 @@ class _SwitchForecast:
 def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCURACY,
                     max_step: float = MAX_STEP, integrator: str = INTEGRATOR,
                     witness_isolation: float = WITNESS_ISOLATION, sample_period: float = SAMPLE_PERIOD,
-                    switch_forecast: bool = True) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
+                    switch_forecast: bool = True, realtime_rate: float = 0.0
+                    ) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
     """Simulate from rest to ``end_time`` [s]: returns (t, signals, solver statistics, wall [s]).
 
     The simulation advances sample by sample (``sample_schedule``): at each knot the
@@ -267,9 +268,11 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
     logger is published (so a sample at a knot holds the values just after it). With
     ``switch_forecast`` it also stops just short of predicted mode switches (see the module
     docstring; no samples there). Statistics: integrator steps and derivative evaluations,
-    re-initializations after a knot check, forecast stops.
+    re-initializations after a knot check, forecast stops. ``realtime_rate`` > 0 paces the
+    run to that multiple of real time (for watching it live; 0 = as fast as possible).
     """
     simulator = Simulator(loop.diagram)
+    simulator.set_target_realtime_rate(float(realtime_rate))
     ResetIntegratorFromFlags(simulator, integrator, max_step)
     integ = simulator.get_mutable_integrator()
     context = simulator.get_mutable_context()
@@ -324,11 +327,13 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   friction_variation: float = 0.0, seed: int = 0, *, settle: float = SETTLE,
                   accuracy: float = ACCURACY, max_step: float = MAX_STEP,
                   witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
-                  friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True) -> Simulation:
+                  friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True,
+                  realtime_rate: float = 0.0) -> Simulation:
     """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
 
     ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
     ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
+    ``realtime_rate``: pace the run to this multiple of real time (0: as fast as possible).
 
     Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
     payload, friction, modes, stick-slip events, settings, versions).
@@ -339,7 +344,7 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     end_time = plan.duration + float(settle)
     t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
                                            witness_isolation=witness_isolation, sample_period=sample_period,
-                                           switch_forecast=switch_forecast)
+                                           switch_forecast=switch_forecast, realtime_rate=realtime_rate)
     data["payload"] = payload_position_from_state(data["state"])
     data["command"] = data["feedforward"] + data["feedback"]
     planned = plan.derivatives_at(t)[..., 0]

@@ -1,7 +1,11 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
-[--gains FILE] [--force]``: closed-loop simulation of a plan, written as a FORMAT.md file.
+[--gains FILE] [--force] [--meshcat [--port N] [--realtime-rate R]]``: closed-loop
+simulation of a plan, written as a FORMAT.md file.
 
-Without ``--gains`` the documented defaults of :class:`controller.PIGains` are used.
+Without ``--gains`` the documented defaults of :class:`controller.PIGains` are used. With
+``--meshcat`` the run is shown live: the command prints the Meshcat URL, waits for a
+browser to open it, simulates at ``R`` x real time with the crane drawn from the plant's
+state, writes the file, publishes the recording as a replay and serves it until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -106,11 +110,34 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise UserInputError(f"must be between 0 and {MAX_VARIATION} (a fraction of the nominal dry "
                              f"friction), got {args.friction_variation}", field="--friction-variation")
     gains = PIGains.load(args.gains) if getattr(args, "gains", None) else PIGains()
-    sim = simulate_plan(scenario, plan, gains=gains, friction_variation=p, seed=int(args.seed))
+    live = bool(getattr(args, "meshcat", False))
+    rate = float(getattr(args, "realtime_rate", 1.0))
+    if live and not (math.isfinite(rate) and rate > 0.0):
+        raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
+    meshcat = _start_live_view(args, plan, rate) if live else None
+    sim = simulate_plan(scenario, plan, gains=gains, friction_variation=p, seed=int(args.seed),
+                        meshcat=meshcat, realtime_rate=rate if live else 0.0)
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
     print(f"simulated {plan.model} plan '{args.plan}' on '{scenario.name or args.scenario}' "
           f"(friction variation {p:g}, seed {args.seed}) -> {args.output}")
     print(_summary(sim.metrics))
-    print("metrics JSON: " + json.dumps(sim.metrics, sort_keys=True))
+    print("metrics JSON: " + json.dumps(sim.metrics, sort_keys=True), flush=True)
+    if meshcat is not None:
+        from .. import visualization as viz
+        meshcat.PublishRecording()
+        print(f"Meshcat: {meshcat.web_url()}  (the run is now a replay with the animation controls; "
+              "Ctrl-C to quit)", flush=True)
+        viz.serve_until_interrupted()
     return 0
+
+
+def _start_live_view(args, plan, rate: float):
+    """Start Meshcat, wait for a browser and start recording (see the module docstring)."""
+    from .. import visualization as viz  # Meshcat only when asked for
+    meshcat = viz.start_meshcat(getattr(args, "port", None))
+    print(f"Meshcat: {meshcat.web_url()}  (open it in a browser: the {plan.duration:.2f} s plan and "
+          f"the settling run at {rate:g}x real time once it connects; Ctrl-C to quit)", flush=True)
+    viz.wait_for_browser(meshcat)
+    meshcat.StartRecording(frames_per_second=viz.DEFAULT_FPS)
+    return meshcat

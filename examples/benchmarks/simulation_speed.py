@@ -3,7 +3,7 @@
 Usage: ``python examples/benchmarks/simulation_speed.py [--repeat N] [--plans DIR]
 [--accuracy A] [--variation P] [--no-forecast]``. Plans: ``DIR/<scenario>_<model>.npz`` when
 given (e.g. from ``drake-crane plan``), else the smooth rest-to-rest test plans of
-``tests/sim_plans.py`` (same horizon: plan + 3 s settling). Prints, per run, the simulated
+``tests/crane_test_data.py`` (same horizon: plan + 3 s settling). Prints, per run, the simulated
 time, the wall time, the real-time factor (simulated / wall), the same on this process's
 CPU time (meaningful when other jobs share the machine), integrator steps, the runner's
 switch-forecast stops and mode switches. Each case's first repeat includes the one-time
@@ -37,7 +37,7 @@ def main() -> int:
     parser.add_argument("--variation", type=float, default=0.0)
     parser.add_argument("--no-forecast", action="store_true", help="without the switch forecast")
     args = parser.parse_args()
-    from sim_plans import make_plan
+    from crane_test_data import make_plan
 
     cases = []
     for name in ("three_obstacles", "hoist_over"):
