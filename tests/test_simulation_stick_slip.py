@@ -127,10 +127,9 @@ def test_stuck_friction_zeroes_stuck_accelerations_exactly():
         np.testing.assert_allclose(acc[3:], reference[3:], atol=1e-12)
 
 
-def test_one_witness_per_mode_set_is_the_minimum_of_the_axis_conditions():
-    """The active witness of a mode set is the minimum of the per-axis switch conditions
-    (+-v + eps_v slipping, min(C_pos - f, C_neg + f) + eps_f stuck), which the plant also
-    reports with their rates (SwitchConditions, for the runner's forecast)."""
+def plant_with_friction_law():
+    """(diagram, plant, root context, plant context): the plant fed by its friction law, the
+    actuation exported as the diagram's input ``actuation``."""
     builder = DiagramBuilder()
     plant = builder.AddSystem(StickSlipCranePlant(CRANE, False, [0.3, 0.3, -0.6]))
     law = builder.AddSystem(FrictionLawSystem(LAWS))
@@ -140,6 +139,14 @@ def test_one_witness_per_mode_set_is_the_minimum_of_the_axis_conditions():
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     pctx = plant.GetMyMutableContextFromRoot(ctx)
+    return diagram, plant, ctx, pctx
+
+
+def test_one_witness_per_mode_set_is_the_minimum_of_the_axis_conditions():
+    """The active witness of a mode set is the minimum of the per-axis switch conditions
+    (+-v + eps_v slipping, min(C_pos - f, C_neg + f) + eps_f stuck), which the plant also
+    reports with their rates (SwitchConditions, for the runner's forecast)."""
+    diagram, plant, ctx, pctx = plant_with_friction_law()
     rng = np.random.default_rng(5)
     for modes in ([0, 0, 0], [1, 0, -1], [-1, 1, 1], [0, -1, 0]):
         x = rest_state([0.3, 0.3, -0.6])
@@ -271,15 +278,7 @@ def test_velocity_reversal_sticks_when_below_the_bound():
 def test_resolve_if_inconsistent_after_an_input_jump():
     """The runner's knot check: a stuck axis whose push jumped beyond its bound breaks away
     at once (toward the push); below the bound nothing changes."""
-    builder = DiagramBuilder()
-    plant = builder.AddSystem(StickSlipCranePlant(CRANE, False, [0.3, 0.3, -0.6]))
-    law = builder.AddSystem(FrictionLawSystem(LAWS))
-    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
-    builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
-    builder.ExportInput(plant.GetInputPort("actuation"), "actuation")
-    diagram = builder.Build()
-    ctx = diagram.CreateDefaultContext()
-    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    diagram, plant, ctx, pctx = plant_with_friction_law()
     bound = LAWS.x.dry_neg(0.3)
     diagram.GetInputPort("actuation").FixValue(ctx, [-0.9 * bound, 0.0, HOLD])
     assert not plant.ResolveIfInconsistent(pctx)
