@@ -39,6 +39,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="YAML path or built-in scenario name (default: three_obstacles)")
     run.add_argument("-o", "--output", default="results", help="results folder (default: results)")
     run.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
+    run.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
+                     help="tighten every actuator-force limit by N newtons when planning, leaving control "
+                          "authority to the PI controllers (default 0: time-optimal at the limits)")
     run.set_defaults(handler="drake_crane.study:run_main")
 
     plan = sub.add_parser("plan", help="optimize a trajectory and write a plan file")
@@ -52,6 +55,9 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
+    plan.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
+                      help="tighten every actuator-force limit by N newtons when planning, leaving control "
+                           "authority to the PI controllers (default 0: time-optimal at the limits)")
     plan.set_defaults(handler="drake_crane.planning.command:run_plan")
 
     sim = sub.add_parser("simulate", help="simulate a plan in the closed loop with stick-slip friction")
@@ -88,6 +94,9 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("--runs", type=int, default=75, help="sweep runs per model (default: 75)")
     study.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
     study.add_argument("--seed", type=_seed, default=0, help="base seed")
+    study.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
+                       help="tighten every actuator-force limit by N newtons when planning, leaving control "
+                            "authority to the PI controllers (default 0: time-optimal at the limits)")
     study.set_defaults(handler="drake_crane.study:run_study")
     return parser
 

@@ -202,6 +202,11 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
                          f"Gains: `{json.dumps(study.gains.to_dict())}` (also in `gains.json`).")
         else:
             lines.append(f"PI gains (defaults): `{json.dumps(study.gains.to_dict())}`.")
+        headroom = study.force_headroom
+        lines.append("")
+        lines.append(f"Plans with {headroom:g} N of force headroom: every actuator-force limit tightened by "
+                     "that much when planning (`--force-headroom`)." if headroom > 0 else
+                     "Plans are time-optimal at the actuator-force limits (no `--force-headroom`).")
         lines += ["", "### Nominal case (CM simulator, no friction perturbation)", "", _nominal_table(rows)]
         if sweep:
             lines += ["", f"### Robustness sweep ({sweep['CM']['runs']} runs per model, 2%..150%)", "",
@@ -219,7 +224,8 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
         lines += ["### Scenario", "", "```yaml", s.source_text.rstrip(), "```"]
         summary_json["scenarios"][s.name] = {"nominal": rows, "sweep": sweep, "claims": claims,
                                              "wall_time": study.wall_time,
-                                             "gains": study.gains.to_dict()}
+                                             "gains": study.gains.to_dict(),
+                                             "force_headroom": headroom}
     lines += ["", "## Software versions", "", "```json", json.dumps(versions, indent=1), "```", ""]
     write_text_atomic(out / "summary.json", json.dumps(summary_json, indent=1, default=str))
     return write_text_atomic(out / "report.md", "\n".join(lines))

@@ -49,15 +49,17 @@ def variation_levels(runs: int) -> np.ndarray:
     return np.linspace(*VARIATION_RANGE, runs)
 
 
-def plan_models(scenario: Scenario, seed: int = 0, progress: Callable[[str], None] = say
-                ) -> dict[str, Plan]:
-    """Plan with CM, SM and NFM from the same seeded initial guess; raise if any fails."""
+def plan_models(scenario: Scenario, seed: int = 0, progress: Callable[[str], None] = say,
+                force_headroom: float = 0.0) -> dict[str, Plan]:
+    """Plan with CM, SM and NFM from the same seeded initial guess; raise if any fails.
+    ``force_headroom`` [N]: see :func:`drake_crane.planning.plan_trajectory`."""
     from .planning import plan_trajectory
 
     plans = {}
     for model in MODELS:
         progress(f"[{scenario.name}] planning with {model} ...")
-        result = plan_trajectory(scenario, model, seed=seed, progress=lambda m: None)
+        result = plan_trajectory(scenario, model, seed=seed, progress=lambda m: None,
+                                 force_headroom=force_headroom)
         plan = result.plan
         if not plan.success:
             raise PlanningFailed(f"{scenario.name}: the {model} plan failed: {result.summary()}")
@@ -129,7 +131,12 @@ def _progress_bar(done: int, total: int, began: float, label: str) -> None:
 def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, runs: int, *,
               seed: int = 0, jobs: int | None = None, log_path: Path | None = None,
               progress: bool = True) -> list[dict]:
-    """The robustness sweep: ``runs`` perturbed simulations per model, in parallel."""
+    """The robustness sweep: ``runs`` perturbed simulations per model, in parallel.
+
+    The workers are *spawned* processes (a fresh interpreter each, safe with Drake's
+    threads), which re-import the calling script: call this from a script only under
+    ``if __name__ == "__main__":``, or with ``jobs=1``.
+    """
     levels = variation_levels(runs)
     tasks = [(model, i, float(p), seed + i) for i, p in enumerate(levels) for model in plan_paths]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(tasks)))
@@ -181,11 +188,12 @@ class ScenarioStudy:
     figures: dict[str, list[Path]] = field(default_factory=dict)
     wall_time: dict[str, float] = field(default_factory=dict)
     folder: str = ""  # output sub-folder in a multi-scenario report ("" = the report's own)
+    force_headroom: float = 0.0  # [N] the plans' force headroom (plan_trajectory)
 
 
 def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, jobs: int | None = None,
                    tune: bool = True, tuning_evaluations: int = 120,
-                   plans: dict[str, Plan] | None = None,
+                   plans: dict[str, Plan] | None = None, force_headroom: float = 0.0,
                    progress: Callable[[str], None] = say) -> ScenarioStudy:
     """Plans, tuning, nominal comparison, sweep and figures of one scenario into ``out``.
 
@@ -196,7 +204,7 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
     wall = {}
     t0 = time.perf_counter()
     if plans is None:
-        plans = plan_models(scenario, seed, progress)
+        plans = plan_models(scenario, seed, progress, force_headroom=force_headroom)
     elif set(plans) != set(MODELS) or not all(p.success for p in plans.values()):
         raise PlanningFailed("the study needs successful CM, SM and NFM plans")
     wall["planning"] = time.perf_counter() - t0
@@ -226,7 +234,8 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
         log_path.unlink(missing_ok=True)
         records = run_sweep(scenario, plan_paths, gains, runs, seed=seed, jobs=jobs, log_path=log_path)
     wall["sweep"] = time.perf_counter() - t0
-    study = ScenarioStudy(scenario, plans, tuning, gains, nominal, records, wall_time=wall)
+    study = ScenarioStudy(scenario, plans, tuning, gains, nominal, records, wall_time=wall,
+                          force_headroom=float(force_headroom))
     study.figures = scenario_figures(study, out)
     return study
 
@@ -285,8 +294,12 @@ def run_study(args) -> int:
     out = Path(args.output)
     began = time.perf_counter()
     studies = []
-    for scenario, folder in zip(scenarios, _folder_names(scenarios, args.scenarios)):
-        study = study_scenario(scenario, out / folder, runs=args.runs, seed=args.seed, jobs=args.jobs)
+    from .planning.command import check_force_headroom
+
+    headroom = [check_force_headroom(s, getattr(args, "force_headroom", 0.0)) for s in scenarios]
+    for scenario, folder, h in zip(scenarios, _folder_names(scenarios, args.scenarios), headroom):
+        study = study_scenario(scenario, out / folder, runs=args.runs, seed=args.seed, jobs=args.jobs,
+                               force_headroom=h)
         study.folder = folder
         studies.append(study)
     all_records = [r for s in studies for r in s.records]
@@ -304,10 +317,14 @@ def run_main(args) -> int:
     from .report import write_study_report
     from .visualization import write_html_replay
 
+    from .planning.command import check_force_headroom
+
     scenario = load_scenario(args.scenario)
+    headroom = check_force_headroom(scenario, getattr(args, "force_headroom", 0.0))
     out = Path(args.output)
     began = time.perf_counter()
-    study = study_scenario(scenario, out, runs=0, seed=args.seed, tune=True, tuning_evaluations=40)
+    study = study_scenario(scenario, out, runs=0, seed=args.seed, tune=True, tuning_evaluations=40,
+                           force_headroom=headroom)
     html = write_html_replay(scenario, study.plans, study.nominal, out / "replay.html")
     total = time.perf_counter() - began
     report = write_study_report(out, [study], total_wall_time=total, versions=versions(),

@@ -3,12 +3,25 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from ..errors import PlanningFailed, UserInputError
 from ..io import check_output_path, save_plan
-from ..scenario import load_scenario
+from ..scenario import Scenario, load_scenario
 from .initial_guess import GuessFailed
 from .planner import plan_trajectory
+
+
+def check_force_headroom(scenario: Scenario, value) -> float:
+    """``--force-headroom`` [N] as a float: finite, >= 0 and below half of the narrowest
+    actuator-force range (else no force is left to plan with)."""
+    headroom = float(value or 0.0)
+    lim = scenario.limits
+    narrowest = min(hi - lo for lo, hi in (lim.force_x, lim.force_y, lim.force_hoist))
+    if not math.isfinite(headroom) or headroom < 0.0 or headroom >= 0.5 * narrowest:
+        raise UserInputError(f"must be a number of newtons >= 0 and below half of the narrowest force "
+                             f"range ({0.5 * narrowest:g} N here), got {value}", field="--force-headroom")
+    return headroom
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -21,9 +34,11 @@ def run_plan(args: argparse.Namespace) -> int:
     if max_iter is not None and max_iter < 1:
         raise UserInputError(f"must be a positive integer, got {max_iter}", field="--max-iterations")
     options = None if max_iter is None else {"max_iter": int(max_iter)}
+    headroom = check_force_headroom(scenario, getattr(args, "force_headroom", 0.0))
     try:
         result = plan_trajectory(scenario, args.model, seed=int(args.seed), progress=progress,
-                                 solver=getattr(args, "solver", "ipopt"), options=options)
+                                 solver=getattr(args, "solver", "ipopt"), options=options,
+                                 force_headroom=headroom)
     except GuessFailed as e:
         raise PlanningFailed(f"no initial guess: {e}") from None
     print(f"T = {result.T:.4f} s")

@@ -20,6 +20,7 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -124,8 +125,13 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                     mesh_ratio: float = 0.5, remesh_tolerance: float = 0.08,
                     max_remesh: int = 3, scales: np.ndarray | None = None,
                     guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4, 2),
-                    screen: bool = True) -> PlanResult:
+                    screen: bool = True, force_headroom: float = 0.0) -> PlanResult:
     """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
+
+    ``force_headroom`` [N] tightens every actuator-force limit by that much (on top of the
+    spec's between-sample back-off), leaving control authority to the feedback: the
+    time-optimal plan otherwise rides the limits and the PI saturates as soon as the real
+    friction is higher than planned (see docs/PLANNING.md, "Force headroom").
 
     ``progress`` receives one-line status messages (``None`` for silence). Raises
     :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists and
@@ -136,6 +142,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     model = FrictionModel.parse(model)
     laws = friction_laws(scenario, model)
     spec = spec or PathSpec()
+    if not (np.isfinite(force_headroom) and force_headroom >= 0.0):
+        raise ValueError(f"force_headroom must be a finite number >= 0 N, got {force_headroom}")
+    if force_headroom > 0.0:
+        spec = dataclasses.replace(spec, force_backoff=spec.force_backoff + float(force_headroom))
     scales = DEFAULT_SCALES if scales is None else np.asarray(scales, float)
     t_start = time.perf_counter()
     # Infeasible at the fixed goal knot (e.g. no force room for the dry friction): fail now.
@@ -238,6 +248,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         "recheck": np.array(report.to_json()),
         "versions": np.array(json.dumps(io.versions(), sort_keys=True)),
         "seed": np.array(int(seed)),
+        "force_headroom": np.array(float(force_headroom)),
         "solves": np.array(json.dumps(solves, sort_keys=True)),
     }
     plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
