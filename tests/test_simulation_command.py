@@ -10,6 +10,7 @@ import pytest
 from drake_crane.cli import main
 from drake_crane.io import load_simulation, save_plan
 from drake_crane.scenario import load_scenario
+import meshcat_html as mh
 from crane_test_data import make_plan
 
 SCENARIO = load_scenario("hoist_over")
@@ -98,8 +99,11 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
     assert (a.t == b.t).all() and abs(a.payload - b.payload).max() < 1e-5
     meshcat = started[0]
     assert meshcat.HasPath("/live/crane/payload") and meshcat.HasPath("/workspace/floor")
-    html = meshcat.StaticHtml()
-    assert "animation" in html.lower()
+    # The recording became a replay: an animation of the live crane over the whole run.
+    msgs = mh.messages(meshcat.StaticHtml())
+    assert mh.animation_duration(msgs) == pytest.approx(a.t[-1], abs=1.0 / 30.0)
+    times, _ = mh.track(msgs, "/live/crane/payload", ".position")
+    assert len(times) > 100
 
 
 @pytest.mark.parametrize("rate", ["0", "-1", "nan"])
