@@ -177,6 +177,17 @@ def screen_rows(evaluator: PathEvaluator, traj: Trajectory, mesh: Mesh, *, windo
     return keep
 
 
+def _values(x: np.ndarray) -> tuple[np.ndarray, bool]:
+    """A binding's input as floats, and whether Drake asked for the gradient (AutoDiffXd)."""
+    ad = x.dtype == object
+    return (ExtractValue(x)[:, 0] if ad else np.asarray(x, dtype=float)), ad
+
+
+def _output(rows: np.ndarray, J: np.ndarray | None, mask: np.ndarray) -> np.ndarray:
+    """A binding's kept rows: floats, or AutoDiffXd with gradient ``J`` when it is given."""
+    return rows[mask] if J is None else InitializeAutoDiff(rows[mask, None], J[mask]).reshape(-1)
+
+
 class TrajectoryProblem:
     """The NLP on one mesh; build once, solve from a guess."""
 
@@ -310,14 +321,13 @@ class TrajectoryProblem:
 
         def f(x):
             t0 = time.perf_counter()
-            ad = x.dtype == object
-            v = ExtractValue(x)[:, 0] if ad else np.asarray(x, dtype=float)
+            v, ad = _values(x)
             rows, J = self._compute(v, m, ad)
             cache["x"] = v.reshape(m, N_LOCAL)
             cache["rows"] = rows
             cache["J"] = J
             stats["path_calls"] += 1
-            out = InitializeAutoDiff(rows[0][mask, None], J[0][mask]).reshape(-1) if ad else rows[0][mask]
+            out = _output(rows[0], J[0] if ad else None, mask)
             stats["path_time"] += time.perf_counter() - t0
             return out
 
@@ -328,15 +338,14 @@ class TrajectoryProblem:
 
         def f(x):
             t0 = time.perf_counter()
-            ad = x.dtype == object
-            v = ExtractValue(x)[:, 0] if ad else np.asarray(x, dtype=float)
+            v, ad = _values(x)
             if "x" in cache and np.array_equal(cache["x"][i], v) and (cache["J"] is not None or not ad):
                 rows, J = cache["rows"][i], (cache["J"][i] if ad else None)
             else:
                 stats["misses"] = stats.get("misses", 0) + 1
                 r, j = self._compute(v, 1, ad)
                 rows, J = r[0], (j[0] if ad else None)
-            out = InitializeAutoDiff(rows[mask, None], J[mask]).reshape(-1) if ad else rows[mask]
+            out = _output(rows, J, mask)
             stats["path_time"] += time.perf_counter() - t0
             return out
 

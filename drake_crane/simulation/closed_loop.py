@@ -231,17 +231,11 @@ class _SwitchForecast:
         last = self._last
         best = math.inf
         secant = last is not None and last[0] == modes and t > last[1]
-        if secant:
-            dt, previous = t - last[1], last[2]
-            for w, rate, w0 in zip(terms, rates, previous):
-                if rate is None:
-                    rate = (w - w0) / dt
-                if rate < 0.0 and w > 0.0:
-                    best = min(best, t - w / rate)
-        else:
-            for w, rate in zip(terms, rates):
-                if rate is not None and rate < 0.0 and w > 0.0:
-                    best = min(best, t - w / rate)
+        for k, (w, rate) in enumerate(zip(terms, rates)):
+            if rate is None and secant:
+                rate = (w - last[2][k]) / (t - last[1])
+            if rate is not None and rate < 0.0 and w > 0.0:
+                best = min(best, t - w / rate)
         self._last = (modes, t, terms)
         self.time = best
 
