@@ -40,6 +40,20 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout: float) -> None:
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
 
 
+def _run_interrupted(command: list[str], ready, timeout: float, wait: float, **popen) -> tuple:
+    """Start ``command`` in its own session, Ctrl-C its group once ``ready(proc)`` holds; returns
+    (process, stdout, stderr) after it exited (killed if it did not within ``wait`` s)."""
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, **popen)
+    try:
+        _interrupt_when(proc, lambda: ready(proc), timeout=timeout)
+        stdout, stderr = proc.communicate(timeout=wait)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc, stdout, stderr
+
+
 def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path):
     scenario = tmp_path / "three.yaml"
     scenario.write_text(scenario_from_text(OPEN_FLOOR).source_text.replace(
@@ -48,12 +62,9 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path):
     private_tmp = tmp_path / "tmp"  # the solver's log goes to TMPDIR (not shared with others)
     private_tmp.mkdir()
     env = dict(os.environ, PYTHONUNBUFFERED="1", TMPDIR=str(private_tmp))
-    proc = subprocess.Popen([str(BIN / "drake-crane"), "plan", str(scenario), "-o", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            start_new_session=True)
     lines: list[str] = []
 
-    def in_the_optimizer() -> bool:  # the guess is printed just before the first solve
+    def in_the_optimizer(proc) -> bool:  # the guess is printed just before the first solve
         line = proc.stdout.readline()
         lines.append(line)
         if line.startswith("guess:"):
@@ -61,12 +72,8 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path):
             return True
         return False
 
-    try:
-        _interrupt_when(proc, in_the_optimizer, timeout=120)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    proc, stdout, stderr = _run_interrupted([str(BIN / "drake-crane"), "plan", str(scenario), "-o", str(out)],
+                                            in_the_optimizer, timeout=120, wait=60, env=env)
     assert proc.returncode == 130, (lines, stdout, stderr)
     assert stderr.strip().splitlines()[-1] == "drake-crane plan: interrupted; finished results are kept"
     assert "Traceback" not in stderr
@@ -110,15 +117,9 @@ def test_interrupted_sweep_keeps_whole_lines_and_no_worker_tracebacks(tmp_path):
     sm = save_plan(tmp_path / "sm.npz", make_plan(s, duration=2.0, dt=0.02, model="SM"))
     log = tmp_path / "runs.jsonl"
     runs = 40  # 80 simulations: far more than can finish before the signal
-    proc = subprocess.Popen([sys.executable, "-c", SWEEP_DRIVER, str(scenario), str(cm), str(sm), str(runs),
-                             str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        _interrupt_when(proc, lambda: log.exists() and log.read_text().count("\n") >= 2, timeout=180)
-        stdout, stderr = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    proc, stdout, stderr = _run_interrupted(
+        [sys.executable, "-c", SWEEP_DRIVER, str(scenario), str(cm), str(sm), str(runs), str(log)],
+        lambda _: log.exists() and log.read_text().count("\n") >= 2, timeout=180, wait=60)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr  # workers too
     rows = _check_jsonl(log, 2)
@@ -131,15 +132,9 @@ def test_interrupted_study_exits_130_with_readable_runs(tmp_path):
     scenario.write_text(OPEN_FLOOR)
     out = tmp_path / "study"
     log = out / "three_obstacles" / "runs.jsonl"  # the scenario's name is three_obstacles
-    proc = subprocess.Popen([str(BIN / "drake-crane"), "study", str(scenario), "-o", str(out), "--runs", "30",
-                             "--jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        _interrupt_when(proc, lambda: log.exists() and log.read_text().count("\n") >= 3, timeout=900)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    proc, stdout, stderr = _run_interrupted(
+        [str(BIN / "drake-crane"), "study", str(scenario), "-o", str(out), "--runs", "30", "--jobs", "2"],
+        lambda _: log.exists() and log.read_text().count("\n") >= 3, timeout=900, wait=120)
     assert proc.returncode == 130, stderr[-3000:]
     assert "Traceback" not in stderr
     assert stderr.strip().splitlines()[-1] == "drake-crane study: interrupted; finished results are kept"

@@ -25,16 +25,22 @@ HOLD = -CRANE.mass_payload * CRANE.gravity  # static hoist force [N]
 LAWS = SimFrictionLaws.from_laws(friction_laws(SCENARIO, "CM"))
 
 
+def add_plant_with_law(builder: DiagramBuilder, payload) -> StickSlipCranePlant:
+    """The plant fed by its friction law (the nominal CM laws), added to ``builder``."""
+    plant = builder.AddSystem(StickSlipCranePlant(CRANE, False, payload))
+    law = builder.AddSystem(FrictionLawSystem(LAWS))
+    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
+    builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
+    return plant
+
+
 def open_loop(forces: PiecewisePolynomial, payload, t_end: float, *, isolation: float = 1e-7,
               accuracy: float = 1e-6, initial_state=None, initial_modes=None, period: float = 0.001):
     """Plant + friction law driven by a force trajectory; returns (t, states, modes, plant)."""
     builder = DiagramBuilder()
     source = builder.AddSystem(TrajectorySource(forces))
-    plant = builder.AddSystem(StickSlipCranePlant(CRANE, False, payload))
-    law = builder.AddSystem(FrictionLawSystem(LAWS))
+    plant = add_plant_with_law(builder, payload)
     builder.Connect(source.get_output_port(), plant.GetInputPort("actuation"))
-    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
-    builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
     log_x = LogVectorOutput(plant.GetOutputPort("state"), builder, period)
     log_m = LogVectorOutput(plant.GetOutputPort("mode"), builder, period)
     diagram = builder.Build()
@@ -131,10 +137,7 @@ def plant_with_friction_law():
     """(diagram, plant, root context, plant context): the plant fed by its friction law, the
     actuation exported as the diagram's input ``actuation``."""
     builder = DiagramBuilder()
-    plant = builder.AddSystem(StickSlipCranePlant(CRANE, False, [0.3, 0.3, -0.6]))
-    law = builder.AddSystem(FrictionLawSystem(LAWS))
-    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
-    builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
+    plant = add_plant_with_law(builder, [0.3, 0.3, -0.6])
     builder.ExportInput(plant.GetInputPort("actuation"), "actuation")
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
@@ -246,15 +249,20 @@ def test_sub_threshold_force_keeps_axes_exactly_still():
     np.testing.assert_allclose(x[:, 6:], np.tile(x0[6:], (len(t), 1)), atol=1e-12)
 
 
+def launched_against_a_push(velocity: float, push: float):
+    """open_loop of the trolley launched toward + at ``velocity`` [m/s] (slipping +) against a
+    constant X force ``push`` [N] for 1 s, the hoist holding the payload."""
+    payload = [0.25, 0.3, -0.6]
+    x0 = rest_state(payload)
+    x0[1] = velocity
+    forces = PiecewisePolynomial.ZeroOrderHold([0.0, 2.0], np.array([[push, push], [0, 0], [HOLD, HOLD]]))
+    return open_loop(forces, payload, 1.0, initial_state=x0, initial_modes=[1, 0, 0])
+
+
 def test_velocity_reversal_passes_through_stick():
     """Trolley launched toward + against a constant push toward - beyond C_neg: it slows,
     stops (v = 0 exactly at the switch), and slips back; never moves against its mode."""
-    payload = [0.25, 0.3, -0.6]
-    x0 = rest_state(payload)
-    x0[1] = 0.15
-    push = -1.3 * LAWS.x.dry_neg(0.27)
-    forces = PiecewisePolynomial.ZeroOrderHold([0.0, 2.0], np.array([[push, push], [0, 0], [HOLD, HOLD]]))
-    t, x, modes, plant = open_loop(forces, payload, 1.0, initial_state=x0, initial_modes=[1, 0, 0])
+    t, x, modes, plant = launched_against_a_push(velocity=0.15, push=-1.3 * LAWS.x.dry_neg(0.27))
     sequence = [e[2][0] for e in plant.events]
     assert sequence[0] in (STUCK, SLIP_NEG) and SLIP_NEG in sequence
     assert np.all(modes[:, 0] * x[:, 1] >= 0.0)  # velocity sign always matches the mode
@@ -263,12 +271,7 @@ def test_velocity_reversal_passes_through_stick():
 
 
 def test_velocity_reversal_sticks_when_below_the_bound():
-    payload = [0.25, 0.3, -0.6]
-    x0 = rest_state(payload)
-    x0[1] = 0.05
-    push = -0.5 * LAWS.x.dry_neg(0.26)
-    forces = PiecewisePolynomial.ZeroOrderHold([0.0, 2.0], np.array([[push, push], [0, 0], [HOLD, HOLD]]))
-    t, x, modes, plant = open_loop(forces, payload, 1.0, initial_state=x0, initial_modes=[1, 0, 0])
+    t, x, modes, plant = launched_against_a_push(velocity=0.05, push=-0.5 * LAWS.x.dry_neg(0.26))
     assert [e[2][0] for e in plant.events] == [STUCK]
     stop = plant.events[0][0]
     after = t > stop
