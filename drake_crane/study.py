@@ -95,7 +95,8 @@ _WORKER: dict = {}
 
 def _init_worker(scenario_text: str, plan_paths: dict[str, str], gains: dict) -> None:
     if mp.parent_process() is not None:  # a pool worker: Ctrl-C is the parent's to handle
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # (else every worker prints a traceback)
+        # (already ignored since birth, see run_sweep; also for a worker the pool replaces)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER["scenario"] = scenario_from_text(scenario_text)
     _WORKER["plans"] = {m: load_plan(p) for m, p in plan_paths.items()}
     _WORKER["gains"] = PIGains.from_dict(gains)
@@ -151,7 +152,14 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
             results = map(_run_task, tasks)
             pool = None
         else:
-            pool = mp.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=init_args)
+            # Workers are born ignoring Ctrl-C (an ignored signal stays ignored across the
+            # spawn's exec, and Python then installs no handler): a Ctrl-C while a worker still
+            # imports Drake must not print its traceback. Ctrl-C is the parent's to handle.
+            handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                pool = mp.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=init_args)
+            finally:
+                signal.signal(signal.SIGINT, handler)
             results = pool.imap_unordered(_run_task, tasks)
         for row in results:
             rows.append(row)
