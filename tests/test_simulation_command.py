@@ -82,7 +82,7 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
 
     monkeypatch.setattr(viz, "start_meshcat", start)
     monkeypatch.setattr(viz, "wait_for_browser", lambda meshcat, timeout=None: True)  # no browser here
-    monkeypatch.setattr(viz, "_wait_forever", leave)
+    monkeypatch.setattr(viz.serve, "_wait_forever", leave)
     plain, live = tmp_path / "plain.npz", tmp_path / "live.npz"
     assert main(["simulate", "hoist_over", str(plan_file), "-o", str(plain)]) == 0
     capsys.readouterr()

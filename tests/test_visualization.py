@@ -209,7 +209,7 @@ def test_view_command_serves_and_prints_url(tmp_path, monkeypatch, capsys):
     def stop():
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(viz, "_wait_forever", stop)
+    monkeypatch.setattr(viz.serve, "_wait_forever", stop)
     assert cli.main(["view", str(plan_file)]) == 0
     assert "http://localhost:" in capsys.readouterr().out
 

@@ -1,0 +1,31 @@
+"""The offline replay: one self-contained HTML file (Meshcat ``StaticHtml``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from pydrake.geometry import Meshcat, MeshcatParams
+
+from ..io import Plan, Simulation, write_text_atomic
+from ..scenario import Scenario
+from .animation import replay
+from .style import DEFAULT_FPS
+
+
+def write_html_replay(scenario: Scenario, plan: Plan | Mapping[str, Plan] | None,
+                      simulations: Mapping[str, Simulation] | Sequence[Simulation] | Simulation | None,
+                      path: str | Path, *, fps: float = DEFAULT_FPS, autoplay: bool = True,
+                      show_time: float = 0.0, labels: bool = True, side_by_side: bool = False) -> Path:
+    """Write a self-contained HTML replay (Meshcat ``StaticHtml``) atomically; returns its path.
+
+    Arguments as in :func:`replay`. The file opens offline in any WebGL browser.
+    """
+    meshcat = Meshcat(MeshcatParams(host="localhost", show_stats_plot=False))
+    try:
+        replay(meshcat, scenario, plan, simulations, fps=fps, autoplay=autoplay, show_time=show_time,
+               labels=labels, side_by_side=side_by_side)
+        html = meshcat.StaticHtml()
+    finally:
+        del meshcat
+    return write_text_atomic(path, html)
