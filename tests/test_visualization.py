@@ -308,3 +308,56 @@ def test_closed_loop_run_watched_live(meshcat):
     # Watching does not change the run beyond the integration accuracy.
     plain = simulate_plan(scenario, plan, settle=0.5)
     np.testing.assert_allclose(watched.payload[-1], plain.payload[-1], atol=1e-5)
+
+
+def test_html_export_prints_nothing_about_a_server(tmp_path):
+    """``view --html`` writes a file: no 'Meshcat listening ... http://localhost' (Drake's
+    INFO log of the server it needs internally) on either stream."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scenario = load_scenario("hoist_over")
+    plan_file = save_plan(tmp_path / "plan.npz", make_plan(scenario, duration=1.5, lift=0.3))
+    out = tmp_path / "replay.html"
+    script = Path(sys.executable).parent / "drake-crane"
+    r = subprocess.run([str(script), "view", str(plan_file), "--html", str(out)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert out.stat().st_size > 100_000
+    printed = r.stdout + r.stderr
+    assert "listening" not in printed.lower() and "http" not in printed, printed
+    assert printed.strip().startswith(f"wrote {out}")
+
+
+def _material_rgb(msgs, path: str) -> int:
+    """The 0xRRGGBB colour of the (first) object set under ``path``."""
+    for m in msgs:
+        if m.get("type") == "set_object" and m["path"].startswith(path):
+            return int(m["object"]["materials"][0]["color"])
+    raise KeyError(path)
+
+
+@pytest.mark.parametrize("layout", ["one plan", "one plan, simulations", "plans by model",
+                                    "plans by model, simulations"])
+def test_legend_colours_are_the_drawn_paths_colours(meshcat, layout):
+    """Each legend entry is written in the colour of the path it names (read from the page)."""
+    scenario = load_scenario("hoist_over")
+    models = (("CM", 3.0), ("SM", 2.8), ("NFM", 2.6))
+    by_model = "by model" in layout
+    plans = ({m: make_plan(scenario, duration=d, lift=0.3, model=m) for m, d in models} if by_model
+             else make_plan(scenario, duration=3.0, lift=0.3))
+    sims = {}
+    if "simulations" in layout:
+        sims = {m: make_simulation(scenario, plans[m] if by_model else plans, 0.01, model=m, lift=0.3)
+                for m, _ in models[:2]}  # NFM's plan has no simulation
+    viz.clear_scene(meshcat)
+    viz.replay(meshcat, scenario, plans, sims)
+    msgs = mh.messages(meshcat.StaticHtml())
+    legend = sorted({p.split("/")[3] for p in mh.object_paths(msgs) if p.startswith("/workspace/legend/")})
+    drawn = {"plan": "/plan/path"} if not by_model else {m: f"/plan/{m}/path" for m, _ in models}
+    drawn.update({m: f"/sim/{m}/path" for m in sims})
+    expected = sorted(drawn) + (["faint_plan"] if by_model and sims else [])
+    assert legend == sorted(expected)
+    for name, path in drawn.items():
+        assert _material_rgb(msgs, f"/workspace/legend/{name}") == _material_rgb(msgs, path), (layout, name)

@@ -17,7 +17,7 @@ from ..scenario import Scenario
 from .camera import PANELS_FOV, default_camera, label_rotation, panel_spacing
 from .labels import add_label
 from .scene import _animate_crane, _line, _set_box, _set_path, add_crane, build_scene, set_crane_state
-from .style import (COLLISION_COLOR, DEFAULT_FPS, GHOST_OPACITY, MAX_LINE_POINTS, PLAN_COLOR, SIM_COLORS,
+from .style import (COLLISION_COLOR, DEFAULT_FPS, GHOST_OPACITY, MAX_LINE_POINTS, PLAN_COLOR,
                     TEXT_HEIGHT, _path_name, _with_alpha, sim_color)
 from .tracks import collision_intervals, plan_payload, plan_states, sampled_collision_intervals, simulation_states
 
@@ -193,13 +193,14 @@ def replay(meshcat: Meshcat, scenario: Scenario, plan: Plan | Mapping[str, Plan]
         if several:
             legend.update(sim_colors)
             legend.update({n: _with_alpha(c, 1.0) for n, c in plan_colors.items() if n not in sims})
-            legend["faint: plan"] = Rgba(0.4, 0.4, 0.4, 1.0)
+            if sims:  # the plans are the faint paths in their simulation's colour
+                legend["faint: plan"] = Rgba(0.4, 0.4, 0.4, 1.0)
         else:
             legend.update({"plan": PLAN_COLOR} if plans else {})
             legend.update(sim_colors)
         paths += build_scene(meshcat, scenario, labels=labels, legend=legend)
         for name, p in plans.items():
-            solid = _with_alpha(plan_colors[name], 1.0) if several else SIM_COLORS["CM"]
+            solid = _with_alpha(plan_colors[name], 1.0)  # the legend's colour
             paths += _draw_plan(meshcat, animation, f"/plan/{name}" if several else "/plan", scenario, p,
                                 plan_colors[name] if sims else solid, ghost=bool(sims),
                                 radius=0.0018 if several else 0.0025, times=times, show_time=show_time)

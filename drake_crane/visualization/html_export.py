@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import logging
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from pydrake.geometry import Meshcat, MeshcatParams
@@ -13,15 +15,30 @@ from .animation import replay
 from .style import DEFAULT_FPS
 
 
+@contextmanager
+def _quiet_meshcat_server() -> Iterator[None]:
+    """Silence Drake's INFO log (``Meshcat listening for connections at ...``) meanwhile:
+    the page is written to a file and nothing is served to anyone."""
+    log = logging.getLogger("drake")  # pydrake forwards Drake's C++ log here
+    level = log.level
+    log.setLevel(max(logging.WARNING, log.getEffectiveLevel()))
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def write_html_replay(scenario: Scenario, plan: Plan | Mapping[str, Plan] | None,
                       simulations: Mapping[str, Simulation] | Sequence[Simulation] | Simulation | None,
                       path: str | Path, *, fps: float = DEFAULT_FPS, autoplay: bool = True,
                       show_time: float = 0.0, labels: bool = True, side_by_side: bool = False) -> Path:
     """Write a self-contained HTML replay (Meshcat ``StaticHtml``) atomically; returns its path.
 
-    Arguments as in :func:`replay`. The file opens offline in any WebGL browser.
+    Arguments as in :func:`replay`. The file opens offline in any WebGL browser. Prints
+    nothing (Drake's Meshcat still binds a localhost port while the page is built).
     """
-    meshcat = Meshcat(MeshcatParams(host="localhost", show_stats_plot=False))
+    with _quiet_meshcat_server():
+        meshcat = Meshcat(MeshcatParams(host="localhost", show_stats_plot=False))
     try:
         replay(meshcat, scenario, plan, simulations, fps=fps, autoplay=autoplay, show_time=show_time,
                labels=labels, side_by_side=side_by_side)
