@@ -58,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
                       help="tighten every actuator-force limit by N newtons when planning, leaving control "
                            "authority to the PI controllers (default 0: time-optimal at the limits)")
+    plan.add_argument("--friction-uncertainty", type=float, default=0.0, metavar="P",
+                      help="plan robustly for a real dry friction anywhere within +-P of the model's "
+                           "(0 <= P < 1.5, e.g. 0.3; default 0: the nominal model)")
     plan.set_defaults(handler="drake_crane.planning.command:run_plan")
 
     sim = sub.add_parser("simulate", help="simulate a plan in the closed loop with stick-slip friction")

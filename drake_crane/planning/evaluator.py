@@ -117,6 +117,21 @@ class PathSpec:
     sign_shift: float = 5.0  # conservative dry-friction sign shift, in units of v_eps
     force_backoff: float = 0.002  # tighten force limits by this much [N] (between-sample margin)
     clearance_extra: float = 0.0  # require safety_margin + this [m]
+    # Robust force rows: the dry friction of the plan's model may differ from the real one by
+    # up to this fraction, pointwise (|C~(q) - C(q)| <= P C(q), per axis and direction); each
+    # force-limit row holds for the worst C~ of that band (see ``dry_factors``).
+    friction_uncertainty: float = 0.0
+
+    def dry_factors(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((k_pos, k_neg) of the upper-limit rows, (k_pos, k_neg) of the lower-limit rows).
+
+        The worst case of the band for an upper limit is the largest force: C~+ = (1 + P) C+
+        when slipping toward +, and the smallest opposing magnitude C~- = max(0, 1 - P) C-
+        when slipping toward -; the lower limit takes the mirror image. P = 0 gives (1, 1).
+        """
+        P = float(self.friction_uncertainty)
+        big, small = 1.0 + P, max(0.0, 1.0 - P)
+        return (big, small), (small, big)
 
 
 @dataclass
@@ -179,13 +194,13 @@ class PathEvaluator:
         vel = (st[..., 1], st[..., 3], st[..., 5])
         shift = self.spec.sign_shift * self.v_eps
         out = []
-        for sgn in (1.0, -1.0):
+        for sgn, (k_pos, k_neg) in zip((1.0, -1.0), self.spec.dry_factors()):
             for law, p, v in zip(self.laws.axes, pos, vel):
                 s = np.tanh(v * (1.0 / self.v_eps))
                 visc = (0.5 * (1 + s) * law.viscous_pos + 0.5 * (1 - s) * law.viscous_neg) * v
                 su = np.tanh((v + sgn * shift) * (1.0 / self.v_eps))
                 c_pos, c_neg = law.dry_bounds(p)
-                dry = 0.5 * (1 + su) * c_pos - 0.5 * (1 - su) * c_neg
+                dry = 0.5 * (1 + su) * (k_pos * c_pos) - 0.5 * (1 - su) * (k_neg * c_neg)
                 out.append(visc + dry)
         f = np.stack(out, axis=-1)  # (..., 6)
         forces = np.concatenate([base, base], axis=-1) + f

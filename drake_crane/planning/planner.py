@@ -33,7 +33,7 @@ from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
 from .evaluator import PathEvaluator, PathSpec
 from .initial_guess import Guess, GuessFailed, make_initial_guess
-from .precheck import check_boundary_feasibility
+from .precheck import MAX_FRICTION_UNCERTAINTY, check_band_feasibility, check_boundary_feasibility
 from .problem import Mesh, SolveOutput, Trajectory, TrajectoryProblem, screen_rows
 from .recheck import RecheckReport, recheck
 
@@ -125,13 +125,21 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                     mesh_ratio: float = 0.5, remesh_tolerance: float = 0.08,
                     max_remesh: int = 3, scales: np.ndarray | None = None,
                     guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4, 2),
-                    screen: bool = True, force_headroom: float = 0.0) -> PlanResult:
+                    screen: bool = True, force_headroom: float = 0.0,
+                    friction_uncertainty: float = 0.0) -> PlanResult:
     """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
 
     ``force_headroom`` [N] tightens every actuator-force limit by that much (on top of the
     spec's between-sample back-off), leaving control authority to the feedback: the
     time-optimal plan otherwise rides the limits and the PI saturates as soon as the real
     friction is higher than planned (see docs/PLANNING.md, "Force headroom").
+
+    ``friction_uncertainty`` P (0 <= P < 1.5) makes the plan robust to dry friction that
+    differs from ``model``'s by up to P of it, pointwise: every force-limit row holds for the
+    worst case of the band |C~(q) - C(q)| <= P C(q) (per axis, direction and sample; both
+    directions near zero velocity), and the dense re-check verifies the same band (see
+    docs/PLANNING.md, "Robust plans"). A P the crane's force limits cannot carry raises
+    :class:`~drake_crane.errors.PlanningFailed` before any solve.
 
     ``progress`` receives one-line status messages (``None`` for silence). Raises
     :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists and
@@ -144,11 +152,18 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     spec = spec or PathSpec()
     if not (np.isfinite(force_headroom) and force_headroom >= 0.0):
         raise ValueError(f"force_headroom must be a finite number >= 0 N, got {force_headroom}")
+    if not (np.isfinite(friction_uncertainty) and 0.0 <= friction_uncertainty < MAX_FRICTION_UNCERTAINTY):
+        raise ValueError(f"friction_uncertainty must be in [0, {MAX_FRICTION_UNCERTAINTY:g}), "
+                         f"got {friction_uncertainty}")
     if force_headroom > 0.0:
         spec = dataclasses.replace(spec, force_backoff=spec.force_backoff + float(force_headroom))
+    if friction_uncertainty > 0.0:
+        spec = dataclasses.replace(spec, friction_uncertainty=float(friction_uncertainty))
     scales = DEFAULT_SCALES if scales is None else np.asarray(scales, float)
     t_start = time.perf_counter()
-    # Infeasible at the fixed goal knot (e.g. no force room for the dry friction): fail now.
+    # Infeasible on the way (the friction band eats the force range) or at the fixed start and
+    # goal knots (e.g. no force room for the dry friction): fail now, not after minutes.
+    check_band_feasibility(scenario, laws, spec)
     check_boundary_feasibility(PathEvaluator(scenario, laws, v_eps, spec))
     if guess is None:
         guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say)
@@ -222,7 +237,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     assert out is not None
     traj = out.trajectory
     report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
-                     q_min_fraction=spec.q_min_fraction)
+                     q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty)
     if out.converged and not report.passed and out.details.get("screened"):
         say("re-check failed on the screened problem; solving again with every path row")
         opts = dict(WARM_START_OPTIONS)
@@ -230,7 +245,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         out = run(len(traj.snap), dt, traj, opts, "full solve")
         traj = out.trajectory
         report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
-                         q_min_fraction=spec.q_min_fraction)
+                         q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty)
     success = bool(out.converged and report.passed)
     states, forces = knot_forces(scenario, model, traj, v_eps)
     iterations = int(sum(max(0, s["iterations"]) for s in solves))
@@ -249,6 +264,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         "versions": np.array(json.dumps(io.versions(), sort_keys=True)),
         "seed": np.array(int(seed)),
         "force_headroom": np.array(float(force_headroom)),
+        "friction_uncertainty": np.array(float(spec.friction_uncertainty)),
         "solves": np.array(json.dumps(solves, sort_keys=True)),
     }
     plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,

@@ -1,13 +1,19 @@
 """Cheap feasibility pre-check of the NLP, before the initial guess and the solver.
 
-The goal knot is fixed by the boundary conditions (rest at the goal, zero snap in the last
-interval), so the path rows of the last sample of the last interval are known before any
-optimization. If one of them violates its bounds the NLP is infeasible whatever the
+The start and goal knots are fixed by the boundary conditions (rest at start and goal, zero
+snap in the last interval), so the path rows there are known before any optimization. If one of them violates its bounds the NLP is infeasible whatever the
 solver does; IPOPT would only find that out after minutes ("Local infeasibility"). The
 typical case is an actuator force range with no room for the dry friction at rest: the
 force rows use a conservative friction sign near zero speed (see
 :class:`~drake_crane.planning.evaluator.PathEvaluator`), so at rest each axis needs its
 holding force plus and minus the dry friction inside its limits.
+
+With a dry-friction uncertainty P (robust plans) one more certificate is checked: a trolley
+whose real friction is higher than planned may stick anywhere on its way, and must then be
+able to break away again, so for x and y every position between the start and the goal
+needs (1 + P) C(q) in the direction of travel inside the force limit
+(:func:`check_band_feasibility`). The rows at the start and goal knots already use the
+band's worst case (the evaluator's ``dry_factors``).
 """
 
 from __future__ import annotations
@@ -15,7 +21,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PlanningFailed
-from .evaluator import PathEvaluator
+from ..friction import FrictionLaws
+from ..scenario import Scenario
+from .evaluator import PathEvaluator, PathSpec
+
+MAX_FRICTION_UNCERTAINTY = 1.5  # the largest band P accepted (exclusive), as the simulator's sweep
 
 _OUTPUTS = {0: ("force_x", "upper"), 1: ("force_y", "upper"), 2: ("force_hoist", "upper"),
             3: ("force_x", "lower"), 4: ("force_y", "lower"), 5: ("force_hoist", "lower"),
@@ -24,40 +34,87 @@ _OUTPUTS = {0: ("force_x", "upper"), 1: ("force_y", "upper"), 2: ("force_hoist",
 
 
 def boundary_violations(evaluator: PathEvaluator, tol: float = 1e-6) -> list[str]:
-    """Descriptions of the path rows violated at rest at the goal (empty: no certificate)."""
+    """Descriptions of the path rows violated at rest at the goal or the start (empty: no
+    certificate)."""
     s = evaluator.scenario
-    Y = np.zeros((1, 3, 4))
+    Y = np.zeros((2, 3, 4))
     Y[0, :, 0] = s.goal
-    rows, _ = evaluator.evaluate(Y, np.zeros((1, 3)), np.ones(1), s.planner.dt, jacobian=False)
-    rows = rows[0]
+    Y[1, :, 0] = s.start
+    rows, _ = evaluator.evaluate(Y, np.zeros((2, 3)), np.ones(2), s.planner.dt, jacobian=False)
     lo, hi = evaluator.lower, evaluator.upper
     bad = (rows < lo - tol) | (rows > hi + tol)
     out: list[str] = []
     seen = set()
-    for r in np.flatnonzero(bad):
+    for k, r in zip(*np.nonzero(bad)):
         o = int(evaluator.row_output[r])
         if o in seen:
             continue
         seen.add(o)
+        where, point = ("goal", s.goal) if k == 0 else ("start", s.start)
+        rows_k = rows[k]
         name, side = _OUTPUTS.get(o, (f"clearance row {o - 10}", None))
-        bound = hi[r] if rows[r] > hi[r] else lo[r]
+        bound = hi[r] if rows_k[r] > hi[r] else lo[r]
         if o < 6:
             what = ("pushing against the dry friction in the + direction" if side == "upper"
                     else "pushing against the dry friction in the - direction")
-            out.append(f"{name} ({side} limit): at rest at the goal {list(s.goal)}, breaking away "
-                       f"({what}) needs {rows[r]:+.4g} N but the planner's bound is {bound:+.4g} N "
+            band = evaluator.spec.friction_uncertainty
+            band = f" with the dry friction up to {band:.0%} above the model's" if band > 0 else ""
+            out.append(f"{name} ({side} limit): at rest at the {where} {list(point)}, breaking away "
+                       f"({what}){band} needs {rows_k[r]:+.4g} N but the planner's bound is {bound:+.4g} N "
                        f"(limits.{name} = {getattr(s.limits, name)}, less a {evaluator.spec.force_backoff:g} N "
                        f"back-off)")
         else:
-            out.append(f"{name}: {rows[r]:+.4g} at rest at the goal, bound {bound:+.4g}")
+            out.append(f"{name}: {rows_k[r]:+.4g} at rest at the {where}, bound {bound:+.4g}")
     return out
 
 
+def band_violations(scenario: Scenario, laws: FrictionLaws, spec: PathSpec,
+                    samples: int = 401) -> list[str]:
+    """Descriptions of the trolley axes on which the dry-friction band leaves no force to break
+    away somewhere between the start and the goal (empty: none)."""
+    P = float(spec.friction_uncertainty)
+    if P <= 0:
+        return []
+    lim = scenario.limits
+    out = []
+    for a, (name, law, force) in enumerate(zip("xy", laws.axes[:2], (lim.force_x, lim.force_y))):
+        q0, q1 = float(scenario.start[a]), float(scenario.goal[a])  # trolley at rest = payload x, y
+        if q0 == q1:
+            continue
+        q = np.linspace(q0, q1, samples)
+        c_pos, c_neg = law.dry_bounds(q)
+        moving_pos = q1 > q0
+        dry = np.asarray(c_pos if moving_pos else c_neg, dtype=float)
+        available = (force[1] if moving_pos else -force[0]) - spec.force_backoff
+        i = int(np.argmax(dry))
+        need = (1.0 + P) * dry[i]
+        if need > available:
+            largest = max(0.0, available / dry[i] - 1.0) if dry[i] > 0 else float("inf")
+            sign = "+" if moving_pos else "-"
+            out.append(f"{name} axis: at {name}_t = {q[i]:.3f} m (on the way from {q0:g} to {q1:g} m, moving {sign}), "
+                       f"breaking away against the band's worst dry friction needs (1 + {P:g}) x {dry[i]:.3f} = "
+                       f"{need:.2f} N but force_{name} allows {available:.3f} N in that direction "
+                       f"(limits.force_{name} = {list(force)}, less a {spec.force_backoff:g} N back-off); "
+                       f"the largest friction uncertainty this crane carries there is {largest:.3f}")
+    return out
+
+
+def check_band_feasibility(scenario: Scenario, laws: FrictionLaws, spec: PathSpec) -> None:
+    """Raise :class:`PlanningFailed` if the friction band leaves no force to break away on the way."""
+    problems = band_violations(scenario, laws, spec)
+    if problems:
+        raise PlanningFailed(
+            f"friction uncertainty {spec.friction_uncertainty:g} is infeasible, found before optimization "
+            "(solver status: not started): a trolley that sticks on its way must be able to break "
+            "away against any dry friction of the band, and " + "; ".join(problems)
+            + "; lower --friction-uncertainty or widen the force limits")
+
+
 def check_boundary_feasibility(evaluator: PathEvaluator) -> None:
-    """Raise :class:`PlanningFailed` if the NLP is infeasible at its fixed goal knot."""
+    """Raise :class:`PlanningFailed` if the NLP is infeasible at its fixed start or goal knot."""
     problems = boundary_violations(evaluator)
     if problems:
         raise PlanningFailed(
             "infeasible limits, found before optimization (solver status: not started): the "
-            "planner's constraints are violated at the fixed goal knot, so no trajectory can "
+            "planner's constraints are violated at the fixed start or goal knot, so no trajectory can "
             "satisfy them; widen the limits. Violated: " + "; ".join(problems))

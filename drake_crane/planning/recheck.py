@@ -12,6 +12,12 @@ every constraint is checked:
 * obstacle clearance of the **whole rope segment** trolley -> payload (exact segment-box
   distance, :func:`drake_crane.geometry.segment_box_distance`, which contains the payload and
   the paper's N_r rope points) >= safety margin - ``clearance_tol``;
+* with a friction uncertainty P > 0 (robust plans): the forces F_x, F_y, F_l again for the
+  worst dry friction of the band |C~(q) - C(q)| <= P C(q) (rows ``band_force_*``): the
+  upper limit against the largest force any C~ of the band needs at that sample, the lower
+  limit against the smallest; within ``v_near`` of zero velocity both directions count
+  (break-away toward + and toward -), since a trolley that sticks must be able to start
+  again either way;
 * rest at start and goal, zero final snap, knot-to-knot consistency of the piecewise
   quartic (the discrete dynamics), and knot spacing within 10 % of ``planner.dt``.
 
@@ -26,7 +32,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..flatness import flat_map
-from ..friction import friction_laws
+from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
 from ..geometry import box_bounds, segment_box_distance
 from ..scenario import Scenario
 
@@ -58,6 +64,7 @@ class RecheckReport:
     checks: list[CheckResult] = field(default_factory=list)
     samples: int = 0
     model: str = ""
+    friction_uncertainty: float = 0.0  # P of the band rows (0: none)
 
     def worst(self, name: str) -> CheckResult:
         return next(c for c in self.checks if c.name == name)
@@ -67,12 +74,20 @@ class RecheckReport:
         return [c for c in self.checks if not c.ok]
 
     def summary(self) -> str:
-        head = (f"dense re-check ({self.samples} samples, model {self.model}, exact friction sign): "
+        band = (f", dry-friction band +-{self.friction_uncertainty:.0%}" if self.friction_uncertainty > 0
+                else "")
+        head = (f"dense re-check ({self.samples} samples, model {self.model}, exact friction sign{band}): "
                 f"{'PASSED' if self.passed else 'FAILED'}")
-        return "\n".join([head] + [c.line() for c in self.checks])
+        lines = [head] + [c.line() for c in self.checks]
+        band_rows = [c for c in self.checks if c.name.startswith("band_")]
+        if band_rows:
+            lines.append("  worst robust force slack: " + ", ".join(
+                f"{c.name[len('band_force_'):]} {-c.violation:+.4g} N" for c in band_rows))
+        return "\n".join(lines)
 
     def to_json(self) -> str:
         return json.dumps({"passed": self.passed, "samples": self.samples, "model": self.model,
+                           "friction_uncertainty": self.friction_uncertainty,
                            "checks": [asdict(c) for c in self.checks]}, sort_keys=True)
 
 
@@ -96,10 +111,37 @@ def dense_samples(t: np.ndarray, flat: np.ndarray, snap: np.ndarray, sub: int = 
     return times, np.broadcast_to(np.arange(N)[:, None], (N, sub + 1)), d
 
 
+def band_forces(laws: FrictionLaws, state: np.ndarray, forces_without_friction: np.ndarray,
+                uncertainty: float, v_near: float = DEFAULT_V_EPS) -> tuple[np.ndarray, np.ndarray]:
+    """(largest, smallest) actuator forces (..., 3) [N] over the dry-friction band.
+
+    ``state`` (..., 10) plant states, ``forces_without_friction`` (..., 3) the flat map's
+    forces less its friction; the band is C~ in [max(0, 1 - P) C, (1 + P) C] per axis and
+    direction. Exact sign of the velocity, except within ``v_near`` [m/s] of zero, where the
+    largest force breaks away toward + and the smallest toward -.
+    """
+    P = float(uncertainty)
+    big, small = 1.0 + P, max(0.0, 1.0 - P)
+    up, lo = [], []
+    for a, law in enumerate(laws.axes):
+        q, v = state[..., 2 * a], state[..., 2 * a + 1]
+        c_pos, c_neg = law.dry_bounds(q)
+        viscous = np.where(v > 0, law.viscous_pos, law.viscous_neg) * v
+        moving_pos, moving_neg = v > v_near, v < -v_near
+        up.append(viscous + np.where(moving_neg, -small * c_neg, big * c_pos))
+        lo.append(viscous + np.where(moving_pos, small * c_pos, -big * c_neg))
+    return (forces_without_friction + np.stack(up, axis=-1),
+            forces_without_friction + np.stack(lo, axis=-1))
+
+
 def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, snap: np.ndarray, *,
             sub: int = 10, rel_tol: float = 1e-3, clearance_tol: float = 1e-3,
-            q_min_fraction: float = 0.25, rest_tol: float = 1e-6) -> RecheckReport:
-    """Check every constraint of the plan (t, flat, snap) densely; see the module docstring."""
+            q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
+            friction_uncertainty: float = 0.0) -> RecheckReport:
+    """Check every constraint of the plan (t, flat, snap) densely; see the module docstring.
+
+    ``friction_uncertainty`` P adds the robust force rows (``band_force_*``) of the band
+    |C~ - C| <= P C of the plan's own ``model``."""
     laws = friction_laws(scenario, model)
     crane = scenario.crane
     lim = scenario.limits
@@ -109,11 +151,16 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     st = fm.state
     checks: list[CheckResult] = []
 
-    def limit_check(name: str, values: np.ndarray, lo: float, hi: float, unit: str) -> None:
+    def limit_check(name: str, values: np.ndarray, lo: float, hi: float, unit: str,
+                    lower_values: np.ndarray | None = None) -> None:
+        """Worst of ``values`` against [lo, hi] (``lower_values`` against lo, if given)."""
+        low = values if lower_values is None else lower_values
         tol = rel_tol * max(abs(b) for b in (lo, hi) if np.isfinite(b))  # (an infinite bound gave tol = inf)
-        viol = np.maximum(values - hi, lo - values)
+        viol = np.maximum(values - hi, lo - low)
         i = np.unravel_index(int(np.argmax(viol)), viol.shape)
-        bound = hi if values[i] - hi >= lo - values[i] else lo
+        upper = values[i] - hi >= lo - low[i]
+        bound = hi if upper else lo
+        values = values if upper else low
         checks.append(CheckResult(name, bool(viol[i] <= tol), float(viol[i]), tol, float(values[i]),
                                   float(bound), float(times[i]), int(intervals[i]), unit))
 
@@ -123,6 +170,10 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     limit_check("force_x", fm.forces[..., 0], *lim.force_x, "N")
     limit_check("force_y", fm.forces[..., 1], *lim.force_y, "N")
     limit_check("force_hoist", fm.forces[..., 2], *lim.force_hoist, "N")
+    if friction_uncertainty > 0:
+        f_up, f_lo = band_forces(laws, st, fm.forces - fm.friction, friction_uncertainty)
+        for a, name in enumerate(("force_x", "force_y", "force_hoist")):
+            limit_check(f"band_{name}", f_up[..., a], *getattr(lim, name), "N", lower_values=f_lo[..., a])
     q_min = q_min_fraction * crane.gravity
     qz = d[..., 2, 2] + crane.gravity
     limit_check("z_acc_plus_g", qz, q_min, np.inf, "m/s^2")
@@ -168,4 +219,4 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     dev = float(np.max(np.abs(h - dt)) / dt)
     checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), dt, 0.0, 0, "s"))
     return RecheckReport(passed=all(c.ok for c in checks), checks=checks, samples=int(times.size),
-                         model=laws.model.value)
+                         model=laws.model.value, friction_uncertainty=float(friction_uncertainty))
