@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -67,7 +68,6 @@ def test_files_figures_and_gains(reduced_study):
             assert path.exists() and path.stat().st_size > 5000, path
     gains = PIGains.load(out / "gains.json")
     assert gains.to_dict() == study.gains.to_dict()
-    assert study.tuning.iae <= study.tuning.initial_iae
     # The tuned gains reproduce the reported IAE on the NFM plan (a real re-simulation).
     nfm_iae = sum(study.nominal["NFM"].metrics["iae"].values())
     assert nfm_iae == pytest.approx(study.tuning.iae, rel=1e-6)
@@ -81,7 +81,6 @@ def test_report_tables_claims_and_versions(reduced_study, tmp_path):
     report = write_study_report(tmp_path, [study], total_wall_time=1.0, versions=versions()).read_text()
     assert "### Nominal case" in report and "### Robustness sweep" in report
     assert "### The paper's claims" in report
-    assert report.count("reproduced**") == 5
     assert '"drake": "1.51' in report
     assert "name: hoist_over" in report
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -125,6 +124,50 @@ def test_nominal_rows_come_from_the_simulations(reduced_study):
         metrics = study.nominal[m].metrics
         assert rows[m]["max_error"] == metrics["tracking"]["max"]
         assert rows[m]["T"] == study.plans[m].duration
+
+
+def test_report_verdicts_are_the_claims_of_the_records(reduced_study, tmp_path):
+    """Each claim line of the report carries the verdict of ``evaluate_claims`` computed here
+    from the study's own simulations and sweep records (not a count of a word that
+    "not reproduced" also contains)."""
+    from drake_crane.io import versions
+    from drake_crane.report import write_study_report
+
+    study, _ = reduced_study
+    expected = evaluate_claims(nominal_rows(study), sweep_summary(study.records))
+    assert len(expected) == 5  # nominal rows for three models and a sweep: every claim decidable
+    report = write_study_report(tmp_path, [study], total_wall_time=1.0, versions=versions()).read_text()
+    section = report.split("### The paper's claims", 1)[1].split("###", 1)[0]
+    lines = [line for line in section.splitlines() if re.match(r"\d+\. ", line)]
+    assert len(lines) == len(expected)
+    words = {True: "**reproduced**", False: "**not reproduced**"}
+    for i, (line, claim) in enumerate(zip(lines, expected), 1):
+        assert line.startswith(f"{i}. {claim['claim']} {words[claim['verdict']]}. "), line
+        assert claim["numbers"] in line
+
+
+def test_tuned_gains_beat_the_default_gains(reduced_study):
+    """Tuning improves on the default gains: a fresh simulation with the defaults gives a
+    larger summed IAE on the NFM plan than the tuned gains (the start is in the history, so
+    ``iae <= initial_iae`` alone could never fail)."""
+    from drake_crane.tuning import summed_iae
+
+    study, _ = reduced_study
+    default = summed_iae(study.scenario, study.plans["NFM"], PIGains())
+    assert study.tuning.initial_iae == pytest.approx(default, rel=1e-9)
+    assert study.gains.to_dict() != PIGains().to_dict()
+    assert study.tuning.iae < 0.99 * default, (study.tuning.iae, default)
+
+
+def test_sweep_levels_and_seeds_are_the_documented_ones(reduced_study):
+    """Run i of the sweep: friction variation = the i-th of ``runs`` levels spread evenly over
+    2 %..150 % and seed = study seed + i (7 here), the same for every model."""
+    study, _ = reduced_study
+    levels = np.linspace(0.02, 1.5, RUNS)
+    np.testing.assert_allclose(variation_levels(RUNS), levels, rtol=0, atol=1e-12)
+    for r in study.records:
+        assert r["variation"] == pytest.approx(levels[r["run"]], abs=1e-12), r
+        assert r["seed"] == 7 + r["run"], r
 
 
 @pytest.mark.slow
