@@ -82,6 +82,13 @@ def check_plan(plan: Plan, name: str) -> None:
         assert point_box_distance(payload, lo, hi).min() >= margin - 1e-3
         dist, _ = segment_box_distance(trolley, payload, lo, hi)
         assert dist.min() >= margin - 1e-3
+    # Trolley travel, rope length and z'' + g >= g / 4 (the flat map's condition) on the same grid.
+    lim = scenario.limits
+    for column, (lo, hi) in ((0, lim.trolley_x), (2, lim.trolley_y), (4, lim.rope_length)):
+        tol = 1e-3 * max(abs(lo), abs(hi))
+        assert np.all(fm.state[:, column] >= lo - tol) and np.all(fm.state[:, column] <= hi + tol), column
+    g = scenario.crane.gravity
+    assert np.all(d[:, 2, 2] + g >= g / 4 - 1e-3 * g)
     # Forces within limits (exact friction sign, both sides of every knot).
     lo, hi = scenario.limits.force_bounds()
     tol = 1e-3 * np.maximum(abs(lo), abs(hi))

@@ -18,6 +18,7 @@ flat on random smooth trajectories) are properties of ``test_foundation_scenario
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -63,6 +64,68 @@ def test_recheck_rejects_collisions_and_force_excess():
     slow = make_plan(scenario_from_text(OPEN_FLOOR), duration=3.0, dt=0.02)
     report = recheck(scenario_from_text(OPEN_FLOOR), "CM", slow.t, slow.flat, slow.snap)
     assert report.worst("force_x").ok and report.worst("z_acc_plus_g").ok  # a slow one is within limits
+
+
+def _shifted(values, by: float) -> list[float]:
+    return [float(v) + by for v in values]
+
+
+def _tightened(scenario, field: str, values: np.ndarray):
+    """``scenario`` with ``limits.<field>`` tightened just inside the plan's range of values."""
+    lo, hi = float(values.min()), float(values.max())
+    limits = dataclasses.replace(scenario.limits, **{field: [lo - 0.1, hi - max(0.2 * (hi - lo), 0.01)]})
+    return dataclasses.replace(scenario, limits=limits)
+
+
+def test_recheck_rejects_each_remaining_constraint_kind(planned):
+    """A verified planner plan passes; each edit below breaks exactly one kind of constraint
+    (trolley x / y travel, rope length, rest at start / goal, zero final snap, knot spacing)
+    and the re-check fails on exactly that row."""
+    scenario = load_scenario("hoist_over")
+    plan = planned("hoist_over", "CM")
+    assert recheck(scenario, "CM", plan.t, plan.flat, plan.snap).passed
+    states = plan.states
+    snap = plan.snap.copy()
+    snap[-1] += 1e-5  # a final snap 10x the tolerance (too small to show in the knots)
+    cases = {
+        "trolley_x": (_tightened(scenario, "trolley_x", states[:, 0]), plan.snap),
+        "trolley_y": (_tightened(scenario, "trolley_y", states[:, 2]), plan.snap),
+        "rope_length": (_tightened(scenario, "rope_length", states[:, 4]), plan.snap),
+        "rest_start": (dataclasses.replace(scenario, start=_shifted(scenario.start, 1e-4)), plan.snap),
+        "rest_goal": (dataclasses.replace(scenario, goal=_shifted(scenario.goal, 1e-4)), plan.snap),
+        "final_snap": (scenario, snap),
+        "knot_spacing": (dataclasses.replace(scenario, planner=dataclasses.replace(
+            scenario.planner, dt=0.8 * scenario.planner.dt)), plan.snap),
+    }
+    for name, (edited, s) in cases.items():
+        report = recheck(edited, "CM", plan.t, plan.flat, s)
+        assert not report.passed, name
+        assert [c.name for c in report.failures] == [name], (name, report.summary())
+
+
+def test_recheck_rope_tension_is_newtons_law_and_fails_for_a_slack_rope(planned):
+    """The tension row is the payload's Newton balance m_p |r_p'' + g e_z| (a taut rope pulls
+    the payload along its acceleration plus gravity), so it can only fail where the rope goes
+    slack: a payload in free fall (r_p'' = -g e_z) fails it."""
+    scenario = load_scenario("hoist_over")
+    plan = planned("hoist_over", "CM")
+    report = recheck(scenario, "CM", plan.t, plan.flat, plan.snap)
+    sub = 10
+    times = (plan.t[:-1, None] + np.diff(plan.t)[:, None] * np.arange(sub + 1) / sub).ravel()
+    q = plan.derivatives_at(times)[:, :, 2] + [0.0, 0.0, scenario.crane.gravity]
+    newton = scenario.crane.mass_payload * np.linalg.norm(q, axis=1)
+    tension = report.worst("rope_tension")
+    assert tension.ok and tension.value == pytest.approx(newton.min(), rel=1e-9)
+    free_fall = scenario_from_text(OPEN_FLOOR)
+    g = free_fall.crane.gravity
+    t = np.linspace(0.0, 0.2, 11)
+    flat = np.zeros((11, 12))
+    flat[:, 0], flat[:, 4] = 0.1, 0.1
+    flat[:, 8], flat[:, 9], flat[:, 10] = -0.2 - g * t ** 2 / 2, -g * t, -g
+    with np.errstate(invalid="ignore", divide="ignore"):
+        report = recheck(free_fall, "CM", t, flat, np.zeros((10, 3)), q_min_fraction=-10.0)
+    assert report.worst("z_acc_plus_g").ok  # (switched off by the very negative q_min)
+    assert not report.worst("rope_tension").ok and not report.passed
 
 
 # ----------------------------------------------------------------------------- determinism
