@@ -135,6 +135,11 @@ class Plan:
         """Final time T [s]."""
         return float(self.t[-1])
 
+    @property
+    def friction_uncertainty(self) -> float:
+        """The dry-friction band P the plan is robust to (0 for a nominal plan; older files)."""
+        return float(self.extras.get("friction_uncertainty", 0.0))
+
     def derivatives_at(self, times) -> np.ndarray:
         """Payload derivatives (..., 3, 5) at ``times`` [s] from the exact quartic pieces.
 

@@ -119,8 +119,14 @@ def run_simulate(args: argparse.Namespace) -> int:
                         meshcat=meshcat, realtime_rate=rate if live else 0.0)
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
+    band = plan.friction_uncertainty
+    robust = (f"; the plan is robust to dry friction within +-{band:.0%} of its model's" if band > 0
+              else "; a nominal plan (no --friction-uncertainty)")
     print(f"simulated {plan.model} plan '{args.plan}' on '{scenario.name or args.scenario}' "
-          f"(friction variation {p:g}, seed {args.seed}) -> {args.output}")
+          f"(friction variation {p:g}, seed {args.seed}{robust}) -> {args.output}")
+    if p > band > 0 and plan.model == "CM":  # the simulator perturbs the CM friction
+        print(f"drake-crane simulate: note: the friction variation {p:g} exceeds the plan's band "
+              f"{band:g}: its force limits are not guaranteed", file=sys.stderr)
     print(_summary(sim.metrics))
     print("metrics JSON: " + json.dumps(sim.metrics, sort_keys=True), flush=True)
     if meshcat is not None:
