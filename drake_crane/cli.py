@@ -17,15 +17,21 @@ from .errors import DrakeCraneError
 MODELS = ("CM", "SM", "NFM")
 
 
-def _seed(text: str) -> int:
-    """A random seed: a non-negative integer (numpy refuses negative seeds)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
+def _integer_at_least(minimum: int, kind: str):
+    """An argparse type: an integer >= ``minimum``, else "must be a <kind> integer"."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a {kind} integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be a {kind} integer, got {value}")
+        return value
+    return parse
+
+
+_seed = _integer_at_least(0, "non-negative")  # a random seed (numpy refuses negative seeds)
+_positive_int = _integer_at_least(1, "positive")  # a count, e.g. of parallel workers
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -95,7 +101,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="scenario paths or names (default: both built-ins)")
     study.add_argument("-o", "--output", default="study", help="output folder (default: study)")
     study.add_argument("--runs", type=int, default=75, help="sweep runs per model (default: 75)")
-    study.add_argument("--jobs", type=int, default=None, help="parallel workers (default: all cores)")
+    study.add_argument("--jobs", type=_positive_int, default=None, help="parallel workers (default: all cores)")
     study.add_argument("--seed", type=_seed, default=0, help="base seed")
     study.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
                        help="tighten every actuator-force limit by N newtons when planning, leaving control "

@@ -52,3 +52,20 @@ def planned():
     from plan_cache import solved_plan
 
     return solved_plan
+
+
+class PlanningStarted(AssertionError):
+    """Raised by the expensive planning steps where a test expects them never to run."""
+
+
+@pytest.fixture()
+def no_planning(monkeypatch):
+    """Make the RRT* guess and every NLP solve raise: the test proves that a rejection comes
+    before any planning (instead of a wall-clock bound, which a loaded machine breaks)."""
+    from drake_crane.planning import planner, problem
+
+    def started(*args, **kwargs):
+        raise PlanningStarted("the expensive planning path was entered")
+
+    monkeypatch.setattr(planner, "make_initial_guess", started)
+    monkeypatch.setattr(problem.TrajectoryProblem, "solve", started)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -231,3 +233,61 @@ def test_three_obstacles_nfm_needs_more_force():
     cm = _plan("three_obstacles", "CM")
     assert _exact_force_excess(nfm, "three_obstacles", "CM") > 0.3
     assert _exact_force_excess(cm, "three_obstacles", "CM") <= 1e-3 * 8.0
+
+
+# ----------------------------------------------------------------------------- time-optimality
+def documented_optima() -> dict[tuple[str, str], float]:
+    """The best local optima T [s] listed in docs/PLANNING.md ("Best local optima found")."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "PLANNING.md").read_text()
+    paragraph = " ".join(text.split("Best local optima found", 1)[1].split("every row", 1)[0].split())
+    optima = {}
+    for part in paragraph.split(":", 1)[1].split(";"):
+        name = re.search(r"\b([a-z][a-z_]{3,})\b", part)
+        if name is None:
+            continue
+        name = name.group(1)
+        for model, value in re.findall(r"\b(CM|SM|NFM) (\d+\.\d+)", part):
+            optima[(name, model)] = float(value)
+    return optima
+
+
+DEFAULT_RUN_PLANS = [("hoist_over", "CM"), ("hoist_over", "SM"), ("hoist_over", "NFM"),
+                     ("three_obstacles", "CM")]
+
+
+def test_documented_optima_are_read():
+    optima = documented_optima()
+    assert set(optima) == {(n, m) for n in ("hoist_over", "three_obstacles") for m in ("CM", "SM", "NFM")}
+    assert optima[("hoist_over", "CM")] == 3.14805 and optima[("three_obstacles", "NFM")] == 3.7360
+
+
+@pytest.mark.parametrize("name, model", DEFAULT_RUN_PLANS)
+def test_plan_is_time_optimal(name, model):
+    """T of the plan is within 1 % of the best optimum found (docs/PLANNING.md) and below the
+    initial guess's T; a feasible but slow plan fails here."""
+    plan = _plan(name, model)
+    best = documented_optima()[(name, model)]
+    assert abs(plan.duration - best) <= 0.01 * best, (plan.duration, best)
+    assert plan.duration < float(plan.extras["guess_t"][-1])
+
+
+@pytest.mark.parametrize("name, model", [("hoist_over", "SM")])
+def test_program_cost_is_time_plus_weighted_snap(name, model):
+    """The MathematicalProgram's cost evaluated at the returned plan equals
+    T + lambda * sum_k h_k |snap_k|^2 computed from the plan's own arrays (the paper's cost),
+    on a mesh whose reference duration differs from T (so the time scale c != 1 is tested)."""
+    from drake_crane.planning.planner import DEFAULT_SCALES
+    from drake_crane.planning.problem import Mesh, Trajectory, TrajectoryProblem
+
+    scenario = load_scenario(name)
+    plan = _plan(name, model)
+    N = len(plan.snap)
+    problem = TrajectoryProblem(scenario, friction_laws(scenario, model), Mesh(N, 1.3 * plan.duration),
+                                v_eps=float(plan.extras["v_eps"]), scales=DEFAULT_SCALES)
+    x = problem.decision_values(Trajectory(t=plan.t, flat=plan.flat, snap=plan.snap))
+    prog = problem.prog
+    cost = float(np.sum(prog.EvalBindings(prog.GetAllCosts(), x)))
+    expected = plan.duration + scenario.planner.snap_weight * float(
+        np.sum(np.diff(plan.t) * np.sum(plan.snap ** 2, axis=1)))
+    assert cost == pytest.approx(expected, rel=1e-9)
+    assert expected - plan.duration > 1e-3 * plan.duration  # the snap term is not negligible

@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -106,15 +105,13 @@ def files_in(folder: Path) -> set[str]:
 
 
 @pytest.mark.parametrize("case", BAD_SCENARIOS, ids=[c[0] for c in BAD_SCENARIOS])
-def test_bad_scenario_plan_exits_2_naming_file_field_problem(tmp_path, capsys, case):
+def test_bad_scenario_plan_exits_2_naming_file_field_problem(tmp_path, capsys, case, no_planning):
     _, text, field, problem = case
     path = tmp_path / "scenario.yaml"
     path.write_text(text)
     out = tmp_path / "plan.npz"
-    began = time.perf_counter()
     rc, stdout, err = run_cli(["plan", path, "-o", out, "--quiet"], capsys)
-    assert rc == 2, err
-    assert time.perf_counter() - began < 5.0  # rejected before any planning
+    assert rc == 2, err  # rejected before any planning (no_planning)
     assert err.startswith("drake-crane plan: error: ") and err.count("\n") == 1, err  # one message
     assert str(path) in err
     if field:
@@ -156,28 +153,26 @@ def test_missing_and_unreadable_scenario_files(tmp_path, capsys):
     assert not (tmp_path / "p.npz").exists()
 
 
-def test_payload_too_heavy_for_the_hoist_is_rejected_before_optimization(tmp_path, capsys):
+def test_payload_too_heavy_for_the_hoist_is_rejected_before_optimization(tmp_path, capsys, no_planning):
     path = tmp_path / "weak_hoist.yaml"
     path.write_text(edit("force_hoist: [-7.5, -2.0]", "force_hoist: [-4.0, -2.0]"))
-    began = time.perf_counter()
     rc, stdout, err = run_cli(["plan", path, "-o", tmp_path / "p.npz"], capsys)  # not --quiet
     assert rc == 2
-    assert time.perf_counter() - began < 5.0
     assert "field 'limits.force_hoist'" in err and "cannot hold the payload" in err and "-4.905 N" in err
     assert "guess" not in stdout and "solve" not in stdout  # no planning step ran
     assert files_in(tmp_path) == {"weak_hoist.yaml"}
 
 
 # ----------------------------------------------------------------------------- planning fails: 1
-def test_infeasible_limits_exit_1_quickly_with_the_violated_limit(tmp_path, capsys):
+def test_infeasible_limits_exit_1_quickly_with_the_violated_limit(tmp_path, capsys, no_planning):
     # The hoist holds the payload (-4.905 N is inside) but has no room for its 1 N dry friction.
+    # Reported before the guess and any solve (no_planning): IPOPT needed > 10 min to say
+    # "Local infeasibility".
     path = tmp_path / "stiff_hoist.yaml"
     path.write_text(edit("force_hoist: [-7.5, -2.0]", "force_hoist: [-4.92, -4.89]", OPEN_FLOOR))
     out = tmp_path / "p.npz"
-    began = time.perf_counter()
     rc, _, err = run_cli(["plan", path, "-o", out, "--quiet"], capsys)
     assert rc == 1
-    assert time.perf_counter() - began < 10.0  # IPOPT needed > 10 min to say "Local infeasibility"
     assert "infeasible limits" in err and "solver status: not started" in err
     assert "force_hoist (upper limit)" in err and "force_hoist (lower limit)" in err
     assert "at rest at the goal [0.25, 0.2, -0.45]" in err and "[-4.92, -4.89]" in err
@@ -380,13 +375,12 @@ def test_results_are_ordinary_readable_files(tmp_path, open_floor):
 
 
 @pytest.mark.parametrize("command", ["study", "run"])
-def test_study_and_run_with_infeasible_limits_exit_1_and_write_no_result(tmp_path, capsys, command):
+def test_study_and_run_with_infeasible_limits_exit_1_and_write_no_result(tmp_path, capsys, command,
+                                                                       no_planning):
     path = tmp_path / "stiff_hoist.yaml"
     path.write_text(edit("force_hoist: [-7.5, -2.0]", "force_hoist: [-4.92, -4.89]", OPEN_FLOOR))
     out = tmp_path / "out"
     argv = [command, path, "-o", out] + (["--runs", "2"] if command == "study" else [])
-    began = time.perf_counter()
     rc, _, err = run_cli(argv, capsys)
-    assert rc == 1 and "infeasible limits" in err and "force_hoist" in err
-    assert time.perf_counter() - began < 10.0
+    assert rc == 1 and "infeasible limits" in err and "force_hoist" in err  # before any guess or solve
     assert [p for p in out.rglob("*") if p.is_file()] == []  # no plan, report or runs file

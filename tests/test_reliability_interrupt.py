@@ -43,8 +43,8 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout: float) -> None:
 def _run_interrupted(command: list[str], ready, timeout: float, wait: float, **popen) -> tuple:
     """Start ``command`` in its own session, Ctrl-C its group once ``ready(proc)`` holds; returns
     (process, stdout, stderr) after it exited (killed if it did not within ``wait`` s)."""
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, **popen)
+    popen.setdefault("stdout", subprocess.PIPE)
+    proc = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, start_new_session=True, **popen)
     try:
         _interrupt_when(proc, lambda: ready(proc), timeout=timeout)
         stdout, stderr = proc.communicate(timeout=wait)
@@ -54,7 +54,7 @@ def _run_interrupted(command: list[str], ready, timeout: float, wait: float, **p
     return proc, stdout, stderr
 
 
-def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path):
+def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path, tmp_path_factory):
     scenario = tmp_path / "three.yaml"
     scenario.write_text(scenario_from_text(OPEN_FLOOR).source_text.replace(
         "obstacles: []", "obstacles:\n  - {name: wall, x: [0.16, 0.19], y: [0.0, 0.6], z: [-0.75, -0.38]}"))
@@ -62,19 +62,21 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path):
     private_tmp = tmp_path / "tmp"  # the solver's log goes to TMPDIR (not shared with others)
     private_tmp.mkdir()
     env = dict(os.environ, PYTHONUNBUFFERED="1", TMPDIR=str(private_tmp))
-    lines: list[str] = []
+    # stdout goes to a file that is polled, not a pipe read line by line: a command that hangs
+    # without printing then fails on the timeout instead of blocking the suite in readline().
+    printed = tmp_path_factory.mktemp("stdout") / "plan.out"
 
     def in_the_optimizer(proc) -> bool:  # the guess is printed just before the first solve
-        line = proc.stdout.readline()
-        lines.append(line)
-        if line.startswith("guess:"):
+        if "\nguess:" in "\n" + printed.read_text():
             time.sleep(0.5)  # then inside IPOPT's iterations (Python constraint callbacks)
             return True
         return False
 
-    proc, stdout, stderr = _run_interrupted([str(BIN / "drake-crane"), "plan", str(scenario), "-o", str(out)],
-                                            in_the_optimizer, timeout=120, wait=60, env=env)
-    assert proc.returncode == 130, (lines, stdout, stderr)
+    with open(printed, "w") as sink:
+        proc, _, stderr = _run_interrupted([str(BIN / "drake-crane"), "plan", str(scenario), "-o", str(out)],
+                                           in_the_optimizer, timeout=120, wait=60, env=env, stdout=sink)
+    stdout = printed.read_text()
+    assert proc.returncode == 130, (stdout, stderr)
     assert stderr.strip().splitlines()[-1] == "drake-crane plan: interrupted; finished results are kept"
     assert "Traceback" not in stderr
     assert "wrote" not in stdout
@@ -143,3 +145,12 @@ def test_interrupted_study_exits_130_with_readable_runs(tmp_path):
     assert not (out / "runs.csv").exists()  # the study did not pretend to finish
     leftovers = [p for p in out.rglob("*.tmp")]
     assert leftovers == []
+
+
+def test_a_silent_hang_times_out_instead_of_blocking(tmp_path):
+    """The helper's own guard: a command that never reaches the point to interrupt (and prints
+    nothing) fails the test after ``timeout`` instead of hanging the suite."""
+    printed = tmp_path / "out.txt"
+    with open(printed, "w") as sink, pytest.raises(AssertionError, match="never reached the point"):
+        _run_interrupted([sys.executable, "-c", "import time; time.sleep(600)"],
+                         lambda _: "guess:" in printed.read_text(), timeout=2.0, wait=10, stdout=sink)

@@ -43,7 +43,7 @@ def rope_hits(scenario, states: np.ndarray, payload: np.ndarray) -> int:
         lo = np.array([box.x[0], box.y[0], box.z[0]])
         hi = np.array([box.x[1], box.y[1], box.z[1]])
         d, _ = segment_box_distance(trolley, payload, lo, hi)
-        hit |= np.asarray(d) <= 0.0
+        hit |= np.asarray(d) <= 1e-9  # (unsigned distance: zero inside, up to round-off)
     return int(hit.sum())
 
 
@@ -119,3 +119,38 @@ def test_planned_plans_survive_the_full_range(name, model):
         for seed in (0, 1):
             sim = simulate_plan(scenario, plan, friction_variation=float(variation), seed=seed)
             check_survived(scenario, plan, sim)
+
+
+def rope_inside_count(scenario, states: np.ndarray, payload: np.ndarray, points: int = 50) -> int:
+    """Samples with one of ``points`` equidistant rope points (trolley to payload, both
+    included) strictly inside some box: the metric's definition, counted here by plain
+    comparisons (independent of metrics.py)."""
+    trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=1)
+    s = np.linspace(0.0, 1.0, points)[None, :, None]
+    rope = trolley[:, None, :] + s * (payload - trolley)[:, None, :]
+    inside = np.zeros(len(states), bool)
+    for box in scenario.obstacles:
+        lo = np.array([box.x[0], box.y[0], box.z[0]])
+        hi = np.array([box.x[1], box.y[1], box.z[1]])
+        inside |= np.any(np.all((rope > lo) & (rope < hi), axis=2), axis=1)
+    return int(inside.sum())
+
+
+def test_rope_only_collision_is_reported():
+    """A straight plan under a hanging beam: the payload passes below it and never touches it,
+    the rope runs through it. The run must report a collision, by the rope alone, with the
+    sample count of an independent rope-point count."""
+    from drake_crane.scenario import scenario_from_text
+    from test_planning_solve import ROPE_LAYOUT
+
+    scenario = scenario_from_text(ROPE_LAYOUT)
+    plan = make_plan(scenario, duration=3.0, dt=0.02)
+    sim = simulate_plan(scenario, plan)
+    col = sim.metrics["collisions"]
+    assert payload_inside_count(scenario, sim.payload) == 0 and col["payload"]["samples"] == 0
+    n_rope = rope_inside_count(scenario, sim.states, sim.payload)
+    assert n_rope > 10  # the rope crosses the 8 cm beam (measured: 32 samples)
+    assert col["rope"]["samples"] == n_rope == col["boxes"]["beam"]["rope"]["samples"]
+    # The exact segment-box test agrees up to grazing samples between the 50 rope points.
+    assert abs(rope_hits(scenario, sim.states, sim.payload) - n_rope) <= 2
+    assert col["any"] and col["rope"]["max_depth"] > 0.01

@@ -66,8 +66,6 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
                                                                             monkeypatch):
     """--meshcat: URL printed, the crane drawn live from the plant state into a recording
     (a replay afterwards), the run paced to --realtime-rate, the same file as without it."""
-    import time
-
     from drake_crane import visualization as viz
 
     started = []
@@ -80,20 +78,30 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
     def leave():
         raise KeyboardInterrupt  # what the user does after watching the replay
 
+    from drake_crane.simulation import command as sim_command
+
+    rates = []
+    real_simulate = sim_command.simulate_plan
+
+    def simulate_recording_the_rate(*args, **kwargs):  # the real simulation, its rate noted
+        rates.append(kwargs.get("realtime_rate"))
+        return real_simulate(*args, **kwargs)
+
+    monkeypatch.setattr(sim_command, "simulate_plan", simulate_recording_the_rate)
     monkeypatch.setattr(viz, "start_meshcat", start)
     monkeypatch.setattr(viz, "wait_for_browser", lambda meshcat, timeout=None: True)  # no browser here
     monkeypatch.setattr(viz.serve, "_wait_forever", leave)
     plain, live = tmp_path / "plain.npz", tmp_path / "live.npz"
     assert main(["simulate", "hoist_over", str(plan_file), "-o", str(plain)]) == 0
     capsys.readouterr()
-    began = time.perf_counter()
     assert main(["simulate", "hoist_over", str(plan_file), "-o", str(live), "--meshcat",
                  "--realtime-rate", "10"]) == 0
-    wall = time.perf_counter() - began
     printed = capsys.readouterr().out
     assert printed.count("http://localhost:") == 2 and "replay" in printed
     a, b = load_simulation(plain), load_simulation(live)
-    assert wall >= a.t[-1] / 10.0  # paced: 5.5 s simulated at 10x real time
+    # The live run is paced at the rate asked for, the plain one not at all (that pacing paces
+    # is test_realtime_rate_paces_the_run: the live run's drawing alone keeps it near real time).
+    assert rates == [0.0, 10.0]
     # Watching does not change the run beyond the integration accuracy (the visualizer's
     # publish events only add integrator stops; measured 4.7e-7 m).
     assert (a.t == b.t).all() and abs(a.payload - b.payload).max() < 1e-5
@@ -104,6 +112,26 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
     assert mh.animation_duration(msgs) == pytest.approx(a.t[-1], abs=1.0 / 30.0)
     times, _ = mh.track(msgs, "/live/crane/payload", ".position")
     assert len(times) > 100
+
+
+def test_realtime_rate_paces_the_run():
+    """``realtime_rate`` R: the run takes at least (simulated time) / R of wall time and its
+    real-time factor is held at R, while the same run unpaced, side by side, goes faster;
+    pacing does not change the trajectory."""
+    import time
+
+    from drake_crane.simulation import simulate_plan
+
+    plan = make_plan(SCENARIO, duration=2.5, dt=0.02, lift=0.3)
+    fast = simulate_plan(SCENARIO, plan)
+    rate = 2.0
+    began = time.perf_counter()
+    paced = simulate_plan(SCENARIO, plan, realtime_rate=rate)
+    wall = time.perf_counter() - began
+    assert wall >= paced.t[-1] / rate  # a lower bound: load only adds to it
+    assert paced.metrics["solver"]["real_time_factor"] <= 1.02 * rate
+    assert fast.metrics["solver"]["real_time_factor"] > 1.5 * paced.metrics["solver"]["real_time_factor"]
+    assert (fast.t == paced.t).all() and abs(fast.payload - paced.payload).max() < 1e-9
 
 
 @pytest.mark.parametrize("rate", ["0", "-1", "nan"])

@@ -24,9 +24,13 @@ pytestmark = pytest.mark.browser
 
 CHROMIUM = shutil.which(os.environ.get("DRAKE_CRANE_CHROMIUM", "chromium"))
 WINDOW = (1280, 800)
+# Only a guard against a hung browser, not a speed claim: the pictures are taken at a fixed
+# *virtual* time (--virtual-time-budget), so a slow render on a loaded machine gives the
+# same picture, later.
+HANG_GUARD = 600.0  # [s]
 
 
-def screenshot(html: Path, png: Path, budget_ms: int = 4000, timeout: float = 90.0,
+def screenshot(html: Path, png: Path, budget_ms: int = 4000, timeout: float = HANG_GUARD,
                window: tuple[int, int] = WINDOW) -> np.ndarray:
     """Render ``html`` in headless Chromium; returns the RGB image (H, W, 3) in [0, 1]."""
     profile = png.parent / f"{png.stem}-profile"
@@ -38,7 +42,7 @@ def screenshot(html: Path, png: Path, budget_ms: int = 4000, timeout: float = 90
     try:
         result = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        pytest.fail(f"chromium did not finish rendering {html.name} within {timeout:.0f} s")
+        pytest.fail(f"chromium hung: no picture of {html.name} after {timeout:.0f} s")
     assert png.exists(), f"chromium wrote no screenshot (exit {result.returncode}):\n{result.stderr[-2000:]}"
     keep = os.environ.get("DRAKE_CRANE_SCREENSHOT_DIR")
     if keep:
@@ -118,7 +122,7 @@ def test_animation_plays_to_the_end(chromium, tmp_path):
                           ("end", dict(autoplay=False, show_time=end))):
         html = viz.write_html_replay(scenario, plan, sims, tmp_path / f"anim_{name}.html", **options)
         pictures[name] = screenshot(html, tmp_path / f"anim_{name}.png", budget_ms=6000,
-                                    timeout=180.0, window=(640, 400))
+                                    window=(640, 400))
     moved = np.abs(pictures["start"] - pictures["end"]).mean()
     assert moved > 0.002, "the crane does not move between the first and last frame"
     assert np.abs(pictures["played"] - pictures["end"]).mean() < 0.2 * moved, \
@@ -136,7 +140,7 @@ def test_live_view_waits_for_a_real_browser(chromium, tmp_path):
                meshcat.web_url()]
     browser = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        assert viz.wait_for_browser(meshcat, timeout=60.0), "the browser's connection was not seen within 60 s"
+        assert viz.wait_for_browser(meshcat, timeout=HANG_GUARD), "the browser never connected (hang guard)"
         assert meshcat.GetNumActiveConnections() >= 1
     finally:
         browser.kill()
