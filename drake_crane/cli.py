@@ -107,6 +107,39 @@ def _parser() -> argparse.ArgumentParser:
                        help="tighten every actuator-force limit by N newtons when planning, leaving control "
                             "authority to the PI controllers (default 0: time-optimal at the limits)")
     study.set_defaults(handler="drake_crane.study:run_study")
+
+    ident = sub.add_parser("identify", help="fit the crane's complete friction model to motion logs (CSV)")
+    ident.add_argument("scenario", help="YAML path or built-in scenario name (masses, inertias, limits)")
+    ident.add_argument("logs", nargs="+", metavar="LOG.csv",
+                       help="motion logs: t,x_t,y_t,L,alpha,beta,F_x,F_y,F_l (alpha, beta optional)")
+    ident.add_argument("-o", "--output", required=True, help="scenario YAML to write, with the identified friction")
+    ident.add_argument("--figure", help="figure of the identified curves against the binned data "
+                                        "(default: OUTPUT with .png)")
+    ident.add_argument("--window", type=float, default=0.25, metavar="S",
+                       help="Savitzky-Golay smoothing window for the derivatives [s] (default 0.25)")
+    ident.add_argument("--v-slip", type=float, default=0.005, metavar="V",
+                       help="an axis slips where |v| > V [m/s] (default 0.005)")
+    ident.add_argument("--min-coverage", type=float, default=0.8, metavar="F",
+                       help="fraction of the x and y travel each direction must cover (default 0.8)")
+    ident.add_argument("--exact-rope-reaction", action="store_true",
+                       help="use the ERRATA's exact rope reaction in eqs. (1)-(2) (default: the paper's form, "
+                            "as the planner and the simulator)")
+    ident.set_defaults(handler="drake_crane.identification.command:run_identify")
+
+    excite = sub.add_parser("excite", help="an excitation motion to log for 'identify'")
+    excite.add_argument("scenario", help="YAML path or built-in scenario name (prior friction, limits)")
+    excite.add_argument("-o", "--output", required=True,
+                        help="CSV to write: t,x_t,y_t,L (reference) and F_x,F_y,F_l (feedforward), 100 Hz")
+    excite.add_argument("--plan", help="also write the motion as a plan file (.npz) for 'drake-crane simulate'")
+    excite.add_argument("--speeds", type=int, default=3, metavar="N",
+                        help="passes per axis and direction at N speeds, halving from the top speed (default 3)")
+    excite.add_argument("--force-headroom", type=float, default=0.75, metavar="N",
+                        help="keep the feedforward N newtons inside every force limit (default 0.75)")
+    excite.add_argument("--max-acceleration", type=float, default=0.2, metavar="A",
+                        help="peak payload acceleration [m/s^2] (default 0.2)")
+    excite.add_argument("--margin", type=float, default=0.02, metavar="M",
+                        help="distance kept from the ends of every travel [m] (default 0.02)")
+    excite.set_defaults(handler="drake_crane.identification.command:run_excite")
     return parser
 
 

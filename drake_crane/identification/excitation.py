@@ -212,6 +212,7 @@ def build_excitation(scenario: Scenario, settings: ExcitationSettings = Excitati
         forces = plan_forces(plan, scenario)
         over = (forces > upper - settings.force_headroom + 1e-9) | (forces < lower + settings.force_headroom - 1e-9)
         if not over.any():
+            plan.extras["excitation_top_speeds"] = np.asarray(speeds, float)
             return plan
         speeds = speeds * np.where(over.any(axis=0), 0.9, 1.0)
     raise UserInputError("could not fit the excitation inside the force limits", field="limits")
