@@ -19,8 +19,9 @@ uniform 10 ms.
 
 Speeds: per axis the top speed V_max follows from the force limits and the scenario's
 prior friction: the feedforward of the fastest pass must stay ``force_headroom`` inside
-the limits (checked on the whole motion through the flat map; the speeds of an axis are
-scaled down by 10 % until it does). The ``speeds`` passes run at V_max / 2^k (k = speeds-1
+the limits (checked on the whole motion through the flat map: from a cautious first guess
+the speeds of an axis are scaled down by 10 % until it does, then up by 8 % while it still
+does, at most 8 times). The ``speeds`` passes run at V_max / 2^k (k = speeds-1
 .. 0). Obstacles of the scenario are ignored (run it with a clear workspace);
 :func:`obstacle_hits` lists the boxes the motion passes through.
 """
@@ -42,6 +43,7 @@ from ..scenario import Scenario, polynomial
 KNOT = 0.04  # knot spacing [s] (a multiple of the simulator's 10 ms sampling)
 H_MIN = 0.32  # shortest constant-snap phase [s] (no trolley velocity reversal up to L = 0.8 m)
 DWELL = 0.52  # rest between moves [s]
+GROW, GROW_STEPS = 1.08, 8  # top speeds are raised by GROW at most GROW_STEPS times while they fit
 AXES = ("x", "y", "hoist")
 COLUMNS = ("t", "x_t", "y_t", "L", "F_x", "F_y", "F_l")  # the excitation CSV
 
@@ -199,7 +201,13 @@ def build_excitation(scenario: Scenario, settings: ExcitationSettings = Excitati
     rope = -start[2]
     speeds = _top_speeds(scenario, settings, max(rope, lim.rope_length[1]))
     lower, upper = lim.force_bounds()
-    for _ in range(40):
+    def over_limits(plan: Plan) -> np.ndarray:
+        """Per axis: does the feedforward come closer than the headroom to a limit?"""
+        forces = plan_forces(plan, scenario)
+        head = settings.force_headroom - 1e-9
+        return ((forces > upper - head) | (forces < lower + head)).any(axis=0)
+
+    for _ in range(40):  # down in 10 % steps until the whole motion fits
         for name, v in zip(AXES, speeds):
             v_slow = v / 2 ** (settings.speeds - 1)
             if v_slow < settings.min_speed:
@@ -209,13 +217,25 @@ def build_excitation(scenario: Scenario, settings: ExcitationSettings = Excitati
                     f"(top speed {max(v, 0.0):.3g} m/s for {settings.speeds} speeds); lower --speeds or "
                     "--force-headroom", field="limits")
         plan = _plan_for(scenario, settings, start, speeds)
-        forces = plan_forces(plan, scenario)
-        over = (forces > upper - settings.force_headroom + 1e-9) | (forces < lower + settings.force_headroom - 1e-9)
+        over = over_limits(plan)
         if not over.any():
-            plan.extras["excitation_top_speeds"] = np.asarray(speeds, float)
-            return plan
-        speeds = speeds * np.where(over.any(axis=0), 0.9, 1.0)
-    raise UserInputError("could not fit the excitation inside the force limits", field="limits")
+            break
+        speeds = speeds * np.where(over, 0.9, 1.0)
+    else:
+        raise UserInputError("could not fit the excitation inside the force limits", field="limits")
+    growing = np.ones(3, bool)
+    for _ in range(GROW_STEPS):  # then up in GROW steps while it still fits (the first guess is cautious)
+        trial = speeds * np.where(growing, GROW, 1.0)
+        trial_plan = _plan_for(scenario, settings, start, trial)
+        over = over_limits(trial_plan)
+        growing &= ~over
+        if over.any():
+            continue
+        speeds, plan = trial, trial_plan
+        if not growing.any():
+            break
+    plan.extras["excitation_top_speeds"] = np.asarray(speeds, float)
+    return plan
 
 
 def _plan_for(scenario: Scenario, settings: ExcitationSettings, start: np.ndarray,
