@@ -1,6 +1,6 @@
 """Friction identification (issue 15): ``drake-crane excite`` and ``drake-crane identify``.
 
-Round trip: the excitation written by ``excite`` (2 speeds, a 163 s motion) is simulated
+Round trip: the excitation written by ``excite`` (2 speeds, a 130 s motion) is simulated
 once per module with the real closed loop (Drake Diagram, stick-slip plant, PI) on a crane
 whose friction differs from the shared crane's (``identification_data.true_scenario``),
 logged with seeded measurement noise (positions 0.1 mm, angles 1 mrad, forces 0.02 N) and
