@@ -87,13 +87,19 @@ def _parser() -> argparse.ArgumentParser:
                      help="with --meshcat: simulated seconds per wall-clock second (default 1)")
     sim.set_defaults(handler="drake_crane.simulation.command:run_simulate")
 
-    view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations")
-    view.add_argument("plan", help="plan file (.npz)")
+    view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "
+                                       "worst runs")
+    view.add_argument("plan", metavar="PLAN_OR_STUDY_DIR",
+                      help="plan file (.npz), or a study folder: its worst sweep runs, re-simulated, beside "
+                           "its nominal runs")
     view.add_argument("simulations", nargs="*", help="simulation files (.npz) to replay beside the plan")
     view.add_argument("--html", help="write a self-contained HTML replay here instead of serving")
     view.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free from 7000)")
     view.add_argument("--side-by-side", action="store_true",
                       help="show the simulations next to each other instead of overlaid")
+    view.add_argument("--worst", type=int, default=None, metavar="N",
+                      help="with a study folder: how many of the worst sweep runs to show (collisions first, "
+                           "then the largest tracking error; default 3)")
     view.set_defaults(handler="drake_crane.visualization:run_view")
 
     study = sub.add_parser("study", help="the full comparative study: CM vs SM vs NFM, sweep, figures")

@@ -34,21 +34,22 @@ def versions() -> dict[str, str]:
     return out
 
 
-def check_output_path(path: str | Path) -> Path:
-    """Raise :class:`UserInputError` now if ``path`` cannot be written later (creates nothing)."""
+def check_output_path(path: str | Path, field: str = "--output") -> Path:
+    """Raise :class:`UserInputError` now if ``path`` cannot be written later (creates nothing);
+    ``field`` names the argument that gave it."""
     path = Path(path)
     if path.is_dir():
-        raise UserInputError("is a folder; give the name of the file to write", field="--output",
+        raise UserInputError("is a folder; give the name of the file to write", field=field,
                              source=str(path))
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise UserInputError(f"cannot create the file: '{parent}' is not a folder", field="--output",
+        raise UserInputError(f"cannot create the file: '{parent}' is not a folder", field=field,
                              source=str(path))
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UserInputError(f"cannot create the file: folder '{parent}' is not writable",
-                             field="--output", source=str(path))
+                             field=field, source=str(path))
     return path
 
 

@@ -41,11 +41,11 @@ from the reported times if the samples show none. Accepted shapes of
   mean no collision. Anything else is ignored.
 """
 
-from .animation import ReplayInfo, replay, simulation_name
-from .camera import (DEFAULT_FOV, PANELS_FOV, camera_for, default_camera, floor_height, label_rotation,
-                     panel_spacing, scene_bounds, workspace_bounds)
+from .animation import Panel, ReplayInfo, replay, replay_panels, simulation_name
+from .camera import (DEFAULT_FOV, PANELS_FOV, camera_for, default_camera, floor_height, grid_camera, label_rotation,
+                     panel_offset, panel_spacing, row_spacing, scene_bounds, workspace_bounds)
 from .command import run_view
-from .html_export import write_html_replay
+from .html_export import write_html, write_html_replay
 from .labels import add_label, text_mesh
 from .live import CraneVisualizer, add_visualizer
 from .scene import SCENE_FOLDERS, add_crane, build_scene, clear_scene, crane_poses, set_crane_state, tube_mesh
@@ -56,9 +56,9 @@ from .style import (BEAM_WIDTH, COLLISION_COLOR, DEFAULT_FPS, EXTRA_COLORS, FLOO
 from .tracks import (collision_intervals, plan_payload, plan_states, sampled_collision_intervals,
                      simulation_states)
 
-__all__ = ["CraneVisualizer", "ReplayInfo", "add_crane", "add_label", "add_visualizer",
+__all__ = ["CraneVisualizer", "Panel", "ReplayInfo", "add_crane", "add_label", "add_visualizer",
            "build_scene", "camera_for", "clear_scene", "collision_intervals", "crane_poses",
            "default_camera", "label_rotation", "panel_spacing", "plan_payload", "plan_states",
-           "replay", "run_view", "sampled_collision_intervals", "serve_until_interrupted",
+           "replay", "replay_panels", "run_view", "sampled_collision_intervals", "serve_until_interrupted",
            "set_crane_state", "simulation_name", "simulation_states", "start_meshcat", "text_mesh",
            "tube_mesh", "wait_for_browser", "write_html_replay"]

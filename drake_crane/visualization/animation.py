@@ -14,11 +14,11 @@ from pydrake.math import RigidTransform
 from ..geometry import box_bounds
 from ..io import Plan, Simulation
 from ..scenario import Scenario
-from .camera import PANELS_FOV, default_camera, label_rotation, panel_spacing
+from .camera import PANELS_FOV, grid_camera, label_rotation, panel_offset
 from .labels import add_label
 from .scene import _animate_crane, _line, _set_box, _set_path, add_crane, build_scene, set_crane_state
 from .style import (COLLISION_COLOR, DEFAULT_FPS, GHOST_OPACITY, MAX_LINE_POINTS, PLAN_COLOR,
-                    TEXT_HEIGHT, _path_name, _with_alpha, sim_color)
+                    TEXT_COLOR, TEXT_HEIGHT, _path_name, _with_alpha, sim_color)
 from .tracks import collision_intervals, plan_payload, plan_states, sampled_collision_intervals, simulation_states
 
 
@@ -119,6 +119,90 @@ def _draw_simulation(meshcat: Meshcat, animation: MeshcatAnimation, base: str, s
     return paths, found
 
 
+def _ends(sims) -> list[float]:
+    return [float(s.t[-1]) for s in sims if len(s.t)]
+
+
+def _new_animation(ends: list[float], fps: float, autoplay: bool) -> tuple[MeshcatAnimation, np.ndarray]:
+    """An animation from 0 to the longest of ``ends`` [s] with keyframes at about ``fps``
+    (adjusted so that the last one lands on the end), and the keyframe times [s]."""
+    duration = max(max(ends), 1e-3)
+    frames = max(int(math.ceil(duration * fps)), 1) + 1
+    animation = MeshcatAnimation(frames_per_second=(frames - 1) / duration)
+    animation.set_autoplay(autoplay)
+    animation.set_loop_mode(MeshcatAnimation.LoopMode.kLoopOnce)
+    animation.set_clamp_when_finished(True)
+    return animation, np.linspace(0.0, duration, frames)
+
+
+def _info(times: np.ndarray, paths: list[str], names: list[str], collisions: dict) -> ReplayInfo:
+    duration = float(times[-1])
+    return ReplayInfo(duration=duration, fps=(len(times) - 1) / duration, frames=len(times), paths=paths,
+                      simulations=names, collisions=collisions)
+
+
+@dataclass
+class Panel:
+    """One copy of the scene in a side-by-side replay: a simulation with its plan's ghost."""
+
+    name: str  # Meshcat folder /sim/<name> (made path-safe)
+    simulation: Simulation
+    plan: Plan | None = None  # drawn as the ghost
+    title: str = ""  # big text above the panel (default: the name)
+    subtitle: str = ""  # smaller lines under the title
+    color: Rgba | None = None  # the simulation's colour (default: by name, see sim_color)
+    plan_color: Rgba = field(default_factory=lambda: PLAN_COLOR)
+
+
+def replay_panels(meshcat: Meshcat, scenario: Scenario, panels: Sequence[Panel], *, columns: int | None = None,
+                  fps: float = DEFAULT_FPS, autoplay: bool = True, labels: bool = True,
+                  show_time: float = 0.0) -> ReplayInfo:
+    """One animation of ``panels``, each a copy of the scene (``/sim/<name>/scene``) with its
+    plan's ghost (``/sim/<name>/plan``), its simulation, its red collision boxes and its
+    title, in rows ``columns`` wide (default: one row; see :func:`panel_offset`).
+
+    Arguments as in :func:`replay` (``labels=False`` also leaves out the titles).
+    """
+    named = _unique((p.name, p) for p in panels)
+    if not named:
+        raise ValueError("replay_panels needs at least one panel")
+    columns = columns or len(named)
+    animation, times = _new_animation([p.plan.duration for p in named.values() if p.plan is not None]
+                                      + _ends(p.simulation for p in named.values()), fps, autoplay)
+    view = grid_camera(scenario, len(named), columns)
+    rot = label_rotation(*view)
+    meshcat.SetProperty("/Grid", "visible", False)
+    meshcat.SetProperty("/Axes", "visible", False)
+    x_mid = 0.5 * sum(scenario.limits.trolley_x)
+    y_top = scenario.limits.trolley_y[1]
+    paths: list[str] = []
+    collisions: dict[str, dict[str, list[tuple[float, float]]]] = {}
+    for i, (name, panel) in enumerate(named.items()):
+        root = f"/sim/{name}"
+        color = panel.color or sim_color(name, i)
+        meshcat.SetTransform(root, RigidTransform(panel_offset(scenario, i, columns)))
+        paths += build_scene(meshcat, scenario, labels=labels, camera=False, prefix=f"{root}/scene", view=view)
+        if labels:  # the title and subtitle lines
+            add_label(meshcat, f"{root}/title", panel.title or name, [x_mid, y_top, 0.3], rot, color,
+                      2 * TEXT_HEIGHT)
+            paths.append(f"{root}/title")
+            for k, line in enumerate(panel.subtitle.splitlines()):
+                p = f"{root}/subtitle" + (f"_{k + 1}" if k else "")
+                add_label(meshcat, p, line, [x_mid, y_top, 0.3 - (2.0 + 1.5 * k) * TEXT_HEIGHT], rot, TEXT_COLOR,
+                          1.2 * TEXT_HEIGHT)
+                paths.append(p)
+        if panel.plan is not None:
+            paths += _draw_plan(meshcat, animation, f"{root}/plan", scenario, panel.plan, panel.plan_color,
+                                ghost=True, radius=0.0025, times=times, show_time=show_time)
+        drawn, collisions[name] = _draw_simulation(meshcat, animation, root, scenario, panel.simulation,
+                                                   color, times=times, show_time=show_time)
+        paths += drawn
+    meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=PANELS_FOV, aspect=1.6))
+    meshcat.SetCameraPose(*view)
+    meshcat.SetAnimation(animation)
+    return _info(times, paths, list(named), collisions)
+
+
 def replay(meshcat: Meshcat, scenario: Scenario, plan: Plan | Mapping[str, Plan] | None = None,
            simulations: Mapping[str, Simulation] | Sequence[Simulation] | Simulation | None = None,
            *, fps: float = DEFAULT_FPS, autoplay: bool = True, labels: bool = True,
@@ -146,68 +230,40 @@ def replay(meshcat: Meshcat, scenario: Scenario, plan: Plan | Mapping[str, Plan]
     sims = _name_simulations(simulations)
     if not plans and not sims:
         raise ValueError("replay needs a plan or a simulation")
-    ends = [p.duration for p in plans.values()] + [float(s.t[-1]) for s in sims.values() if len(s.t)]
-    duration = max(max(ends), 1e-3)
-    frames = max(int(math.ceil(duration * fps)), 1) + 1
-    fps_exact = (frames - 1) / duration
-    times = np.linspace(0.0, duration, frames)
-    animation = MeshcatAnimation(frames_per_second=fps_exact)
-    animation.set_autoplay(autoplay)
-    animation.set_loop_mode(MeshcatAnimation.LoopMode.kLoopOnce)
-    animation.set_clamp_when_finished(True)
-
     # One plan: green path, ghost crane. Several plans (e.g. by friction model): each in its
     # model's colour, translucent, next to the simulation of the same name.
     sim_colors = {name: sim_color(name, i) for i, name in enumerate(sims)}
     several = len(plans) > 1
     plan_colors = {name: (_with_alpha(sim_colors.get(name, sim_color(name, i)), 0.45) if several
                           else PLAN_COLOR) for i, name in enumerate(plans)}
+    if side_by_side and len(sims) >= 2:
+        only = next(iter(plans.values())) if len(plans) == 1 else None
+        panels = [Panel(name, sim, plans.get(name) or only, color=sim_colors[name],
+                        plan_color=plan_colors.get(name, PLAN_COLOR)) for name, sim in sims.items()]
+        return replay_panels(meshcat, scenario, panels, columns=len(panels), fps=fps, autoplay=autoplay,
+                             labels=labels, show_time=show_time)
+    animation, times = _new_animation([p.duration for p in plans.values()] + _ends(sims.values()),
+                                      fps, autoplay)
     collisions: dict[str, dict[str, list[tuple[float, float]]]] = {}
     paths: list[str] = []
-
-    if side_by_side and len(sims) >= 2:
-        view = default_camera(scenario, panels=len(sims))
-        rot = label_rotation(*view)
-        meshcat.SetProperty("/Grid", "visible", False)
-        meshcat.SetProperty("/Axes", "visible", False)
-        x0, x1 = scenario.limits.trolley_x
-        for i, (name, sim) in enumerate(sims.items()):
-            root = f"/sim/{name}"
-            meshcat.SetTransform(root, RigidTransform([i * panel_spacing(scenario), 0.0, 0.0]))
-            paths += build_scene(meshcat, scenario, labels=labels, camera=False, prefix=f"{root}/scene",
-                                 view=view)
-            add_label(meshcat, f"{root}/title", name, [0.5 * (x0 + x1), scenario.limits.trolley_y[1],
-                                                      0.3], rot, sim_colors[name], 2 * TEXT_HEIGHT)
-            ghost = plans.get(name) or (next(iter(plans.values())) if len(plans) == 1 else None)
-            if ghost is not None:
-                paths += _draw_plan(meshcat, animation, f"{root}/plan", scenario, ghost,
-                                    plan_colors.get(name, PLAN_COLOR), ghost=True, radius=0.0025,
-                                    times=times, show_time=show_time)
-            drawn, collisions[name] = _draw_simulation(meshcat, animation, root, scenario, sim,
-                                                       sim_colors[name], times=times, show_time=show_time)
-            paths += drawn
-        meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=PANELS_FOV, aspect=1.6))
-        meshcat.SetCameraPose(*view)
+    legend: dict[str, Rgba] = {}
+    if several:
+        legend.update(sim_colors)
+        legend.update({n: _with_alpha(c, 1.0) for n, c in plan_colors.items() if n not in sims})
+        if sims:  # the plans are the faint paths in their simulation's colour
+            legend["faint: plan"] = Rgba(0.4, 0.4, 0.4, 1.0)
     else:
-        legend: dict[str, Rgba] = {}
-        if several:
-            legend.update(sim_colors)
-            legend.update({n: _with_alpha(c, 1.0) for n, c in plan_colors.items() if n not in sims})
-            if sims:  # the plans are the faint paths in their simulation's colour
-                legend["faint: plan"] = Rgba(0.4, 0.4, 0.4, 1.0)
-        else:
-            legend.update({"plan": PLAN_COLOR} if plans else {})
-            legend.update(sim_colors)
-        paths += build_scene(meshcat, scenario, labels=labels, legend=legend)
-        for name, p in plans.items():
-            solid = _with_alpha(plan_colors[name], 1.0)  # the legend's colour
-            paths += _draw_plan(meshcat, animation, f"/plan/{name}" if several else "/plan", scenario, p,
-                                plan_colors[name] if sims else solid, ghost=bool(sims),
-                                radius=0.0018 if several else 0.0025, times=times, show_time=show_time)
-        for name, sim in sims.items():
-            drawn, collisions[name] = _draw_simulation(meshcat, animation, f"/sim/{name}", scenario, sim,
-                                                       sim_colors[name], times=times, show_time=show_time)
-            paths += drawn
+        legend.update({"plan": PLAN_COLOR} if plans else {})
+        legend.update(sim_colors)
+    paths += build_scene(meshcat, scenario, labels=labels, legend=legend)
+    for name, p in plans.items():
+        solid = _with_alpha(plan_colors[name], 1.0)  # the legend's colour
+        paths += _draw_plan(meshcat, animation, f"/plan/{name}" if several else "/plan", scenario, p,
+                            plan_colors[name] if sims else solid, ghost=bool(sims),
+                            radius=0.0018 if several else 0.0025, times=times, show_time=show_time)
+    for name, sim in sims.items():
+        drawn, collisions[name] = _draw_simulation(meshcat, animation, f"/sim/{name}", scenario, sim,
+                                                   sim_colors[name], times=times, show_time=show_time)
+        paths += drawn
     meshcat.SetAnimation(animation)
-    return ReplayInfo(duration=duration, fps=fps_exact, frames=frames, paths=paths,
-                      simulations=list(sims), collisions=collisions)
+    return _info(times, paths, list(sims), collisions)

@@ -1,22 +1,34 @@
-"""``drake-crane view``: replay plan and simulation files, offline (HTML) or served."""
+"""``drake-crane view``: replay plan and simulation files, or a study's worst runs beside
+its nominal runs; offline (HTML) or served."""
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
-from ..io import load_plan, load_simulation
+from ..errors import UserInputError
+from ..io import check_output_path, load_plan, load_simulation
 from ..scenario import scenario_from_text
-from .animation import _unique, replay, simulation_name
-from .html_export import write_html_replay
+from .animation import _unique, replay, replay_panels, simulation_name
+from .html_export import write_html, write_html_replay
 from .serve import serve_until_interrupted, start_meshcat
+
+DEFAULT_WORST = 3  # worst sweep runs shown when --worst is not given
 
 
 def run_view(args) -> int:
-    """``drake-crane view PLAN.npz [SIM.npz ...] [--html OUT.html] [--port N]``.
+    """``drake-crane view PLAN.npz [SIM.npz ...] [--html OUT.html] [--port N]``, or
+    ``drake-crane view STUDY_DIR [--worst N] [--html OUT.html] [--port N]``.
 
-    Honours ``args.side_by_side`` if the parser declares it (``--side-by-side``).
+    Honours ``args.side_by_side`` and ``args.worst`` if the parser declares them.
     """
+    worst = getattr(args, "worst", None)
+    if Path(args.plan).is_dir():
+        return _view_study(args, DEFAULT_WORST if worst is None else worst)
+    if worst is not None:
+        raise UserInputError("--worst needs a study folder (made by 'drake-crane study'), not a file",
+                             field="--worst", source=str(args.plan))
     plan = load_plan(args.plan)
     scenario = scenario_from_text(plan.scenario, source=f"{args.plan} (key 'scenario')")
     loaded = [(file, load_simulation(file)) for file in args.simulations]
@@ -25,13 +37,62 @@ def run_view(args) -> int:
     if args.html:
         start = time.perf_counter()
         out = write_html_replay(scenario, plan, sims, args.html, side_by_side=side_by_side)
-        size = out.stat().st_size / 1e6
-        print(f"wrote {out} ({size:.1f} MB, {time.perf_counter() - start:.1f} s); open it in a browser")
+        _wrote(out, start)
         return 0
     meshcat = start_meshcat(args.port)
     info = replay(meshcat, scenario, plan, sims, side_by_side=side_by_side)
+    _serve(meshcat, info)
+    return 0
+
+
+def _wrote(out: Path, start: float) -> None:
+    size = out.stat().st_size / 1e6
+    print(f"wrote {out} ({size:.1f} MB, {time.perf_counter() - start:.1f} s); open it in a browser")
+
+
+def _serve(meshcat, info) -> None:
     print(f"Meshcat: {meshcat.web_url()}  (replay {info.duration:.2f} s"
           f"{', simulations: ' + ', '.join(info.simulations) if info.simulations else ''}; "
           f"Ctrl-C to quit)", flush=True)
     serve_until_interrupted()
+
+
+def _view_study(args, n: int) -> int:
+    """The ``n`` worst sweep runs of the study in ``args.plan``, re-simulated, beside its nominal runs."""
+    from .study_files import read_study
+    from .worst_runs import describe, resimulate_worst, run_title, study_panels
+
+    if n < 1:
+        raise UserInputError(f"must be at least 1, got {n}", field="--worst")
+    if args.simulations:
+        raise UserInputError("a study folder is viewed alone (its plans and runs are read from it); "
+                             f"drop {' '.join(args.simulations)}", source=str(args.plan))
+    if args.html:
+        check_output_path(args.html, field="--html")
+    start = time.perf_counter()
+    study = read_study(args.plan)
+    if not study.runs:
+        raise UserInputError("runs.jsonl holds no sweep runs (a study with --runs 0?)",
+                             source=str(study.folder / "runs.jsonl"))
+    shown = min(n, len(study.runs))
+    gains = study.gains_file or "the default gains (no gains.json)"
+    print(f"{study.scenario.name or study.folder.name}: the {shown} worst of {len(study.runs)} sweep runs "
+          f"(collisions first, then the largest tracking error), re-simulated with {gains}:", flush=True)
+    worst = resimulate_worst(study, shown)
+    for w in worst:
+        check = "as in runs.jsonl" if not w.differences else "DIFFERS from runs.jsonl"
+        print(f"  {run_title(w)} (run {w.row['run']}): {describe(w.row)}; re-simulated: {check}", flush=True)
+        if w.differences:
+            print(f"drake-crane view: warning: run {w.row['run']} of {w.row['model']} re-simulated with other "
+                  f"metrics than {study.folder / 'runs.jsonl'} (made by other code or gains?): "
+                  + "; ".join(w.differences), file=sys.stderr)
+    panels = study_panels(study, worst)
+    columns = len(study.nominal)
+    if args.html:
+        out = write_html(args.html, lambda meshcat: replay_panels(meshcat, study.scenario, panels,
+                                                                  columns=columns))
+        _wrote(out, start)
+        return 0
+    meshcat = start_meshcat(args.port)
+    _serve(meshcat, replay_panels(meshcat, study.scenario, panels, columns=columns))
     return 0

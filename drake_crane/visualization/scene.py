@@ -16,9 +16,9 @@ from ..geometry import box_bounds
 from ..scenario import Scenario
 from .camera import default_camera, floor_height, label_rotation, workspace_bounds
 from .labels import add_label
-from .style import (BEAM_WIDTH, FLOOR_COLOR, FRAME_COLOR, LIMITS_COLOR, MAX_LINE_POINTS, OBSTACLE_COLOR,
-                    PAYLOAD_RADIUS, ROPE_RADIUS, TEXT_COLOR, TEXT_HEIGHT, TROLLEY_SIZE, _path_name,
-                    _with_alpha)
+from .style import (BEAM_WIDTH, FLOOR_COLOR, FRAME_COLOR, GHOST_PAYLOAD_SCALE, LIMITS_COLOR, MAX_LINE_POINTS,
+                    OBSTACLE_COLOR, PAYLOAD_RADIUS, ROPE_RADIUS, TEXT_COLOR, TEXT_HEIGHT, TROLLEY_SIZE,
+                    _path_name, _with_alpha)
 
 
 def crane_poses(state: np.ndarray) -> dict[str, RigidTransform]:
@@ -168,7 +168,10 @@ def add_crane(meshcat: Meshcat, path: str, scenario: Scenario, color: Rgba, *,
     meshcat.SetObject(f"{path}/rope/line", Cylinder(ROPE_RADIUS, 1.0),
                       _with_alpha(Rgba(0.15, 0.15, 0.15, 1.0), opacity))
     meshcat.SetTransform(f"{path}/rope/line", RigidTransform([0.0, 0.0, -0.5]))
-    meshcat.SetObject(f"{path}/payload/sphere", Sphere(PAYLOAD_RADIUS), tint)
+    # A ghost's payload is a little smaller: where it meets the solid one (at rest at the start
+    # and the goal) it hides inside instead of tinting it.
+    radius = PAYLOAD_RADIUS if opacity >= 1.0 else GHOST_PAYLOAD_SCALE * PAYLOAD_RADIUS
+    meshcat.SetObject(f"{path}/payload/sphere", Sphere(radius), tint)
     return [f"{path}/{part}" for part in ("bridge", "trolley", "rope", "payload")]
 
 

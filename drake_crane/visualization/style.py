@@ -11,6 +11,7 @@ OBSTACLE_COLOR = Rgba(0.15, 0.35, 1.0, 0.45)
 COLLISION_COLOR = Rgba(1.0, 0.0, 0.0, 0.85)
 PLAN_COLOR = Rgba(0.05, 0.75, 0.2, 1.0)
 GHOST_OPACITY = 0.3
+GHOST_PAYLOAD_SCALE = 0.85  # a ghost crane's payload radius, relative to PAYLOAD_RADIUS
 SIM_COLORS = {"CM": Rgba(1.0, 0.45, 0.0, 1.0),  # orange
               "SM": Rgba(0.85, 0.1, 0.85, 1.0),  # magenta
               "NFM": Rgba(0.95, 0.85, 0.0, 1.0)}  # yellow
