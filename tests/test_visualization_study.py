@@ -17,6 +17,7 @@ import pytest
 
 import meshcat_html as mh
 from drake_crane import cli
+from drake_crane.errors import UserInputError
 from drake_crane.scenario import load_scenario
 from drake_crane.study import MODELS, study_scenario
 from drake_crane.visualization import study_files, worst_runs
@@ -40,8 +41,8 @@ def _rows(folder):
 def test_worst_runs_reproduce_their_recorded_metrics(tiny_study):
     rows = _rows(tiny_study)
     study = study_files.read_study(tiny_study.parent)  # the top folder of a one-scenario study
-    assert study.folder == tiny_study and len(study.runs) == len(rows) == 6
-    assert study.gains_file == tiny_study / "gains.json"
+    assert study.folder == tiny_study.resolve() and len(study.runs) == len(rows) == 6
+    assert study.gains_file == tiny_study.resolve() / "gains.json"
     worst = worst_runs.resimulate_worst(study, 3)
     # Collisions first, then the largest tracking error; no run left out is worse.
     key = [(not w.row["collision"], -w.row["max_tracking_error"]) for w in worst]
@@ -138,10 +139,54 @@ def test_bad_study_folders_exit_2(tiny_study, tmp_path, capsys, case, message):
     assert not out.exists()
 
 
+def test_runs_listed_in_the_study_top_folder(tiny_study, tmp_path):
+    """The other layout: one runs.jsonl in the study's top folder, each row naming its plan
+    file; a scenario's or a variant's folder is found from below and from above."""
+    top = tmp_path / "study"
+    shutil.copytree(tiny_study, top / "hoist_over" / "base")
+    shutil.copytree(tiny_study, top / "hoist_over" / "force_scale_2")
+    rows = []
+    for variant in ("base", "force_scale_2"):
+        folder = top / "hoist_over" / variant
+        (folder / "runs.jsonl").unlink()
+        rows += [dict(r, variant=variant, plan=f"hoist_over/{variant}/plan_{r['model']}.npz") for r in _rows(tiny_study)]
+    (top / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    for given in (top / "hoist_over" / "force_scale_2", top / "hoist_over" / "force_scale_2" / "."):
+        study = study_files.read_study(given)
+        assert study.folder == (top / "hoist_over" / "force_scale_2").resolve()
+        assert [r["variant"] for r in study.runs] == ["force_scale_2"] * 6
+        assert study.runs_file == (top / "runs.jsonl").resolve()
+    with pytest.raises(UserInputError, match="several scenarios or variants .*base, .*force_scale_2"):
+        study_files.read_study(top / "hoist_over")
+
+
 def test_worst_needs_a_study_folder(tiny_study, tmp_path, capsys):
     out = tmp_path / "page.html"
     assert cli.main(["view", str(tiny_study / "plan_CM.npz"), "--worst", "2", "--html", str(out)]) == 2
     assert "--worst" in capsys.readouterr().err and not out.exists()
+
+
+def test_view_study_serves(tiny_study, monkeypatch, capsys):
+    """Without --html: the same page, served; the URL is printed."""
+    from drake_crane import visualization as viz
+
+    def stop():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(viz.serve, "_wait_forever", stop)
+    assert cli.main(["view", str(tiny_study), "--worst", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "http://localhost:" in out and "nominal_CM" in out and "worst1_" in out
+
+
+def test_ranking_puts_collisions_first_then_the_largest_error():
+    rows = [dict(model="CM", run=0, collision=False, max_tracking_error=0.3),
+            dict(model="SM", run=0, collision=False, max_tracking_error=float("nan")),  # diverged
+            dict(model="NFM", run=0, collision=True, max_tracking_error=0.01),
+            dict(model="CM", run=1, collision=True, max_tracking_error=0.02),
+            dict(model="SM", run=1, collision=False, max_tracking_error=0.1)]
+    ranked = [(r["model"], r["run"]) for r in worst_runs.rank_worst(rows, 4)]
+    assert ranked == [("CM", 1), ("NFM", 0), ("SM", 0), ("CM", 0)]
 
 
 @pytest.mark.browser

@@ -17,8 +17,9 @@ from ..simulation import simulate_plan
 from .animation import Panel
 from .study_files import StudyFiles
 
-# Fields of a runs.jsonl row that depend on the machine, not on the run.
-UNCOMPARED = ("real_time_factor",)
+# Fields of a runs.jsonl row that are not metrics of the run: its inputs and labels (given),
+# and the speed of the machine that ran it.
+UNCOMPARED = ("scenario", "model", "run", "variation", "seed", "real_time_factor", "wall_time")
 
 
 @dataclass
@@ -30,27 +31,35 @@ class WorstRun:
 
 
 def rank_worst(runs: list[dict], n: int) -> list[dict]:
-    """The ``n`` worst rows: collisions first, then the largest ``max_tracking_error``."""
-    return sorted(runs, key=lambda r: (not r["collision"], -r["max_tracking_error"], r["model"], r["run"]))[:n]
+    """The ``n`` worst rows: collisions first, then the largest ``max_tracking_error`` (NaN,
+    a diverged run, counts as the largest)."""
+    def badness(r: dict) -> tuple:
+        error = r["max_tracking_error"]
+        return (not r["collision"], -(math.inf if math.isnan(error) else error), r["model"], r["run"])
+
+    return sorted(runs, key=badness)[:n]
 
 
-def rerun_row(study: StudyFiles, row: dict, sim: Simulation) -> dict:
-    """The runs.jsonl row that the study would write for ``sim`` (its own ``record``)."""
+def rerun_row(row: dict, sim: Simulation) -> dict:
+    """The runs.jsonl row that the study's own ``record`` makes of ``sim`` (its labels left
+    empty: only the metrics are compared)."""
     from ..study import record
 
-    return record(row.get("scenario", study.scenario.name), row["model"], row["run"], row["variation"],
-                  row["seed"], sim)
+    return record({}, row["model"], row["run"], row["variation"], row["seed"], sim)
 
 
 def differences(recorded: dict, rerun: dict, rel: float = 1e-9, abs_tol: float = 1e-12) -> list[str]:
-    """``field: recorded -> re-run`` for every compared field that differs."""
+    """``field: recorded -> re-run`` for every metric of ``rerun`` that ``recorded`` holds
+    with another value (floats to ``rel``/``abs_tol``; NaN equals NaN)."""
     out = []
-    for key, value in recorded.items():
-        if key in UNCOMPARED:
+    for key, new in rerun.items():
+        if key in UNCOMPARED or key not in recorded:
             continue
-        new = rerun.get(key, "<missing>")
-        same = (math.isclose(value, new, rel_tol=rel, abs_tol=abs_tol)
-                if isinstance(value, float) and isinstance(new, float) else value == new)
+        value = recorded[key]
+        if isinstance(value, float) and isinstance(new, float):
+            same = math.isclose(value, new, rel_tol=rel, abs_tol=abs_tol) or (math.isnan(value) and math.isnan(new))
+        else:
+            same = value == new
         if not same:
             out.append(f"{key}: {value!r} -> {new!r}")
     return out
@@ -62,7 +71,7 @@ def resimulate_worst(study: StudyFiles, n: int) -> list[WorstRun]:
     for rank, row in enumerate(rank_worst(study.runs, n), start=1):
         sim = simulate_plan(study.scenario, study.plans[row["model"]], study.gains,
                             friction_variation=row["variation"], seed=row["seed"])
-        worst.append(WorstRun(rank, row, sim, differences(row, rerun_row(study, row, sim))))
+        worst.append(WorstRun(rank, row, sim, differences(row, rerun_row(row, sim))))
     return worst
 
 
