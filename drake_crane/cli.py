@@ -34,6 +34,14 @@ _seed = _integer_at_least(0, "non-negative")  # a random seed (numpy refuses neg
 _positive_int = _integer_at_least(1, "positive")  # a count, e.g. of parallel workers
 
 
+def _study_options(parser: argparse.ArgumentParser) -> None:
+    """Options ``run`` and ``study`` share (same planning and tuning procedure)."""
+    parser.add_argument("--friction-uncertainty", type=float, default=0.0, metavar="P",
+                        help="plan for dry friction up to (1 + P) x nominal, 0 <= P < 1.5 (default 0)")
+    parser.add_argument("--tuning-evaluations", type=int, default=120, metavar="N",
+                        help="closed-loop runs of the PI tuning after the start (default 120)")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drake-crane",
@@ -45,9 +53,11 @@ def _parser() -> argparse.ArgumentParser:
                      help="YAML path or built-in scenario name (default: three_obstacles)")
     run.add_argument("-o", "--output", default="results", help="results folder (default: results)")
     run.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
+    run.add_argument("--jobs", type=_positive_int, default=None, help="local Dask workers (default: all cores)")
     run.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
                      help="tighten every actuator-force limit by N newtons when planning, leaving control "
                           "authority to the PI controllers (default 0: time-optimal at the limits)")
+    _study_options(run)
     run.set_defaults(handler="drake_crane.study:run_main")
 
     plan = sub.add_parser("plan", help="optimize a trajectory and write a plan file")
@@ -107,11 +117,20 @@ def _parser() -> argparse.ArgumentParser:
                        help="scenario paths or names (default: both built-ins)")
     study.add_argument("-o", "--output", default="study", help="output folder (default: study)")
     study.add_argument("--runs", type=int, default=75, help="sweep runs per model (default: 75)")
-    study.add_argument("--jobs", type=_positive_int, default=None, help="parallel workers (default: all cores)")
+    study.add_argument("--jobs", type=_positive_int, default=None,
+                       help="local Dask worker processes (default: all cores)")
     study.add_argument("--seed", type=_seed, default=0, help="base seed")
     study.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
                        help="tighten every actuator-force limit by N newtons when planning, leaving control "
                             "authority to the PI controllers (default 0: time-optimal at the limits)")
+    _study_options(study)
+    study.add_argument("--vary", action="append", metavar="AXIS=V1,V2,...",
+                       help="study every value of AXIS (repeat for a cartesian product); axes: "
+                            "force_scale, safety_margin, mass_payload, snap_weight, friction_uncertainty "
+                            "(see docs/STUDY.md)")
+    study.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the tasks on an existing Dask cluster (e.g. tcp://10.0.0.5:8786) "
+                            "instead of a local cluster of --jobs workers")
     study.set_defaults(handler="drake_crane.study:run_study")
 
     ident = sub.add_parser("identify", help="fit the crane's complete friction model to motion logs (CSV)")

@@ -254,3 +254,43 @@ def collision_rate(scenario_name: str, records: Sequence[dict], path: Path, bins
     ax.legend(loc="best", framealpha=0.8)
     ax.set_title(f"{scenario_name}: collision rate", fontsize=8)
     return _save(fig, path)
+
+
+VERDICT_COLORS = {"reproduced": "#2ca02c", "not reproduced": "#d62728", "n/a": "#c7c7c7"}
+
+
+def claims_map(rows: Sequence[dict], path: Path, n_claims: int = 5) -> list[Path]:
+    """The claims map: one panel per scenario, claims (rows) by variant (columns, labelled by
+    axis value), each cell coloured by its verdict (``claims.claims_rows`` rows)."""
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows)) or ["(none)"]
+    variants = {s: list(dict.fromkeys(r["variant"] for r in rows if r["scenario"] == s)) for s in scenarios}
+    width = max(len(v) for v in variants.values()) if rows else 1
+    fig, axs = plt.subplots(1, len(scenarios), figsize=(1.2 + 0.75 * width * len(scenarios), 2.4),
+                            squeeze=False)
+    for ax, scenario in zip(axs[0], scenarios):
+        names = variants[scenario]
+        labels = []
+        for j, variant in enumerate(names):
+            cells = [r for r in rows if r["scenario"] == scenario and r["variant"] == variant]
+            labels.append(cells[0]["value"].replace(";", "\n") if cells and cells[0]["value"] else variant)
+            for r in cells:
+                ax.add_patch(Rectangle((j - 0.45, r["claim"] - 0.45), 0.9, 0.9,
+                                       color=VERDICT_COLORS[r["verdict"]]))
+        ax.set_xlim(-0.6, max(len(names), 1) - 0.4)
+        ax.set_ylim(n_claims + 0.6, 0.4)
+        ax.set_xticks(range(len(names)), labels)
+        ax.set_yticks(range(1, n_claims + 1), [f"claim {i}" for i in range(1, n_claims + 1)])
+        axis = next((r["axis"] for r in rows if r["scenario"] == scenario and r["axis"]), "")
+        ax.set_xlabel(axis.replace(";", ", ") or "variant")
+        ax.set_title(scenario)
+    handles = [Rectangle((0, 0), 1, 1, color=c) for c in VERDICT_COLORS.values()]
+    fig.legend(handles, list(VERDICT_COLORS), loc="lower center", ncol=3, frameon=False,
+               bbox_to_anchor=(0.5, -0.02))
+    fig.suptitle("the paper's claims by variant", fontsize=8)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = [path.with_suffix(".png"), path.with_suffix(".svg")]
+    for p in out:
+        fig.savefig(p)
+    plt.close(fig)
+    return out

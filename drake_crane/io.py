@@ -7,6 +7,7 @@ so a crash or Ctrl-C never leaves a half-written result. Extra keys beyond FORMA
 
 from __future__ import annotations
 
+import io as _io
 import json
 import os
 import platform
@@ -89,12 +90,26 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return _write_atomic(path, lambda f: f.write(text), "w")
 
 
-def _read_npz(path: str | Path, required: tuple[str, ...], kind: str) -> dict:
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write a binary file (e.g. a plan file's bytes) atomically."""
+    return _write_atomic(path, lambda f: f.write(data), "wb")
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """The bytes of the .npz file holding ``arrays`` (what ``write_npz_atomic`` writes)."""
+    buffer = _io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def _read_npz(path: str | Path, required: tuple[str, ...], kind: str, content: bytes | None = None) -> dict:
+    """The arrays of a plan or simulation file at ``path`` (or of its bytes ``content``,
+    then ``path`` only names it in messages), checked for the ``required`` keys."""
     path = Path(path)
-    if not path.exists():
+    if content is None and not path.exists():
         raise PlanFileError(f"no such {kind} file", source=str(path))
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with np.load(path if content is None else _io.BytesIO(content), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except Exception as e:  # zipfile, pickle and format errors all mean "not a valid file"
         raise PlanFileError(f"not a readable {kind} file (.npz): {e}", source=str(path)) from None
@@ -183,9 +198,10 @@ def save_plan(path: str | Path, plan: Plan) -> Path:
     return write_npz_atomic(path, plan.to_arrays())
 
 
-def load_plan(path: str | Path) -> Plan:
-    """Read and check a plan file; raises :class:`PlanFileError` naming the problem."""
-    a = _read_npz(path, PLAN_KEYS, "plan")
+def load_plan(path: str | Path, content: bytes | None = None) -> Plan:
+    """Read and check a plan file (or its bytes ``content``, named ``path`` in messages);
+    raises :class:`PlanFileError` naming the problem."""
+    a = _read_npz(path, PLAN_KEYS, "plan", content)
     n = len(a["t"]) - 1
     expected = {"t": (n + 1,), "flat": (n + 1, 12), "snap": (n, 3), "states": (n + 1, 10),
                 "forces": (n + 1, 3)}
@@ -230,9 +246,9 @@ def save_simulation(path: str | Path, sim: Simulation) -> Path:
     return write_npz_atomic(path, sim.to_arrays())
 
 
-def load_simulation(path: str | Path) -> Simulation:
-    """Read and check a simulation file."""
-    a = _read_npz(path, SIM_KEYS, "simulation")
+def load_simulation(path: str | Path, content: bytes | None = None) -> Simulation:
+    """Read and check a simulation file (or its bytes ``content``, named ``path``)."""
+    a = _read_npz(path, SIM_KEYS, "simulation", content)
     m = len(a["t"])
     for key, width in (("states", 10), ("forces", 3), ("payload", 3)):
         if a[key].shape != (m, width):

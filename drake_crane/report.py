@@ -14,10 +14,11 @@ from typing import Sequence
 
 import numpy as np
 
+from .claims import CLAIMS, PAPER_NFM_ERROR, evaluate_claims  # noqa: F401  (re-exported)
 from .io import write_text_atomic
+from .tuning import describe_gains
 
 MODELS = ("CM", "SM", "NFM")
-PAPER_NFM_ERROR = 0.0224  # the paper's largest NFM payload error in the nominal case [m]
 
 
 def _fmt(value, scale: float = 1.0, digits: int = 3) -> str:
@@ -68,6 +69,18 @@ def _nominal_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def collision_split(records: Sequence[dict], at: float) -> dict[str, tuple[int, int, int, int]]:
+    """Per model: (collisions, runs) with variation <= ``at`` and (collisions, runs) above it."""
+    out = {}
+    for model in MODELS:
+        rows = [r for r in records if r["model"] == model]
+        low = [r for r in rows if r["variation"] <= at + 1e-12]
+        high = [r for r in rows if r["variation"] > at + 1e-12]
+        if rows:
+            out[model] = (sum(r["collision"] for r in low), len(low), sum(r["collision"] for r in high), len(high))
+    return out
+
+
 def sweep_summary(records: Sequence[dict], up_to: float = 1.0) -> dict[str, dict]:
     """Per model: collision rates and medians of stop time and residual oscillation."""
     out = {}
@@ -111,66 +124,32 @@ def _sweep_table(summary: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def evaluate_claims(rows: list[dict], summary: dict[str, dict]) -> list[dict]:
-    """The paper's five claims, each with a verdict and the numbers behind it."""
-    by = {r["model"]: r for r in rows}
-    claims = []
-    # 1. CM/SM tracked closely, NFM saturates for long stretches.
-    if all(m in by for m in MODELS):
-        sat = {m: by[m]["saturation_total"] for m in MODELS}
-        dev = {m: by[m]["force_deviation_rms"] for m in MODELS}
-        ok = (sat["NFM"] > 0.1 and sat["NFM"] > 3 * max(sat["CM"], sat["SM"], 1e-3)
-              and dev["NFM"] > max(dev["CM"], dev["SM"]))
-        claims.append({"claim": "CM and SM plans are tracked closely (simulated forces match planned "
-                                "ones); NFM saturates the actuators for long stretches.",
-                       "verdict": ok,
-                       "numbers": "saturation time (sum of axes) CM %.2f s, SM %.2f s, NFM %.2f s; RMS "
-                                  "|u - u_ff| during the plan CM %.3f N, SM %.3f N, NFM %.3f N"
-                                  % (sat["CM"], sat["SM"], sat["NFM"], dev["CM"], dev["SM"], dev["NFM"]),
-                       "test": "NFM saturated > 0.1 s and > 3x CM and SM; NFM force deviation largest"})
-        # 2. NFM collides in the nominal case.
-        claims.append({"claim": "NFM's tracking error leads to collisions in the nominal case "
-                                f"(paper: payload errors up to {PAPER_NFM_ERROR} m).",
-                       "verdict": bool(by["NFM"]["collision"]) and not by["CM"]["collision"],
-                       "numbers": "nominal max payload error CM %.1f mm, SM %.1f mm, NFM %.1f mm; "
-                                  "collisions CM %s, SM %s, NFM %s"
-                                  % (1000 * by["CM"]["max_error"], 1000 * by["SM"]["max_error"],
-                                     1000 * by["NFM"]["max_error"], by["CM"]["collision"],
-                                     by["SM"]["collision"], by["NFM"]["collision"]),
-                       "test": "NFM nominal run collides and CM's does not"})
-    if all(m in summary for m in MODELS):
-        med = {m: summary[m]["median_residual_low"] for m in MODELS}
-        if None not in med.values():
-            claims.append({"claim": "Up to ~100% friction uncertainty, NFM's median residual oscillation "
-                                    "is more than twice that of CM and SM.",
-                           "verdict": med["NFM"] > 2 * med["CM"] and med["NFM"] > 2 * med["SM"],
-                           "numbers": "median residual oscillation (<=100%%) CM %.2f mm, SM %.2f mm, NFM %.2f mm"
-                                      " (NFM/CM %.2f, NFM/SM %.2f)"
-                                      % (1000 * med["CM"], 1000 * med["SM"], 1000 * med["NFM"],
-                                         med["NFM"] / max(med["CM"], 1e-12), med["NFM"] / max(med["SM"], 1e-12)),
-                           "test": "median NFM > 2 x median CM and > 2 x median SM"})
-        cm, sm = summary["CM"], summary["SM"]
-        claims.append({"claim": "Collisions for CM appear only beyond ~100% uncertainty; SM collides "
-                                "more often.",
-                       "verdict": cm["collisions_low"] == 0 and sm["collision_rate"] > cm["collision_rate"],
-                       "numbers": "CM collisions at <=100%%: %d of %d runs, first at %s; collision rate "
-                                  "CM %.0f%%, SM %.0f%%, NFM %.0f%%"
-                                  % (cm["collisions_low"], cm["runs_low"],
-                                     "-" if cm["first_collision_variation"] is None
-                                     else f"{100 * cm['first_collision_variation']:.0f}%",
-                                     100 * cm["collision_rate"], 100 * sm["collision_rate"],
-                                     100 * summary["NFM"]["collision_rate"]),
-                       "test": "no CM collision at <=100% and SM's collision rate above CM's"})
-        stops = {m: summary[m]["median_stop_low"] for m in MODELS}
-        if None not in stops.values():
-            spread = (max(stops.values()) - min(stops.values())) / max(min(stops.values()), 1e-9)
-            claims.append({"claim": "Stop time shows no clear winner.",
-                           "verdict": spread < 0.10,
-                           "numbers": "median stop time (<=100%%) CM %.2f s, SM %.2f s, NFM %.2f s "
-                                      "(spread %.0f%% of the smallest)"
-                                      % (stops["CM"], stops["SM"], stops["NFM"], 100 * spread),
-                           "test": "medians within 10% of each other"})
-    return claims
+def _claims_map_section(studies: list, figure: list[Path]) -> list[str]:
+    """The claims map: each variant's verdicts, the figure, and each claim's test and why."""
+    from .claims import claims_rows
+
+    rows = claims_rows(studies)
+    lines = ["", "## The claims map", "",
+             "Which of the paper's claims hold in which variant (`claims.csv` has the numbers of each). "
+             "Verdicts: reproduced (R), not reproduced (-), n/a (not enough data).", "",
+             "| scenario | variant | " + " | ".join(f"claim {c['id']}" for c in CLAIMS) + " |",
+             "|---|---|" + "---|" * len(CLAIMS)]
+    mark = {"reproduced": "R", "not reproduced": "-", "n/a": "n/a"}
+    keys = list(dict.fromkeys((r["scenario"], r["variant"]) for r in rows))
+    for scenario, variant in keys:
+        verdicts = {r["claim"]: r["verdict"] for r in rows if (r["scenario"], r["variant"]) == (scenario, variant)}
+        lines.append(f"| {scenario} | {variant} | " + " | ".join(mark[verdicts[c['id']]] for c in CLAIMS) + " |")
+    png = [p for p in figure if p.suffix == ".png"]
+    if png:
+        lines += ["", f"![claims map]({png[0].name})"]
+    lines += ["", "How each claim is tested, and why that threshold (from the paper's wording, Sec. IV):", ""]
+    for c in CLAIMS:
+        lines.append(f"{c['id']}. *{c['claim']}* Test: {c['test']}. Why: {c['why']}")
+    return lines
+
+
+def _rate(hits: int, runs: int) -> str:
+    return f"{100 * hits / runs:.0f}%" if runs else "-"
 
 
 def _verdict(v) -> str:
@@ -178,14 +157,17 @@ def _verdict(v) -> str:
 
 
 def write_study_report(out: Path, studies: list, *, total_wall_time: float, versions: dict,
-                       html_replay: Path | None = None, flat: bool = False) -> Path:
+                       html_replay: Path | None = None, flat: bool = False,
+                       claims_map: list[Path] | None = None, engine: str = "") -> Path:
     """Write ``out/report.md`` (figures referenced relative to it) and ``summary.json``."""
     out = Path(out)
     lines = ["# drake-crane study report", ""]
     lines.append(f"Total wall time: {total_wall_time:.0f} s on {versions.get('python', '?')} / drake "
-                 f"{versions.get('drake', '?')}.")
+                 f"{versions.get('drake', '?')}" + (f"; {engine}." if engine else "."))
     if html_replay:
         lines.append(f"\nInteractive replay (opens offline): [{Path(html_replay).name}]({Path(html_replay).name})")
+    if claims_map is not None:
+        lines += _claims_map_section(studies, claims_map)
     summary_json = {"versions": versions, "total_wall_time": total_wall_time, "scenarios": {}}
     for study in studies:
         s = study.scenario
@@ -193,28 +175,46 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
         rows = nominal_rows(study)
         sweep = sweep_summary(study.records)
         claims = evaluate_claims(rows, sweep)
-        lines += ["", f"## Scenario `{s.name}`", "",
+        variant = getattr(study, "variant", None)
+        title = f"## Scenario `{s.name}`" + (f", variant `{variant.name}`" if variant and variant.values else "")
+        lines += ["", title, "",
                   "Wall time: " + ", ".join(f"{k} {v:.0f} s" for k, v in study.wall_time.items()), ""]
         if study.tuning:
             t = study.tuning
             lines.append(f"PI gains tuned by summed IAE on the NFM plan ({t.evaluations} closed-loop runs, "
-                         f"{t.wall_time:.0f} s): summed IAE {t.initial_iae:.4f} -> {t.iae:.4f} m s. "
-                         f"Gains: `{json.dumps(study.gains.to_dict())}` (also in `gains.json`).")
+                         f"{t.wall_time:.0f} s): summed IAE {t.initial_iae:.4g} -> {t.iae:.4g} m s. "
+                         f"Gains [N/m, N/(m s)]: {describe_gains(study.gains)} (also in `gains.json`).")
+            if t.at_bounds:
+                lines.append("")
+                lines.append("**The tuning ended at a search bound** (" + ", ".join(t.at_bounds) +
+                             "): the summed IAE may fall further outside the search box "
+                             "(`drake_crane.tuning.KP_BOUNDS`, `KI_BOUNDS`).")
         else:
-            lines.append(f"PI gains (defaults): `{json.dumps(study.gains.to_dict())}`.")
+            lines.append(f"PI gains (defaults) [N/m, N/(m s)]: {describe_gains(study.gains)}.")
         headroom = study.force_headroom
         lines.append("")
         lines.append(f"Plans with {headroom:g} N of force headroom: every actuator-force limit tightened by "
                      "that much when planning (`--force-headroom`)." if headroom > 0 else
                      "Plans are time-optimal at the actuator-force limits (no `--force-headroom`).")
+        p = variant.friction_uncertainty if variant else 0.0
+        lines.append("")
+        lines.append(f"Plans made for a dry-friction uncertainty P = {p:g} (`--friction-uncertainty`): "
+                     "the planner keeps force room for dry friction up to (1 + P) times nominal." if p > 0 else
+                     "Plans made for the nominal friction (friction uncertainty P = 0).")
         lines += ["", "### Nominal case (CM simulator, no friction perturbation)", "", _nominal_table(rows)]
         if sweep:
             lines += ["", f"### Robustness sweep ({sweep['CM']['runs']} runs per model, 2%..150%)", "",
                       _sweep_table(sweep)]
+            if p > 0:
+                split = collision_split(study.records, p)
+                lines += ["", f"Collision rate split at the planned-for uncertainty P = {100 * p:.0f}%:", "",
+                          f"| model | collisions, variation <= P | collisions, variation > P |", "|---|---|---|"]
+                for model, (cl, nl, ch, nh) in split.items():
+                    lines.append(f"| {model} | {cl} of {nl} ({_rate(cl, nl)}) | {ch} of {nh} ({_rate(ch, nh)}) |")
         if claims:
             lines += ["", "### The paper's claims", ""]
-            for i, c in enumerate(claims, 1):
-                lines.append(f"{i}. {c['claim']} {_verdict(c['verdict'])}. {c['numbers']}. "
+            for c in claims:
+                lines.append(f"{c['id']}. {c['claim']} {_verdict(c['verdict'])}. {c['numbers']}. "
                              f"(Test: {c['test']}.)")
         lines += ["", "### Figures", ""]
         for name, paths in study.figures.items():
@@ -222,10 +222,15 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
             lines.append(f"![{name}]({(folder / png.name).as_posix()})")
             lines.append("")
         lines += ["### Scenario", "", "```yaml", s.source_text.rstrip(), "```"]
-        summary_json["scenarios"][s.name] = {"nominal": rows, "sweep": sweep, "claims": claims,
+        key = study.folder or s.name
+        summary_json["scenarios"][key] = {"nominal": rows, "sweep": sweep, "claims": claims,
                                              "wall_time": study.wall_time,
                                              "gains": study.gains.to_dict(),
-                                             "force_headroom": headroom}
+                                             "force_headroom": headroom,
+                                             "friction_uncertainty": p,
+                                             "variant": variant.name if variant else "base",
+                                             "values": variant.values if variant else {},
+                                             "tuning_at_bounds": study.tuning.at_bounds if study.tuning else []}
     lines += ["", "## Software versions", "", "```json", json.dumps(versions, indent=1), "```", ""]
     write_text_atomic(out / "summary.json", json.dumps(summary_json, indent=1, default=str))
     return write_text_atomic(out / "report.md", "\n".join(lines))

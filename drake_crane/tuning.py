@@ -4,6 +4,11 @@ The gains (kp, ki per axis; anti-windup tracking gain kb = 2 ki / kp) are search
 log-space with SciPy's bounded Powell method, tracking the **NFM** plan in the nominal
 simulator. The search is deterministic (no random start), so the same plan gives the
 same gains. A run that fails to simulate counts as an infinite cost.
+
+``drake-crane run`` and ``drake-crane study`` call the same :func:`tune_gains` with the same
+budget (:data:`TUNING_EVALUATIONS` closed-loop runs after the start), so the same plan gets
+the same gains from both. A gain that ends within 0.1 % of its search bound is reported as
+at that bound (:attr:`TuningResult.at_bounds`): the optimum may lie outside the box.
 """
 
 from __future__ import annotations
@@ -20,12 +25,14 @@ from scipy.optimize import minimize
 from .io import Plan, write_text_atomic
 from .scenario import Scenario
 from .simulation import simulate_plan
-from .simulation.controller import AxisGains, PIGains
+from .simulation.controller import GAIN_AXES, AxisGains, PIGains
 
 # Search box per axis [N/m] and [N/(m s)]: wide enough for the shared crane (M_x = 4.4 kg,
 # M_y = 1.8 kg) and narrow enough to keep every loop well inside the stable region.
 KP_BOUNDS = (10.0, 3000.0)
 KI_BOUNDS = (1.0, 5000.0)
+TUNING_EVALUATIONS = 120  # closed-loop runs after the starting gains (run and study alike)
+BOUND_TOLERANCE = 1e-3  # relative distance to a bound that counts as "at the bound"
 
 
 @dataclass
@@ -37,11 +44,44 @@ class TuningResult:
     wall_time: float  # [s]
     history: list[tuple[list[float], float]]
 
+    @property
+    def at_bounds(self) -> list[str]:
+        """The gains that ended at a search bound, e.g. ``["hoist kp at its upper bound 3000"]``."""
+        out = []
+        for axis, g in zip(GAIN_AXES, self.gains.axes):
+            for name, value, (lo, hi) in (("kp", g.kp, KP_BOUNDS), ("ki", g.ki, KI_BOUNDS)):
+                for side, bound in (("lower", lo), ("upper", hi)):
+                    if abs(value - bound) <= BOUND_TOLERANCE * bound:
+                        out.append(f"{axis} {name} at its {side} bound {bound:g}")
+        return out
+
+    def describe(self) -> str:
+        """One line: gains (4 significant digits), IAE before -> after, runs, bounds reached."""
+        text = (f"{describe_gains(self.gains)} (summed IAE {self.initial_iae:.4g} -> {self.iae:.4g} m s, "
+                f"{self.evaluations} closed-loop runs)")
+        if self.at_bounds:
+            text += "; the tuning ended at a search bound: " + ", ".join(self.at_bounds)
+        return text
+
     def to_dict(self) -> dict:
         return {"gains": self.gains.to_dict(), "iae": self.iae, "initial_iae": self.initial_iae,
                 "evaluations": self.evaluations, "wall_time": self.wall_time,
                 "method": "scipy.optimize.minimize(Powell), log-space, bounded",
-                "bounds": {"kp": KP_BOUNDS, "ki": KI_BOUNDS}}
+                "bounds": {"kp": KP_BOUNDS, "ki": KI_BOUNDS}, "at_bounds": self.at_bounds,
+                "history": self.history}
+
+    @staticmethod
+    def from_dict(data: dict) -> "TuningResult":
+        """Inverse of :meth:`to_dict` (e.g. a study's ``tuning.json``)."""
+        return TuningResult(gains=PIGains.from_dict(data["gains"]), iae=float(data["iae"]),
+                            initial_iae=float(data["initial_iae"]), evaluations=int(data["evaluations"]),
+                            wall_time=float(data["wall_time"]),
+                            history=[(list(g), float(v)) for g, v in data.get("history", [])])
+
+
+def describe_gains(gains: PIGains) -> str:
+    """``x kp 1234 ki 56.78, y ..., hoist ...`` with 4 significant digits [N/m, N/(m s)]."""
+    return ", ".join(f"{axis} kp {g.kp:.4g} ki {g.ki:.4g}" for axis, g in zip(GAIN_AXES, gains.axes))
 
 
 def _gains_from_vector(z: np.ndarray) -> PIGains:
@@ -57,7 +97,7 @@ def summed_iae(scenario: Scenario, plan: Plan, gains: PIGains) -> float:
 
 
 def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
-               max_evaluations: int = 120, progress: Callable[[str], None] | None = None
+               max_evaluations: int = TUNING_EVALUATIONS, progress: Callable[[str], None] | None = None
                ) -> TuningResult:
     """Gains minimizing the summed IAE on ``plan`` (the NFM plan in the paper)."""
     start = start or PIGains()
@@ -95,3 +135,12 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
 def save_gains(path, result: TuningResult) -> None:
     """Write the gains file that ``drake-crane simulate --gains`` reads."""
     write_text_atomic(path, json.dumps(result.gains.to_dict(), indent=2, sort_keys=True) + "\n")
+
+
+def save_tuning(path, result: TuningResult) -> None:
+    """Write the whole tuning record (gains, IAE, budget, bounds reached, history) as JSON."""
+    write_text_atomic(path, json.dumps(result.to_dict(), indent=1) + "\n")
+
+
+def load_tuning(path) -> TuningResult:
+    return TuningResult.from_dict(json.loads(open(path).read()))

@@ -1,0 +1,25 @@
+"""The comparative study (paper Sec. IV), at scale: scenarios x ``--vary`` axes, on Dask.
+
+Per scenario variant: plan CM, SM and NFM from the same seeded initial guess; tune the PI
+gains by IAE on the NFM plan (``tuning.py``); simulate each plan in the nominal CM
+simulator; then a robustness sweep of ``runs`` simulations per model with the simulator's
+dry friction perturbed at levels spread evenly over 2 %..150 %. Run ``i`` uses seed
+``seed + i`` for the perturbation, the same for the three models, so they face the same
+frictions. All of it runs as Dask tasks (``engine.py``): a ``LocalCluster`` of ``--jobs``
+workers, or an existing cluster (``--scheduler``).
+
+Modules: ``axes`` (``--vary`` and the scenario variants), ``tasks`` (what a worker runs),
+``engine`` (the Dask client, the progress bar), ``runner`` (the task graph, resume, writing
+results as they finish), ``outputs`` (figures, CSV, report), ``commands`` (the CLI handlers).
+"""
+
+from .axes import AXES, BASE_VARIANT, Variant, make_variants, parse_vary
+from .commands import check_friction_uncertainty, run_main, run_study, run_sweep, study_scenario
+from .outputs import scenario_figures, write_runs_csv
+from .runner import MODELS, RUNS_LOG, VARIATION_RANGE, ScenarioStudy, Settings, read_runs, variation_levels
+from .tasks import record
+
+__all__ = ["AXES", "BASE_VARIANT", "MODELS", "RUNS_LOG", "VARIATION_RANGE", "ScenarioStudy", "Settings",
+           "Variant", "check_friction_uncertainty", "make_variants", "parse_vary", "read_runs", "record",
+           "run_main", "run_study", "run_sweep", "scenario_figures", "study_scenario", "variation_levels",
+           "write_runs_csv"]

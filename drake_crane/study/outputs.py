@@ -1,0 +1,62 @@
+"""A study's files beyond the tasks' own: per-variant figures, ``runs.csv``/``runs.json``,
+``claims.csv``, the claims-map figure and ``report.md``."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+from .. import figures
+from ..claims import claims_rows, write_claims_csv
+from ..io import write_text_atomic
+from ..simulation.uncertainty import dry_profiles, simulator_friction
+
+
+def scenario_figures(study, out: Path) -> dict[str, list[Path]]:
+    """The paper's figures of one variant, into its folder ``out``."""
+    s = study.scenario
+    figs = {
+        "guess_vs_optimized": figures.guess_vs_optimized(s, study.plans["CM"], out / "fig_guess_vs_optimized"),
+        "forces": figures.forces(s, study.nominal, out / "fig_forces"),
+        "trajectories": figures.trajectories(s, study.plans, study.nominal, out / "fig_trajectories"),
+    }
+    if study.records:
+        levels = sorted({(r["variation"], r["seed"]) for r in study.records})
+        profiles = []
+        for variation, seed in levels:
+            prof = dry_profiles(simulator_friction(s, variation, seed), s)
+            prof["variation"] = variation
+            profiles.append(prof)
+        figs["friction_profiles"] = figures.friction_profiles(s, profiles, out / "fig_friction_profiles")
+        figs["sweep"] = figures.sweep(s.name, study.records, out / "fig_sweep")
+        figs["collision_rate"] = figures.collision_rate(s.name, study.records, out / "fig_collision_rate")
+    return figs
+
+
+def write_runs_csv(path: Path, records: list[dict]) -> None:
+    """Every sweep run, one row each (columns: the union of the records' keys, in order)."""
+    if not records:
+        return
+    keys = list(dict.fromkeys(k for r in records for k in r))
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=keys, lineterminator="\n", restval="")
+    writer.writeheader()
+    writer.writerows({k: ("" if v is None else v) for k, v in r.items()} for r in records)
+    write_text_atomic(path, buffer.getvalue())
+
+
+def write_study_outputs(out: Path, studies: list, *, total_wall_time: float, versions: dict,
+                        engine: str) -> Path:
+    """runs.csv, runs.json, claims.csv, fig_claims_map and report.md of a finished study."""
+    from ..report import write_study_report
+
+    records = [r for s in studies for r in s.records]
+    write_runs_csv(out / "runs.csv", records)
+    write_text_atomic(out / "runs.json", json.dumps(records, indent=1))
+    rows = claims_rows(studies)
+    write_claims_csv(out / "claims.csv", rows)
+    fig = figures.claims_map(rows, out / "fig_claims_map")
+    return write_study_report(out, studies, total_wall_time=total_wall_time, versions=versions,
+                              claims_map=fig, engine=engine)

@@ -1,0 +1,261 @@
+"""One study as a graph of Dask tasks: per variant, 3 plans -> tuning -> nominal runs and sweep.
+
+Everything a task produces is written to the study folder as soon as it arrives (plan and
+simulation files, ``gains.json``/``tuning.json``, one ``runs.jsonl`` line per sweep run), so
+an interrupted study keeps what finished and a resumed one (``resume=True``) reuses it: plan,
+tuning and nominal files found in a variant's folder are not computed again, and sweep runs
+already in ``runs.jsonl`` (keyed by scenario, variant, model and run) are skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import UserInputError
+from ..io import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
+from ..scenario import Scenario
+from ..tuning import TUNING_EVALUATIONS, TuningResult, load_tuning, save_gains, save_tuning
+from . import tasks
+from .axes import Variant
+from .engine import dask_client, drain, progress_bar
+
+MODELS = ("CM", "SM", "NFM")
+VARIATION_RANGE = (0.02, 1.5)
+RUNS_LOG = "runs.jsonl"
+MANIFEST = "study.json"
+RUN_KEY = ("scenario", "variant", "model", "run")
+
+
+def say(message: str) -> None:
+    """Progress output (stderr, flushed)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def variation_levels(runs: int) -> np.ndarray:
+    """``runs`` friction-variation levels spread evenly over 2 %..150 %."""
+    if runs == 1:
+        return np.array([VARIATION_RANGE[0]])
+    return np.linspace(*VARIATION_RANGE, runs)
+
+
+@dataclass
+class Settings:
+    """What every variant of a study shares (recorded in ``study.json``)."""
+
+    runs: int = 75
+    seed: int = 0
+    force_headroom: float = 0.0  # [N]
+    tuning_evaluations: int = TUNING_EVALUATIONS
+    tune: bool = True
+
+    def to_dict(self) -> dict:
+        return {"runs": self.runs, "seed": self.seed, "force_headroom": self.force_headroom,
+                "tuning_evaluations": self.tuning_evaluations if self.tune else 0}
+
+
+@dataclass
+class ScenarioStudy:
+    """The results of one variant of one scenario."""
+
+    scenario: Scenario
+    plans: dict[str, Plan]
+    tuning: TuningResult | None
+    gains: object
+    nominal: dict[str, Simulation]
+    records: list[dict] = field(default_factory=list)
+    figures: dict[str, list[Path]] = field(default_factory=dict)
+    wall_time: dict[str, float] = field(default_factory=dict)
+    folder: str = ""  # output sub-folder in a multi-scenario report ("" = the report's own)
+    force_headroom: float = 0.0  # [N] the plans' force headroom (plan_trajectory)
+    variant: Variant | None = None
+
+
+def read_runs(path: Path) -> list[dict]:
+    """The whole lines of a ``runs.jsonl`` (a torn last line, e.g. after a crash, is dropped)."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def run_key(row: dict) -> tuple:
+    return tuple(row.get(k) for k in RUN_KEY)
+
+
+def check_manifest(out: Path, settings: Settings) -> None:
+    """A folder that holds a study made with other settings is refused (resuming would mix them)."""
+    path = out / MANIFEST
+    if not path.exists():
+        return
+    try:
+        old = json.loads(path.read_text()).get("settings", {})
+    except (json.JSONDecodeError, OSError, AttributeError):
+        return
+    new = settings.to_dict()
+    diff = [f"{k} {old.get(k)} (now {v})" for k, v in new.items() if k in old and old[k] != v]
+    if diff:
+        raise UserInputError(f"holds a study made with other settings: {', '.join(diff)}; "
+                             "use another output folder or the same settings", field="--output", source=str(out))
+
+
+def check_variant_folders(out: Path, variants: list[Variant]) -> None:
+    """A variant folder made for another scenario text is refused (before anything is written)."""
+    for v in variants:
+        path = out / v.folder / "scenario.yaml"
+        if path.exists() and path.read_text() != v.scenario.source_text:
+            raise UserInputError(f"holds results of another scenario than {v.scenario_key} "
+                                 f"(variant {v.name}); use another output folder", field="--output",
+                                 source=str(path))
+
+
+class _Session:
+    """Submits one study's tasks and writes what they return as they finish."""
+
+    def __init__(self, client, out: Path, settings: Settings, resume: bool, message: Callable[[str], None]):
+        self.client, self.out, self.settings, self.resume, self.message = client, out, settings, resume, message
+        self.handlers: dict = {}
+        self.wall: dict[str, dict[str, float]] = {}
+        self.log = out / RUNS_LOG
+        self.done = {run_key(r) for r in read_runs(self.log)} if resume else set()
+        if not resume:
+            self.log.unlink(missing_ok=True)
+
+    def _spent(self, v: Variant, phase: str, seconds: float) -> None:
+        self.wall.setdefault(v.folder, {"planning": 0.0, "tuning": 0.0, "nominal": 0.0, "sweep": 0.0})
+        self.wall[v.folder][phase] += float(seconds)
+
+    def _existing(self, path: Path, load):
+        if self.resume and path.exists():
+            try:
+                return load(path)
+            except UserInputError:
+                return None  # unreadable: compute it again
+        return None
+
+    def submit_variant(self, v: Variant, plans: dict[str, Plan] | None = None) -> None:
+        folder = self.out / v.folder
+        text = v.scenario.source_text
+        s = self.settings
+        self._spent(v, "planning", 0.0)
+        plan_f = {}
+        for model in MODELS:
+            path = folder / f"plan_{model}.npz"
+            given = plans[model] if plans else self._existing(path, load_plan)
+            if given is not None:
+                if plans:
+                    from ..io import save_plan
+                    save_plan(path, given)
+                plan_f[model] = self.client.scatter([{"model": model, "T": given.duration,
+                                                      "solve_time": given.solve_time,
+                                                      "file": path.read_bytes()}])[0]
+                continue
+            future = self.client.submit(tasks.plan_task, text, model, s.seed, s.force_headroom,
+                                        v.friction_uncertainty, priority=30, pure=False)
+            self.handlers[future] = lambda r, v=v, path=path: self._plan_done(v, path, r)
+            plan_f[model] = future
+        tuning_f = None
+        if s.tune:
+            tuning_f = self._existing(folder / "tuning.json", load_tuning)
+            if tuning_f is None:
+                tuning_f = self.client.submit(tasks.tune_task, text, plan_f["NFM"], s.tuning_evaluations,
+                                              priority=20, pure=False)
+                self.handlers[tuning_f] = lambda r, v=v: self._tuning_done(v, r)
+            else:
+                tuning_f = self.client.scatter([tuning_f])[0]
+        for model in MODELS:
+            path = folder / f"sim_{model}.npz"
+            if self._existing(path, load_simulation) is None:
+                future = self.client.submit(tasks.nominal_task, text, plan_f[model], tuning_f,
+                                            priority=10, pure=False)
+                self.handlers[future] = lambda r, v=v, path=path: self._nominal_done(v, path, r)
+        labels = {"scenario": v.scenario_key, "variant": v.name, **v.values,
+                  "friction_uncertainty": v.friction_uncertainty, "force_headroom": s.force_headroom}
+        for i, p in enumerate(variation_levels(s.runs) if s.runs > 0 else []):
+            for model in MODELS:
+                if (v.scenario_key, v.name, model, i) in self.done:
+                    continue
+                row_labels = {**labels, "plan": f"{v.folder}/plan_{model}.npz"}
+                future = self.client.submit(tasks.sweep_task, text, plan_f[model], tuning_f, row_labels, i,
+                                            float(p), s.seed + i, pure=False)
+                self.handlers[future] = lambda r, v=v: self._sweep_done(v, r)
+
+    def _plan_done(self, v: Variant, path: Path, r: dict) -> None:
+        write_bytes_atomic(path, r["file"])
+        self._spent(v, "planning", r["elapsed"])
+        self.message(f"[{v.folder}] {r['model']}: T = {r['T']:.3f} s, solve {r['solve_time']:.1f} s")
+
+    def _tuning_done(self, v: Variant, r: TuningResult) -> None:
+        folder = self.out / v.folder
+        save_gains(folder / "gains.json", r)
+        save_tuning(folder / "tuning.json", r)
+        self._spent(v, "tuning", r.wall_time)
+        self.message(f"[{v.folder}] gains: {r.describe()}")
+
+    def _nominal_done(self, v: Variant, path: Path, r: dict) -> None:
+        write_bytes_atomic(path, r["file"])
+        self._spent(v, "nominal", r["elapsed"])
+
+    def _sweep_done(self, v: Variant, row: dict) -> None:
+        with open(self.log, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        self._spent(v, "sweep", row["wall_time"])
+
+    def run(self, label: str, show_bar: bool) -> None:
+        bar = progress_bar(len(self.handlers), label, enabled=show_bar)
+        if show_bar:
+            self.message = lambda m: bar.write(m, file=sys.stderr)
+        drain(self.client, self.handlers, bar)
+
+
+def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs: int | None = None,
+                 scheduler: str | None = None, resume: bool = True, plans: dict[str, Plan] | None = None,
+                 message: Callable[[str], None] = say, show_bar: bool = True) -> list[ScenarioStudy]:
+    """Run every variant's tasks on one Dask client; returns their results (figures made)."""
+    from .outputs import scenario_figures
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / MANIFEST, json.dumps({"settings": settings.to_dict()}, indent=1) + "\n")
+    for v in variants:
+        folder = out / v.folder
+        write_text_atomic(folder / "scenario.yaml", v.scenario.source_text)
+        write_text_atomic(folder / "variant.json", json.dumps(
+            {"scenario": v.scenario_key, "variant": v.name, "values": v.values,
+             "friction_uncertainty": v.friction_uncertainty, "force_headroom": settings.force_headroom},
+            indent=1) + "\n")
+    with dask_client(jobs, scheduler) as client:
+        session = _Session(client, out, settings, resume, message)
+        for v in variants:
+            session.submit_variant(v, plans)
+        session.run("study", show_bar)
+    rows = list({run_key(r): r for r in read_runs(out / RUNS_LOG)}.values())  # one row per run
+    studies = []
+    for v in variants:
+        folder = out / v.folder
+        loaded = {m: load_plan(folder / f"plan_{m}.npz") for m in MODELS}
+        tuning = load_tuning(folder / "tuning.json") if settings.tune else None
+        from ..simulation.controller import PIGains
+
+        gains = tuning.gains if tuning else PIGains()
+        nominal = {m: load_simulation(folder / f"sim_{m}.npz") for m in MODELS}
+        mine = sorted((r for r in rows if (r.get("scenario"), r.get("variant")) == (v.scenario_key, v.name)
+                       and r.get("run", -1) < settings.runs), key=lambda r: (r["model"], r["run"]))
+        study = ScenarioStudy(v.scenario, loaded, tuning, gains, nominal, mine,
+                              wall_time=session.wall.get(v.folder, {}), folder=v.folder,
+                              force_headroom=settings.force_headroom, variant=v)
+        t0 = time.perf_counter()
+        study.figures = scenario_figures(study, folder)
+        study.wall_time["figures"] = time.perf_counter() - t0
+        studies.append(study)
+    return studies

@@ -1,0 +1,112 @@
+"""The study's tasks: plain functions a Dask worker runs, taking and returning plain data.
+
+A task carries the scenario as YAML text and plans and simulations as the bytes of their
+files (FORMAT.md), never Drake objects: a worker on another machine rebuilds everything it
+needs from them. Plan failures are raised as :class:`~drake_crane.errors.PlanningFailed`
+(which pickles), so the study reports them like ``drake-crane plan`` does.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+from ..errors import PlanningFailed
+from ..io import Plan, Simulation, load_plan, load_simulation, npz_bytes
+from ..scenario import Scenario, scenario_from_text
+from ..simulation.controller import PIGains
+
+
+@functools.lru_cache(maxsize=16)
+def _scenario(text: str) -> Scenario:
+    return scenario_from_text(text)
+
+
+@functools.lru_cache(maxsize=16)
+def _plan(content: bytes) -> Plan:
+    return load_plan("<plan file>", content)
+
+
+def _gains(tuning) -> PIGains:
+    """The PI gains of a tuning result, a gains dict (``PIGains.to_dict``) or None (defaults)."""
+    if tuning is None:
+        return PIGains()
+    if isinstance(tuning, dict):
+        return PIGains.from_dict(tuning)
+    return tuning.gains
+
+
+def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
+              friction_uncertainty: float) -> dict:
+    """Plan with ``model``; returns ``{"model", "T", "solve_time", "file": plan file bytes}``."""
+    from ..planning import plan_trajectory
+    from ..planning.initial_guess import GuessFailed
+
+    began = time.perf_counter()
+    scenario = _scenario(scenario_text)
+    options = {"force_headroom": force_headroom}
+    if friction_uncertainty > 0:
+        options["friction_uncertainty"] = friction_uncertainty
+    try:
+        result = plan_trajectory(scenario, model, seed=seed, progress=None, **options)
+    except GuessFailed as e:
+        raise PlanningFailed(f"{scenario.name}: no initial guess for the {model} plan: {e}") from None
+    if not result.plan.success:
+        raise PlanningFailed(f"{scenario.name}: the {model} plan failed: {result.summary()}")
+    return {"model": model, "T": result.plan.duration, "solve_time": result.plan.solve_time,
+            "file": npz_bytes(result.plan.to_arrays()), "elapsed": time.perf_counter() - began}
+
+
+def tune_task(scenario_text: str, nfm_plan: dict, max_evaluations: int):
+    """PI gains by summed IAE on the NFM plan (:func:`drake_crane.tuning.tune_gains`)."""
+    from ..tuning import tune_gains
+
+    return tune_gains(_scenario(scenario_text), _plan(nfm_plan["file"]), max_evaluations=max_evaluations)
+
+
+def nominal_task(scenario_text: str, plan: dict, tuning) -> dict:
+    """The plan in the nominal CM simulator; returns ``{"model", "file": simulation bytes}``."""
+    from ..simulation import simulate_plan
+
+    began = time.perf_counter()
+    sim = simulate_plan(_scenario(scenario_text), _plan(plan["file"]), _gains(tuning))
+    return {"model": plan["model"], "file": npz_bytes(sim.to_arrays()), "elapsed": time.perf_counter() - began}
+
+
+def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, variation: float,
+               seed: int) -> dict:
+    """One robustness run: the plan with the simulator's dry friction perturbed by
+    ``variation`` (seeded); returns its :func:`record` with ``labels`` in front."""
+    from ..simulation import simulate_plan
+
+    began = time.perf_counter()
+    sim = simulate_plan(_scenario(scenario_text), _plan(plan["file"]), _gains(tuning),
+                        friction_variation=variation, seed=seed)
+    row = record(labels, plan["model"], run, variation, seed, sim)
+    row["wall_time"] = time.perf_counter() - began
+    return row
+
+
+def simulation_from(result: dict) -> Simulation:
+    return load_simulation("<simulation file>", result["file"])
+
+
+def record(labels: dict, model: str, run: int, variation: float, seed: int, sim: Simulation) -> dict:
+    """One sweep run as a flat, self-describing JSON row (labels: scenario, variant, ...)."""
+    m = sim.metrics
+    col = m["collisions"]
+    stop = m["stop_time"]
+    return {
+        **labels, "model": model, "run": int(run), "variation": float(variation),
+        "seed": int(seed), "collision": bool(col["any"]),
+        "payload_collision_samples": col["payload"]["samples"],
+        "rope_collision_samples": col["rope"]["samples"],
+        "max_penetration": max(col["payload"]["max_depth"], col["rope"]["max_depth"]),
+        "stop_time": stop["crane"], "stop_time_trolley": stop["trolley"], "stop_time_rope": stop["rope"],
+        "residual_oscillation": m["residual_oscillation"],
+        "max_tracking_error": m["tracking"]["max"], "rms_tracking_error": m["tracking"]["rms"],
+        "saturation_x": m["saturation_time"]["x"], "saturation_y": m["saturation_time"]["y"],
+        "saturation_hoist": m["saturation_time"]["hoist"],
+        "iae_sum": float(sum(m["iae"].values())),
+        "real_time_factor": m.get("solver", {}).get("real_time_factor"),
+    }
