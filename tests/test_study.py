@@ -93,7 +93,7 @@ def test_claims_follow_the_numbers():
     """The verdicts are computed from the numbers: flip the numbers, flip the verdict."""
     def row(model, sat, dev, collision, error):
         return {"model": model, "saturation_total": sat, "force_deviation_rms": dev,
-                "collision": collision, "max_error": error}
+                "collision": collision, "max_error": error, "T": 1.5}
 
     good = [row("CM", 0.0, 0.1, False, 0.001), row("SM", 0.0, 0.2, False, 0.002),
             row("NFM", 1.5, 1.0, True, 0.03)]
@@ -110,7 +110,7 @@ def test_claims_follow_the_numbers():
     for r in records:
         if r["model"] == "NFM":
             r["residual_oscillation"] = 0.001
-            r["stop_time"] = 9.0
+            r["stop_time"] = 1.0  # a clear winner: 67 % below the runner-up
         if r["model"] == "CM":
             r["collision"] = True
     claims = evaluate_claims(bad, sweep_summary(records))
