@@ -131,11 +131,15 @@ def verdict_text(v) -> str:
 CSV_COLUMNS = ("scenario", "variant", "axis", "value", "claim", "verdict", "numbers")
 
 
-def claims_rows(studies) -> list[dict]:
-    """One row per (scenario, variant, claim) for ``claims.csv``."""
+def claims_rows(studies, failed: list = ()) -> list[dict]:
+    """One row per (scenario, variant, claim) for ``claims.csv``; the variants in ``failed``
+    ((variant, reason) pairs: no plans) get n/a with the reason."""
     from .report import nominal_rows, sweep_summary
 
     out = []
+    for v, reason in failed:
+        out += [{"scenario": v.scenario_key, "variant": v.name, "axis": v.axis_label, "value": v.value_label,
+                 "claim": c["id"], "verdict": "n/a", "numbers": f"no plans: {reason}"} for c in CLAIMS]
     for study in studies:
         v = study.variant
         claims = evaluate_claims(nominal_rows(study), sweep_summary(study.records))
@@ -144,7 +148,17 @@ def claims_rows(studies) -> list[dict]:
                         "variant": v.name if v else "base",
                         "axis": v.axis_label if v else "", "value": v.value_label if v else "",
                         "claim": c["id"], "verdict": verdict_text(c["verdict"]), "numbers": c["numbers"]})
-    return out
+    order = {(r["scenario"], r["variant"]): i for i, r in enumerate(out)}
+    return sorted(out, key=lambda r: (r["scenario"], _value_key(r["value"]), order[(r["scenario"], r["variant"])],
+                                      r["claim"]))
+
+
+def _value_key(value: str) -> tuple:
+    """Sort variants by their axis values numerically (``1.25`` before ``2``)."""
+    try:
+        return tuple(float(x) for x in value.split(";")) if value else ()
+    except ValueError:
+        return ()
 
 
 def write_claims_csv(path: Path, rows: list[dict]) -> Path:

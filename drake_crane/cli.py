@@ -37,7 +37,8 @@ _positive_int = _integer_at_least(1, "positive")  # a count, e.g. of parallel wo
 def _study_options(parser: argparse.ArgumentParser) -> None:
     """Options ``run`` and ``study`` share (same planning and tuning procedure)."""
     parser.add_argument("--friction-uncertainty", type=float, default=0.0, metavar="P",
-                        help="plan for dry friction up to (1 + P) x nominal, 0 <= P < 1.5 (default 0)")
+                        help="plan robustly for a real dry friction anywhere within +-P of the model's "
+                             "(0 <= P < 1.5, e.g. 0.3; default 0: the nominal model)")
     parser.add_argument("--tuning-evaluations", type=int, default=120, metavar="N",
                         help="closed-loop runs of the PI tuning after the start (default 120)")
 

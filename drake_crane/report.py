@@ -124,11 +124,11 @@ def _sweep_table(summary: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def _claims_map_section(studies: list, figure: list[Path]) -> list[str]:
+def _claims_map_section(studies: list, figure: list[Path], failed: list = ()) -> list[str]:
     """The claims map: each variant's verdicts, the figure, and each claim's test and why."""
     from .claims import claims_rows
 
-    rows = claims_rows(studies)
+    rows = claims_rows(studies, failed)
     lines = ["", "## The claims map", "",
              "Which of the paper's claims hold in which variant (`claims.csv` has the numbers of each). "
              "Verdicts: reproduced (R), not reproduced (-), n/a (not enough data).", "",
@@ -142,6 +142,9 @@ def _claims_map_section(studies: list, figure: list[Path]) -> list[str]:
     png = [p for p in figure if p.suffix == ".png"]
     if png:
         lines += ["", f"![claims map]({png[0].name})"]
+    if failed:
+        lines += ["", "Variants without results (no verified plans; their claims are n/a):", ""]
+        lines += [f"- `{v.folder}`: {reason}" for v, reason in failed]
     lines += ["", "How each claim is tested, and why that threshold (from the paper's wording, Sec. IV):", ""]
     for c in CLAIMS:
         lines.append(f"{c['id']}. *{c['claim']}* Test: {c['test']}. Why: {c['why']}")
@@ -158,7 +161,7 @@ def _verdict(v) -> str:
 
 def write_study_report(out: Path, studies: list, *, total_wall_time: float, versions: dict,
                        html_replay: Path | None = None, flat: bool = False,
-                       claims_map: list[Path] | None = None, engine: str = "") -> Path:
+                       claims_map: list[Path] | None = None, engine: str = "", failed: list = ()) -> Path:
     """Write ``out/report.md`` (figures referenced relative to it) and ``summary.json``."""
     out = Path(out)
     lines = ["# drake-crane study report", ""]
@@ -167,7 +170,7 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
     if html_replay:
         lines.append(f"\nInteractive replay (opens offline): [{Path(html_replay).name}]({Path(html_replay).name})")
     if claims_map is not None:
-        lines += _claims_map_section(studies, claims_map)
+        lines += _claims_map_section(studies, claims_map, failed)
     summary_json = {"versions": versions, "total_wall_time": total_wall_time, "scenarios": {}}
     for study in studies:
         s = study.scenario
@@ -198,9 +201,9 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
                      "Plans are time-optimal at the actuator-force limits (no `--force-headroom`).")
         p = variant.friction_uncertainty if variant else 0.0
         lines.append("")
-        lines.append(f"Plans made for a dry-friction uncertainty P = {p:g} (`--friction-uncertainty`): "
-                     "the planner keeps force room for dry friction up to (1 + P) times nominal." if p > 0 else
-                     "Plans made for the nominal friction (friction uncertainty P = 0).")
+        lines.append(f"Plans robust to a dry-friction uncertainty P = {p:g} (`--friction-uncertainty`): "
+                     f"their force limits hold for any real dry friction within +-{p:.0%} of the model's." if p > 0
+                     else "Plans made for the model's nominal friction (friction uncertainty P = 0).")
         lines += ["", "### Nominal case (CM simulator, no friction perturbation)", "", _nominal_table(rows)]
         if sweep:
             lines += ["", f"### Robustness sweep ({sweep['CM']['runs']} runs per model, 2%..150%)", "",
@@ -208,7 +211,7 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
             if p > 0:
                 split = collision_split(study.records, p)
                 lines += ["", f"Collision rate split at the planned-for uncertainty P = {100 * p:.0f}%:", "",
-                          f"| model | collisions, variation <= P | collisions, variation > P |", "|---|---|---|"]
+                          "| model | collisions, variation <= P | collisions, variation > P |", "|---|---|---|"]
                 for model, (cl, nl, ch, nh) in split.items():
                     lines.append(f"| {model} | {cl} of {nl} ({_rate(cl, nl)}) | {ch} of {nh} ({_rate(ch, nh)}) |")
         if claims:

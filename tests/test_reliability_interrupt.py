@@ -133,7 +133,7 @@ def test_interrupted_study_exits_130_with_readable_runs(tmp_path):
     scenario = tmp_path / "open.yaml"
     scenario.write_text(OPEN_FLOOR)
     out = tmp_path / "study"
-    log = out / "three_obstacles" / "runs.jsonl"  # the scenario's name is three_obstacles
+    log = out / "runs.jsonl"  # one log for the whole study
     proc, stdout, stderr = _run_interrupted(
         [str(BIN / "drake-crane"), "study", str(scenario), "-o", str(out), "--runs", "30", "--jobs", "2"],
         lambda _: log.exists() and log.read_text().count("\n") >= 3, timeout=900, wait=120)

@@ -134,7 +134,7 @@ def test_bad_vary_exits_2_and_writes_nothing(tmp_path, capsys, vary, problem):
 @pytest.mark.parametrize("value", ["-0.1", "1.5", "nan"])
 def test_bad_friction_uncertainty_exits_2_and_writes_nothing(tmp_path, capsys, command, value):
     rc, _, err = run_cli([command, "hoist_over", "-o", tmp_path / "out", "--friction-uncertainty", value], capsys)
-    assert rc == 2 and "--friction-uncertainty" in err and "0 <= P < 1.5" in err, err
+    assert rc == 2 and "--friction-uncertainty" in err and "[0, 1.5)" in err, err
     assert files_in(tmp_path) == set()
 
 
@@ -245,7 +245,9 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 def test_study_on_an_existing_dask_cluster(tmp_path):
-    """``--scheduler``: a real ``dask scheduler`` and ``dask worker`` on 127.0.0.1 do the work."""
+    """``--scheduler``: a real ``dask scheduler`` and ``dask worker`` on 127.0.0.1 do the work.
+    The second variant plans for a friction band P = 1.2 the crane's forces cannot carry: it
+    fails at the planner's pre-check, its claims are n/a, and the other variant still finishes."""
     import distributed
 
     scenario = tmp_path / "open_floor.yaml"
@@ -265,7 +267,8 @@ def test_study_on_an_existing_dask_cluster(tmp_path):
         with distributed.Client(address, timeout="60s") as client:
             client.wait_for_workers(2, timeout=120)
         out = tmp_path / "study"
-        result = subprocess.run(_study_command(scenario, out, 2, "--scheduler", address),
+        result = subprocess.run(_study_command(scenario, out, 2, "--scheduler", address,
+                                               "--vary", "friction_uncertainty=0,1.2"),
                                 capture_output=True, text=True, timeout=900)
         assert result.returncode == 0, result.stderr[-3000:]
         with distributed.Client(address, timeout="60s") as client:  # the scheduler ran them
@@ -274,8 +277,16 @@ def test_study_on_an_existing_dask_cluster(tmp_path):
     finally:
         for proc in reversed(procs):
             _stop(proc)
-    assert sum(done["plan_task"].values()) == 3 and sum(done["sweep_task"].values()) == 6, done
+    # state_counts: how many tasks of each kind reached each state; "memory" = finished there
+    assert done["plan_task"]["memory"] == 3 and done["sweep_task"]["memory"] == 6, done
     rows = _runs(out / "runs.jsonl")
-    _check_runs(out, rows, 2, "base")
-    _check_claims_against_evidence(out, "open_floor", "base", "", "", rows)
-    assert f"Dask scheduler {address}" in (out / "report.md").read_text()
+    _check_runs(out, rows, 2, "friction_uncertainty_0")
+    assert all(r["friction_uncertainty"] == 0.0 for r in rows)
+    _check_claims_against_evidence(out, "open_floor/friction_uncertainty_0", "friction_uncertainty_0",
+                                   "friction_uncertainty", "0", rows)
+    failed = [c for c in _claims(out / "claims.csv") if c["variant"] == "friction_uncertainty_1.2"]
+    assert [c["verdict"] for c in failed] == ["n/a"] * 5 and all("no plans" in c["numbers"] for c in failed)
+    report = (out / "report.md").read_text()
+    assert f"Dask scheduler {address}" in report
+    assert "Variants without results" in report and "`open_floor/friction_uncertainty_1.2`" in report
+    assert not list((out / "open_floor" / "friction_uncertainty_1.2").glob("*.npz"))

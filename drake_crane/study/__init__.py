@@ -14,12 +14,12 @@ results as they finish), ``outputs`` (figures, CSV, report), ``commands`` (the C
 """
 
 from .axes import AXES, BASE_VARIANT, Variant, make_variants, parse_vary
-from .commands import check_friction_uncertainty, run_main, run_study, run_sweep, study_scenario
+from .commands import run_main, run_study, run_sweep, study_scenario
 from .outputs import scenario_figures, write_runs_csv
 from .runner import MODELS, RUNS_LOG, VARIATION_RANGE, ScenarioStudy, Settings, read_runs, variation_levels
 from .tasks import record
 
 __all__ = ["AXES", "BASE_VARIANT", "MODELS", "RUNS_LOG", "VARIATION_RANGE", "ScenarioStudy", "Settings",
-           "Variant", "check_friction_uncertainty", "make_variants", "parse_vary", "read_runs", "record",
+           "Variant", "make_variants", "parse_vary", "read_runs", "record",
            "run_main", "run_study", "run_sweep", "scenario_figures", "study_scenario", "variation_levels",
            "write_runs_csv"]

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from ..errors import ScenarioError, UserInputError
+from ..planning.precheck import MAX_FRICTION_UNCERTAINTY
 from ..scenario import Scenario, scenario_from_text, scenario_to_text
 
 BASE_VARIANT = "base"  # the name of the only variant of a study without --vary
@@ -61,8 +62,8 @@ AXES: dict[str, Axis] = {a.name: a for a in (
          _set("planner.safety_margin"), 2),
     Axis("snap_weight", "snap weight lambda [s^7/m^2] (planner.snap_weight)", 0.0, False,
          _set("planner.snap_weight"), 3),
-    Axis("friction_uncertainty", "planned-for dry-friction uncertainty P (plan --friction-uncertainty)",
-         0.0, False, None, 4, maximum=1.5),
+    Axis("friction_uncertainty", "planned-for dry-friction band P (plan --friction-uncertainty)",
+         0.0, False, None, 4, maximum=MAX_FRICTION_UNCERTAINTY),
 )}
 
 

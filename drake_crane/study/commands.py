@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Callable
@@ -17,15 +16,6 @@ from .axes import BASE_VARIANT, Variant, make_variants, parse_vary
 from .engine import dask_client, drain, progress_bar
 from .runner import MODELS, ScenarioStudy, Settings, check_manifest, check_variant_folders, run_variants, say
 from .runner import variation_levels
-
-
-def check_friction_uncertainty(value) -> float:
-    """``--friction-uncertainty`` P as a float: finite, 0 <= P < 1.5 (the sweep's top level)."""
-    p = float(value or 0.0)
-    if not (math.isfinite(p) and 0.0 <= p < 1.5):
-        raise UserInputError(f"must be a fraction of the nominal dry friction, 0 <= P < 1.5, got {value}",
-                             field="--friction-uncertainty")
-    return p
 
 
 def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
@@ -58,7 +48,7 @@ def _engine_label(args, jobs: int | None) -> str:
 
 def run_study(args) -> int:
     """``drake-crane study``: every scenario x every variant of the ``--vary`` axes."""
-    from ..planning.command import check_force_headroom
+    from ..planning.command import check_force_headroom, check_friction_uncertainty
     from .outputs import write_study_outputs
 
     if args.runs < 0:
@@ -81,10 +71,13 @@ def run_study(args) -> int:
     check_manifest(out, settings)
     check_variant_folders(out, variants)
     began = time.perf_counter()
-    studies = run_variants(variants, out, settings, jobs=args.jobs, scheduler=getattr(args, "scheduler", None))
+    studies, failed = run_variants(variants, out, settings, jobs=args.jobs, scheduler=getattr(args, "scheduler", None))
+    if not studies:
+        raise PlanningFailed("; ".join(failed.values()))
     total = time.perf_counter() - began
     report = write_study_outputs(out, studies, total_wall_time=total, versions=versions(),
-                                 engine=_engine_label(args, args.jobs))
+                                 engine=_engine_label(args, args.jobs),
+                                 failed=[(v, failed[v.folder]) for v in variants if v.folder in failed])
     say(f"study finished in {total:.0f} s; report: {report}")
     print(report)
     return 0
@@ -102,8 +95,11 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
     variant = Variant(scenario.name, BASE_VARIANT, {}, scenario, float(friction_uncertainty), ".")
     settings = Settings(runs=runs, seed=seed, force_headroom=float(force_headroom),
                         tuning_evaluations=tuning_evaluations, tune=tune)
-    (study,) = run_variants([variant], Path(out), settings, jobs=jobs, scheduler=scheduler, resume=False,
-                            plans=plans, message=progress, show_bar=progress is say)
+    studies, failed = run_variants([variant], Path(out), settings, jobs=jobs, scheduler=scheduler, resume=False,
+                                   plans=plans, message=progress, show_bar=progress is say)
+    if failed:
+        raise PlanningFailed("; ".join(failed.values()))
+    (study,) = studies
     study.folder = ""
     return study
 
@@ -138,7 +134,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
 
 def run_main(args) -> int:
     """``drake-crane run``: plan CM/SM/NFM, tune, simulate, report and HTML replay (the main job)."""
-    from ..planning.command import check_force_headroom
+    from ..planning.command import check_force_headroom, check_friction_uncertainty
     from ..report import write_study_report
     from ..visualization import write_html_replay
 

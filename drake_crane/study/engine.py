@@ -21,7 +21,7 @@ from ..errors import UserInputError
 
 
 @contextlib.contextmanager
-def dask_client(jobs: int | None = None, scheduler: str | None = None) -> Iterator["distributed.Client"]:
+def dask_client(jobs: int | None = None, scheduler: str | None = None) -> Iterator:
     """A connected :class:`distributed.Client`; the local cluster (if any) is closed on exit."""
     import distributed
 
@@ -91,18 +91,29 @@ def progress_bar(total: int, label: str, enabled: bool = True):
                 mininterval=0, maxinterval=math.inf, miniters=max(1, total // 10), disable=not enabled)
 
 
-def drain(client, handlers: dict, bar) -> None:
+def drain(client, handlers: dict, bar, on_error=None) -> None:
     """Wait for every future in ``handlers`` (future -> callback of its result), calling each
-    callback as its future finishes (in finishing order) and advancing ``bar``. On an error or
-    Ctrl-C the futures not yet finished are cancelled and the exception propagates."""
+    callback as its future finishes (in finishing order) and advancing ``bar``.
+
+    A failed task's exception goes to ``on_error(future, exception)``; if that returns false
+    (or there is none) it propagates. Cancelled futures are skipped. On an exception or
+    Ctrl-C the futures not yet finished are cancelled."""
     import distributed
 
     pending = set(handlers)
     try:
         for future in distributed.as_completed(list(handlers)):
-            result = future.result()  # re-raises a task's exception (e.g. PlanningFailed)
             pending.discard(future)
-            handlers[future](result)
+            if future.status == "cancelled":
+                bar.update(1)
+                continue
+            if future.status == "error":
+                error = future.exception()
+                if on_error is None or not on_error(future, error):
+                    raise error
+                bar.update(1)
+                continue
+            handlers[future](future.result())
             bar.update(1)
     except BaseException:
         with contextlib.suppress(Exception):

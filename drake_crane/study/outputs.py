@@ -48,15 +48,16 @@ def write_runs_csv(path: Path, records: list[dict]) -> None:
 
 
 def write_study_outputs(out: Path, studies: list, *, total_wall_time: float, versions: dict,
-                        engine: str) -> Path:
-    """runs.csv, runs.json, claims.csv, fig_claims_map and report.md of a finished study."""
+                        engine: str, failed: list | None = None) -> Path:
+    """runs.csv, runs.json, claims.csv, fig_claims_map and report.md of a finished study;
+    ``failed``: (variant, reason) of the variants that could not be planned (claims n/a)."""
     from ..report import write_study_report
 
     records = [r for s in studies for r in s.records]
     write_runs_csv(out / "runs.csv", records)
     write_text_atomic(out / "runs.json", json.dumps(records, indent=1))
-    rows = claims_rows(studies)
+    rows = claims_rows(studies, failed or [])
     write_claims_csv(out / "claims.csv", rows)
     fig = figures.claims_map(rows, out / "fig_claims_map")
     return write_study_report(out, studies, total_wall_time=total_wall_time, versions=versions,
-                              claims_map=fig, engine=engine)
+                              claims_map=fig, engine=engine, failed=failed or [])

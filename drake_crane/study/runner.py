@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import UserInputError
+from ..errors import PlanningFailed, UserInputError
 from ..io import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
 from ..scenario import Scenario
 from ..tuning import TUNING_EVALUATIONS, TuningResult, load_tuning, save_gains, save_tuning
@@ -126,6 +126,8 @@ class _Session:
     def __init__(self, client, out: Path, settings: Settings, resume: bool, message: Callable[[str], None]):
         self.client, self.out, self.settings, self.resume, self.message = client, out, settings, resume, message
         self.handlers: dict = {}
+        self.owner: dict = {}  # future -> its variant
+        self.failed: dict[str, str] = {}  # variant folder -> why its planning failed
         self.wall: dict[str, dict[str, float]] = {}
         self.log = out / RUNS_LOG
         self.done = {run_key(r) for r in read_runs(self.log)} if resume else set()
@@ -163,7 +165,7 @@ class _Session:
                 continue
             future = self.client.submit(tasks.plan_task, text, model, s.seed, s.force_headroom,
                                         v.friction_uncertainty, priority=30, pure=False)
-            self.handlers[future] = lambda r, v=v, path=path: self._plan_done(v, path, r)
+            self._add(future, v, lambda r, v=v, path=path: self._plan_done(v, path, r))
             plan_f[model] = future
         tuning_f = None
         if s.tune:
@@ -171,7 +173,7 @@ class _Session:
             if tuning_f is None:
                 tuning_f = self.client.submit(tasks.tune_task, text, plan_f["NFM"], s.tuning_evaluations,
                                               priority=20, pure=False)
-                self.handlers[tuning_f] = lambda r, v=v: self._tuning_done(v, r)
+                self._add(tuning_f, v, lambda r, v=v: self._tuning_done(v, r))
             else:
                 tuning_f = self.client.scatter([tuning_f])[0]
         for model in MODELS:
@@ -179,7 +181,7 @@ class _Session:
             if self._existing(path, load_simulation) is None:
                 future = self.client.submit(tasks.nominal_task, text, plan_f[model], tuning_f,
                                             priority=10, pure=False)
-                self.handlers[future] = lambda r, v=v, path=path: self._nominal_done(v, path, r)
+                self._add(future, v, lambda r, v=v, path=path: self._nominal_done(v, path, r))
         labels = {"scenario": v.scenario_key, "variant": v.name, **v.values,
                   "friction_uncertainty": v.friction_uncertainty, "force_headroom": s.force_headroom}
         for i, p in enumerate(variation_levels(s.runs) if s.runs > 0 else []):
@@ -189,7 +191,22 @@ class _Session:
                 row_labels = {**labels, "plan": f"{v.folder}/plan_{model}.npz"}
                 future = self.client.submit(tasks.sweep_task, text, plan_f[model], tuning_f, row_labels, i,
                                             float(p), s.seed + i, pure=False)
-                self.handlers[future] = lambda r, v=v: self._sweep_done(v, r)
+                self._add(future, v, lambda r, v=v: self._sweep_done(v, r))
+
+    def _add(self, future, v: Variant, callback) -> None:
+        self.handlers[future] = callback
+        self.owner[future] = v
+
+    def _failed(self, future, error: BaseException) -> bool:
+        """A variant whose planning failed is dropped (its other tasks cancelled); the rest go on."""
+        if not isinstance(error, PlanningFailed):
+            return False
+        v = self.owner[future]
+        if v.folder not in self.failed:
+            self.failed[v.folder] = str(error)
+            self.message(f"[{v.folder}] no results: {error}")
+            self.client.cancel([f for f, owner in self.owner.items() if owner is v and not f.done()])
+        return True
 
     def _plan_done(self, v: Variant, path: Path, r: dict) -> None:
         write_bytes_atomic(path, r["file"])
@@ -216,13 +233,15 @@ class _Session:
         bar = progress_bar(len(self.handlers), label, enabled=show_bar)
         if show_bar:
             self.message = lambda m: bar.write(m, file=sys.stderr)
-        drain(self.client, self.handlers, bar)
+        drain(self.client, self.handlers, bar, on_error=self._failed)
 
 
 def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs: int | None = None,
                  scheduler: str | None = None, resume: bool = True, plans: dict[str, Plan] | None = None,
-                 message: Callable[[str], None] = say, show_bar: bool = True) -> list[ScenarioStudy]:
-    """Run every variant's tasks on one Dask client; returns their results (figures made)."""
+                 message: Callable[[str], None] = say, show_bar: bool = True
+                 ) -> tuple[list[ScenarioStudy], dict[str, str]]:
+    """Run every variant's tasks on one Dask client; returns the results of the variants that
+    could be planned (figures made) and, per variant folder that could not, the reason."""
     from .outputs import scenario_figures
 
     out.mkdir(parents=True, exist_ok=True)
@@ -242,6 +261,8 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
     rows = list({run_key(r): r for r in read_runs(out / RUNS_LOG)}.values())  # one row per run
     studies = []
     for v in variants:
+        if v.folder in session.failed:
+            continue
         folder = out / v.folder
         loaded = {m: load_plan(folder / f"plan_{m}.npz") for m in MODELS}
         tuning = load_tuning(folder / "tuning.json") if settings.tune else None
@@ -258,4 +279,4 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
         study.figures = scenario_figures(study, folder)
         study.wall_time["figures"] = time.perf_counter() - t0
         studies.append(study)
-    return studies
+    return studies, session.failed

@@ -44,11 +44,9 @@ def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
 
     began = time.perf_counter()
     scenario = _scenario(scenario_text)
-    options = {"force_headroom": force_headroom}
-    if friction_uncertainty > 0:
-        options["friction_uncertainty"] = friction_uncertainty
     try:
-        result = plan_trajectory(scenario, model, seed=seed, progress=None, **options)
+        result = plan_trajectory(scenario, model, seed=seed, progress=None, force_headroom=force_headroom,
+                                 friction_uncertainty=friction_uncertainty)
     except GuessFailed as e:
         raise PlanningFailed(f"{scenario.name}: no initial guess for the {model} plan: {e}") from None
     if not result.plan.success:
