@@ -220,7 +220,7 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
         (["plan", scenario, "-o", plan / "x.npz"], "is not a folder"),
         (["plan", scenario, "-o", tmp_path], "is a folder"),
         (["plan", scenario, "-o", tmp_path / "p2.npz", "--max-iterations", "0"], "--max-iterations"),
-        (["study", scenario, "-o", plan, "--runs", "1"], "Not a directory"),
+        (["study", scenario, "-o", plan, "--runs", "1"], "is not a folder"),
         (["study", scenario, "-o", tmp_path / "st", "--runs", "-1"], "--runs must be >= 0"),
     ]
     for argv, words in cases:

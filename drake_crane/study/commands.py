@@ -52,7 +52,7 @@ def run_study(args) -> int:
     from .outputs import write_study_outputs
 
     if args.runs < 0:
-        raise UserInputError(f"must be >= 0, got {args.runs}", field="--runs")
+        raise UserInputError(f"--runs must be >= 0, got {args.runs}")
     if args.jobs is not None and args.jobs < 1:
         raise UserInputError(f"must be a positive integer, got {args.jobs}", field="--jobs")
     scenarios = [load_scenario(s) for s in args.scenarios]
@@ -67,11 +67,27 @@ def run_study(args) -> int:
         for v in make_variants(scenario, key, axes, p):
             check_force_headroom(v.scenario, settings.force_headroom)
             variants.append(v)
+    failed: dict[str, str] = {}
+    feasible = []
+    for v in variants:
+        try:
+            for model in MODELS:
+                tasks.precheck(v.scenario, model, settings.force_headroom, v.friction_uncertainty)
+        except PlanningFailed as e:
+            failed[v.folder] = f"{v.folder}: the {model} plan: {e}"
+        else:
+            feasible.append(v)
+    if not feasible:
+        raise PlanningFailed("; ".join(failed.values()))
     out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise UserInputError("is not a folder (Not a directory); give the study's output folder",
+                             field="--output", source=str(out))
     check_manifest(out, settings)
     check_variant_folders(out, variants)
     began = time.perf_counter()
-    studies, failed = run_variants(variants, out, settings, jobs=args.jobs, scheduler=getattr(args, "scheduler", None))
+    studies, later = run_variants(feasible, out, settings, jobs=args.jobs, scheduler=getattr(args, "scheduler", None))
+    failed.update(later)
     if not studies:
         raise PlanningFailed("; ".join(failed.values()))
     total = time.perf_counter() - began
@@ -93,6 +109,9 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
     if plans is not None and (set(plans) != set(MODELS) or not all(p.success for p in plans.values())):
         raise PlanningFailed("the study needs successful CM, SM and NFM plans")
     variant = Variant(scenario.name, BASE_VARIANT, {}, scenario, float(friction_uncertainty), ".")
+    if plans is None:
+        for model in MODELS:
+            tasks.precheck(scenario, model, float(force_headroom), float(friction_uncertainty))
     settings = Settings(runs=runs, seed=seed, force_headroom=float(force_headroom),
                         tuning_evaluations=tuning_evaluations, tune=tune)
     studies, failed = run_variants([variant], Path(out), settings, jobs=jobs, scheduler=scheduler, resume=False,

@@ -37,6 +37,8 @@ def dask_client(jobs: int | None = None, scheduler: str | None = None) -> Iterat
             client.close()
         return
     workers = max(1, jobs or os.cpu_count() or 1)
+    # The workers' own loggers: a task's failure is reported by the study, not as a warning.
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
     handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
     try:
         cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
