@@ -28,9 +28,11 @@ plt.rcParams.update({"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "
                      "xtick.labelsize": 7, "ytick.labelsize": 7, "figure.dpi": 150})
 
 
-def _save(fig, path: Path) -> list[Path]:
+def _save(fig, path: Path, tight: bool = True) -> list[Path]:
+    """Write ``fig`` as PNG and SVG next to ``path`` (laid out tightly unless ``tight=False``)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     out = [path.with_suffix(".png"), path.with_suffix(".svg")]
     for p in out:
         fig.savefig(p)
@@ -183,12 +185,7 @@ def friction_profiles(scenario: Scenario, profiles: Sequence[dict], path: Path) 
     sm_map = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 100 * pmax))
     fig.colorbar(sm_map, ax=axs, label="friction variation [%]", shrink=0.8)
     fig.suptitle(f"{scenario.name}: randomized dry-friction profiles", fontsize=8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    out = [path.with_suffix(".png"), path.with_suffix(".svg")]
-    for p in out:
-        fig.savefig(p)
-    plt.close(fig)
-    return out
+    return _save(fig, path, tight=False)
 
 
 def _by_model(records: Sequence[dict], key: str):
@@ -288,9 +285,4 @@ def claims_map(rows: Sequence[dict], path: Path, n_claims: int = 5) -> list[Path
                bbox_to_anchor=(0.5, -0.02))
     fig.suptitle("the paper's claims by variant", fontsize=8)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    out = [path.with_suffix(".png"), path.with_suffix(".svg")]
-    for p in out:
-        fig.savefig(p)
-    plt.close(fig)
-    return out
+    return _save(fig, path, tight=False)
