@@ -87,7 +87,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--friction-variation", type=float, default=0.0,
                      help="random dry-friction perturbation, fraction of nominal (0.02..1.5; default 0)")
     sim.add_argument("--seed", type=_seed, default=0, help="seed of the friction perturbation")
-    sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning")
+    sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning; default: gains "
+                                     "derived from the scenario's crane (pole placement, printed)")
+    sim.add_argument("--rest-hold", type=float, default=None, metavar="TOL",
+                     help="option (not the paper's PI): after the plan's end, hold each axis's integrator "
+                          "while its error is within TOL metres, so that the crane stays at rest instead of "
+                          "creeping its last millimetre against stiction (default: off)")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--meshcat", action="store_true",

@@ -10,7 +10,7 @@ import pytest
 
 from drake_crane.io import load_simulation, save_simulation
 from drake_crane.scenario import load_scenario
-from drake_crane.simulation import ACCURACY, simulate_plan
+from drake_crane.simulation import ACCURACY, PIGains, simulate_plan
 from drake_crane.simulation.stick_slip import STUCK
 from crane_test_data import make_plan
 
@@ -23,9 +23,16 @@ def cm_plan():
     return make_plan(SCENARIO, duration=5.0, dt=0.01, model="CM", lift=0.3)
 
 
+# The runs of this file use the fixed PIGains() values (the tuning's start), not the crane's
+# default gains: their slow integrators (ki 100-200) leave the axes stuck at the goal for the
+# whole settling window, which the stop-time comparisons below need. The default gains
+# (ki 1200-2000) break a stuck axis away within it and creep: tests/test_simulation_rest.py.
+GAINS = PIGains()
+
+
 @pytest.fixture(scope="module")
 def cm_sim(cm_plan):
-    return simulate_plan(SCENARIO, cm_plan)
+    return simulate_plan(SCENARIO, cm_plan, GAINS)
 
 
 def test_plan_is_feasible(cm_plan):
@@ -72,7 +79,7 @@ def test_simulation_file_content(cm_sim, tmp_path):
 
 
 def test_accuracy_tightened_10x_does_not_change_results(cm_plan, cm_sim):
-    tight = simulate_plan(SCENARIO, cm_plan, accuracy=ACCURACY / 10, witness_isolation=1e-6)
+    tight = simulate_plan(SCENARIO, cm_plan, GAINS, accuracy=ACCURACY / 10, witness_isolation=1e-6)
     a, b = cm_sim.metrics, tight.metrics
     # Measured with the switch forecast (without it: 2e-12, 1.1e-7, 5e-6 s, 1.2e-7 m).
     assert abs(a["max_tracking_error"] - b["max_tracking_error"]) < 1e-6  # measured 3e-12
@@ -89,7 +96,7 @@ def test_switch_forecast_only_moves_the_integrator_stops(cm_plan, cm_sim):
     isolates them from a short bracket) change where the integrator stops, nothing else:
     the same switches at the same times (to the isolation window), the same payload path to
     integration accuracy, far fewer steps."""
-    plain = simulate_plan(SCENARIO, cm_plan, switch_forecast=False)
+    plain = simulate_plan(SCENARIO, cm_plan, GAINS, switch_forecast=False)
     fast, slow = cm_sim.metrics["solver"], plain.metrics["solver"]
     assert fast["switch_forecast"] and fast["forecast_stops"] > 0 and slow["forecast_stops"] == 0
     assert fast["steps"] < 0.9 * slow["steps"]  # measured 870 vs 1017
@@ -101,8 +108,8 @@ def test_switch_forecast_only_moves_the_integrator_stops(cm_plan, cm_sim):
 
 
 def test_friction_variation_is_seeded_and_matters(cm_plan, cm_sim):
-    a = simulate_plan(SCENARIO, cm_plan, friction_variation=0.5, seed=11)
-    b = simulate_plan(SCENARIO, cm_plan, friction_variation=0.5, seed=11)
+    a = simulate_plan(SCENARIO, cm_plan, GAINS, friction_variation=0.5, seed=11)
+    b = simulate_plan(SCENARIO, cm_plan, GAINS, friction_variation=0.5, seed=11)
     np.testing.assert_array_equal(a.states, b.states)
     assert float(a.extras["friction_variation"]) == 0.5 and int(a.extras["seed"]) == 11
     assert np.abs(a.states - cm_sim.states).max() > 1e-5
@@ -152,7 +159,7 @@ def test_break_away_caused_by_a_feedforward_jump_at_a_knot():
     """Coarse knots (0.25 s) make u_ff jump enough at a knot to break a stuck axis away
     there: the runner re-checks the modes at the knot and re-initializes the Simulator."""
     plan = make_plan(SCENARIO, duration=4.0, dt=0.25, model="CM", lift=0.3)
-    sim = simulate_plan(SCENARIO, plan)
+    sim = simulate_plan(SCENARIO, plan, GAINS)
     assert sim.metrics["solver"]["reinitializations"] >= 1
     knots = set(np.round(plan.t, 12))
     assert any(round(e[0], 12) in knots for e in sim.extras["switch_events"])  # a switch on a knot

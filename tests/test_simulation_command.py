@@ -140,3 +140,27 @@ def test_live_view_needs_a_positive_rate(plan_file, tmp_path, capsys, rate):
                  "--realtime-rate", rate])
     assert code == 2 and "--realtime-rate" in capsys.readouterr().err
     assert not (tmp_path / "s.npz").exists()
+
+
+def test_simulate_prints_the_gains_it_used_and_their_source(plan_file, tmp_path, capsys):
+    """Without --gains: the crane's rule gains (not PIGains()'s fixed start values), named as
+    such in the output and the file; with a partial file: its entries, the rest from the rule."""
+    from drake_crane.simulation.controller import PIGains
+    from drake_crane.simulation.default_gains import default_gains, describe
+    rule = default_gains(SCENARIO)
+    assert rule.to_dict() != PIGains().to_dict()
+    out = tmp_path / "sim.npz"
+    assert main(["simulate", "hoist_over", str(plan_file), "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f"PI gains        {describe(rule)}" in printed
+    assert "from: default for this crane (pole placement" in printed
+    sim = load_simulation(out)
+    assert json.loads(str(sim.extras["gains"])) == rule.to_dict()
+    assert str(sim.extras["gains_source"]).startswith("default for this crane")
+    gains = tmp_path / "gains.json"
+    gains.write_text(json.dumps({"y": {"kp": 300, "ki": 20}}))
+    assert main(["simulate", "hoist_over", str(plan_file), "-o", str(out), "--gains", str(gains)]) == 0
+    printed = capsys.readouterr().out
+    used = json.loads(str(load_simulation(out).extras["gains"]))
+    assert used["y"]["kp"] == 300.0 and used["y"]["ki"] == 20.0 and used["x"] == rule.to_dict()["x"]
+    assert f"from: file {gains}" in printed and "y kp 300 N/m, ki 20 N/(m s)" in printed

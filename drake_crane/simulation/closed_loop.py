@@ -60,7 +60,8 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Saturation
 from ..dynamics import payload_position_from_state
 from ..io import Plan, Simulation, versions
 from ..scenario import Scenario, scenario_from_text
-from .controller import PIController, PIGains
+from .controller import PIController, PIGains, RestHold
+from .default_gains import RULE, default_gains
 from .feedforward import FeedforwardSource, plan_exact_rope_reaction, plan_v_eps
 from .metrics import compute_metrics
 from .stick_slip import FrictionLawSystem, SimFrictionLaws, StickSlipCranePlant
@@ -127,17 +128,21 @@ def plan_scenario(plan: Plan, fallback: Scenario) -> Scenario:
 def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = None, *,
                       friction: SimFrictionLaws | None = None, friction_variation: float = 0.0,
                       seed: int = 0, exact_rope_reaction: bool | None = None,
-                      planning_scenario: Scenario | None = None, meshcat=None) -> ClosedLoop:
+                      planning_scenario: Scenario | None = None, meshcat=None,
+                      rest_hold: float | None = None) -> ClosedLoop:
     """Wire the closed loop for simulating ``plan`` on the crane of ``scenario``.
 
     ``friction`` overrides the simulator's friction laws (default: the scenario's CM,
     perturbed by ``friction_variation``/``seed``). ``planning_scenario`` provides the model
     the feedforward is computed with (default: the plan's embedded scenario). Run it with
     :func:`run_closed_loop`, which drives the feedforward knot by knot and the logger.
-    With a ``pydrake.geometry.Meshcat``, a ``visualization.CraneVisualizer`` on the plant's
+    ``gains=None``: :func:`default_gains.default_gains` of ``scenario``'s crane.
+    ``rest_hold`` [m]: the :class:`controller.RestHold` option from the plan's end on
+    (None: the paper's PI with anti-windup). With a
+    ``pydrake.geometry.Meshcat``, a ``visualization.CraneVisualizer`` on the plant's
     state shows the run live (path ``/live``).
     """
-    gains = gains or PIGains()
+    gains = gains or default_gains(scenario)
     era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else bool(exact_rope_reaction)
     laws = friction or simulator_friction(scenario, friction_variation, seed)
     planning_scenario = planning_scenario or plan_scenario(plan, scenario)
@@ -146,7 +151,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
 
     builder = DiagramBuilder()
     source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
-    controller = builder.AddNamedSystem("pi_controllers", PIController(gains, lower, upper))
+    hold = None if rest_hold is None else RestHold(float(rest_hold), plan.duration)
+    controller = builder.AddNamedSystem("pi_controllers", PIController(gains, lower, upper, hold))
     saturation = builder.AddNamedSystem("saturation", Saturation(lower, upper))
     plant = builder.AddNamedSystem("crane", StickSlipCranePlant(scenario.crane, era, initial_payload))
     law = builder.AddNamedSystem("friction_law", FrictionLawSystem(laws))
@@ -322,8 +328,15 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   accuracy: float = ACCURACY, max_step: float = MAX_STEP,
                   witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
                   friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True,
-                  realtime_rate: float = 0.0) -> Simulation:
+                  realtime_rate: float = 0.0, gains_source: str | None = None,
+                  rest_hold: float | None = None) -> Simulation:
     """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
+
+    ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
+    pole-placement rule). ``extras["gains"]`` holds the gains used, ``extras["gains_source"]``
+    where they came from (``gains_source``, else "default rule ..." or "given by the caller").
+    ``rest_hold`` [m]: hold each axis's integrator within this error band after the plan's
+    end (:class:`controller.RestHold`, an option; None = the paper's PI).
 
     ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
     ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
@@ -332,9 +345,11 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
     payload, friction, modes, stick-slip events, settings, versions).
     """
+    if gains_source is None:
+        gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
     loop = build_closed_loop(scenario, plan, gains, friction=friction, meshcat=meshcat,
                              friction_variation=friction_variation, seed=seed,
-                             exact_rope_reaction=exact_rope_reaction)
+                             exact_rope_reaction=exact_rope_reaction, rest_hold=rest_hold)
     end_time = plan.duration + float(settle)
     t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
                                            witness_isolation=witness_isolation, sample_period=sample_period,
@@ -345,7 +360,7 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     events = loop.plant.events
     metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
                               data["command"], data["error"], plan.duration, events,
-                              final_modes=[int(m) for m in data["mode"][-1]])
+                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
     metrics["solver"] = {"integrator": INTEGRATOR, "accuracy": accuracy, "max_step": max_step,
                          "witness_isolation": witness_isolation,
                          "sample_period": sample_period, "settle": float(settle),
@@ -365,6 +380,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
         "scenario": np.array(scenario.source_text), "plan_model": np.array(plan.model),
         "friction_variation": np.array(float(friction_variation)), "seed": np.array(int(seed)),
         "gains": np.array(json.dumps(gains.to_dict(), sort_keys=True)),
+        "gains_source": np.array(str(gains_source)),
+        "rest_hold": np.array(float("nan") if rest_hold is None else float(rest_hold)),
         "sample_period": np.array(float(sample_period)), "settle": np.array(float(settle)),
         "plan_duration": np.array(plan.duration),
         "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),

@@ -1,8 +1,10 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
-[--gains FILE] [--force] [--meshcat [--port N] [--realtime-rate R]]``: closed-loop
+[--gains FILE] [--rest-hold TOL] [--force] [--meshcat [--port N] [--realtime-rate R]]``: closed-loop
 simulation of a plan, written as a FORMAT.md file.
 
-Without ``--gains`` the documented defaults of :class:`controller.PIGains` are used. With
+Without ``--gains`` the default gains of the scenario's crane are used (``default_gains.py``:
+pole placement per axis); a gains file may give some axes or gains only, the rest keep those
+defaults. The command prints the gains it used and where they came from. With
 ``--meshcat`` the run is shown live: the command prints the Meshcat URL, waits for a
 browser to open it, simulates at ``R`` x real time with the crane drawn from the plant's
 state, writes the file, publishes the recording as a replay and serves it until Ctrl-C.
@@ -21,6 +23,7 @@ from ..io import check_output_path, load_plan, save_simulation
 from ..scenario import load_scenario, scenario_from_text
 from .closed_loop import simulate_plan
 from .controller import PIGains
+from .default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
 from .uncertainty import MAX_VARIATION
 
 
@@ -38,6 +41,7 @@ def _summary(metrics: dict) -> str:
         f"first {fmt(c['rope']['first_time'], ' s')})",
         f"stop time       trolley {fmt(stop['trolley'], ' s')}, rope {fmt(stop['rope'], ' s')} "
         f"(plan ends at {metrics['plan_duration']:.3f} s)",
+        _rest_line(metrics["rest"]),
         f"residual swing  {metrics['residual_oscillation'] * 1000:.3f} mm (since "
         f"{metrics['residual_oscillation_since']:.3f} s)",
         f"tracking error  max {metrics['tracking']['max'] * 1000:.3f} mm, rms "
@@ -50,6 +54,17 @@ def _summary(metrics: dict) -> str:
         f"{metrics['solver']['real_time_factor']:.0f}x real time",
     ]
     return "\n".join(lines)
+
+
+def _rest_line(rest: dict) -> str:
+    """``at rest`` / ``creeping`` / ``hunting`` / ``moving`` with the axes still moving."""
+    moving = [f"{name} {a['final_speed'] * 1000:.3g} mm/s, {abs(a['final_error']) * 1000:.3g} mm off, "
+              f"{a['error_sign_changes']} error sign changes"
+              for name, a in rest["axes"].items() if a["final_speed"] > 0.0]
+    first = "never" if rest["first_stop"] is None else f"{rest['first_stop']:.3f} s"
+    moved = max((a["moved_after_first_stop"] or 0.0) for a in rest["axes"].values())
+    return (f"at the end      {rest['state']}" + (f" ({'; '.join(moving)})" if moving else "")
+            + f"; all axes first stuck {first}" + (f", moved {moved * 1000:.3g} mm since" if moved else ""))
 
 
 def _differences(a, b, prefix: str = "") -> list[str]:
@@ -109,14 +124,28 @@ def run_simulate(args: argparse.Namespace) -> int:
     if not math.isfinite(p) or not (0.0 <= p <= MAX_VARIATION):
         raise UserInputError(f"must be between 0 and {MAX_VARIATION} (a fraction of the nominal dry "
                              f"friction), got {args.friction_variation}", field="--friction-variation")
-    gains = PIGains.load(args.gains) if getattr(args, "gains", None) else PIGains()
+    base = default_gains(scenario)
+    if getattr(args, "gains", None):
+        gains = PIGains.load(args.gains, base=base)
+        source = f"file {args.gains} (entries it lacks: default for this crane)"
+    else:
+        gains, source = base, f"default for this crane ({RULE})"
+    for (name, model), axis in zip(axis_models(scenario).items(), gains.axes):
+        if max(closed_loop_poles(model, axis).real) >= 0.0:
+            print(f"drake-crane simulate: warning: {args.gains}: the {name} loop is unstable when linearized "
+                  f"(M {model.mass:g} kg, D {model.damping:g} N s/m: needs ki < kp D / M = "
+                  f"{axis.kp * model.damping / model.mass:.4g})", file=sys.stderr)
+    hold = getattr(args, "rest_hold", None)
+    if hold is not None and not (math.isfinite(hold) and hold > 0.0):
+        raise UserInputError(f"must be a positive distance in metres, got {hold}", field="--rest-hold")
     live = bool(getattr(args, "meshcat", False))
     rate = float(getattr(args, "realtime_rate", 1.0))
     if live and not (math.isfinite(rate) and rate > 0.0):
         raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
     meshcat = _start_live_view(args, plan, rate) if live else None
     sim = simulate_plan(scenario, plan, gains=gains, friction_variation=p, seed=int(args.seed),
-                        meshcat=meshcat, realtime_rate=rate if live else 0.0)
+                        meshcat=meshcat, realtime_rate=rate if live else 0.0, gains_source=source,
+                        rest_hold=hold)
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
     band = plan.friction_uncertainty
@@ -127,6 +156,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     if p > band > 0 and plan.model == "CM":  # the simulator perturbs the CM friction
         print(f"drake-crane simulate: note: the friction variation {p:g} exceeds the plan's band "
               f"{band:g}: its force limits are not guaranteed", file=sys.stderr)
+    print(f"PI gains        {describe(gains)}\n                from: {source}")
+    if hold is not None:
+        print(f"rest hold       integrators held within {hold * 1000:g} mm of the reference after the plan's end "
+              "(option, not the paper's PI)")
     print(_summary(sim.metrics))
     print("metrics JSON: " + json.dumps(sim.metrics, sort_keys=True), flush=True)
     if meshcat is not None:

@@ -16,9 +16,10 @@ settles at ``I`` such that ``ki e = kb (u - u_sat)`` instead of growing without 
 keeps the right-hand side continuous (no events needed). Default tracking gain
 ``kb = 1 / Tt`` with ``Tt = Ti / 2 = kp / (2 ki)``.
 
-Defaults (no gains file): x kp 200 N/m, ki 200 N/(m s); y and hoist kp 100, ki 100; kb
-= 2 ki / kp. With the viscous friction as damping, each loop M s^3 + D s^2 + kp s + ki is
-stable (Routh: D kp > M ki) for the shared crane; the study re-tunes them (IAE on NFM).
+``PIGains()`` holds fixed starting values (x kp 200 N/m, ki 200 N/(m s); y and hoist kp
+100, ki 100; kb = 2 ki / kp), the start of the study's IAE tuning. The simulator's default
+(``simulate_plan(gains=None)``, ``drake-crane simulate`` without ``--gains``) is instead
+derived from the scenario's crane by ``default_gains.default_gains`` (pole placement per axis).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, Integrator, MatrixGain, Multiplexer, Saturation
 
 from ..errors import UserInputError
@@ -70,17 +71,18 @@ class PIGains:
                 for name, a in zip(GAIN_AXES, self.axes)}
 
     @staticmethod
-    def from_dict(data: dict, source: str = "<gains>") -> "PIGains":
+    def from_dict(data: dict, source: str = "<gains>", base: "PIGains | None" = None) -> "PIGains":
         """From ``{"x": {"kp": .., "ki": .., "kb": ..(optional)}, "y": .., "hoist": ..}``.
 
-        Missing axes keep their defaults; unknown keys and negative gains are errors.
+        Missing axes and gains keep those of ``base`` (default ``PIGains()``); unknown keys
+        and negative gains are errors.
         """
         if not isinstance(data, dict):
             raise UserInputError("the gains file must hold a JSON object", source=source)
         unknown = sorted(set(data) - set(GAIN_AXES))
         if unknown:
             raise UserInputError(f"unknown axes {unknown} (expected x, y, hoist)", source=source)
-        default = PIGains()
+        default = base or PIGains()
         axes = {}
         for name, d in zip(GAIN_AXES, default.axes):
             entry = data.get(name, {})
@@ -103,7 +105,8 @@ class PIGains:
         return PIGains(**axes)
 
     @staticmethod
-    def load(path: str | Path) -> "PIGains":
+    def load(path: str | Path, base: "PIGains | None" = None) -> "PIGains":
+        """A gains file (see :meth:`from_dict`; missing entries from ``base``)."""
         path = Path(path)
         try:
             data = json.loads(path.read_text())
@@ -111,7 +114,44 @@ class PIGains:
             raise UserInputError("no such gains file", source=str(path)) from None
         except (OSError, json.JSONDecodeError) as e:
             raise UserInputError(f"not a readable JSON gains file: {e}", source=str(path)) from None
-        return PIGains.from_dict(data, source=str(path))
+        return PIGains.from_dict(data, source=str(path), base=base)
+
+
+@dataclass(frozen=True)
+class RestHold:
+    """Option (not the paper's PI): from ``after`` [s] (the plan's end) on, the integrator of
+    an axis holds its value while that axis's error is within ``tolerance`` [m].
+
+    Why: at the goal a stuck axis keeps a residual error e0 (friction the feedforward did not
+    know); the paper's integrator winds up at ki e0 until it breaks the axis away, after
+    (C - |f_stuck|) / (ki e0) seconds, and the axis then creeps toward the reference in
+    micro-slips (no sign change of e: not a limit cycle, measured in docs/SIMULATION.md).
+    With the hold the axis stays stuck within ``tolerance`` of the goal. Outside the band
+    the law is the paper's PI with anti-windup."""
+
+    tolerance: float  # [m]
+    after: float  # [s]
+
+
+class IntegratorHold(LeafSystem):
+    """``rate`` (dI/dt of the three PI laws) passed through, or 0 for an axis with
+    |``error``| <= tolerance at t >= after (:class:`RestHold`). A kink in I, no event: the
+    hold switches only while the error crosses the band's edge or at ``after`` (a knot)."""
+
+    def __init__(self, hold: RestHold):
+        super().__init__()
+        self.hold = hold
+        self.DeclareVectorInputPort("rate", 3)
+        self.DeclareVectorInputPort("error", 3)
+        self.DeclareVectorOutputPort("held_rate", BasicVector(3), self._calc)
+
+    def _calc(self, context, output) -> None:
+        rate = self.get_input_port(0).Eval(context)
+        if context.get_time() < self.hold.after:
+            output.SetFromVector(rate)
+            return
+        error = self.get_input_port(1).Eval(context)
+        output.SetFromVector(np.where(np.abs(error) <= self.hold.tolerance, 0.0, rate))
 
 
 class PIController(Diagram):
@@ -126,10 +166,12 @@ class PIController(Diagram):
     a ``Saturation`` at the actuator limits ``lower``/``upper`` [N] (the same as the
     ``Saturation`` block after the controller: the controller knows its actuator for the
     anti-windup term), a ``MatrixGain`` giving dI/dt = ki e + kb (sat(u) - u), and an
-    ``Integrator`` holding I.
+    ``Integrator`` holding I. With ``rest_hold`` (an option, not the paper's law) an
+    :class:`IntegratorHold` sits between the rate and the integrator.
     """
 
-    def __init__(self, gains: PIGains, lower: Sequence[float], upper: Sequence[float]):
+    def __init__(self, gains: PIGains, lower: Sequence[float], upper: Sequence[float],
+                 rest_hold: RestHold | None = None):
         super().__init__()
         self.gains = gains
         self.lower = np.asarray(lower, dtype=float)
@@ -162,7 +204,14 @@ class PIController(Diagram):
         builder.Connect(split.get_output_port(0), windup.get_input_port(1))
         builder.Connect(saturation.get_output_port(), windup.get_input_port(2))
         builder.Connect(windup.get_output_port(), rate.get_input_port())
-        builder.Connect(rate.get_output_port(), self.integrator.get_input_port())
+        self.rest_hold = rest_hold
+        if rest_hold is None:
+            builder.Connect(rate.get_output_port(), self.integrator.get_input_port())
+        else:
+            hold = builder.AddNamedSystem("rest_hold", IntegratorHold(rest_hold))
+            builder.Connect(rate.get_output_port(), hold.GetInputPort("rate"))
+            builder.Connect(split.get_output_port(2), hold.GetInputPort("error"))
+            builder.Connect(hold.get_output_port(), self.integrator.get_input_port())
         builder.Connect(self.integrator.get_output_port(), inputs.get_input_port(3))
         for i, name in enumerate(("reference", "feedforward", "state")):
             builder.ExportInput(inputs.get_input_port(i), name)

@@ -24,6 +24,15 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
 * ``iae``: per axis, the integral of |q_ref - q| over the run [m s] (trapezoidal rule on the
   samples).
 * ``final``: final payload rest point, its distance to the goal, final payload speed.
+* ``rest``: how the run ends (the plan's end T to the end of the run). Per axis:
+  ``final_speed`` [m/s], ``final_error`` q_ref - q [m], ``error_sign_changes`` of q_ref - q
+  after T (ignoring |e| < 1e-7 m), ``moved_after_first_stop`` = how far the axis moved after
+  the first instant at or after T at which every axis was stuck (null if never) [m]; and
+  ``state``: ``at rest`` (every axis stuck at the end), ``creeping`` (an axis slipping at
+  the end, every axis slower than ``CREEP_SPEED`` and none hunting: the integral action
+  pushing a stuck axis's last millimetre against stiction, see docs/SIMULATION.md),
+  ``hunting`` (a slipping axis whose error changed sign ``HUNTING_SIGN_CHANGES`` times or
+  more after T), ``moving`` otherwise.
 * ``travel_excess``: per coordinate (x_t, y_t, L), the largest excursion beyond the
   scenario's travel limits (0 if it stays inside) [m]. The simulated crane has no end
   stops, so a run that leaves the rails is flagged here rather than stopped.
@@ -40,6 +49,8 @@ from ..scenario import Scenario
 
 ROPE_SAMPLES = 50
 AXES = ("x", "y", "hoist")
+CREEP_SPEED = 1e-3  # [m/s] an axis slipping slower than this at the end is creeping
+HUNTING_SIGN_CHANGES = 2  # error sign changes after the plan's end that make a moving axis hunt
 
 
 def signed_distance(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -119,6 +130,40 @@ def stop_times(events: Sequence[tuple], end_time: float, final_modes: Sequence[i
     return out
 
 
+def rest_summary(t: np.ndarray, states: np.ndarray, axis_error: np.ndarray, modes: np.ndarray | None,
+                 plan_duration: float) -> dict:
+    """How the run ends (see the module docstring); ``modes`` (M, 3) per sample (None: the
+    end's velocities decide which axes move)."""
+    after = t >= plan_duration - 1e-12
+    positions, velocities = states[:, [0, 2, 4]], states[:, [1, 3, 5]]
+    moving_end = (modes[-1] != 0) if modes is not None else (velocities[-1] != 0.0)
+    first_stop = None
+    if modes is not None:
+        all_stuck = np.all(modes == 0, axis=1) & after
+        first_stop = int(np.argmax(all_stuck)) if np.any(all_stuck) else None
+    axes = {}
+    hunting = False
+    for k, name in enumerate(AXES):
+        e = axis_error[after, k]
+        signs = np.sign(e[np.abs(e) > 1e-7])
+        changes = int(np.count_nonzero(np.diff(signs) != 0)) if signs.size else 0
+        moved = (None if first_stop is None else
+                 float(np.max(np.abs(positions[first_stop:, k] - positions[first_stop, k]))))
+        axes[name] = {"final_speed": float(abs(velocities[-1, k])), "final_error": float(axis_error[-1, k]),
+                      "error_sign_changes": changes, "moved_after_first_stop": moved}
+        hunting |= bool(moving_end[k]) and changes >= HUNTING_SIGN_CHANGES
+    if not np.any(moving_end):
+        state = "at rest"
+    elif hunting:
+        state = "hunting"
+    elif max(a["final_speed"] for a in axes.values()) < CREEP_SPEED:
+        state = "creeping"
+    else:
+        state = "moving"
+    return {"state": state, "first_stop": None if first_stop is None else float(t[first_stop]),
+            "axes": axes}
+
+
 def travel_excess(scenario: Scenario, states: np.ndarray) -> dict:
     """Largest excursion [m] of x_t, y_t and L beyond their limits (0 inside)."""
     lim = scenario.limits
@@ -133,8 +178,9 @@ def travel_excess(scenario: Scenario, states: np.ndarray) -> dict:
 def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
                     planned_payload: np.ndarray, applied: np.ndarray, command: np.ndarray,
                     axis_error: np.ndarray, plan_duration: float, events: Sequence[tuple], *,
-                    final_modes: Sequence[int] | None = None) -> dict:
-    """All metrics of one run as a JSON-ready dict; ``axis_error`` (M, 3) is q_ref - q [m]."""
+                    final_modes: Sequence[int] | None = None, modes: np.ndarray | None = None) -> dict:
+    """All metrics of one run as a JSON-ready dict; ``axis_error`` (M, 3) is q_ref - q [m],
+    ``modes`` (M, 3) the plant's stick/slip modes per sample (for ``rest``)."""
     t = np.asarray(t, float)
     end_time = float(t[-1])
     if final_modes is None:
@@ -167,6 +213,8 @@ def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, paylo
         "final": {"rest_point": rest.tolist(), "goal_error": float(np.linalg.norm(rest - goal)),
                   "payload_goal_error": float(np.linalg.norm(payload[-1] - goal)),
                   "payload_speed": float(velocity)},
+        "rest": rest_summary(t, states, axis_error, None if modes is None else np.asarray(modes),
+                             plan_duration),
         "travel_excess": travel_excess(scenario, states),
         "plan_duration": float(plan_duration),
         "end_time": end_time,
