@@ -26,7 +26,7 @@ from .excitation import COLUMNS, ExcitationSettings, build_excitation, excitatio
 from .fitting import MIN_COVERAGE, V_SLIP, identify
 from .log import read_log
 from .motion import DEFAULT_WINDOW, friction_samples
-from .report import figure, report_text
+from .report import figure_png, report_text, write_png
 
 
 def _positive(args, name: str, flag: str, upper: float = math.inf) -> float:
@@ -65,9 +65,10 @@ def run_identify(args: argparse.Namespace) -> int:
     except ScenarioError as e:  # e.g. a dry polynomial negative where the fit extrapolates
         raise UserInputError(f"the identified model is not a valid scenario: {e.problem}",
                              field=e.field, source=str(output)) from None
+    png = figure_png(identification, scenario)  # everything that can fail before any file is written
     print(report_text(identification, samples))
     write_text_atomic(output, text)
-    figure(identification, scenario, figure_path)
+    write_png(figure_path, png)
     print(f"identified friction -> {output}; figure -> {figure_path}")
     return 0
 

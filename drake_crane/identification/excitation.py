@@ -193,10 +193,10 @@ def build_excitation(scenario: Scenario, settings: ExcitationSettings = Excitati
     lim = scenario.limits
     m = settings.margin
     travel = [lim.trolley_x, lim.trolley_y, lim.rope_length]
-    for name, (lo, hi) in zip(AXES, travel):
+    for name, (lo, hi), limit in zip(AXES, travel, ("trolley_x", "trolley_y", "rope_length")):
         if hi - lo <= 4 * m:
             raise UserInputError(f"{name} travel {lo}..{hi} m is too short for an excitation with "
-                                 f"{m} m margins", field=f"limits.{ {'x': 'trolley_x', 'y': 'trolley_y'}.get(name, 'rope_length')}")
+                                 f"{m} m margins", field=f"limits.{limit}")
     start = np.asarray(scenario.start, float)
     rope = -start[2]
     speeds = _top_speeds(scenario, settings, max(rope, lim.rope_length[1]))

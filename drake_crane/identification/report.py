@@ -58,9 +58,9 @@ def binned(position: np.ndarray, values: np.ndarray, lo: float, hi: float, bins:
     return 0.5 * (edges[:-1] + edges[1:]), mean, std
 
 
-def figure(identification: Identification, prior: Scenario, path: str | Path) -> Path:
-    """PNG: per travel axis the identified C_pos(p), C_neg(p) against the binned dry part of
-    the slip samples (|f| - D |v|) and the prior; for the hoist f against v."""
+def figure_png(identification: Identification, prior: Scenario) -> bytes:
+    """PNG bytes: per travel axis the identified C_pos(p), C_neg(p) against the binned dry
+    part of the slip samples (|f| - D |v|) and the prior; for the hoist f against v."""
     fig, axes = plt.subplots(1, 3, figsize=(13.0, 3.8))
     colors = {1: "tab:orange", -1: "tab:blue"}
     for ax, name in zip(axes[:2], ("x", "y")):
@@ -104,5 +104,9 @@ def figure(identification: Identification, prior: Scenario, path: str | Path) ->
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)
-    data = buffer.getvalue()
+    return buffer.getvalue()
+
+
+def write_png(path: str | Path, data: bytes) -> Path:
+    """Write PNG bytes atomically."""
     return _write_atomic(path, lambda out: out.write(data), "wb")
