@@ -20,8 +20,9 @@ Following DRAKE_NOTES, c is duplicated per interval (c_k = c_{k+1} as linear equ
 that no single variable is a dense Jacobian column. Variables are scaled by derivative
 order (scales from the guess) and c ~ 1.
 
-Path constraints (per interval, one Python binding per chunk of intervals with an explicit
-gradient sparsity pattern, see :mod:`.evaluator`): actuator-force limits at 5 sub-samples
+Path constraints (one Python binding per interval over its 16 local variables, evaluated
+by the compiled evaluator :mod:`.compiled`, which computes the rows of
+:mod:`.evaluator`): actuator-force limits at 3 sub-samples
 including both one-sided limits at each knot, with a conservative dry-friction sign (exact
 sign feasibility), trolley x/y, rope length, z_p'' + g >= q_min and rope/payload clearance
 at 2 sub-samples. Boundary conditions: rest at start and goal (all 12 flat states), zero snap
@@ -42,6 +43,7 @@ from pydrake.solvers import (IpoptSolver, MathematicalProgram, SnoptSolver, Solv
 
 from ..friction import FrictionLaws
 from ..scenario import Scenario
+from .compiled import CompiledPathEvaluator
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
 
 # IPOPT options, each measured on the shared scenarios (hoist_over / three_obstacles, CM):
@@ -192,15 +194,15 @@ class TrajectoryProblem:
     """The NLP on one mesh; build once, solve from a guess."""
 
     def __init__(self, scenario: Scenario, laws: FrictionLaws, mesh: Mesh, *, v_eps: float,
-                 scales: np.ndarray, spec: PathSpec | None = None, chunk: int = 40,
+                 scales: np.ndarray, spec: PathSpec | None = None,
                  row_mask: np.ndarray | None = None):
         """``row_mask`` (N, R) bool keeps only some path rows per interval (screening of rows
         that are far from active; ``None`` keeps all)."""
         self.scenario = scenario
         self.mesh = mesh
         self.scales = np.asarray(scales, dtype=float)  # per derivative order 0..4
-        self.evaluator = PathEvaluator(scenario, laws, v_eps, spec or PathSpec())
-        self.chunk = chunk
+        self.evaluator = PathEvaluator(scenario, laws, v_eps, spec or PathSpec())  # numpy reference
+        self.compiled = CompiledPathEvaluator(self.evaluator)
         R = self.evaluator.n_rows
         self.row_mask = np.ones((mesh.N, R), bool) if row_mask is None else np.asarray(row_mask, bool)
         assert self.row_mask.shape == (mesh.N, R)
@@ -276,76 +278,38 @@ class TrajectoryProblem:
             for k in range(N):
                 w, c = self.vw[k], self.vc[k]
                 prog.AddCost(k_cost * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * c ** -7)
-        # Path constraints. Python calls are expensive and so are AutoDiff conversions that
-        # grow with (rows x binding variables); so each chunk of intervals has a *leader*
-        # binding (the chunk's variables; rows of its first interval only, gradient pattern on
-        # its own 16 columns) that evaluates the whole chunk in one vectorized pass and caches
-        # it, and one *follower* binding per other interval (its own 16 variables) that
-        # returns its rows from the cache (or evaluates itself if the cache does not match).
-        # Drake evaluates generic constraints in insertion order, leader first.
+        # Path constraints: one binding per interval over its own 16 variables, so that the
+        # AutoDiff conversions stay small (16 inputs; its rows with 16 derivatives each), each
+        # evaluated by the compiled evaluator (tens of microseconds per interval). Measured
+        # against the former leader/follower chunks of 40 intervals with the numpy evaluator:
+        # see docs/PLANNING.md.
         ev = self.evaluator
-        R = ev.n_rows
         self.path_bindings = []
-        for k0 in range(0, N, self.chunk):
-            ks = list(range(k0, min(N, k0 + self.chunk)))
-            cache: dict = {}
-            variables = []
-            for k in ks:
-                variables += list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
-            mask = self.row_mask[k0]
-            pattern = [(row, col) for row in range(int(mask.sum())) for col in range(N_LOCAL)]
-            b = prog.AddConstraint(self._leader(len(ks), cache, mask), ev.lower[mask], ev.upper[mask],
-                                   np.array(variables))
-            b.evaluator().SetGradientSparsityPattern(pattern)
-            b.evaluator().set_description(f"path[{ks[0]}] (leader of {ks[0]}:{ks[-1] + 1})")
+        for k in range(N):
+            own = list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
+            mask = self.row_mask[k]
+            b = prog.AddConstraint(self._binding(mask), ev.lower[mask], ev.upper[mask], np.array(own))
+            b.evaluator().set_description(f"path[{k}]")
             self.path_bindings.append(b)
-            for i, k in enumerate(ks[1:], start=1):
-                own = list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
-                mask = self.row_mask[k]
-                b = prog.AddConstraint(self._follower(i, cache, mask), ev.lower[mask], ev.upper[mask],
-                                       np.array(own))
-                b.evaluator().set_description(f"path[{k}]")
-                self.path_bindings.append(b)
 
     def _compute(self, v: np.ndarray, m: int, jacobian: bool):
         """Rows (m, R) and Jacobians (m, R, 16) w.r.t. the scaled locals of m intervals."""
         z = v.reshape(m, N_LOCAL) * self.col_scale
-        rows, J = self.evaluator.evaluate(z[:, :12].reshape(m, 3, 4), z[:, 12:15], z[:, 15],
-                                          self.mesh.h0, jacobian=jacobian)
+        rows, J = self.compiled.evaluate(z[:, :12].reshape(m, 3, 4), z[:, 12:15], z[:, 15],
+                                         self.mesh.h0, jacobian=jacobian)
         if J is not None:
             J = J * self.col_scale
         return rows, J
 
-    def _leader(self, m: int, cache: dict, mask: np.ndarray):
+    def _binding(self, mask: np.ndarray):
         stats = self.stats
 
         def f(x):
             t0 = time.perf_counter()
             v, ad = _values(x)
-            rows, J = self._compute(v, m, ad)
-            cache["x"] = v.reshape(m, N_LOCAL)
-            cache["rows"] = rows
-            cache["J"] = J
-            stats["path_calls"] += 1
+            rows, J = self._compute(v, 1, ad)
             out = _output(rows[0], J[0] if ad else None, mask)
-            stats["path_time"] += time.perf_counter() - t0
-            return out
-
-        return f
-
-    def _follower(self, i: int, cache: dict, mask: np.ndarray):
-        stats = self.stats
-
-        def f(x):
-            t0 = time.perf_counter()
-            v, ad = _values(x)
-            if "x" in cache and np.array_equal(cache["x"][i], v) and (cache["J"] is not None or not ad):
-                rows, J = cache["rows"][i], (cache["J"][i] if ad else None)
-            else:
-                stats["misses"] = stats.get("misses", 0) + 1
-                r, j = self._compute(v, 1, ad)
-                rows, J = r[0], (j[0] if ad else None)
-            out = _output(rows, J, mask)
+            stats["path_calls"] += 1
             stats["path_time"] += time.perf_counter() - t0
             return out
 
@@ -407,7 +371,7 @@ class TrajectoryProblem:
         try:
             if not slv.available() or not slv.enabled():
                 raise RuntimeError(f"solver {solver} is not available in this Drake build")
-            self.stats.update(path_calls=0, path_time=0.0, misses=0)
+            self.stats.update(path_calls=0, path_time=0.0)
             t0 = time.perf_counter()
             result = slv.Solve(self.prog, x0, opts)
             wall = time.perf_counter() - t0
@@ -430,7 +394,6 @@ class TrajectoryProblem:
                            cost=float(result.get_optimal_cost()),
                            details={"path_calls": self.stats["path_calls"],
                                     "path_time": self.stats["path_time"],
-                                    "cache_misses": self.stats.get("misses", 0),
                                     "n_vars": self.prog.num_vars(),
                                     "solution_result": str(result.get_solution_result()),
                                     "log": log_text})

@@ -1,0 +1,325 @@
+"""The path constraints of :class:`.evaluator.PathEvaluator`, compiled (numba).
+
+Same rows and the same Jacobians as ``PathEvaluator.evaluate`` (the numpy reference, kept
+for the tests that compare the two on random inputs and for the row screening): the payload
+derivatives at the sub-samples from the exact quartic, the flat map on scalars (the
+second-order time jets of :mod:`drake_crane.flatness` written out), the conservative-sign
+force rows with the per-row dry factors of ``PathSpec.dry_factors``, trolley/rope/tension
+rows, the exact segment-box clearance with its envelope-theorem gradient, and the
+Jacobian of the flat outputs by the same stacked central differences (same steps).
+
+Why: the optimizer evaluates each interval's rows in its own binding (small AutoDiff
+conversions; see :mod:`.problem`), so the per-call cost is what counts. numpy spends ~0.6 ms
+per call on one interval (overhead of ~300 array operations); this code takes a few tens of
+microseconds. Compiled once per machine (numba's on-disk cache).
+
+Units: m, s, N. Derivative order per axis 0..4 (position .. snap).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
+
+OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
+_FD_FLOOR = np.array([0.1, 0.1, 1.0, 10.0, 100.0] * 3)  # as in PathEvaluator.evaluate
+
+
+# -- second-order jets (value, first, second time derivative) on scalars -----------------
+@njit(cache=True, inline="always")
+def _mul(a0, a1, a2, b0, b1, b2):
+    return a0 * b0, a1 * b0 + a0 * b1, a2 * b0 + 2.0 * a1 * b1 + a0 * b2
+
+
+@njit(cache=True, inline="always")
+def _div(a0, a1, a2, b0, b1, b2):
+    c0 = a0 / b0
+    c1 = (a1 - c0 * b1) / b0
+    c2 = (a2 - 2.0 * c1 * b1 - c0 * b2) / b0
+    return c0, c1, c2
+
+
+@njit(cache=True, inline="always")
+def _sqrt(a0, a1, a2):
+    c0 = math.sqrt(a0)
+    c1 = a1 / (2.0 * c0)
+    c2 = (a2 - 2.0 * c1 * c1) / (2.0 * c0)
+    return c0, c1, c2
+
+
+@njit(cache=True, inline="always")
+def _atan2(y0, y1, y2, x0, x1, x2):
+    r2 = x0 * x0 + y0 * y0
+    num = x0 * y1 - y0 * x1
+    num_d = x0 * y2 - y0 * x2
+    r2_d = 2.0 * (x0 * x1 + y0 * y1)
+    return math.atan2(y0, x0), num / r2, (num_d * r2 - num * r2_d) / (r2 * r2)
+
+
+@njit(cache=True, inline="always")
+def _poly(c, k, side, p):
+    r = c[k, side, 4]
+    for j in range(3, -1, -1):
+        r = r * p + c[k, side, j]
+    return r
+
+
+@njit(cache=True)
+def _flat_outputs(D, crane, visc, dry, factors, v_eps, shift, out):
+    """out[0:10] = [F_up (3), F_lo (3), x_t, y_t, L, q_z] from D (15,) = axis-major orders.
+
+    ``crane`` = (m_x, m_y, m_p, J_l, g); ``visc`` (3, 2) = (D+, D-) per axis; ``dry`` (3, 2, 5)
+    the C_pos / C_neg coefficients; ``factors`` (2, 2) the dry factors of the upper and
+    lower rows (``PathSpec.dry_factors``)."""
+    m_x, m_y, m_p, J_l, g = crane[0], crane[1], crane[2], crane[3], crane[4]
+    qx0, qx1, qx2 = D[2], D[3], D[4]
+    qy0, qy1, qy2 = D[7], D[8], D[9]
+    qz0, qz1, qz2 = D[12] + g, D[13], D[14]
+    xp0, xp1, xp2 = D[0], D[1], D[2]
+    yp0, yp1, yp2 = D[5], D[6], D[7]
+    zp0, zp1, zp2 = D[10], D[11], D[12]
+    a0, a1, a2 = _mul(qx0, qx1, qx2, qx0, qx1, qx2)
+    b0, b1, b2 = _mul(qz0, qz1, qz2, qz0, qz1, qz2)
+    h0, h1, h2 = _sqrt(a0 + b0, a1 + b1, a2 + b2)  # horizontal
+    c0, c1, c2 = _mul(qy0, qy1, qy2, qy0, qy1, qy2)
+    n0, n1, n2 = _sqrt(a0 + c0 + b0, a1 + c1 + b1, a2 + c2 + b2)  # |q|
+    r0, r1, r2 = _div(qx0, qx1, qx2, qz0, qz1, qz2)
+    t0, t1, t2 = _mul(zp0, zp1, zp2, r0, r1, r2)
+    xt0, xt1, xt2 = xp0 - t0, xp1 - t1, xp2 - t2
+    r0, r1, r2 = _div(qy0, qy1, qy2, qz0, qz1, qz2)
+    t0, t1, t2 = _mul(zp0, zp1, zp2, r0, r1, r2)
+    yt0, yt1, yt2 = yp0 - t0, yp1 - t1, yp2 - t2
+    t0, t1, t2 = _mul(zp0, zp1, zp2, n0, n1, n2)
+    L0, L1, L2 = _div(-t0, -t1, -t2, qz0, qz1, qz2)
+    al0, al1, al2 = _atan2(h0, h1, h2, -qy0, -qy1, -qy2)
+    be0, be1, be2 = _atan2(-qx0, -qx1, -qx2, qz0, qz1, qz2)
+    sa, ca, sb, cb = math.sin(al0), math.cos(al0), math.sin(be0), math.cos(be0)
+    radial = m_p * L0 * (al1 * al1 + be1 * be1 * sa * sa) + m_p * g * cb * sa
+    P = (m_p + J_l) * L2 + m_p * (yt2 * ca + xt2 * sa * sb) - radial
+    base0 = m_x * xt2 + P * sa * sb
+    base1 = m_y * yt2 + P * ca
+    base2 = P
+    inv = 1.0 / v_eps
+    for axis in range(3):
+        if axis == 0:
+            p, v, base = xt0, xt1, base0
+        elif axis == 1:
+            p, v, base = yt0, yt1, base1
+        else:
+            p, v, base = L0, L1, base2
+        s = math.tanh(v * inv)
+        viscous = (0.5 * (1.0 + s) * visc[axis, 0] + 0.5 * (1.0 - s) * visc[axis, 1]) * v
+        c_pos = _poly(dry, axis, 0, p)
+        c_neg = _poly(dry, axis, 1, p)
+        for row in range(2):
+            sgn = 1.0 if row == 0 else -1.0
+            su = math.tanh((v + sgn * shift) * inv)
+            d = 0.5 * (1.0 + su) * (factors[row, 0] * c_pos) - 0.5 * (1.0 - su) * (factors[row, 1] * c_neg)
+            out[3 * row + axis] = base + viscous + d
+    out[6] = xt0
+    out[7] = yt0
+    out[8] = L0
+    out[9] = qz0
+
+
+@njit(cache=True)
+def _segment_box(a, b, lo, hi):
+    """Exact distance from the segment a->b to the box [lo, hi] and the closest parameter s*
+    (``evaluator.segment_box_closest`` on scalars: minimum of the convex piecewise quadratic)."""
+    e = b - a
+    knots = np.empty(8)
+    knots[0] = 0.0
+    knots[7] = 1.0
+    for i in range(3):
+        for j in range(2):
+            bound = lo[i] if j == 0 else hi[i]
+            x = (bound - a[i]) / e[i] if e[i] != 0.0 else 0.0
+            if not math.isfinite(x):
+                x = 0.0
+            knots[1 + 2 * i + j] = min(1.0, max(0.0, x))
+    knots.sort()
+    best_d, best_s = np.inf, 0.0
+    for piece in range(9):
+        if piece < 7:
+            s0, s1 = knots[piece], knots[piece + 1]
+            mid = 0.5 * (s0 + s1)
+            A = 0.0
+            B = 0.0
+            for i in range(3):
+                pm = a[i] + mid * e[i]
+                if pm < lo[i] or pm > hi[i]:
+                    target = lo[i] if pm < lo[i] else hi[i]
+                    A += e[i] * e[i]
+                    B += e[i] * (a[i] - target)
+            s = -B / A if A > 0.0 else s0
+            s = min(s1, max(s0, s))
+        else:
+            s = knots[0] if piece == 7 else knots[7]
+        d2 = 0.0
+        for i in range(3):
+            pc = a[i] + s * e[i]
+            q = min(hi[i], max(lo[i], pc))
+            d2 += (pc - q) * (pc - q)
+        d = math.sqrt(d2)
+        if d < best_d:
+            best_d, best_s = d, s
+    return best_d, best_s
+
+
+@njit(cache=True)
+def _point_box(pt, lo, hi, n):
+    """Distance from a point to the box; n (3,) receives the outward unit normal (0 inside)."""
+    d2 = 0.0
+    for i in range(3):
+        q = min(hi[i], max(lo[i], pt[i]))
+        n[i] = pt[i] - q
+        d2 += n[i] * n[i]
+    d = math.sqrt(d2)
+    for i in range(3):
+        n[i] = n[i] / d if d > 0.0 else 0.0
+    return d
+
+
+@njit(cache=True)
+def _evaluate(Z, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los, his, mode, n_points,
+              row_sample, row_output, jacobian, rows, J):
+    """Rows (K, R) and, if ``jacobian``, J (K, R, 16) of the intervals with locals Z (K, 16)
+    (normalized y (12, axis-major), w (3), c)."""
+    K = Z.shape[0]
+    S = sigmas.shape[0]
+    n_box = los.shape[0]
+    n_obs = n_box * (n_points if mode == 1 else 1)
+    n_out = 10 + n_obs
+    per = np.empty((S, n_out))
+    dper = np.zeros((S, n_out, 15))
+    dD = np.zeros((S, 15, N_LOCAL))
+    D = np.empty(15)
+    Dp = np.empty(15)
+    op = np.empty(10)
+    om = np.empty(10)
+    base = np.empty(10)
+    a = np.empty(3)
+    b = np.empty(3)
+    pt = np.empty(3)
+    n = np.empty(3)
+    fact = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
+    floor = np.array([0.1, 0.1, 1.0, 10.0, 100.0])
+    for k in range(K):
+        c = Z[k, 15]
+        for si in range(S):
+            tau = sigmas[si] * h0
+            for ax in range(3):
+                for i in range(5):
+                    # normalized order-i derivative at tau: sum_j tau^(j-i)/(j-i)! * full_j
+                    acc = 0.0
+                    for j in range(i, 5):
+                        full = Z[k, 4 * ax + j] if j < 4 else Z[k, 12 + ax]
+                        w = tau ** (j - i) / fact[j - i]
+                        acc += w * full
+                        if jacobian:
+                            col = 4 * ax + j if j < 4 else 12 + ax
+                            dD[si, 5 * ax + i, col] = w / c ** i
+                    D[5 * ax + i] = acc / c ** i
+            if jacobian:
+                for q in range(15):
+                    dD[si, q, 15] = -(q % 5) * D[q] / c
+            _flat_outputs(D, crane, visc, dry, factors, v_eps, shift, base)
+            for o in range(10):
+                per[si, o] = base[o]
+            if jacobian:
+                for q in range(15):
+                    step = 2e-6 * max(abs(D[q]), floor[q % 5])
+                    for r in range(15):
+                        Dp[r] = D[r]
+                    Dp[q] = D[q] + step
+                    _flat_outputs(Dp, crane, visc, dry, factors, v_eps, shift, op)
+                    Dp[q] = D[q] - step
+                    _flat_outputs(Dp, crane, visc, dry, factors, v_eps, shift, om)
+                    for o in range(10):
+                        dper[si, o, q] = (op[o] - om[o]) / (2.0 * step)
+            # Clearances of the rope segment / rope points / payload against every box.
+            a[0], a[1], a[2] = base[6], base[7], 0.0
+            b[0], b[1], b[2] = D[0], D[5], D[10]
+            col = 10
+            for bi in range(n_box):
+                lo, hi = los[bi], his[bi]
+                npts = n_points if mode == 1 else 1
+                for j in range(npts):
+                    if mode == 0:
+                        d, s = _segment_box(a, b, lo, hi)
+                        for i in range(3):
+                            pt[i] = a[i] + s * (b[i] - a[i])
+                        _point_box(pt, lo, hi, n)
+                        wt, wp = 1.0 - s, s
+                    elif mode == 1:
+                        lam = j / (n_points - 1)
+                        for i in range(3):
+                            pt[i] = (1.0 - lam) * a[i] + lam * b[i]
+                        d = _point_box(pt, lo, hi, n)
+                        wt, wp = 1.0 - lam, lam
+                    else:
+                        d = _point_box(b, lo, hi, n)
+                        wt, wp = 0.0, 1.0
+                    per[si, col] = d
+                    if jacobian:
+                        for q in range(15):
+                            g = wt * (n[0] * dper[si, 6, q] + n[1] * dper[si, 7, q])
+                            if q % 5 == 0:
+                                g += wp * n[q // 5]
+                            dper[si, col, q] = g
+                    col += 1
+        for r in range(row_sample.shape[0]):
+            si, o = row_sample[r], row_output[r]
+            rows[k, r] = per[si, o]
+            if jacobian:
+                for m in range(N_LOCAL):
+                    acc = 0.0
+                    for q in range(15):
+                        acc += dper[si, o, q] * dD[si, q, m]
+                    J[k, r, m] = acc
+
+
+class CompiledPathEvaluator:
+    """``PathEvaluator.evaluate`` compiled: same arguments, same rows and Jacobians."""
+
+    def __init__(self, reference: PathEvaluator):
+        self.reference = reference
+        sc, sp, laws = reference.scenario, reference.spec, reference.laws
+        cr = sc.crane
+        self._crane = np.array([cr.mass_x, cr.mass_y, cr.mass_payload, cr.inertia_hoist, cr.gravity], float)
+        self._visc = np.array([[law.viscous_pos, law.viscous_neg] for law in laws.axes], float)
+        self._dry = np.array([[law.dry_pos, law.dry_neg] for law in laws.axes], float)
+        assert self._dry.shape == (3, 2, 5), "dry friction must be 4th-order polynomials"
+        self._factors = np.array(sp.dry_factors(), float)
+        self._v_eps = float(reference.v_eps)
+        self._shift = float(sp.sign_shift * reference.v_eps)
+        boxes = reference.boxes
+        self._los = np.array([lo for lo, _ in boxes], float).reshape(-1, 3)
+        self._his = np.array([hi for _, hi in boxes], float).reshape(-1, 3)
+        self._mode = OBSTACLE_MODES[sp.obstacle_mode]
+        self._n_points = int(sc.planner.rope_points)
+        self._sigmas = np.asarray(reference.sigmas, float)
+        self._row_sample = np.asarray(reference.row_sample, np.int64)
+        self._row_output = np.asarray(reference.row_output, np.int64)
+        self.n_rows = reference.n_rows
+
+    def evaluate(self, Y: np.ndarray, W: np.ndarray, c: np.ndarray, h0: float, jacobian: bool = True):
+        """Rows (K, n_rows) and, if asked, Jacobians (K, n_rows, 16); see ``PathEvaluator.evaluate``."""
+        K = len(c)
+        Z = np.empty((K, N_LOCAL))
+        Z[:, :12] = np.asarray(Y, float).reshape(K, 12)
+        Z[:, 12:15] = W
+        Z[:, 15] = c
+        rows = np.empty((K, self.n_rows))
+        J = np.empty((K, self.n_rows, N_LOCAL)) if jacobian else np.empty((0, 0, 0))
+        _evaluate(Z, float(h0), self._sigmas, self._crane, self._visc, self._dry, self._factors,
+                  self._v_eps, self._shift, self._los, self._his, self._mode, self._n_points,
+                  self._row_sample, self._row_output, bool(jacobian), rows, J)
+        return rows, (J if jacobian else None)
+
+
+__all__ = ["CompiledPathEvaluator", "FACTORIAL"]
