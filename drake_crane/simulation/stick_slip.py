@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 from pydrake.symbolic import Expression, MakeVectorVariable
 from pydrake.symbolic import max as smax
 from pydrake.symbolic import min as smin
@@ -205,11 +206,12 @@ def _crane_constants(crane: Crane) -> tuple[float, float, float, float, float]:
             1.0 / crane.mass_x, 1.0 / crane.mass_y)
 
 
-def _affine(constants: tuple[float, ...], state: Sequence[float], exact_rope_reaction: bool) -> tuple[float, ...]:
+@njit(cache=True)
+def _affine(constants: tuple[float, ...], state: np.ndarray, exact_rope_reaction: bool) -> tuple[float, ...]:
     """The affine map of :func:`affine_accelerations` as one flat tuple
-    ``(c (5), B row by row (15))`` (no nested lists: the simulator's hot path)."""
+    ``(c (5), B row by row (15))`` (compiled: the simulator's hot path)."""
     g, m_p, J_l, xx, yy = constants
-    x_t, xd, y_t, yd, L, Ld, a, ad, b, bd = state
+    L, Ld, a, ad, b, bd = state[4], state[5], state[6], state[7], state[8], state[9]
     sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
     s1 = sa * sb
     # Each acceleration as constant (..0) and coefficients of G_x, G_y, G_l (..x, ..y, ..l).
@@ -245,10 +247,11 @@ def affine_accelerations(crane: Crane, state: Sequence[float], exact_rope_reacti
     ``dynamics.accelerations`` (checked against it in the tests), written with ``math`` on
     Python floats because it is the simulator's hot path.
     """
-    r = _affine(_crane_constants(crane), state, exact_rope_reaction)
+    r = _affine(_crane_constants(crane), np.asarray(state, dtype=float), bool(exact_rope_reaction))
     return list(r[:5]), [list(r[5 + 3 * i:8 + 3 * i]) for i in range(5)]
 
 
+@njit(cache=True)
 def _solve2(a: float, c: float, d: float, e: float, b0: float, b1: float) -> tuple[float, float]:
     """Solve [[a, c], [d, e]] s = [b0, b1] (Cramer's rule; the matrices are well conditioned:
     they are minus the inverse-mass coupling of the stuck axes)."""
@@ -256,6 +259,7 @@ def _solve2(a: float, c: float, d: float, e: float, b0: float, b1: float) -> tup
     return (b0 * e - c * b1) / det, (a * b1 - d * b0) / det
 
 
+@njit(cache=True)
 def _solve3(a: float, c: float, d: float, e: float, f: float, g: float, h: float, i: float, j: float,
             b0: float, b1: float, b2: float) -> tuple[float, float, float]:
     """Solve [[a, c, d], [e, f, g], [h, i, j]] s = [b0, b1, b2] (Cramer's rule)."""
@@ -267,14 +271,16 @@ def _solve3(a: float, c: float, d: float, e: float, f: float, g: float, h: float
     return x0, x1, x2
 
 
-def _resolved(constants: tuple[float, ...], state: Sequence[float], actuation: Sequence[float],
-              law: Sequence[float], modes: Sequence[float], exact_rope_reaction: bool) -> list[float]:
-    """The constrained dynamics under ``modes`` as one list: state derivative (10), friction
+@njit(cache=True)
+def _resolved(constants: tuple[float, ...], state: np.ndarray, actuation: np.ndarray,
+              law: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool) -> np.ndarray:
+    """The constrained dynamics under ``modes`` as one array: state derivative (10), friction
     (3), break-away margins (6). See :func:`constrained_dynamics` (the same numbers); written
-    out per stuck set on Python floats (the simulator's hot path)."""
+    out per stuck set on scalars and compiled (the simulator's hot path: a Python version
+    of the same code took ~15 % of a closed-loop run)."""
     (X0, Y0, L0, A0, B0, Xx, Xy, Xl, Yx, Yy, Yl, Lx, Ly, Ll, Ax, Ay, Al, Bx, By, Bl
      ) = _affine(constants, state, exact_rope_reaction)
-    mx, my, ml = modes
+    mx, my, ml = modes[0], modes[1], modes[2]
     # Slipping axes take the law's friction for their direction; stuck ones 0 for now.
     fx = law[2] if mx > 0 else law[3] if mx < 0 else 0.0
     fy = law[6] if my > 0 else law[7] if my < 0 else 0.0
@@ -286,9 +292,13 @@ def _resolved(constants: tuple[float, ...], state: Sequence[float], actuation: S
     aa = A0 + Ax * Gx + Ay * Gy + Al * Gl
     ab = B0 + Bx * Gx + By * Gy + Bl * Gl
     sx, sy, sl = mx == 0, my == 0, ml == 0
+    out = np.empty(19)
+    out[13:19] = NO_MARGIN
     if not (sx or sy or sl):
-        return [state[1], ax, state[3], ay, state[5], al, state[7], aa, state[9], ab,
-                fx, fy, fl, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN]
+        out[0], out[1], out[2], out[3], out[4] = state[1], ax, state[3], ay, state[5]
+        out[5], out[6], out[7], out[8], out[9] = al, state[7], aa, state[9], ab
+        out[10], out[11], out[12] = fx, fy, fl
+        return out
     # Stuck friction: acc_i = r_i - sum_{k stuck} B_ik f_k with r the accelerations above
     # (zero stuck friction); solve acc_k = 0 for the stuck k.
     if sx and sy and sl:
@@ -312,8 +322,9 @@ def _resolved(constants: tuple[float, ...], state: Sequence[float], actuation: S
         ax, ay, al, aa, ab = ax - Xy * fy, ay - Yy * fy, al - Ly * fy, aa - Ay * fy, ab - By * fy
     if sl:
         ax, ay, al, aa, ab = ax - Xl * fl, ay - Yl * fl, al - Ll * fl, aa - Al * fl, ab - Bl * fl
-    out = [state[1], ax, state[3], ay, state[5], al, state[7], aa, state[9], ab,
-           fx, fy, fl, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN, NO_MARGIN]
+    out[0], out[1], out[2], out[3], out[4] = state[1], ax, state[3], ay, state[5]
+    out[5], out[6], out[7], out[8], out[9] = al, state[7], aa, state[9], ab
+    out[10], out[11], out[12] = fx, fy, fl
     # A stuck axis is exactly still: position derivative and acceleration exactly 0.
     if sx:
         out[0] = out[1] = 0.0
@@ -337,9 +348,9 @@ def constrained_dynamics(crane: Crane, state: Sequence[float], actuation: Sequen
     affine in the friction forces). Margins per axis are ``(C_pos - f, C_neg + f)`` for
     stuck axes (>= 0 while the stick is consistent) and ``NO_MARGIN`` for slipping ones.
     """
-    r = _resolved(_crane_constants(crane), [float(v) for v in state], actuation, law, modes,
-                  exact_rope_reaction)
-    return r[1:10:2], r[10:13], r[13:19]
+    r = _resolved(_crane_constants(crane), np.array(state, dtype=float), np.array(actuation, dtype=float),
+                  np.array(law, dtype=float), np.array(modes, dtype=float), bool(exact_rope_reaction))
+    return r[1:10:2].tolist(), r[10:13].tolist(), r[13:19].tolist()
 
 
 def resolve_modes(crane: Crane, state: Sequence[float], actuation: Sequence[float],
@@ -431,7 +442,7 @@ class StickSlipCranePlant(LeafSystem):
                 "switch from " + ", ".join(f"{name} {_MODE_NAMES[m]}" for name, m in zip(AXES, modes)),
                 direction, self._switch_witness(modes), event)]
         self._constants = _crane_constants(crane)
-        self._memo_x = self._memo_F = self._memo_modes = self._memo_value = None
+        self._memo_key = self._memo_value = None
         self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
         # Mode changes of the last simulation: (time [s], old modes, new modes). A record kept
         # on the system (the runner clears it before a run, see ClearEvents), not state.
@@ -453,8 +464,8 @@ class StickSlipCranePlant(LeafSystem):
     def _modes(self, context) -> list[int]:
         return [int(m) for m in context.get_discrete_state(self._mode_index).value()]
 
-    def _evaluate(self, context) -> list[float]:
-        """The constrained dynamics at ``context`` as a list: state derivative (10), friction
+    def _evaluate(self, context) -> np.ndarray:
+        """The constrained dynamics at ``context`` as an array: state derivative (10), friction
         (3), break-away margins (6).
 
         A pure function of (state, modes, actuation) (the friction law input is a function
@@ -463,14 +474,15 @@ class StickSlipCranePlant(LeafSystem):
         state the witnesses and loggers just saw at the end of the previous one, so an
         exact-equality memo of the last evaluation saves one solve per step.
         """
-        x = context.get_continuous_state().CopyToVector().tolist()
-        modes = context.get_discrete_state(self._mode_index).value().tolist()
-        F = self._actuation.Eval(context).tolist()
-        if x == self._memo_x and F == self._memo_F and modes == self._memo_modes:
+        x = context.get_continuous_state().CopyToVector()
+        modes = context.get_discrete_state(self._mode_index).value()
+        F = self._actuation.Eval(context)
+        key = x.tobytes() + F.tobytes() + modes.tobytes()
+        if key == self._memo_key:
             return self._memo_value
-        value = _resolved(self._constants, x, F, self._law.Eval(context).tolist(), modes,
+        value = _resolved(self._constants, x, F, self._law.Eval(context), modes.copy(),
                           self.exact_rope_reaction)
-        self._memo_x, self._memo_F, self._memo_modes, self._memo_value = x, F, modes, value
+        self._memo_key, self._memo_value = key, value
         return value
 
     def _calc_resolved(self, context, output) -> None:
