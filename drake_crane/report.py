@@ -105,14 +105,19 @@ def sweep_summary(records: Sequence[dict], up_to: float = 1.0) -> dict[str, dict
                       "median_stop_low": median(low, "stop_time"),
                       "median_residual_low": median(low, "residual_oscillation"),
                       "median_error_low": median(low, "max_tracking_error"),
-                      "not_stopped": sum(r["stop_time"] is None for r in rows)}
+                      "not_stopped": sum(r["stop_time"] is None for r in rows),
+                      # None for records written before the rest metrics existed
+                      "creeping": (sum(r.get("rest_state") == "creeping" for r in rows)
+                                   if all("rest_state" in r for r in rows) else None),
+                      "hunting": (sum(r.get("rest_state") == "hunting" for r in rows)
+                                  if all("rest_state" in r for r in rows) else None)}
     return out
 
 
 def _sweep_table(summary: dict[str, dict]) -> str:
     lines = ["| model | runs | collision rate all / <=100% / >100% | first collision at | "
              "median stop time <=100% [s] | median residual osc. <=100% [mm] | "
-             "median max error <=100% [mm] | runs not stopped |",
+             "median max error <=100% [mm] | runs not stopped (creeping, hunting) |",
              "|---|---|---|---|---|---|---|---|"]
     for model, s in summary.items():
         rates = " / ".join(_fmt(s[k], 100, 0) + ("%" if s[k] is not None else "")
@@ -120,7 +125,7 @@ def _sweep_table(summary: dict[str, dict]) -> str:
         first = _fmt(s["first_collision_variation"], 100, 0) + ("%" if s["first_collision_variation"] else "")
         lines.append(f"| {model} | {s['runs']} | {rates} | {first} | {_fmt(s['median_stop_low'], 1, 2)} | "
                      f"{_fmt(s['median_residual_low'], 1000, 2)} | {_fmt(s['median_error_low'], 1000, 2)} | "
-                     f"{s['not_stopped']} |")
+                     f"{s['not_stopped']} ({_fmt(s['creeping'], 1, 0)}, {_fmt(s['hunting'], 1, 0)}) |")
     return "\n".join(lines)
 
 
@@ -207,7 +212,12 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
         lines += ["", "### Nominal case (CM simulator, no friction perturbation)", "", _nominal_table(rows)]
         if sweep:
             lines += ["", f"### Robustness sweep ({sweep['CM']['runs']} runs per model, 2%..150%)", "",
-                      _sweep_table(sweep)]
+                      _sweep_table(sweep), "",
+                      "Runs not stopped: some axis still slipping at the end of the run (3 s after the plan). "
+                      "Creeping: slower than 1 mm/s with the error keeping its sign (the PI's integrator "
+                      "pushing a stuck axis's last millimetre against stiction; it comes to rest later); "
+                      "hunting: an axis still moving whose error changed sign twice or more after the plan "
+                      "(docs/SIMULATION.md, \"Coming to rest\")."]
             if p > 0:
                 split = collision_split(study.records, p)
                 lines += ["", f"Collision rate split at the planned-for uncertainty P = {100 * p:.0f}%:", "",

@@ -69,3 +69,16 @@ def test_rest_hold_outside_the_band_is_the_paper_pi(plan, paper_pi):
     within it)."""
     narrow = simulate_plan(SCENARIO, plan, rest_hold=1e-9)
     np.testing.assert_allclose(narrow.states, paper_pi.states, atol=1e-9)
+
+
+def test_sweep_records_and_the_report_count_how_runs_end(paper_pi, held):
+    """The study's record carries the rest state; the report's sweep table counts the runs
+    not stopped and, among them, the creeping and hunting ones."""
+    from drake_crane.report import _sweep_table, sweep_summary
+    from drake_crane.study.tasks import record
+
+    rows = [record({"scenario": "hoist_over"}, "CM", i, 0.0, i, sim) for i, sim in enumerate((paper_pi, held))]
+    assert [r["rest_state"] for r in rows] == ["creeping", "at rest"]
+    summary = sweep_summary(rows)["CM"]
+    assert (summary["not_stopped"], summary["creeping"], summary["hunting"]) == (1, 1, 0)
+    assert _sweep_table({"CM": summary}).splitlines()[-1].endswith("| 1 (1, 0) |")
