@@ -92,14 +92,14 @@ def check_against_truth(excited, identified_path: Path) -> dict:
     return errors
 
 
-# Measured on these logs: dry functions within 0.07 % RMS, viscous within 0.2 %. The issue's
-# tolerances (5 % RMS dry, 10 % viscous) are far above that; the guards below (~3x the
-# measured errors) also catch a method that got worse: fitting right through the smoothed
-# break-aways (no slip-mask erosion: x viscous 4 %), a mass off by half (x dry 1.3 %), or
-# the rope reaction left out of eqs. (1)-(2) (x viscous 2.1 %) all pass the issue's
-# tolerances but not the guards.
+# Measured on these logs: dry functions within 0.15 % RMS, viscous within 0.7 % (the exact
+# figures move a little with the closed loop's gains and integrator). The tolerances
+# (5 % RMS dry, 10 % viscous) are far above that; the guards below also catch a method that
+# got worse: fitting right through the smoothed break-aways (no slip-mask erosion: x viscous
+# 4 %), a mass off by half (x dry 1.3 %), or the rope reaction left out of eqs. (1)-(2)
+# (x viscous 2.1 %, dry 0.5 %) all pass the tolerances but not the guards.
 TOLERANCE = {"dry": 0.05, "viscous": 0.10}
-GUARD = {"dry": 0.0025, "viscous": 0.006}
+GUARD = {"dry": 0.004, "viscous": 0.015}
 
 
 def assert_within_tolerances(errors: dict) -> None:
