@@ -8,7 +8,6 @@
 * ``study --jobs`` must be a positive count; ``study --seed`` is the sweep's base seed;
 * ``--force-headroom`` that leaves no force to hold the payload at the goal: exit 1 before
   any optimization (docs/PLANNING.md);
-* CM, SM and NFM plans share the same seeded RRT* path (README, "The study");
 * ``plan --solver snopt`` gives a verified plan.
 """
 
@@ -17,7 +16,6 @@ from __future__ import annotations
 import json
 import socket
 
-import numpy as np
 import pytest
 
 import meshcat_html as mh
@@ -163,17 +161,6 @@ def test_force_headroom_without_room_at_the_goal_exits_1_before_optimizing(tmp_p
     assert files_in(tmp_path) == {"open.yaml"}
 
 
-def test_models_share_the_seeded_rrt_star_path(planned):
-    """README: CM, SM and NFM are planned from the same seeded RRT* guess (the same payload
-    path; only its timing depends on each model's forces)."""
-    waypoints = {m: planned("hoist_over", m).extras["guess_waypoints"] for m in ("CM", "SM", "NFM")}
-    assert waypoints["CM"].shape[0] >= 2
-    for m in ("SM", "NFM"):
-        np.testing.assert_array_equal(waypoints[m], waypoints["CM"])
-    assert {int(planned("hoist_over", m).extras["seed"]) for m in waypoints} == {0}
-
-
-@pytest.mark.slow
 def test_plan_with_snopt_is_verified(tmp_path, capsys):
     path = tmp_path / "open.yaml"
     path.write_text(OPEN_FLOOR)

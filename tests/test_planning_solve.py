@@ -235,6 +235,16 @@ def test_three_obstacles_nfm_needs_more_force():
     assert _exact_force_excess(cm, "three_obstacles", "CM") <= 1e-3 * 8.0
 
 
+def test_models_share_the_seeded_rrt_star_guess(cli_plan):
+    """README: CM, SM and NFM are planned from the same seeded RRT* guess: the same payload
+    path (only the guess's duration is each model's smallest admissible one)."""
+    plans = {"CM": cli_plan, "SM": _plan("hoist_over", "SM"), "NFM": _plan("hoist_over", "NFM")}
+    assert plans["CM"].extras["guess_waypoints"].shape[0] >= 2
+    for m in ("SM", "NFM"):
+        np.testing.assert_array_equal(plans[m].extras["guess_waypoints"], plans["CM"].extras["guess_waypoints"])
+    assert {int(p.extras["seed"]) for p in plans.values()} == {0}
+
+
 # ----------------------------------------------------------------------------- time-optimality
 def documented_optima() -> dict[tuple[str, str], float]:
     """The best local optima T [s] listed in docs/PLANNING.md ("Best local optima found")."""
