@@ -2,7 +2,9 @@
 
 Default run: hoist_over with CM (through the CLI, so the plan file is tested too), SM and
 NFM, and three_obstacles with CM; the rope layout twice (rope-aware and payload-only).
-``pytest -m slow`` adds the full matrix and determinism.
+The plans are also shown to be time-optimal (T within 1 % of the optima documented in
+docs/PLANNING.md, below the guess's T) and the program's cost to be the paper's
+T + lambda * integral |snap|^2. ``pytest -m slow`` adds the full matrix and determinism.
 """
 
 from __future__ import annotations
