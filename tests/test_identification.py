@@ -95,9 +95,9 @@ def check_against_truth(excited, identified_path: Path) -> dict:
 # Measured on these logs: dry functions within 0.15 % RMS, viscous within 0.7 % (the exact
 # figures move a little with the closed loop's gains and integrator). The tolerances
 # (5 % RMS dry, 10 % viscous) are far above that; the guards below also catch a method that
-# got worse: fitting right through the smoothed break-aways (no slip-mask erosion: x viscous
-# 4 %), a mass off by half (x dry 1.3 %), or the rope reaction left out of eqs. (1)-(2)
-# (x viscous 2.1 %, dry 0.5 %) all pass the tolerances but not the guards.
+# got worse: with M_x off by half the x dry error is 1.3 % and x viscous 3.7 %, with the rope
+# reaction left out of eq. (1) x dry 0.41 % (borderline) -- both pass the issue's
+# tolerances, not the guards. (The exact inverse of eqs. 1-3 is checked to 1e-9 N below.)
 TOLERANCE = {"dry": 0.05, "viscous": 0.10}
 GUARD = {"dry": 0.004, "viscous": 0.015}
 
