@@ -22,9 +22,10 @@ reject the swing force m_p g beta as a disturbance well below their bandwidth. T
 coefficients (the less damped direction), ``M`` the effective mass the axis force moves:
 ``J_x + m_t + m_r`` (x), ``J_y + m_t`` (y), ``m_p + J_l`` (hoist), as in eqs. (1)-(3).
 
-The real pole ``-sigma`` is also the slow "integral" mode that finishes a stuck axis's last
-millimetres against stiction: time constants 1/sigma are 1.3 s (x), 0.66 s (y) and 0.45 s
-(hoist) on the shared crane, inside the 3 s settling window.
+The real pole ``-sigma`` is the slow mode of the integral action (1/sigma = 1.3 s on x,
+0.66 s on y, 0.45 s on the hoist of the shared crane): how fast a slipping axis's residual
+error decays. Against stiction a stuck axis first waits until the integrator reaches the
+break-away force, then creeps (docs/SIMULATION.md, "Coming to rest").
 
 Deterministic and cheap (no simulation): the study and the tests simulate many runs.
 """
