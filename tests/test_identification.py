@@ -25,7 +25,7 @@ from drake_crane.identification.log import log_text, write_log
 from drake_crane.identification.motion import friction_forces
 from drake_crane.io import load_plan
 from drake_crane.scenario import load_scenario, polynomial
-from drake_crane.simulation import PIGains, simulate_plan
+from drake_crane.simulation import simulate_plan
 
 from identification_data import noisy, true_scenario
 
@@ -51,10 +51,7 @@ def excited(tmp_path_factory):
     true = true_scenario(prior)
     (folder / "true.yaml").write_text(true.source_text)
     plan = load_plan(folder / "excitation.npz")
-    # Feedforward from the plan's (prior) model, true friction. The fixed PIGains() values
-    # (not the crane's stiffer default gains) are the ones the guards below were measured with
-    # (with the default gains: hoist viscous 0.69 %, within the 10 %).
-    sim = simulate_plan(true, plan, PIGains())
+    sim = simulate_plan(true, plan)  # feedforward from the plan's (prior) model, true friction
     states, forces = noisy(sim.states, sim.forces, seed=7)
     write_log(folder / "log.csv", sim.t, states, forces)
     write_log(folder / "log_no_angles.csv", sim.t, states, forces, angles=False)
