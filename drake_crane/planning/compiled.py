@@ -26,7 +26,7 @@ from numba import njit
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
-_FD_FLOOR = np.array([0.1, 0.1, 1.0, 10.0, 100.0] * 3)  # as in PathEvaluator.evaluate
+_NO_JACOBIAN = np.empty((0, 0, 0))
 
 
 # -- second-order jets (value, first, second time derivative) on scalars -----------------
@@ -185,11 +185,15 @@ def _point_box(pt, lo, hi, n):
 
 
 @njit(cache=True)
-def _evaluate(Z, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los, his, mode, n_points,
-              row_sample, row_output, jacobian, rows, J):
-    """Rows (K, R) and, if ``jacobian``, J (K, R, 16) of the intervals with locals Z (K, 16)
-    (normalized y (12, axis-major), w (3), c)."""
-    K = Z.shape[0]
+def _evaluate(V, scale, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los, his, mode,
+              n_points, row_sample, row_output, jacobian, rows, J):
+    """Rows (K, R) and, if ``jacobian``, J (K, R, 16) of the intervals with locals
+    Z = V * scale (K, 16) (normalized y (12, axis-major), w (3), c); J is w.r.t. V."""
+    K = V.shape[0]
+    Z = np.empty((K, N_LOCAL))
+    for k in range(K):
+        for m in range(N_LOCAL):
+            Z[k, m] = V[k, m] * scale[m]
     S = sigmas.shape[0]
     n_box = los.shape[0]
     n_obs = n_box * (n_points if mode == 1 else 1)
@@ -280,7 +284,7 @@ def _evaluate(Z, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los, his, 
                     acc = 0.0
                     for q in range(15):
                         acc += dper[si, o, q] * dD[si, q, m]
-                    J[k, r, m] = acc
+                    J[k, r, m] = acc * scale[m]
 
 
 class CompiledPathEvaluator:
@@ -314,9 +318,15 @@ class CompiledPathEvaluator:
         Z[:, :12] = np.asarray(Y, float).reshape(K, 12)
         Z[:, 12:15] = W
         Z[:, 15] = c
-        rows = np.empty((K, self.n_rows))
-        J = np.empty((K, self.n_rows, N_LOCAL)) if jacobian else np.empty((0, 0, 0))
-        _evaluate(Z, float(h0), self._sigmas, self._crane, self._visc, self._dry, self._factors,
+        return self.evaluate_locals(Z, np.ones(N_LOCAL), h0, jacobian)
+
+    def evaluate_locals(self, V: np.ndarray, scale: np.ndarray, h0: float, jacobian: bool = True):
+        """The same for locals ``V * scale`` (V (K, 16) = [y (12, axis-major), w (3), c], e.g.
+        the optimizer's scaled variables), Jacobians w.r.t. V; one compiled call."""
+        V = np.ascontiguousarray(V, dtype=float).reshape(-1, N_LOCAL)
+        rows = np.empty((V.shape[0], self.n_rows))
+        J = np.empty((V.shape[0], self.n_rows, N_LOCAL)) if jacobian else _NO_JACOBIAN
+        _evaluate(V, scale, float(h0), self._sigmas, self._crane, self._visc, self._dry, self._factors,
                   self._v_eps, self._shift, self._los, self._his, self._mode, self._n_points,
                   self._row_sample, self._row_output, bool(jacobian), rows, J)
         return rows, (J if jacobian else None)

@@ -294,12 +294,7 @@ class TrajectoryProblem:
 
     def _compute(self, v: np.ndarray, m: int, jacobian: bool):
         """Rows (m, R) and Jacobians (m, R, 16) w.r.t. the scaled locals of m intervals."""
-        z = v.reshape(m, N_LOCAL) * self.col_scale
-        rows, J = self.compiled.evaluate(z[:, :12].reshape(m, 3, 4), z[:, 12:15], z[:, 15],
-                                         self.mesh.h0, jacobian=jacobian)
-        if J is not None:
-            J = J * self.col_scale
-        return rows, J
+        return self.compiled.evaluate_locals(v.reshape(m, N_LOCAL), self.col_scale, self.mesh.h0, jacobian)
 
     def _binding(self, mask: np.ndarray):
         stats = self.stats
