@@ -8,17 +8,19 @@ from __future__ import annotations
 
 from drake_crane.io import Plan
 
-_PLANS: dict[tuple[str, str], Plan] = {}
+_PLANS: dict[tuple, Plan] = {}
 
 
-def solved_plan(name: str, model: str) -> Plan:
-    """The verified plan of built-in scenario ``name`` with ``model`` (seed 0), solved once."""
+def solved_plan(name: str, model: str, friction_uncertainty: float = 0.0) -> Plan:
+    """The verified plan of built-in scenario ``name`` with ``model`` (seed 0), solved once;
+    robust to a dry-friction band ``friction_uncertainty`` if it is > 0."""
     from drake_crane.planning import plan_trajectory
     from drake_crane.scenario import load_scenario
 
-    key = (name, model)
+    key = (name, model) if friction_uncertainty == 0 else (name, model, float(friction_uncertainty))
     if key not in _PLANS:
-        result = plan_trajectory(load_scenario(name), model, seed=0, progress=None)
+        result = plan_trajectory(load_scenario(name), model, seed=0, progress=None,
+                                 friction_uncertainty=friction_uncertainty)
         assert result.success, result.summary()
         _PLANS[key] = result.plan
     return _PLANS[key]
