@@ -12,7 +12,8 @@ study's sweep (``runs`` simulations, dry friction perturbed 2 %..150 %, run i wi
 Writes ``tradeoff.csv`` (one row per plan), ``runs.csv`` (every run) and
 ``tradeoff.png``/``.svg`` (T against the collision rate among the runs with variation
 <= P, and among all runs; headroom plans beside them at their own T), and prints a table.
-Plans and gains are cached in OUT_DIR, so a second call only re-plots.
+Plans and gains are cached in OUT_DIR (a second call only re-simulates); ``--plot-only``
+redraws the figure from ``tradeoff.csv``.
 """
 
 from __future__ import annotations
@@ -73,7 +74,13 @@ def main() -> None:
     parser.add_argument("--headroom", default="0.25,0.5,0.75")
     parser.add_argument("--runs", type=int, default=75)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--plot-only", action="store_true", help="redraw the figure from OUT_DIR/tradeoff.csv")
     args = parser.parse_args()
+    if args.plot_only:
+        with open(args.out / "tradeoff.csv") as f:
+            plot([{k: (v if k in ("scenario", "kind") else float(v or "nan")) for k, v in r.items()}
+                  for r in csv.DictReader(f)], args.out)
+        return
     bands = [float(v) for v in args.uncertainty.split(",")]
     headrooms = [float(v) for v in args.headroom.split(",") if v]
     rows, runs = [], []
@@ -128,16 +135,18 @@ def plot(rows: list[dict], out: Path) -> None:
             if not sel:
                 continue
             T = [r["T"] for r in sel]
-            band = [100 * r["collisions_in_band"] / max(1, r["runs_in_band"]) for r in sel]
+            marker = "o" if kind == "uncertainty" else "s"
+            le30 = [100 * r["collisions_le_30"] / r["runs_le_30"] for r in sel]
             every = [100 * r["collisions_all"] / r["runs_all"] for r in sel]
-            if kind == "uncertainty":
-                ax.plot(T, band, "o-", color=colour, label=f"{label}: runs with variation <= P")
-            else:
-                ax.plot(T, band, "s-", color=colour, label=f"{label}: runs with variation <= 30 %")
-            ax.plot(T, every, "--", marker="o" if kind == "uncertainty" else "s", color=colour, alpha=0.6,
-                    label=f"{label}: all runs (2..150 %)")
+            if kind == "uncertainty":  # P = 0 has no run inside its band: not drawn
+                band = [100 * r["collisions_in_band"] / r["runs_in_band"] if r["runs_in_band"] else np.nan
+                        for r in sel]
+                ax.plot(T, band, marker + "-", color=colour, lw=2, label=f"{label}: runs with variation <= P")
+            ax.plot(T, le30, marker + ":", color=colour, label=f"{label}: runs with variation <= 30 %")
+            ax.plot(T, every, marker + "--", color=colour, alpha=0.6, label=f"{label}: all runs (2..150 %)")
+            offset = (-14, 6) if kind == "uncertainty" else (5, -12)
             for r, y in zip(sel, every):
-                ax.annotate(f"{r['value']:g}", (r["T"], y), textcoords="offset points", xytext=(4, 4),
+                ax.annotate(f"{r['value']:g}", (r["T"], y), textcoords="offset points", xytext=offset,
                             fontsize=8, color=colour)
         ax.set_title(name)
         ax.set_xlabel("T of the CM plan [s]")

@@ -2,6 +2,11 @@
 the default gains on cranes whose dry friction is anywhere within +-30 % of the model's,
 never collides and comes to rest; the time-optimal plan collides on the same cranes.
 
+Coming to rest: with the paper's PI an axis that stuck short of the reference creeps the
+last fraction of a millimetre after the 3 s window on some band corners (docs/SIMULATION.md,
+"Coming to rest"), so the paper's PI must end at rest or creeping within 1 mm of the goal
+reference, and with the 1 mm integrator hold (``rest_hold``) at rest.
+
 The cranes: the simulator's seeded perturbations (``--friction-variation v --seed s``,
 random smooth profiles) at variations and seeds the study does not use, and band shapes of
 another family: every dry function scaled by a constant near 1 +- 0.3, different per
@@ -46,8 +51,8 @@ def cranes(count: int, seed: int):
     return out
 
 
-def run(scenario, plan, case: dict):
-    case = dict(case)
+def run(scenario, plan, case: dict, **options):
+    case = dict(case, **options)
     if "factors" in case:
         case["friction"] = constant_band(scenario, case.pop("factors"))
     return simulate_plan(scenario, plan, **case).metrics
@@ -60,9 +65,14 @@ def check_robust(name: str, planned, count: int, seed: int) -> None:
     failures = []
     for label, case in cranes(count, seed):
         m = run(scenario, robust, case)
-        if m["collisions"]["any"] or m["stop_time"]["crane"] is None:
-            failures.append(f"{label}: collision {m['collisions']['any']}, stop time {m['stop_time']['crane']}, "
-                            f"max tracking error {m['tracking']['max'] * 1000:.1f} mm")
+        rest = m["rest"]
+        off = max(abs(a["final_error"]) for a in rest["axes"].values())
+        if m["collisions"]["any"] or rest["state"] not in ("at rest", "creeping") or off > 1e-3:
+            failures.append(f"{label}: collision {m['collisions']['any']}, {rest['state']} {off * 1000:.2f} mm "
+                            f"off, max tracking error {m['tracking']['max'] * 1000:.1f} mm")
+        held = run(scenario, robust, case, rest_hold=1e-3)
+        if held["collisions"]["any"] or held["rest"]["state"] != "at rest":
+            failures.append(f"{label}, 1 mm hold: collision {held['collisions']['any']}, {held['rest']['state']}")
     assert not failures, "\n".join(failures)
     # The same cranes put the time-optimal plan into the obstacles: the cases have teeth.
     nominal = planned(name, "CM")
