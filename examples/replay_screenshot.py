@@ -4,13 +4,18 @@
     python examples/replay_screenshot.py --pairs cm.npz:cm_sim.npz sm.npz:sm_sim.npz \
         nfm.npz:nfm_sim.npz -o docs/images/replay.png --time 2.5
 
-``--pairs`` shows each plan (named by its model) with its own simulation. Needs the Debian
+``--pairs`` shows each plan (named by its model) with its own simulation. ``--study DIR
+--worst N`` shows what ``drake-crane view DIR --worst N`` shows (the N worst sweep runs,
+re-simulated, below the nominal runs). Needs the Debian
 package ``chromium`` (``apt-get install -y chromium``). ``--demo`` uses the test
 trajectory of ``tests/crane_test_data.py`` on ``hoist_over`` instead of files.
 
 ``docs/images/replay.png``: ``drake-crane plan three_obstacles --model M -o m.npz`` and
 ``drake-crane simulate three_obstacles m.npz -o m_sim.npz`` for M in CM, SM, NFM, then the
 ``--pairs`` line above (t = 2.5 s: the NFM plan's run is inside wall_b, which is red).
+
+``docs/images/worst_runs.png``: ``drake-crane study hoist_over --runs 4 -o study``, then
+``--study study --worst 3 -o docs/images/worst_runs.png --time 1.6``.
 """
 
 from __future__ import annotations
@@ -49,7 +54,23 @@ def main() -> None:
     parser.add_argument("--time", type=float, default=1.1, help="scene time shown [s]")
     parser.add_argument("--demo", action="store_true", help="use the test trajectory on hoist_over")
     parser.add_argument("--pairs", nargs="+", metavar="PLAN:SIM", help="plans with their simulations")
+    parser.add_argument("--study", metavar="DIR", help="a study folder: its worst runs beside the nominal runs")
+    parser.add_argument("--worst", type=int, default=3, metavar="N", help="with --study: how many (default 3)")
     args = parser.parse_args()
+    if args.study:
+        from drake_crane.visualization import replay_panels, write_html
+        from drake_crane.visualization.study_files import read_study
+        from drake_crane.visualization.worst_runs import resimulate_worst, study_panels
+
+        study = read_study(args.study)
+        panels = study_panels(study, resimulate_worst(study, args.worst))
+        with tempfile.TemporaryDirectory() as folder:
+            html = write_html(Path(folder) / "worst.html", lambda m: replay_panels(
+                m, study.scenario, panels, columns=len(study.nominal), autoplay=False, show_time=args.time))
+            Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+            screenshot(html, Path(args.output))
+        print(f"wrote {args.output}")
+        return
     if args.demo:
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
         from crane_test_data import make_plan, make_simulation
