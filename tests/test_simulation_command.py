@@ -51,6 +51,8 @@ def test_failed_plan_needs_force(tmp_path, capsys):
     (["--friction-variation", "1.7"], "--friction-variation"),
     (["--friction-variation", "nan"], "--friction-variation"),
     (["--gains", "/nonexistent/gains.json"], "no such gains file"),
+    (["--rest-hold", "-0.001"], "--rest-hold"),
+    (["--rest-hold", "nan"], "--rest-hold"),
 ])
 def test_user_errors_exit_2(plan_file, tmp_path, capsys, extra, message):
     assert main(["simulate", "hoist_over", str(plan_file), "-o", str(tmp_path / "s.npz"), *extra]) == 2
