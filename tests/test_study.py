@@ -206,3 +206,27 @@ def test_trajectory_figure_marks_the_metrics_collisions():
     sim = simulate_plan(scenario, make_plan(scenario, duration=2.0), settle=0.2)  # straight through the wall
     hit = colliding_samples(scenario, sim.states, sim.payload)
     assert hit.sum() == sim.metrics["collisions"]["rope"]["samples"] > 0
+
+
+def test_report_splits_collisions_at_the_planned_friction_band(reduced_study, tmp_path):
+    """With plans made for a band P > 0 the report records P and splits each model's
+    collisions into runs with variation <= P and > P (counted here from the records)."""
+    import dataclasses
+
+    from drake_crane.io import versions
+    from drake_crane.report import write_study_report
+    from drake_crane.study import Variant
+
+    study, _ = reduced_study
+    p = 0.9
+    variant = Variant("hoist_over", "friction_uncertainty_0.9", {"friction_uncertainty": p}, study.scenario, p)
+    report = write_study_report(tmp_path, [dataclasses.replace(study, variant=variant)], total_wall_time=1.0,
+                                versions=versions()).read_text()
+    assert "friction uncertainty P = 0.9" in report and "Collision rate split at" in report
+    for m in MODELS:
+        rows = [r for r in study.records if r["model"] == m]
+        low = [r["collision"] for r in rows if r["variation"] <= p]
+        high = [r["collision"] for r in rows if r["variation"] > p]
+        assert f"| {m} | {sum(low)} of {len(low)} (" in report and f"| {sum(high)} of {len(high)} (" in report
+    plain = write_study_report(tmp_path, [study], total_wall_time=1.0, versions=versions()).read_text()
+    assert "Collision rate split" not in plain and "friction uncertainty P = 0)" in plain

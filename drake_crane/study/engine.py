@@ -42,7 +42,7 @@ def dask_client(jobs: int | None = None, scheduler: str | None = None) -> Iterat
     handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
     try:
         cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.ERROR,
+                                           dashboard_address=":0", silence_logs=logging.ERROR,
                                            memory_limit=0)
     finally:
         if handler is not None:
