@@ -5,8 +5,8 @@ Usage::
     python examples/benchmarks/study_benchmark.py [OUT_DIR] [--runs 75] [--jobs N]
 
 Runs ``drake-crane study`` (planning, PI tuning, nominal runs, sweep, figures, report) and
-prints the wall time of each phase per scenario and the total, read from the study's own
-``summary.json``.
+prints the total wall time and, per scenario, the compute time of each phase summed over the
+Dask tasks (phases of different scenarios overlap), read from the study's own ``summary.json``.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def run(out: Path, runs: int, jobs: int | None) -> None:
     summary = json.loads((out / "summary.json").read_text())
     print(f"\nfull study, {runs} runs per model, {jobs or os.cpu_count()} workers, "
           f"{os.cpu_count()} cores")
-    print(f"{'scenario':<16} {'planning':>9} {'tuning':>8} {'nominal':>8} {'sweep':>7}   [s]")
+    print(f"{'scenario':<16} {'planning':>9} {'tuning':>8} {'nominal':>8} {'sweep':>7}   [task s]")
     for name, s in summary["scenarios"].items():
         w = s["wall_time"]
         print(f"{name:<16} {w['planning']:9.1f} {w['tuning']:8.1f} {w['nominal']:8.1f} {w['sweep']:7.1f}")

@@ -6,6 +6,7 @@ Usage::
     python examples/benchmarks/study_map_benchmark.py [OUT_DIR]
         [--values 1,1.25,1.5,2] [--runs 75] [--scenarios three_obstacles hoist_over] [--jobs 2]
         [--speedup-values 1] [--speedup-runs 75] [--speedup-scenarios hoist_over] [--no-speedup]
+        [--sweep-speedup VARIANT_FOLDER --sweep-runs 10]
 
 1. The map: ``drake-crane study SCENARIOS --vary force_scale=VALUES --runs RUNS --jobs JOBS``
    (default: the issue's full map, both shared scenarios x 4 force scales x 3 models x 75
@@ -13,6 +14,9 @@ Usage::
 2. The speed-up: the same kind of study (``--speedup-*``: by default one scenario, one force
    scale) run with 1 and then 2 workers, back to back in fresh folders; prints both wall times
    and their ratio. (Timings on a shared machine are noisy: compare ratios from one run.)
+3. ``--sweep-speedup FOLDER``: only the sweep phase, on the plans and gains of a finished
+   variant folder (e.g. ``OUT/map/hoist_over/force_scale_2``), with 1 and then 2 workers
+   (``drake_crane.study.run_sweep``, ``--sweep-runs`` runs per model); skips steps 1 and 2.
 """
 
 from __future__ import annotations
@@ -54,6 +58,23 @@ def print_map(claims_csv: Path) -> None:
         print(f"  {r['scenario']} force_scale {r['value']} claim {r['claim']} ({r['verdict']}): {r['numbers']}")
 
 
+def sweep_speedup(folder: Path, runs: int) -> None:
+    from drake_crane.scenario import load_scenario
+    from drake_crane.simulation.controller import PIGains
+    from drake_crane.study import run_sweep
+
+    scenario = load_scenario(folder / "scenario.yaml")
+    plans = {m: folder / f"plan_{m}.npz" for m in ("CM", "SM", "NFM")}
+    gains = PIGains.load(folder / "gains.json")
+    walls = {}
+    for jobs in (1, 2):
+        began = time.perf_counter()
+        run_sweep(scenario, plans, gains, runs, jobs=jobs, progress=False)
+        walls[jobs] = time.perf_counter() - began
+    print(f"sweep speed-up ({folder}, {3 * runs} runs, cluster start included): 1 worker {walls[1]:.1f} s, "
+          f"2 workers {walls[2]:.1f} s, speed-up {walls[1] / walls[2]:.2f}x")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("out", nargs="?", help="output folder (default: a temporary folder)")
@@ -65,7 +86,12 @@ def main() -> None:
     parser.add_argument("--speedup-runs", type=int, default=75)
     parser.add_argument("--speedup-scenarios", nargs="+", default=["hoist_over"])
     parser.add_argument("--no-speedup", action="store_true")
+    parser.add_argument("--sweep-speedup", type=Path, metavar="VARIANT_FOLDER")
+    parser.add_argument("--sweep-runs", type=int, default=10)
     args = parser.parse_args()
+    if args.sweep_speedup:
+        sweep_speedup(args.sweep_speedup, args.sweep_runs)
+        return
     root = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="drake_crane_map_"))
     wall = study(root / "map", args.scenarios, args.values, args.runs, args.jobs)
     n = len(args.scenarios) * len(args.values.split(","))
