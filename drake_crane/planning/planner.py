@@ -33,7 +33,7 @@ from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
 from .evaluator import PathEvaluator, PathSpec
 from .initial_guess import Guess, GuessFailed, make_initial_guess
-from .precheck import MAX_FRICTION_UNCERTAINTY, check_band_feasibility, check_boundary_feasibility
+from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
 from .problem import Mesh, SolveOutput, Trajectory, TrajectoryProblem, screen_rows
 from .recheck import RecheckReport, recheck
 
@@ -119,6 +119,23 @@ def knot_forces(scenario: Scenario, model, traj: Trajectory, v_eps: float):
     return fm.state, fm.forces
 
 
+def path_spec(spec: PathSpec | None = None, *, force_headroom: float = 0.0,
+              friction_uncertainty: float = 0.0) -> PathSpec:
+    """``spec`` (default :class:`PathSpec`) with a force headroom [N] and a dry-friction band P
+    applied, as :func:`plan_trajectory` plans with them; ``ValueError`` for values out of range."""
+    spec = spec or PathSpec()
+    if not (np.isfinite(force_headroom) and force_headroom >= 0.0):
+        raise ValueError(f"force_headroom must be a finite number >= 0 N, got {force_headroom}")
+    if not (np.isfinite(friction_uncertainty) and 0.0 <= friction_uncertainty < MAX_FRICTION_UNCERTAINTY):
+        raise ValueError(f"friction_uncertainty must be in [0, {MAX_FRICTION_UNCERTAINTY:g}), "
+                         f"got {friction_uncertainty}")
+    if force_headroom > 0.0:
+        spec = dataclasses.replace(spec, force_backoff=spec.force_backoff + float(force_headroom))
+    if friction_uncertainty > 0.0:
+        spec = dataclasses.replace(spec, friction_uncertainty=float(friction_uncertainty))
+    return spec
+
+
 def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", seed: int = 0, *,
                     progress=print, solver: str = "ipopt", options: dict | None = None,
                     spec: PathSpec | None = None, v_eps: float = DEFAULT_V_EPS,
@@ -143,28 +160,19 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
 
     ``progress`` receives one-line status messages (``None`` for silence). Raises
     :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists and
-    :class:`~drake_crane.errors.PlanningFailed` when the limits are infeasible at the goal;
+    :class:`~drake_crane.errors.PlanningFailed` when the limits are infeasible at the start or
+    goal or for the friction band (:func:`~drake_crane.planning.precheck.check_feasibility`);
     a failed optimization or re-check is reported through ``PlanResult.success``.
     """
     say = progress or (lambda *_: None)
     model = FrictionModel.parse(model)
     laws = friction_laws(scenario, model)
-    spec = spec or PathSpec()
-    if not (np.isfinite(force_headroom) and force_headroom >= 0.0):
-        raise ValueError(f"force_headroom must be a finite number >= 0 N, got {force_headroom}")
-    if not (np.isfinite(friction_uncertainty) and 0.0 <= friction_uncertainty < MAX_FRICTION_UNCERTAINTY):
-        raise ValueError(f"friction_uncertainty must be in [0, {MAX_FRICTION_UNCERTAINTY:g}), "
-                         f"got {friction_uncertainty}")
-    if force_headroom > 0.0:
-        spec = dataclasses.replace(spec, force_backoff=spec.force_backoff + float(force_headroom))
-    if friction_uncertainty > 0.0:
-        spec = dataclasses.replace(spec, friction_uncertainty=float(friction_uncertainty))
+    spec = path_spec(spec, force_headroom=force_headroom, friction_uncertainty=friction_uncertainty)
     scales = DEFAULT_SCALES if scales is None else np.asarray(scales, float)
     t_start = time.perf_counter()
     # Infeasible on the way (the friction band eats the force range) or at the fixed start and
     # goal knots (e.g. no force room for the dry friction): fail now, not after minutes.
-    check_band_feasibility(scenario, laws, spec)
-    check_boundary_feasibility(PathEvaluator(scenario, laws, v_eps, spec))
+    check_feasibility(scenario, laws, spec, v_eps)
     if guess is None:
         guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say)
     dt = scenario.planner.dt
@@ -276,4 +284,4 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                       logs=logs)
 
 
-__all__ = ["PlanResult", "plan_trajectory", "GuessFailed", "resample", "guess_on_mesh"]
+__all__ = ["PlanResult", "path_spec", "plan_trajectory", "GuessFailed", "resample", "guess_on_mesh"]

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PlanningFailed
-from ..friction import FrictionLaws
+from ..friction import DEFAULT_V_EPS, FrictionLaws
 from ..scenario import Scenario
 from .evaluator import PathEvaluator, PathSpec
 
@@ -118,3 +118,11 @@ def check_boundary_feasibility(evaluator: PathEvaluator) -> None:
             "infeasible limits, found before optimization (solver status: not started): the "
             "planner's constraints are violated at the fixed start or goal knot, so no trajectory can "
             "satisfy them; widen the limits. Violated: " + "; ".join(problems))
+
+
+def check_feasibility(scenario: Scenario, laws: FrictionLaws, spec: PathSpec,
+                      v_eps: float = DEFAULT_V_EPS) -> None:
+    """Both certificates, as :func:`~drake_crane.planning.plan_trajectory` runs them before its
+    guess: the friction band on the way, then the fixed start and goal knots."""
+    check_band_feasibility(scenario, laws, spec)
+    check_boundary_feasibility(PathEvaluator(scenario, laws, v_eps, spec))

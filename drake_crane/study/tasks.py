@@ -40,14 +40,12 @@ def precheck(scenario: Scenario, model: str, force_headroom: float, friction_unc
     """Raise :class:`PlanningFailed` now (milliseconds, before any cluster starts) if the limits
     are infeasible for ``model`` at the fixed start/goal knots or for the friction band: the
     same pre-checks :func:`~drake_crane.planning.plan_trajectory` runs before its guess."""
-    from ..friction import DEFAULT_V_EPS, friction_laws
-    from ..planning.evaluator import PathEvaluator, PathSpec
-    from ..planning.precheck import check_band_feasibility, check_boundary_feasibility
+    from ..friction import friction_laws
+    from ..planning.planner import path_spec
+    from ..planning.precheck import check_feasibility
 
-    laws = friction_laws(scenario, model)
-    spec = PathSpec(force_backoff=PathSpec().force_backoff + force_headroom, friction_uncertainty=friction_uncertainty)
-    check_band_feasibility(scenario, laws, spec)
-    check_boundary_feasibility(PathEvaluator(scenario, laws, DEFAULT_V_EPS, spec))
+    check_feasibility(scenario, friction_laws(scenario, model),
+                      path_spec(force_headroom=force_headroom, friction_uncertainty=friction_uncertainty))
 
 
 def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
