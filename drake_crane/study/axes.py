@@ -117,6 +117,12 @@ class Variant:
     extras: dict = field(default_factory=dict)
 
     @property
+    def label(self) -> str:
+        """The name progress lines use: the folder, or the scenario's name when the results go
+        straight into the output folder (``drake-crane run``)."""
+        return self.folder if self.folder not in ("", ".") else (self.scenario.name or self.scenario_key)
+
+    @property
     def axis_label(self) -> str:
         return ";".join(self.values) if self.values else ""
 

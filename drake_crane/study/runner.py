@@ -204,21 +204,21 @@ class _Session:
         v = self.owner[future]
         if v.folder not in self.failed:
             self.failed[v.folder] = str(error)
-            self.message(f"[{v.folder}] no results: {error}")
+            self.message(f"[{v.label}] no results: {error}")
             self.client.cancel([f for f, owner in self.owner.items() if owner is v and not f.done()])
         return True
 
     def _plan_done(self, v: Variant, path: Path, r: dict) -> None:
         write_bytes_atomic(path, r["file"])
         self._spent(v, "planning", r["elapsed"])
-        self.message(f"[{v.folder}] {r['model']}: T = {r['T']:.3f} s, solve {r['solve_time']:.1f} s")
+        self.message(f"[{v.label}] {r['model']}: T = {r['T']:.3f} s, solve {r['solve_time']:.1f} s")
 
     def _tuning_done(self, v: Variant, r: TuningResult) -> None:
         folder = self.out / v.folder
         save_gains(folder / "gains.json", r)
         save_tuning(folder / "tuning.json", r)
         self._spent(v, "tuning", r.wall_time)
-        self.message(f"[{v.folder}] gains: {r.describe()}")
+        self.message(f"[{v.label}] gains: {r.describe()}")
 
     def _nominal_done(self, v: Variant, path: Path, r: dict) -> None:
         write_bytes_atomic(path, r["file"])
