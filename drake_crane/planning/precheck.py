@@ -1,12 +1,12 @@
 """Cheap feasibility pre-check of the NLP, before the initial guess and the solver.
 
 The start and goal knots are fixed by the boundary conditions (rest at start and goal, zero
-snap in the last interval), so the path rows there are known before any optimization. If
-one of them violates its bounds the NLP is infeasible whatever the solver does; IPOPT
-would only find that out after minutes ("Local infeasibility"). The typical case is an actuator force range with no room for the dry friction at rest: the
-force rows use a conservative friction sign near zero speed (see
-:class:`~drake_crane.planning.evaluator.PathEvaluator`), so at rest each axis needs its
-holding force plus and minus the dry friction inside its limits.
+snap in the last interval), so the path rows there are known before any optimization. If one
+of them violates its bounds the NLP is infeasible whatever the solver does; IPOPT would only
+find that out after minutes ("Local infeasibility"). The typical case is an actuator force
+range with no room for the dry friction at rest: the force rows use a conservative friction
+sign near zero speed (see :class:`~drake_crane.planning.evaluator.PathEvaluator`), so at
+rest each axis needs its holding force plus and minus the dry friction inside its limits.
 
 With a dry-friction uncertainty P (robust plans) one more certificate is checked: a trolley
 whose real friction is higher than planned may stick anywhere on its way, and must then be
