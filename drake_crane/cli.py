@@ -34,11 +34,19 @@ _seed = _integer_at_least(0, "non-negative")  # a random seed (numpy refuses neg
 _positive_int = _integer_at_least(1, "positive")  # a count, e.g. of parallel workers
 
 
-def _study_options(parser: argparse.ArgumentParser) -> None:
-    """Options ``run`` and ``study`` share (same planning and tuning procedure)."""
+def _planning_options(parser: argparse.ArgumentParser) -> None:
+    """Options of every command that plans (``plan``, ``run``, ``study``)."""
+    parser.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
+                        help="tighten every actuator-force limit by N newtons when planning, leaving control "
+                             "authority to the PI controllers (default 0: time-optimal at the limits)")
     parser.add_argument("--friction-uncertainty", type=float, default=0.0, metavar="P",
                         help="plan robustly for a real dry friction anywhere within +-P of the model's "
                              "(0 <= P < 1.5, e.g. 0.3; default 0: the nominal model)")
+
+
+def _study_options(parser: argparse.ArgumentParser) -> None:
+    """Options ``run`` and ``study`` share (same planning and tuning procedure)."""
+    _planning_options(parser)
     parser.add_argument("--tuning-evaluations", type=int, default=120, metavar="N",
                         help="closed-loop runs of the PI tuning after the start (default 120)")
 
@@ -55,9 +63,6 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("-o", "--output", default="results", help="results folder (default: results)")
     run.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
     run.add_argument("--jobs", type=_positive_int, default=None, help="local Dask workers (default: all cores)")
-    run.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
-                     help="tighten every actuator-force limit by N newtons when planning, leaving control "
-                          "authority to the PI controllers (default 0: time-optimal at the limits)")
     _study_options(run)
     run.set_defaults(handler="drake_crane.study:run_main")
 
@@ -72,12 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
-    plan.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
-                      help="tighten every actuator-force limit by N newtons when planning, leaving control "
-                           "authority to the PI controllers (default 0: time-optimal at the limits)")
-    plan.add_argument("--friction-uncertainty", type=float, default=0.0, metavar="P",
-                      help="plan robustly for a real dry friction anywhere within +-P of the model's "
-                           "(0 <= P < 1.5, e.g. 0.3; default 0: the nominal model)")
+    _planning_options(plan)
     plan.set_defaults(handler="drake_crane.planning.command:run_plan")
 
     sim = sub.add_parser("simulate", help="simulate a plan in the closed loop with stick-slip friction")
@@ -126,9 +126,6 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("--jobs", type=_positive_int, default=None,
                        help="local Dask worker processes (default: all cores)")
     study.add_argument("--seed", type=_seed, default=0, help="base seed")
-    study.add_argument("--force-headroom", type=float, default=0.0, metavar="N",
-                       help="tighten every actuator-force limit by N newtons when planning, leaving control "
-                            "authority to the PI controllers (default 0: time-optimal at the limits)")
     _study_options(study)
     study.add_argument("--vary", action="append", metavar="AXIS=V1,V2,...",
                        help="study every value of AXIS (repeat for a cartesian product); axes: "
