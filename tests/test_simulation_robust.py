@@ -23,7 +23,7 @@ import pytest
 
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
-from drake_crane.simulation.stick_slip import SimAxisFriction, SimFrictionLaws
+from drake_crane.simulation.friction_law import SimAxisFriction, SimFrictionLaws
 from drake_crane.simulation.uncertainty import simulator_friction
 
 P = 0.3

@@ -14,8 +14,8 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_crane.dynamics import accelerations, rest_state
 from drake_crane.friction import friction_laws
 from drake_crane.scenario import load_scenario
-from drake_crane.simulation.stick_slip import (SLIP_NEG, SLIP_POS, STUCK, FrictionLawSystem,
-                                               SimFrictionLaws, StickSlipCranePlant,
+from drake_crane.simulation.friction_law import FrictionLawSystem, SimFrictionLaws
+from drake_crane.simulation.stick_slip import (SLIP_NEG, SLIP_POS, STUCK, StickSlipCranePlant,
                                                affine_accelerations, constrained_dynamics,
                                                resolve_modes)
 
@@ -108,6 +108,25 @@ def test_law_block_is_the_exact_cm_law():
         for k, axis in enumerate(cm.axes):
             p, v = x[2 * k], x[2 * k + 1]
             assert out[4 * k + 3] == pytest.approx(axis.exact(p, v), abs=1e-12)  # v < 0
+
+
+@pytest.mark.parametrize("variation, seed", [(0.3, 1), (1.2, 7)])
+def test_law_block_is_the_perturbed_law(variation, seed):
+    """The compiled block computes exactly ``SimFrictionLaws.law_vector`` for perturbed dry
+    functions too (Chebyshev profile, clamp at 0, positions beyond the travel range)."""
+    from drake_crane.simulation.uncertainty import simulator_friction
+
+    laws = simulator_friction(SCENARIO, variation, seed)
+    assert laws != LAWS
+    system = FrictionLawSystem(laws)
+    ctx = system.CreateDefaultContext()
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        x = rest_state([0.0, 0.0, -0.5])
+        x[[0, 2, 4]] = rng.uniform([-0.2, -0.2, 0.05], [0.8, 0.9, 1.0])  # also outside the rails
+        x[[1, 3, 5]] = rng.uniform(-0.3, 0.3, 3)
+        system.GetInputPort("state").FixValue(ctx, x)
+        np.testing.assert_array_equal(system.GetOutputPort("friction_law").Eval(ctx), laws.law_vector(x))
 
 
 def test_stuck_friction_zeroes_stuck_accelerations_exactly():

@@ -7,7 +7,7 @@ Python API::
     sim = simulate_plan(scenario, plan, gains=None, friction_variation=0.0, seed=0)
     sim.metrics["max_tracking_error"]
 
-Modules: ``stick_slip`` (friction law block, stick-slip plant), ``controller`` (PI +
+Modules: ``friction_law`` (the friction law and its block), ``stick_slip`` (stick-slip plant), ``controller`` (PI +
 anti-windup, gains), ``feedforward`` (plan -> reference and u_ff), ``uncertainty``
 (seeded friction perturbation), ``closed_loop`` (the one DiagramBuilder function and the
 runner), ``metrics``, ``command`` (``drake-crane simulate``), ``diagram`` (Graphviz).
@@ -18,7 +18,8 @@ from .closed_loop import (ACCURACY, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISO
 from .controller import AxisGains, PIController, PIGains
 from .feedforward import FeedforwardSource
 from .metrics import compute_metrics
-from .stick_slip import FrictionLawSystem, SimFrictionLaws, StickSlipCranePlant
+from .friction_law import FrictionLawSystem, SimFrictionLaws
+from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
 
 __all__ = ["ACCURACY", "MAX_STEP", "SAMPLE_PERIOD", "SETTLE", "WITNESS_ISOLATION", "AxisGains", "ClosedLoop",

@@ -64,7 +64,8 @@ from .controller import PIController, PIGains, RestHold
 from .default_gains import RULE, default_gains
 from .feedforward import FeedforwardSource, plan_exact_rope_reaction, plan_v_eps
 from .metrics import compute_metrics
-from .stick_slip import FrictionLawSystem, SimFrictionLaws, StickSlipCranePlant
+from .friction_law import FrictionLawSystem, SimFrictionLaws
+from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
 
 SETTLE = 3.0  # settling horizon after the plan's end [s]

@@ -43,8 +43,9 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
-from ..geometry import box_bounds, rope_points
+from ..geometry import box_bounds
 from ..scenario import Scenario
 
 ROPE_SAMPLES = 50
@@ -69,6 +70,35 @@ def signed_distance(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.nd
     return np.where(worst > 0.0, outside, worst)
 
 
+@njit(cache=True)
+def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.ndarray,
+                              lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per sample, the smallest :func:`signed_distance` of the rope points
+    ``(1 - w_j) trolley + w_j payload`` (``geometry.rope_points``) to the box [lo, hi]: the
+    same operations per point, without the (M, R, 3) temporaries (compiled; the rope
+    check was half of the metrics' time)."""
+    out = np.empty(trolley.shape[0])
+    for i in range(trolley.shape[0]):
+        best = np.inf
+        for j in range(w.shape[0]):
+            a, b = 1.0 - w[j], w[j]
+            x = a * trolley[i, 0] + b * payload[i, 0]
+            y = a * trolley[i, 1] + b * payload[i, 1]
+            z = a * trolley[i, 2] + b * payload[i, 2]
+            dx = max(lo[0] - x, x - hi[0])
+            dy = max(lo[1] - y, y - hi[1])
+            dz = max(lo[2] - z, z - hi[2])
+            worst = max(max(dx, dy), dz)
+            if worst > 0.0:
+                ox, oy, oz = max(dx, 0.0), max(dy, 0.0), max(dz, 0.0)
+                d = np.sqrt(ox * ox + oy * oy + oz * oz)
+            else:
+                d = worst
+            best = min(best, d)
+        out[i] = best
+    return out
+
+
 def _collision_summary(t: np.ndarray, signed: np.ndarray) -> dict:
     """``signed``: (M,) smallest signed distance per sample."""
     inside = signed < 0.0
@@ -83,11 +113,12 @@ def box_clearances(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
     """Per obstacle: (name, payload signed distance (M,), smallest rope signed distance (M,))
     [m], the rope sampled at ``rope_samples`` points from trolley to payload (both included)."""
     trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=-1)
-    rope = rope_points(trolley, payload, rope_samples)  # (M, R, 3)
+    payload = np.ascontiguousarray(payload, dtype=float)
+    w = np.linspace(0.0, 1.0, rope_samples)  # the rope_points weights
     for i, box in enumerate(scenario.obstacles):
-        lo, hi = box_bounds(box)
+        lo, hi = (np.asarray(b, dtype=float) for b in box_bounds(box))
         yield (box.name or f"box_{i}", signed_distance(payload, lo, hi),
-               signed_distance(rope, lo, hi).min(axis=1))
+               _rope_min_signed_distance(trolley, payload, w, lo, hi))
 
 
 def collisions(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,

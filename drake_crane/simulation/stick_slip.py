@@ -1,5 +1,5 @@
-"""True stick-slip friction for the simulator (no ``tanh``): the friction law block and the
-hybrid crane plant that owns the per-axis stick/slip mode.
+"""True stick-slip friction for the simulator (no ``tanh``): the hybrid crane plant that owns
+the per-axis stick/slip mode (the friction law it applies is ``friction_law.py``).
 
 Why the mode lives in the plant
   When an axis sticks, its velocity must be set to exactly zero, and Drake lets an event
@@ -8,8 +8,8 @@ Why the mode lives in the plant
   ``SLIP_NEG = -1``), the witness functions and the reset. The stiction force of a stuck
   axis is a constraint (reaction) force: the plant solves for it. The friction *law*
   (viscous and dry terms, the position- and direction-dependent dry bounds) stays its own
-  block, :class:`FrictionLawSystem`, so that the simulated law can be swapped (nominal CM,
-  perturbed CM, ...) without touching the plant.
+  block, :class:`~.friction_law.FrictionLawSystem`, so that the simulated law can be
+  swapped (nominal CM, perturbed CM, ...) without touching the plant.
 
 Mode logic (per axis k with velocity v_k)
   * slipping + : friction ``f = D+ v + C_pos(x)``; switch condition ``v + eps_v`` (positive
@@ -40,164 +40,23 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 from numba import njit
-from pydrake.symbolic import Expression, MakeVectorVariable
-from pydrake.symbolic import max as smax
-from pydrake.symbolic import min as smin
-from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem,
-                                       UnrestrictedUpdateEvent, WitnessFunctionDirection)
-from pydrake.systems.primitives import SymbolicVectorSystem
+from pydrake.systems.framework import (BasicVector, EventStatus, LeafSystem, UnrestrictedUpdateEvent,
+                                       WitnessFunctionDirection)
 
 from ..dynamics import rest_state
-from ..friction import AxisLaw, FrictionLaws
 from ..scenario import Crane
 
 STUCK, SLIP_POS, SLIP_NEG = 0, 1, -1
 AXES = ("x", "y", "hoist")
 VELOCITY_INDEX = (1, 3, 5)  # x_t', y_t', L' in the 10-state
-POSITION_INDEX = (0, 2, 4)
 EPS_V = 1e-12  # [m/s] witness offset after a switch
 EPS_F = 1e-9  # [N] witness offset of the break-away bounds
 NO_MARGIN = 1e30  # margin reported for a slipping axis [N]
 _MODE_NAMES = {STUCK: "stuck", SLIP_POS: "slipping +", SLIP_NEG: "slipping -"}
-
-
-def _horner(coefficients: Sequence[float], x: float) -> float:
-    result = coefficients[-1]
-    for c in coefficients[-2::-1]:
-        result = result * x + c
-    return result
-
-
-@dataclass(frozen=True)
-class DryFunction:
-    """A dry-friction magnitude C(p) >= 0 [N] of the axis position p [m].
-
-    ``C(p) = max(0, poly(coefficients, p) * (1 + variation * r(xi)))`` with
-    ``r(xi) = sum_j shape[j] T_j(xi)`` (Chebyshev polynomials) of the normalized position
-    ``xi = clip((2 p - lo - hi) / (hi - lo), -1, 1)`` over the travel range [lo, hi]. With
-    ``variation = 0`` (the default) it is exactly the nominal polynomial (the clamp is
-    inactive on the travel range, where scenarios guarantee C >= 0). See ``uncertainty.py``.
-    """
-
-    coefficients: tuple[float, ...]
-    variation: float = 0.0
-    shape: tuple[float, ...] = ()
-    lo: float = 0.0
-    hi: float = 1.0
-
-    def factor(self, p: float) -> float:
-        """The multiplicative perturbation 1 + variation r(xi) (1 when nominal)."""
-        if self.variation == 0.0 or not self.shape:
-            return 1.0
-        xi = (2.0 * p - self.lo - self.hi) / (self.hi - self.lo) if self.hi > self.lo else 0.0
-        xi = min(1.0, max(-1.0, xi))
-        # Chebyshev recurrence T0 = 1, T1 = xi, T_{j+1} = 2 xi T_j - T_{j-1}.
-        t_prev, t_cur, r = 1.0, xi, self.shape[0]
-        for c in self.shape[1:]:
-            r += c * t_cur
-            t_prev, t_cur = t_cur, 2.0 * xi * t_cur - t_prev
-        return 1.0 + self.variation * r
-
-    def __call__(self, p: float) -> float:
-        value = _horner(self.coefficients, p)
-        if self.variation != 0.0:
-            value *= self.factor(p)
-        return max(0.0, value) if self.variation != 0.0 else value
-
-    def expression(self, p: Expression) -> Expression:
-        """The same function as a ``symbolic.Expression`` of ``p`` (evaluated in C++)."""
-        value = _horner([Expression(c) for c in self.coefficients], p)
-        if self.variation == 0.0 or not self.shape:
-            return value
-        if self.hi > self.lo:
-            xi = smin(Expression(1.0), smax(Expression(-1.0), (2.0 * p - self.lo - self.hi) / (self.hi - self.lo)))
-        else:
-            xi = Expression(0.0)
-        t_prev, t_cur, r = Expression(1.0), xi, Expression(self.shape[0])
-        for c in self.shape[1:]:
-            r = r + c * t_cur
-            t_prev, t_cur = t_cur, 2.0 * xi * t_cur - t_prev
-        return smax(Expression(0.0), value * (1.0 + self.variation * r))
-
-
-@dataclass(frozen=True)
-class SimAxisFriction:
-    """Friction law of one axis as the simulator uses it (exact sign, stick handled apart)."""
-
-    viscous_pos: float  # D+ [N s/m]
-    viscous_neg: float  # D- [N s/m]
-    dry_pos: DryFunction  # C_pos(p) [N], bound toward +
-    dry_neg: DryFunction  # C_neg(p) [N], bound toward -
-
-    @staticmethod
-    def from_axis_law(law: AxisLaw) -> "SimAxisFriction":
-        return SimAxisFriction(float(law.viscous_pos), float(law.viscous_neg),
-                               DryFunction(tuple(float(c) for c in law.dry_pos)),
-                               DryFunction(tuple(float(c) for c in law.dry_neg)))
-
-    def evaluate(self, p: float, v: float) -> tuple[float, float, float, float]:
-        """(C_pos, C_neg, f if slipping +, f if slipping -) [N] at position p, velocity v."""
-        c_pos, c_neg = self.dry_pos(p), self.dry_neg(p)
-        return c_pos, c_neg, self.viscous_pos * v + c_pos, self.viscous_neg * v - c_neg
-
-
-@dataclass(frozen=True)
-class SimFrictionLaws:
-    """The simulator's friction laws of X, Y and the hoist."""
-
-    x: SimAxisFriction
-    y: SimAxisFriction
-    hoist: SimAxisFriction
-
-    @property
-    def axes(self) -> tuple[SimAxisFriction, SimAxisFriction, SimAxisFriction]:
-        return self.x, self.y, self.hoist
-
-    @staticmethod
-    def from_laws(laws: FrictionLaws) -> "SimFrictionLaws":
-        return SimFrictionLaws(*(SimAxisFriction.from_axis_law(a) for a in laws.axes))
-
-    def law_vector(self, state: Sequence[float]) -> list[float]:
-        """The 12-vector of :class:`FrictionLawSystem` for a plant state."""
-        out: list[float] = []
-        for axis, i in zip(self.axes, POSITION_INDEX):
-            out.extend(axis.evaluate(state[i], state[i + 1]))
-        return out
-
-
-class FrictionLawSystem(Diagram):
-    """The friction law block (paper eqs. 6-10, exact sign).
-
-    Input ``state`` (10). Output ``friction_law`` (12): per axis (x, y, hoist)
-    ``[C_pos(p), C_neg(p), D+ v + C_pos(p), D- v - C_neg(p)]`` [N]: the break-away bounds
-    and the friction while slipping in + / - direction. Which applies is the plant's mode.
-    Inside: one ``SymbolicVectorSystem`` ("law") built from ``laws`` (C++ evaluation; the
-    same functions as :meth:`SimFrictionLaws.law_vector`, checked in the tests).
-    """
-
-    def __init__(self, laws: SimFrictionLaws):
-        super().__init__()
-        self.laws = laws
-        x = MakeVectorVariable(10, "x")
-        outputs = []
-        for axis, i in zip(laws.axes, POSITION_INDEX):
-            p, v = Expression(x[i]), Expression(x[i + 1])
-            c_pos, c_neg = axis.dry_pos.expression(p), axis.dry_neg.expression(p)
-            outputs.extend([c_pos, c_neg, axis.viscous_pos * v + c_pos, axis.viscous_neg * v - c_neg])
-        builder = DiagramBuilder()
-        # Drake's SymbolicVectorSystem needs a state to be simulated (its derivative calculation
-        # asserts non-empty dynamics), so the law carries one dummy state with zero derivative.
-        dummy = MakeVectorVariable(1, "unused")
-        law = builder.AddNamedSystem("law", SymbolicVectorSystem(
-            state=dummy, input=x, dynamics=np.array([Expression(0.0)]), output=np.array(outputs)))
-        builder.ExportInput(law.get_input_port(), "state")
-        builder.ExportOutput(law.get_output_port(), "friction_law")
-        builder.BuildInto(self)
 
 
 def _crane_constants(crane: Crane) -> tuple[float, float, float, float, float]:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..friction import friction_laws
 from ..scenario import Scenario
-from .stick_slip import DryFunction, SimAxisFriction, SimFrictionLaws
+from .friction_law import DryFunction, SimAxisFriction, SimFrictionLaws
 
 MAX_VARIATION = 1.5
 
