@@ -29,7 +29,6 @@ def add_plant_with_law(builder: DiagramBuilder, payload) -> StickSlipCranePlant:
     """The plant fed by its friction law (the nominal CM laws), added to ``builder``."""
     plant = builder.AddSystem(StickSlipCranePlant(CRANE, False, payload))
     law = builder.AddSystem(FrictionLawSystem(LAWS))
-    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
     return plant
 
@@ -86,15 +85,14 @@ def test_affine_accelerations_match_dynamics(values, exact):
 def test_law_block_is_the_exact_cm_law():
     """Slipping friction is eqs. 6-10 with the exact sign; bounds are C_pos, C_neg."""
     system = FrictionLawSystem(LAWS)
-    ctx = system.CreateDefaultContext()
+    law = system.GetOutputPort("friction_law").Eval(system.CreateDefaultContext())
     cm = friction_laws(SCENARIO, "CM")
     rng = np.random.default_rng(3)
     for _ in range(20):
         x = rest_state([0.0, 0.0, -0.5])
         x[[0, 2, 4]] = rng.uniform([0, 0, 0.15], [0.5, 0.6, 0.7])
         x[[1, 3, 5]] = rng.uniform(0.001, 0.3, 3)
-        system.GetInputPort("state").FixValue(ctx, x)
-        out = system.GetOutputPort("friction_law").Eval(ctx)
+        out = law.vector(x)
         np.testing.assert_allclose(out, LAWS.law_vector(x), rtol=0, atol=1e-12)
         for k, axis in enumerate(cm.axes):
             p, v = x[2 * k], x[2 * k + 1]
@@ -103,8 +101,7 @@ def test_law_block_is_the_exact_cm_law():
             assert out[4 * k + 1] == pytest.approx(c_neg, abs=1e-12)
             assert out[4 * k + 2] == pytest.approx(axis.exact(p, v), abs=1e-12)  # v > 0
         x[[1, 3, 5]] *= -1.0
-        system.GetInputPort("state").FixValue(ctx, x)
-        out = system.GetOutputPort("friction_law").Eval(ctx)
+        out = law.vector(x)
         for k, axis in enumerate(cm.axes):
             p, v = x[2 * k], x[2 * k + 1]
             assert out[4 * k + 3] == pytest.approx(axis.exact(p, v), abs=1e-12)  # v < 0
@@ -112,21 +109,21 @@ def test_law_block_is_the_exact_cm_law():
 
 @pytest.mark.parametrize("variation, seed", [(0.3, 1), (1.2, 7)])
 def test_law_block_is_the_perturbed_law(variation, seed):
-    """The compiled block computes exactly ``SimFrictionLaws.law_vector`` for perturbed dry
+    """The block's compiled law is exactly ``SimFrictionLaws.law_vector`` for perturbed dry
     functions too (Chebyshev profile, clamp at 0, positions beyond the travel range)."""
     from drake_crane.simulation.uncertainty import simulator_friction
 
     laws = simulator_friction(SCENARIO, variation, seed)
     assert laws != LAWS
     system = FrictionLawSystem(laws)
-    ctx = system.CreateDefaultContext()
+    law = system.GetOutputPort("friction_law").Eval(system.CreateDefaultContext())
+    assert law.laws is laws
     rng = np.random.default_rng(seed)
     for _ in range(50):
         x = rest_state([0.0, 0.0, -0.5])
         x[[0, 2, 4]] = rng.uniform([-0.2, -0.2, 0.05], [0.8, 0.9, 1.0])  # also outside the rails
         x[[1, 3, 5]] = rng.uniform(-0.3, 0.3, 3)
-        system.GetInputPort("state").FixValue(ctx, x)
-        np.testing.assert_array_equal(system.GetOutputPort("friction_law").Eval(ctx), laws.law_vector(x))
+        np.testing.assert_array_equal(law.vector(x), laws.law_vector(x))
 
 
 def test_stuck_friction_zeroes_stuck_accelerations_exactly():

@@ -163,7 +163,6 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("command"), saturation.get_input_port())
     builder.Connect(saturation.get_output_port(), plant.GetInputPort("actuation"))
-    builder.Connect(plant.GetOutputPort("state"), law.GetInputPort("state"))
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
     if meshcat is not None:
         from ..visualization import add_visualizer  # Meshcat only when asked for

@@ -18,6 +18,7 @@ from typing import Sequence
 
 import numpy as np
 from numba import njit
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from ..friction import AxisLaw, FrictionLaws
@@ -114,74 +115,102 @@ class SimFrictionLaws:
         return out
 
 
+# Packed law table: one row per dry function (x+, x-, y+, y-, hoist+, hoist-), columns
+# [coefficients (COEFFICIENTS, low to high order), variation, lo, hi, viscous, shape length,
+# shape (Chebyshev coefficients)].
+COEFFICIENTS = 5
+_VARIATION, _LO, _HI, _VISCOUS, _SHAPE_LENGTH, _SHAPE = range(COEFFICIENTS, COEFFICIENTS + 6)
+
+
 @njit(cache=True)
-def _dry(coefficients, variation, shape, lo, hi, p):
-    """:meth:`DryFunction.__call__` on arrays (the same operations in the same order)."""
-    value = coefficients[-1]
-    for j in range(coefficients.shape[0] - 2, -1, -1):
-        value = value * p + coefficients[j]
+def _dry(row, p):
+    """:meth:`DryFunction.__call__` on one packed row (the same operations in the same order)."""
+    value = row[COEFFICIENTS - 1]
+    for j in range(COEFFICIENTS - 2, -1, -1):
+        value = value * p + row[j]
+    variation = row[_VARIATION]
     if variation == 0.0:
         return value
-    if shape.shape[0] > 0:
+    n, lo, hi = int(row[_SHAPE_LENGTH]), row[_LO], row[_HI]
+    if n > 0:
         xi = (2.0 * p - lo - hi) / (hi - lo) if hi > lo else 0.0
         xi = min(1.0, max(-1.0, xi))
-        t_prev, t_cur, r = 1.0, xi, shape[0]
-        for j in range(1, shape.shape[0]):
-            r += shape[j] * t_cur
+        t_prev, t_cur, r = 1.0, xi, row[_SHAPE]
+        for j in range(1, n):
+            r += row[_SHAPE + j] * t_cur
             t_prev, t_cur = t_cur, 2.0 * xi * t_cur - t_prev
         value *= 1.0 + variation * r
     return max(0.0, value)
 
 
 @njit(cache=True)
-def _law_vector(state, coefficients, variation, shape, shape_length, lo, hi, viscous, out):
-    """:meth:`SimFrictionLaws.law_vector` into ``out`` (12,) (compiled: every derivative
-    evaluation of the closed loop needs it). Function i = 2 axis + (0: C_pos, 1: C_neg)."""
+def law_vector_into(state, table, out):
+    """:meth:`SimFrictionLaws.law_vector` into ``out`` (12,) from the packed ``table``
+    (compiled: the plant evaluates it at every derivative evaluation)."""
     for k in range(3):
         p, v = state[2 * k], state[2 * k + 1]
-        i, j = 2 * k, 2 * k + 1
-        c_pos = _dry(coefficients[i], variation[i], shape[i, :shape_length[i]], lo[i], hi[i], p)
-        c_neg = _dry(coefficients[j], variation[j], shape[j, :shape_length[j]], lo[j], hi[j], p)
+        c_pos, c_neg = _dry(table[2 * k], p), _dry(table[2 * k + 1], p)
         out[4 * k] = c_pos
         out[4 * k + 1] = c_neg
-        out[4 * k + 2] = viscous[i] * v + c_pos
-        out[4 * k + 3] = viscous[j] * v - c_neg
+        out[4 * k + 2] = table[2 * k, _VISCOUS] * v + c_pos
+        out[4 * k + 3] = table[2 * k + 1, _VISCOUS] * v - c_neg
+
+
+def pack(laws: SimFrictionLaws) -> np.ndarray:
+    """The packed (6, columns) table of ``laws`` for :func:`law_vector_into`."""
+    functions = [(f, v) for axis in laws.axes
+                 for f, v in ((axis.dry_pos, axis.viscous_pos), (axis.dry_neg, axis.viscous_neg))]
+    if any(len(f.coefficients) > COEFFICIENTS for f, _ in functions):
+        raise ValueError(f"dry-friction polynomials have at most {COEFFICIENTS} coefficients")
+    table = np.zeros((6, _SHAPE + max([len(f.shape) for f, _ in functions] + [1])))
+    for i, (f, viscous) in enumerate(functions):
+        # Zero-padded at the high end: Horner then starts with 0 * p + c_top, the same values.
+        table[i, :len(f.coefficients)] = f.coefficients
+        table[i, [_VARIATION, _LO, _HI, _VISCOUS, _SHAPE_LENGTH]] = (f.variation, f.lo, f.hi, viscous,
+                                                                      len(f.shape))
+        table[i, _SHAPE:_SHAPE + len(f.shape)] = f.shape
+    return table
+
+
+class CompiledFrictionLaw:
+    """A :class:`SimFrictionLaws` ready for compiled evaluation: the value of
+    :class:`FrictionLawSystem`'s output port, which the plant evaluates at its own state."""
+
+    def __init__(self, laws: SimFrictionLaws):
+        self.laws = laws
+        self.table = pack(laws)
+
+    def vector(self, state) -> np.ndarray:
+        """The 12-vector of the law at a plant ``state`` (see :class:`FrictionLawSystem`)."""
+        out = np.empty(12)
+        law_vector_into(np.ascontiguousarray(state, dtype=float), self.table, out)
+        return out
 
 
 class FrictionLawSystem(LeafSystem):
     """The friction law block (paper eqs. 6-10, exact sign).
 
-    Input ``state`` (10). Output ``friction_law`` (12): per axis (x, y, hoist)
-    ``[C_pos(p), C_neg(p), D+ v + C_pos(p), D- v - C_neg(p)]`` [N]: the break-away bounds
-    and the friction while slipping in + / - direction. Which applies is the plant's mode.
-    The output depends on the state input only (declared, so Drake recomputes it only when
-    the state changes) and is :meth:`SimFrictionLaws.law_vector`, evaluated by compiled code
-    (the same operations; checked in the tests).
+    Output ``friction_law`` (abstract): a :class:`CompiledFrictionLaw`, the law of every axis.
+    At a plant state it gives, per axis (x, y, hoist), the 4 values
+    ``[C_pos(p), C_neg(p), D+ v + C_pos(p), D- v - C_neg(p)]`` [N]: the break-away bounds and
+    the friction while slipping in + / - direction; which applies is the plant's mode.
+
+    Why an object and not these 12 values as a vector signal: the plant needs them at every
+    state it is evaluated at (each integrator stage, each witness evaluation), so a signal
+    computed by this block from the plant's state would cost a Drake evaluation of this
+    block per stage. Like SceneGraph's ``QueryObject``, which MultibodyPlant evaluates at its
+    own configuration, the law travels as a value the plant evaluates itself (compiled; the
+    same numbers as :meth:`SimFrictionLaws.law_vector`, checked in the tests). Swapping the
+    law (nominal CM, perturbed CM, identified, ...) is swapping this block's ``laws``; the
+    plant is unchanged.
     """
 
     def __init__(self, laws: SimFrictionLaws):
         super().__init__()
         self.laws = laws
-        functions = [f for axis in laws.axes for f in (axis.dry_pos, axis.dry_neg)]
-        width = max(len(f.coefficients) for f in functions)
-        # Zero-padded at the high end: Horner then starts with 0 * p + c_top, the same values.
-        self._coefficients = np.zeros((6, width))
-        for i, f in enumerate(functions):
-            self._coefficients[i, :len(f.coefficients)] = f.coefficients
-        self._shape = np.zeros((6, max([len(f.shape) for f in functions] + [1])))
-        self._shape_length = np.zeros(6, dtype=np.int64)
-        for i, f in enumerate(functions):
-            self._shape[i, :len(f.shape)] = f.shape
-            self._shape_length[i] = len(f.shape)
-        self._variation = np.array([f.variation for f in functions], dtype=float)
-        self._lo = np.array([f.lo for f in functions], dtype=float)
-        self._hi = np.array([f.hi for f in functions], dtype=float)
-        self._viscous = np.array([v for axis in laws.axes for v in (axis.viscous_pos, axis.viscous_neg)],
-                                 dtype=float)
-        self._state = self.DeclareVectorInputPort("state", 10)
-        self.DeclareVectorOutputPort("friction_law", 12, self._calc,
-                                     prerequisites_of_calc={self._state.ticket()})
+        self._law = CompiledFrictionLaw(laws)
+        self.DeclareAbstractOutputPort("friction_law", lambda: AbstractValue.Make(self._law), self._calc,
+                                       prerequisites_of_calc={self.nothing_ticket()})
 
     def _calc(self, context, output) -> None:
-        _law_vector(self._state.Eval(context), self._coefficients, self._variation, self._shape,
-                    self._shape_length, self._lo, self._hi, self._viscous, output.get_mutable_value())
+        output.set_value(self._law)

@@ -44,11 +44,13 @@ from typing import Sequence
 
 import numpy as np
 from numba import njit
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (BasicVector, EventStatus, LeafSystem, UnrestrictedUpdateEvent,
                                        WitnessFunctionDirection)
 
 from ..dynamics import rest_state
 from ..scenario import Crane
+from .friction_law import law_vector_into
 
 STUCK, SLIP_POS, SLIP_NEG = 0, 1, -1
 AXES = ("x", "y", "hoist")
@@ -132,7 +134,17 @@ def _solve3(a: float, c: float, d: float, e: float, f: float, g: float, h: float
 
 @njit(cache=True)
 def _resolved(constants: tuple[float, ...], state: np.ndarray, actuation: np.ndarray,
-              law: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool) -> np.ndarray:
+              table: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool) -> np.ndarray:
+    """:func:`_resolved_law` with the law evaluated at ``state`` from its packed ``table``
+    (:class:`~.friction_law.CompiledFrictionLaw`)."""
+    law = np.empty(12)
+    law_vector_into(state, table, law)
+    return _resolved_law(constants, state, actuation, law, modes, exact_rope_reaction)
+
+
+@njit(cache=True)
+def _resolved_law(constants: tuple[float, ...], state: np.ndarray, actuation: np.ndarray,
+                  law: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool) -> np.ndarray:
     """The constrained dynamics under ``modes`` as one array: state derivative (10), friction
     (3), break-away margins (6). See :func:`constrained_dynamics` (the same numbers); written
     out per stuck set on scalars and compiled (the simulator's hot path: a Python version
@@ -207,8 +219,8 @@ def constrained_dynamics(crane: Crane, state: Sequence[float], actuation: Sequen
     affine in the friction forces). Margins per axis are ``(C_pos - f, C_neg + f)`` for
     stuck axes (>= 0 while the stick is consistent) and ``NO_MARGIN`` for slipping ones.
     """
-    r = _resolved(_crane_constants(crane), np.array(state, dtype=float), np.array(actuation, dtype=float),
-                  np.array(law, dtype=float), np.array(modes, dtype=float), bool(exact_rope_reaction))
+    r = _resolved_law(_crane_constants(crane), np.array(state, dtype=float), np.array(actuation, dtype=float),
+                      np.array(law, dtype=float), np.array(modes, dtype=float), bool(exact_rope_reaction))
     return r[1:10:2].tolist(), r[10:13].tolist(), r[13:19].tolist()
 
 
@@ -257,7 +269,8 @@ class StickSlipCranePlant(LeafSystem):
 
     Input ports
       * ``actuation``: [F_x, F_y, F_l] [N].
-      * ``friction_law``: the 12-vector of :class:`FrictionLawSystem`.
+      * ``friction_law`` (abstract): the :class:`~.friction_law.CompiledFrictionLaw` of
+        :class:`~.friction_law.FrictionLawSystem`, which the plant evaluates at its state.
     Output ports
       * ``state``: the 10-state (FORMAT.md order).
       * ``payload_position``: [x_p, y_p, z_p] [m].
@@ -266,9 +279,8 @@ class StickSlipCranePlant(LeafSystem):
       * ``friction``: the friction forces actually applied [f_x, f_y, f_l] [N].
       * ``breakaway_margin``: per axis (C_pos - f, C_neg + f) [N] (1e30 while slipping).
 
-    The ``friction_law`` input must be a function of this plant's state (as the
-    :class:`FrictionLawSystem` fed by the ``state`` port is): the plant reuses its last
-    evaluation while (state, modes, actuation) are unchanged (see ``_evaluate``).
+    The plant reuses its last evaluation while (state, modes, actuation, law) are unchanged
+    (see ``_evaluate``).
     """
 
     def __init__(self, crane: Crane, exact_rope_reaction: bool = False,
@@ -278,7 +290,7 @@ class StickSlipCranePlant(LeafSystem):
         self.exact_rope_reaction = bool(exact_rope_reaction)
         self.initial_payload = tuple(float(v) for v in initial_payload)
         self._actuation = self.DeclareVectorInputPort("actuation", 3)
-        self._law = self.DeclareVectorInputPort("friction_law", 12)
+        self._law = self.DeclareAbstractInputPort("friction_law", AbstractValue.Make(None))
         self._xc = self.DeclareContinuousState(BasicVector(rest_state(self.initial_payload)), 5, 5, 0)
         self._mode_index = self.DeclareDiscreteState(3)
         self.DeclareStateOutputPort("state", self._xc)
@@ -301,7 +313,7 @@ class StickSlipCranePlant(LeafSystem):
                 "switch from " + ", ".join(f"{name} {_MODE_NAMES[m]}" for name, m in zip(AXES, modes)),
                 direction, self._switch_witness(modes), event)]
         self._constants = _crane_constants(crane)
-        self._memo_key = self._memo_value = None
+        self._memo_key = self._memo_law = self._memo_value = None
         self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
         # Mode changes of the last simulation: (time [s], old modes, new modes). A record kept
         # on the system (the runner clears it before a run, see ClearEvents), not state.
@@ -327,8 +339,7 @@ class StickSlipCranePlant(LeafSystem):
         """The constrained dynamics at ``context`` as an array: state derivative (10), friction
         (3), break-away margins (6).
 
-        A pure function of (state, modes, actuation) (the friction law input is a function
-        of the state). The integrators take a mutable reference to the state at the start of
+        A pure function of (state, modes, actuation, friction law). The integrators take a mutable reference to the state at the start of
         every step (which invalidates Drake's caches) and then evaluate the derivative at the
         state the witnesses and loggers just saw at the end of the previous one, so an
         exact-equality memo of the last evaluation saves one solve per step.
@@ -336,13 +347,17 @@ class StickSlipCranePlant(LeafSystem):
         x = context.get_continuous_state().CopyToVector()
         modes = context.get_discrete_state(self._mode_index).value()
         F = self._actuation.Eval(context)
+        law = self._law.Eval(context)
         key = x.tobytes() + F.tobytes() + modes.tobytes()
-        if key == self._memo_key:
+        if key == self._memo_key and law is self._memo_law:
             return self._memo_value
-        value = _resolved(self._constants, x, F, self._law.Eval(context), modes.copy(),
-                          self.exact_rope_reaction)
-        self._memo_key, self._memo_value = key, value
+        value = _resolved(self._constants, x, F, law.table, modes.copy(), self.exact_rope_reaction)
+        self._memo_key, self._memo_law, self._memo_value = key, law, value
         return value
+
+    def _law_vector(self, context) -> list[float]:
+        """The friction law's 12 values at this context's state (floats)."""
+        return self._law.Eval(context).vector(context.get_continuous_state().CopyToVector()).tolist()
 
     def _calc_resolved(self, context, output) -> None:
         output.SetFromVector(self._evaluate(context))
@@ -393,7 +408,7 @@ class StickSlipCranePlant(LeafSystem):
     def _apply(self, context, state) -> None:
         old = self._modes(context)
         modes, x = resolve_modes(self.crane, context.get_continuous_state_vector().CopyToVector(),
-                                 self._actuation.Eval(context).tolist(), self._law.Eval(context).tolist(),
+                                 self._actuation.Eval(context).tolist(), self._law_vector(context),
                                  old, self.exact_rope_reaction)
         state.get_mutable_continuous_state().SetFromVector(np.array(x))
         state.get_mutable_discrete_state(self._mode_index).SetFromVector(np.array(modes, dtype=float))
@@ -439,7 +454,7 @@ class StickSlipCranePlant(LeafSystem):
             return False
         old = self._modes(context)
         modes, x = resolve_modes(self.crane, context.get_continuous_state_vector().CopyToVector(),
-                                 self._actuation.Eval(context).tolist(), self._law.Eval(context).tolist(),
+                                 self._actuation.Eval(context).tolist(), self._law_vector(context),
                                  old, self.exact_rope_reaction)
         if modes == old:
             return False
