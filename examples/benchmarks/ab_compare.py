@@ -3,6 +3,7 @@
     python examples/benchmarks/ab_compare.py plan --old OLD_CHECKOUT [--new NEW_CHECKOUT]
         [--repeat 1] [--scenarios ...] [--models ...] [--json out.json]
     python examples/benchmarks/ab_compare.py sim --old OLD_CHECKOUT --plans DIR [--repeat 5]
+        [--gains default|paper]
 
 OLD_CHECKOUT / NEW_CHECKOUT are checkouts with their own ``.venv`` (default NEW: this
 one), e.g. a worktree of the commit before a change:
@@ -15,7 +16,10 @@ wall and process CPU time.
 time (the solver calls), CPU time of the run, iterations, T and the dense re-check.
 ``sim``: ``simulate_plan`` on ``DIR/<scenario>_<model>.npz`` (warm: each process runs the
 plan once first), real-time factor per repeat; also checks that both give the same
-payload path (max distance) and the same stick/slip switch sequence.
+payload path (max distance) and the same stick/slip switch sequence. ``--gains paper`` runs
+both sides with ``PIGains()`` (the fixed 200/100 gains, the default before the crane-derived
+ones), so that checkouts from before and after that change simulate the same closed loop;
+``default`` (the default) lets each side use its own default gains.
 """
 
 from __future__ import annotations
@@ -46,14 +50,15 @@ import json, sys, time
 import numpy as np
 from drake_crane.io import load_plan
 from drake_crane.scenario import load_scenario
-from drake_crane.simulation import simulate_plan
-name, path, repeat, out = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+from drake_crane.simulation import PIGains, simulate_plan
+name, path, repeat, out, gains = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5]
 scenario, plan = load_scenario(name), load_plan(path)
-simulate_plan(scenario, plan)  # warm: feedforward tables, imports, compiled code
+gains = PIGains() if gains == "paper" else None
+simulate_plan(scenario, plan, gains)  # warm: feedforward tables, imports, compiled code
 rtf, cpu = [], []
 for r in range(repeat):
     c0, w0 = time.process_time(), time.perf_counter()
-    sim = simulate_plan(scenario, plan)
+    sim = simulate_plan(scenario, plan, gains)
     wall, c = time.perf_counter() - w0, time.process_time() - c0
     rtf.append(sim.metrics["end_time"] / wall)
     cpu.append(sim.metrics["end_time"] / c)
@@ -103,7 +108,8 @@ def sim(args) -> list[dict]:
         name = next(s for s in ("three_obstacles", "hoist_over") if path.name.startswith(s))
         res = {}
         for side, checkout in (("old", args.old), ("new", args.new), ("old2", args.old), ("new2", args.new)):
-            res[side] = child(checkout, SIM_CHILD, name, str(path), str(args.repeat), str(tmp / f"{side}.npz"))
+            res[side] = child(checkout, SIM_CHILD, name, str(path), str(args.repeat), str(tmp / f"{side}.npz"),
+                              args.gains)
         old = res["old"]["rtf"] + res["old2"]["rtf"]
         new = res["new"]["rtf"] + res["new2"]["rtf"]
         a, b = np.load(tmp / "old.npz"), np.load(tmp / "new.npz")
@@ -134,6 +140,8 @@ def main() -> int:
     ap.add_argument("--scenarios", nargs="*", default=["hoist_over", "three_obstacles"])
     ap.add_argument("--models", nargs="*", default=["CM", "SM", "NFM"])
     ap.add_argument("--plans", help="sim: folder of <scenario>_<model>.npz plans")
+    ap.add_argument("--gains", choices=("default", "paper"), default="default",
+                    help="sim: each side's default gains, or PIGains() on both")
     ap.add_argument("--scratch", default="/tmp/drake_crane_ab")
     ap.add_argument("--json")
     args = ap.parse_args()
