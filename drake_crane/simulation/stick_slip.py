@@ -293,10 +293,12 @@ class StickSlipCranePlant(LeafSystem):
         self._law = self.DeclareAbstractInputPort("friction_law", AbstractValue.Make(None))
         self._xc = self.DeclareContinuousState(BasicVector(rest_state(self.initial_payload)), 5, 5, 0)
         self._mode_index = self.DeclareDiscreteState(3)
-        self.DeclareStateOutputPort("state", self._xc)
+        # The hot paths read the state and the modes through these ports (Drake's cached
+        # copies): one Python-to-C++ call each instead of two.
+        self._state = self.DeclareStateOutputPort("state", self._xc)
         self.DeclareVectorOutputPort("payload_position", 3, self._calc_payload,
                                      prerequisites_of_calc={self.xc_ticket()})
-        self.DeclareStateOutputPort("mode", self._mode_index)
+        self._mode = self.DeclareStateOutputPort("mode", self._mode_index)
         # The constrained dynamics [xdot (10), friction (3), margins (6)] (Drake's cache of
         # this port serves the witnesses, the knot check and the loggers; the derivatives
         # take the same values from the plant's memo, see _evaluate).
@@ -344,14 +346,14 @@ class StickSlipCranePlant(LeafSystem):
         state the witnesses and loggers just saw at the end of the previous one, so an
         exact-equality memo of the last evaluation saves one solve per step.
         """
-        x = context.get_continuous_state().CopyToVector()
-        modes = context.get_discrete_state(self._mode_index).value()
+        x = self._state.Eval(context)
+        modes = self._mode.Eval(context)
         F = self._actuation.Eval(context)
         law = self._law.Eval(context)
         key = x.tobytes() + F.tobytes() + modes.tobytes()
         if key == self._memo_key and law is self._memo_law:
             return self._memo_value
-        value = _resolved(self._constants, x, F, law.table, modes.copy(), self.exact_rope_reaction)
+        value = _resolved(self._constants, x, F, law.table, modes, self.exact_rope_reaction)
         self._memo_key, self._memo_law, self._memo_value = key, law, value
         return value
 
@@ -396,14 +398,14 @@ class StickSlipCranePlant(LeafSystem):
             return w
 
         def calc_slipping(context) -> float:
-            x = context.get_continuous_state().CopyToVector().tolist()
+            x = self._state.Eval(context).tolist()
             return min(sign * x[i + 1] for i, sign in slipping) + EPS_V
 
         return calc_with_stuck if stuck else calc_slipping
 
     def DoGetWitnessFunctions(self, context):
         # Keyed by ints; the discrete state holds the same values as floats (equal keys).
-        return self._witnesses[tuple(context.get_discrete_state(self._mode_index).value().tolist())]
+        return self._witnesses[tuple(self._mode.Eval(context).tolist())]
 
     def _apply(self, context, state) -> None:
         old = self._modes(context)
@@ -432,7 +434,7 @@ class StickSlipCranePlant(LeafSystem):
         value is their minimum) and its time derivative where it is known exactly. Slipping
         +/-: ``+-v + eps_v`` and ``+-v'``; stuck: ``min(C_pos - f, C_neg + f) + eps_f`` and
         None. For the runner's switch forecast (``closed_loop.run_closed_loop``)."""
-        modes = tuple(context.get_discrete_state(self._mode_index).value().tolist())
+        modes = tuple(self._mode.Eval(context).tolist())
         r = self._resolved.Eval(context).tolist()
         terms: list[float] = []
         rates: list[float | None] = []
