@@ -170,8 +170,13 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
 
     ports = {"state": plant.GetOutputPort("state"), "applied": saturation.get_output_port(),
              "feedback": controller.GetOutputPort("feedback"), "reference": source.GetOutputPort("reference"),
-             "feedforward": source.GetOutputPort("feedforward"), "friction": plant.GetOutputPort("friction"),
+             "feedforward": source.GetOutputPort("feedforward"),
+             "friction": plant.GetOutputPort("resolved_dynamics"),
              "mode": plant.GetOutputPort("mode"), "error": controller.GetOutputPort("error")}
+    # The applied friction is logged from the plant's resolved dynamics (its entries 10-12):
+    # that port's cached value (witnesses, mode checks and the forecast evaluate it at the
+    # stops) serves the logger without another Python callback.
+    columns = {"friction": (10, 13)}
     # One logger of all signals (a Multiplexer in front): one publish event per sample.
     sizes = [ports[name].size() for name in LOGGED]
     signals = builder.AddNamedSystem("logged_signals", Multiplexer(sizes))
@@ -182,7 +187,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     diagram = builder.Build()
     diagram.set_name("closed_loop")
     bounds = np.cumsum([0] + sizes)
-    layout = {name: (int(bounds[i]), int(bounds[i + 1])) for i, name in enumerate(LOGGED)}
+    layout = {name: (int(bounds[i]) + columns.get(name, (0,))[0],
+                     int(bounds[i]) + columns.get(name, (0, sizes[i]))[1]) for i, name in enumerate(LOGGED)}
     return ClosedLoop(diagram=diagram, plant=plant, friction=law, controller=controller,
                       feedforward=source, saturation=saturation, logger=logger, layout=layout,
                       initial_payload=initial_payload)
