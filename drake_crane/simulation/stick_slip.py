@@ -133,19 +133,29 @@ def _solve3(a: float, c: float, d: float, e: float, f: float, g: float, h: float
 
 
 @njit(cache=True)
-def _resolved(constants: tuple[float, ...], state: np.ndarray, actuation: np.ndarray,
-              table: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool) -> np.ndarray:
-    """:func:`_resolved_law` with the law evaluated at ``state`` from its packed ``table``
-    (:class:`~.friction_law.CompiledFrictionLaw`)."""
+def _resolved_into(constants: tuple[float, ...], state: np.ndarray, actuation: np.ndarray,
+                   table: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool, out: np.ndarray) -> None:
+    """:func:`_resolved_law_into` with the law evaluated at ``state`` from its packed ``table``
+    (:class:`~.friction_law.CompiledFrictionLaw`). Writes into ``out`` (19,): an array made
+    in Python is cheaper than one returned by compiled code."""
     law = np.empty(12)
     law_vector_into(state, table, law)
-    return _resolved_law(constants, state, actuation, law, modes, exact_rope_reaction)
+    _resolved_law_into(constants, state, actuation, law, modes, exact_rope_reaction, out)
 
 
 @njit(cache=True)
 def _resolved_law(constants: tuple[float, ...], state: np.ndarray, actuation: np.ndarray,
                   law: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool) -> np.ndarray:
-    """The constrained dynamics under ``modes`` as one array: state derivative (10), friction
+    """:func:`_resolved_law_into` as a new array."""
+    out = np.empty(19)
+    _resolved_law_into(constants, state, actuation, law, modes, exact_rope_reaction, out)
+    return out
+
+
+@njit(cache=True)
+def _resolved_law_into(constants: tuple[float, ...], state: np.ndarray, actuation: np.ndarray,
+                       law: np.ndarray, modes: np.ndarray, exact_rope_reaction: bool, out: np.ndarray) -> None:
+    """The constrained dynamics under ``modes`` into ``out``: state derivative (10), friction
     (3), break-away margins (6). See :func:`constrained_dynamics` (the same numbers); written
     out per stuck set on scalars and compiled (the simulator's hot path: a Python version
     of the same code took ~15 % of a closed-loop run)."""
@@ -163,13 +173,12 @@ def _resolved_law(constants: tuple[float, ...], state: np.ndarray, actuation: np
     aa = A0 + Ax * Gx + Ay * Gy + Al * Gl
     ab = B0 + Bx * Gx + By * Gy + Bl * Gl
     sx, sy, sl = mx == 0, my == 0, ml == 0
-    out = np.empty(19)
     out[13:19] = NO_MARGIN
     if not (sx or sy or sl):
         out[0], out[1], out[2], out[3], out[4] = state[1], ax, state[3], ay, state[5]
         out[5], out[6], out[7], out[8], out[9] = al, state[7], aa, state[9], ab
         out[10], out[11], out[12] = fx, fy, fl
-        return out
+        return
     # Stuck friction: acc_i = r_i - sum_{k stuck} B_ik f_k with r the accelerations above
     # (zero stuck friction); solve acc_k = 0 for the stuck k.
     if sx and sy and sl:
@@ -206,7 +215,6 @@ def _resolved_law(constants: tuple[float, ...], state: np.ndarray, actuation: np
     if sl:
         out[4] = out[5] = 0.0
         out[17], out[18] = law[8] - fl, law[9] + fl
-    return out
 
 
 def constrained_dynamics(crane: Crane, state: Sequence[float], actuation: Sequence[float],
@@ -353,7 +361,8 @@ class StickSlipCranePlant(LeafSystem):
         key = x.tobytes() + F.tobytes() + modes.tobytes()
         if key == self._memo_key and law is self._memo_law:
             return self._memo_value
-        value = _resolved(self._constants, x, F, law.table, modes, self.exact_rope_reaction)
+        value = np.empty(19)
+        _resolved_into(self._constants, x, F, law.table, modes, self.exact_rope_reaction, value)
         self._memo_key, self._memo_law, self._memo_value = key, law, value
         return value
 
