@@ -96,6 +96,10 @@ class ClosedLoop:
     logger: object  # the VectorLogSink of all LOGGED signals
     layout: dict[str, tuple[int, int]]  # columns of each signal in the log
     initial_payload: np.ndarray
+    # The systems with a forced-publish event (the logger; the live visualizer if any): the
+    # runner publishes each on its own context (Diagram.ForcedPublish visits every
+    # subsystem and cost ~19 us per sample against ~1 us).
+    publishers: tuple = ()
 
     def signals(self, context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(sample times (M,), {signal name: (M, k) array}) from the logger in ``context``."""
@@ -164,9 +168,10 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     builder.Connect(controller.GetOutputPort("command"), saturation.get_input_port())
     builder.Connect(saturation.get_output_port(), plant.GetInputPort("actuation"))
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
+    visualizer = None
     if meshcat is not None:
         from ..visualization import add_visualizer  # Meshcat only when asked for
-        add_visualizer(builder, plant.GetOutputPort("state"), meshcat, scenario)
+        visualizer = add_visualizer(builder, plant.GetOutputPort("state"), meshcat, scenario)
 
     ports = {"state": plant.GetOutputPort("state"), "applied": saturation.get_output_port(),
              "feedback": controller.GetOutputPort("feedback"), "reference": source.GetOutputPort("reference"),
@@ -191,7 +196,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
                      int(bounds[i]) + columns.get(name, (0, sizes[i]))[1]) for i, name in enumerate(LOGGED)}
     return ClosedLoop(diagram=diagram, plant=plant, friction=law, controller=controller,
                       feedforward=source, saturation=saturation, logger=logger, layout=layout,
-                      initial_payload=initial_payload)
+                      initial_payload=initial_payload,
+                      publishers=(logger,) if visualizer is None else (logger, visualizer))
 
 
 def sample_schedule(knots: Sequence[float], end_time: float, sample_period: float = SAMPLE_PERIOD
@@ -294,14 +300,20 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
         stats["steps"] += integ.get_num_steps_taken()
         stats["derivative_evaluations"] += integ.get_num_derivative_evaluations()
 
+    published = [(system, system.GetMyContextFromRoot(context)) for system in loop.publishers]
+
+    def publish() -> None:
+        for system, system_context in published:
+            system.ForcedPublish(system_context)
+
     wall = time.perf_counter()
     simulator.Initialize()
     integ.set_target_accuracy(accuracy)  # after Initialize, which copies the context accuracy
-    loop.diagram.ForcedPublish(context)
+    publish()
     forecast = _SwitchForecast(loop.plant, plant_context) if switch_forecast else None
     if forecast is not None:
         forecast.observe(context.get_time())
-    for t, knot, publish in sample_schedule(loop.feedforward.knots, end_time, sample_period):
+    for t, knot, sample in sample_schedule(loop.feedforward.knots, end_time, sample_period):
         if forecast is not None:
             for _ in range(FORECAST_STOPS):
                 stop = forecast.stop_before(context.get_time(), t, witness_isolation)
@@ -321,8 +333,8 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
                 stats["reinitializations"] += 1
         if forecast is not None:
             forecast.observe(t)
-        if publish:
-            loop.diagram.ForcedPublish(context)
+        if sample:
+            publish()
     collect()
     wall = time.perf_counter() - wall
     t, data = loop.signals(context)
