@@ -50,6 +50,15 @@ WARM_START_OPTIONS: dict[str, object] = {
     "bound_frac": 1e-6,
     "slack_bound_push": 1e-6,
     "slack_bound_frac": 1e-6,
+    "bound_mult_init_method": "mu-based",
+}
+
+
+# Extra IPOPT options for the coarse stages, whose solutions only start the next stage:
+COARSE_OPTIONS: dict[str, object] = {
+    "acceptable_compl_inf_tol": 1e-3,
+    "acceptable_obj_change_tol": 1e-4,
+    "acceptable_iter": 2,
 }
 
 
@@ -143,7 +152,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                     max_remesh: int = 3, scales: np.ndarray | None = None,
                     guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4, 2),
                     screen: bool = True, force_headroom: float = 0.0,
-                    friction_uncertainty: float = 0.0) -> PlanResult:
+                    friction_uncertainty: float = 0.0, coarse_screen: bool = True,
+                    coarse_options: dict | None = None) -> PlanResult:
     """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
 
     ``force_headroom`` [N] tightens every actuator-force limit by that much (on top of the
@@ -214,7 +224,9 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         else:
             Nc = max(8, int(round(previous.T / hc)))
             start, opts = resample(previous, Nc), fine_options
-        coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)")
+        opts = {**COARSE_OPTIONS, **(opts or {}), **(coarse_options or {})}
+        coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)",
+                     screened=coarse_screen and previous is not None)
         if not coarse.converged:
             break
         previous = coarse.trajectory
