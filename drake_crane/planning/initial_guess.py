@@ -243,8 +243,10 @@ def smooth_path(waypoints: np.ndarray, spacing: float = 0.01, degree: int = 5) -
 # ---------------------------------------------------------------------------- duration
 def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_eps: float,
                      force_factor: float = 0.9, samples_per_second: int = 400,
-                     payload_only: bool = False) -> dict:
-    """Worst limit violations of a guess (<= 0 means satisfied), for choosing its duration."""
+                     payload_only: bool = False, clearance: bool = True) -> dict:
+    """Worst limit violations of a guess (<= 0 means satisfied), for choosing its duration.
+
+    ``clearance=False`` leaves out the (costly) obstacle clearance."""
     n = max(50, int(guess.T * samples_per_second))
     t = np.linspace(0.0, guess.T, n)
     d = guess.derivatives(t)
@@ -264,6 +266,8 @@ def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_
         "rope_length": float(np.max(np.maximum(st[:, 4] - lim.rope_length[1], lim.rope_length[0] - st[:, 4]))),
         "tension": float(np.max(0.5 * scenario.crane.gravity - (d[:, 2, 2] + scenario.crane.gravity))),
     }
+    if not clearance:
+        return out
     clearance = np.inf
     payload = d[..., 0]
     trolley = np.stack([st[:, 0], st[:, 2], np.zeros(n)], axis=-1)
@@ -304,7 +308,11 @@ def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
     T_max = max(60.0, 10.0 * T)
     while T <= T_max:
         guess = Guess(T=T, waypoints=waypoints, rrt_path=raw, spline=spline)
-        v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only)
+        # The clearance (most of the cost) only where everything else holds: same verdict.
+        v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only,
+                             clearance=False)
+        if max(v.values()) <= 0.0 or T * 1.08 > T_max:
+            v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only)
         if max(v.values()) <= 0.0:
             if progress:
                 progress(f"guess: RRT* {len(raw)} states -> {len(waypoints)} waypoints, "
