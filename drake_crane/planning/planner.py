@@ -51,6 +51,7 @@ WARM_START_OPTIONS: dict[str, object] = {
     "slack_bound_push": 1e-6,
     "slack_bound_frac": 1e-6,
     "bound_mult_init_method": "mu-based",
+    "limited_memory_max_history": 1,
 }
 
 
@@ -224,7 +225,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         else:
             Nc = max(8, int(round(previous.T / hc)))
             start, opts = resample(previous, Nc), fine_options
-        opts = {**COARSE_OPTIONS, **(opts or {}), **(coarse_options or {})}
+        if previous is not None:
+            opts = {**COARSE_OPTIONS, **(opts or {}), **(coarse_options or {})}
         coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)",
                      screened=coarse_screen and previous is not None)
         if not coarse.converged:

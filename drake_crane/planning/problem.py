@@ -51,7 +51,7 @@ IPOPT_OPTIONS: dict[str, object] = {
     "hessian_approximation": "limited-memory",  # Drake passes no Hessian
     # Each L-BFGS pair costs two extra back-solves per iteration; 3 pairs were as fast to
     # converge as 6 or 12 here (44-49 iterations) and cheapest per iteration.
-    "limited_memory_max_history": 1,
+    "limited_memory_max_history": 3,
     # IPOPT resets the L-BFGS memory after this many consecutive skipped updates (default 2).
     # On hoist_over SM the first coarse stage crawled for ~80 iterations with resets
     # (119 iterations; 56 with 5); all stages of the six benchmark cases: 1,302 -> 1,219 iterations.
