@@ -223,10 +223,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             Nc = max(8, int(round(mesh_ratio * guess.T / hc)))
             start, opts = guess_on_mesh(guess, Nc), options
         else:
+            # Warm: only feeds the next stage, so it may stop earlier, on the near-active rows.
             Nc = max(8, int(round(previous.T / hc)))
-            start, opts = resample(previous, Nc), fine_options
-        if previous is not None:
-            opts = {**COARSE_OPTIONS, **(opts or {}), **(coarse_options or {})}
+            start = resample(previous, Nc)
+            opts = {**COARSE_OPTIONS, **(fine_options or {}), **(coarse_options or {})}
         coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)",
                      screened=coarse_screen and previous is not None)
         if not coarse.converged:
