@@ -8,7 +8,10 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    quasi-Newton iterations that take the slow RRT* guess to the neighbourhood of the
    optimum are cheap there (19-250 intervals instead of 260-500). The 20 ms level halved
    the fine solve's iterations (hoist_over SM: 99 -> 33 fine iterations, solve 19.6 s ->
-   12.8 s; T 0.01 % higher);
+   12.8 s; T 0.01 % higher). The first (cold) stage starts from the guess with the options
+   of :data:`~.problem.IPOPT_OPTIONS`; the later (warm) coarse stages only start the next
+   stage, so they keep only the near-active path rows (``coarse_screen``, as the fine
+   solve) and stop earlier (:data:`COARSE_OPTIONS`);
 2. the fine solve with N = round(T / dt) intervals (spacing within 10 % of ``planner.dt``),
    started from the previous solution resampled exactly (a piecewise quartic is also one on
    the finer mesh), with warm-start IPOPT options and, by default, only the path rows that
@@ -43,7 +46,13 @@ DEFAULT_SCALES = np.array([0.3, 0.3, 1.0, 2.0, 30.0])
 
 
 # IPOPT options for a solve that starts from a (resampled) solution: a small initial barrier
-# parameter and small pushes keep the start near its active constraints.
+# parameter and small pushes keep the start near its active constraints. Bound multipliers
+# from mu / slack ("mu-based") instead of 1: the start is near-complementary at that mu
+# (fine stage, same starts: hoist_over CM 39 -> 35 iterations, three_obstacles CM 42 -> 38).
+# One L-BFGS pair instead of 3: each pair costs two back-solves per iteration and the warm
+# stages converge as fast or faster with one (fine three_obstacles CM: 47 -> 42 iterations,
+# back-solves 2.4 s -> 1.3 s; 20 ms stage 69 -> 64). Not for the cold first stage: there
+# one pair crawled (hoist_over NFM: 3000 iterations without converging).
 WARM_START_OPTIONS: dict[str, object] = {
     "mu_init": 1e-5,
     "bound_push": 1e-6,
@@ -55,7 +64,13 @@ WARM_START_OPTIONS: dict[str, object] = {
 }
 
 
-# Extra IPOPT options for the coarse stages, whose solutions only start the next stage:
+# Extra IPOPT options for the warm coarse stages, whose solutions only start the next stage:
+# "acceptable" already at complementarity 1e-3 and a relative objective change of 1e-4 over
+# 2 iterations (instead of 1e-6 over 5), i.e. without the polishing at the last barrier
+# parameter. The six benchmark cases with these, the screening and the warm-start options
+# above: 1,124 iterations instead of 1,241, every T within 0.05 % of before. A looser
+# acceptable_tol (0.1 or 1) stopped the 20 ms stage before it was feasible and the fine
+# stage paid for it (three_obstacles CM: 40 -> 56-60 fine iterations).
 COARSE_OPTIONS: dict[str, object] = {
     "acceptable_compl_inf_tol": 1e-3,
     "acceptable_obj_change_tol": 1e-4,
@@ -168,6 +183,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     directions near zero velocity), and the dense re-check verifies the same band (see
     docs/PLANNING.md, "Robust plans"). A P the crane's force limits cannot carry raises
     :class:`~drake_crane.errors.PlanningFailed` before any solve.
+
+    ``coarse_screen`` keeps only the near-active path rows in the warm coarse stages (as
+    ``screen`` does in the fine one); ``coarse_options`` are IPOPT options for those stages
+    on top of :data:`COARSE_OPTIONS` and ``options``.
 
     ``progress`` receives one-line status messages (``None`` for silence). Raises
     :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists and
