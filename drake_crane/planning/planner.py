@@ -68,7 +68,7 @@ WARM_START_OPTIONS: dict[str, object] = {
 # "acceptable" already at complementarity 1e-3 and a relative objective change of 1e-4 over
 # 2 iterations (instead of 1e-6 over 5), i.e. without the polishing at the last barrier
 # parameter. The six benchmark cases with these, the screening and the warm-start options
-# above: 1,124 iterations instead of 1,241, every T within 0.05 % of before. A looser
+# above: 1,124 iterations instead of 1,241, every T within 0.03 % of 1e75314's. A looser
 # acceptable_tol (0.1 or 1) stopped the 20 ms stage before it was feasible and the fine
 # stage paid for it (three_obstacles CM: 40 -> 56-60 fine iterations).
 COARSE_OPTIONS: dict[str, object] = {

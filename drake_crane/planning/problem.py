@@ -50,7 +50,8 @@ from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
 IPOPT_OPTIONS: dict[str, object] = {
     "hessian_approximation": "limited-memory",  # Drake passes no Hessian
     # Each L-BFGS pair costs two extra back-solves per iteration; 3 pairs were as fast to
-    # converge as 6 or 12 here (44-49 iterations) and cheapest per iteration.
+    # converge as 6 or 12 here (44-49 iterations) and cheapest per iteration. (Stages that
+    # start from a previous solution use one pair: planner.WARM_START_OPTIONS.)
     "limited_memory_max_history": 3,
     # IPOPT resets the L-BFGS memory after this many consecutive skipped updates (default 2).
     # On hoist_over SM the first coarse stage crawled for ~80 iterations with resets
