@@ -99,3 +99,30 @@ def test_travel_excess_flags_leaving_the_rails():
     excess = travel_excess(SCENARIO, states)
     assert excess["x_t"] == pytest.approx(0.15) and excess["L"] == pytest.approx(0.05)
     assert excess["y_t"] == 0.0
+
+
+def test_compiled_rope_clearance_is_the_sampled_rope():
+    """``box_clearances``' rope distance (compiled) equals the minimum of ``signed_distance``
+    over ``geometry.rope_points`` (the numpy definition) exactly, NaN samples included."""
+    from drake_crane.geometry import box_bounds, rope_points
+    from drake_crane.simulation.metrics import ROPE_SAMPLES, box_clearances, signed_distance
+
+    scenario = load_scenario("three_obstacles")
+    rng = np.random.default_rng(11)
+    m = 400
+    states = np.zeros((m, 10))
+    states[:, [0, 2]] = rng.uniform([-0.1, -0.1], [0.7, 0.8], (m, 2))  # trolley, also off the rails
+    payload = np.column_stack([states[:, 0] + rng.normal(0, 0.05, m), states[:, 2] + rng.normal(0, 0.05, m),
+                               rng.uniform(-0.8, -0.1, m)])
+    states[7, 0] = np.nan
+    payload[9, 2] = np.nan
+    trolley = np.stack([states[:, 0], states[:, 2], np.zeros(m)], axis=-1)
+    rope = rope_points(trolley, payload, ROPE_SAMPLES)
+    inside = 0
+    for box, (name, _, rope_distance) in zip(scenario.obstacles, box_clearances(scenario, states, payload)):
+        lo, hi = box_bounds(box)
+        expected = signed_distance(rope, lo, hi).min(axis=1)
+        np.testing.assert_array_equal(rope_distance, expected)
+        inside += int(np.sum(expected < 0))
+    assert np.isnan(expected[7]) and np.isnan(expected[9])
+    assert inside > 10  # the random ropes do cross the boxes

@@ -76,9 +76,12 @@ def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.nd
     """Per sample, the smallest :func:`signed_distance` of the rope points
     ``(1 - w_j) trolley + w_j payload`` (``geometry.rope_points``) to the box [lo, hi]: the
     same operations per point, without the (M, R, 3) temporaries (compiled; the rope
-    check was half of the metrics' time)."""
+    check was half of the metrics' time). A sample with a NaN coordinate gives NaN."""
     out = np.empty(trolley.shape[0])
     for i in range(trolley.shape[0]):
+        if np.isnan(trolley[i]).any() or np.isnan(payload[i]).any():
+            out[i] = np.nan  # as numpy: every rope point of the sample has a NaN coordinate
+            continue
         best = np.inf
         for j in range(w.shape[0]):
             a, b = 1.0 - w[j], w[j]
