@@ -86,3 +86,24 @@ def test_guess_duration_is_the_smallest_admissible_grid_point(name, model):
     cheap = guess_violations(scenario, laws, guess, v_eps=v_eps, clearance=False)
     assert "clearance" not in cheap
     assert all(np.isclose(cheap[k], ok[k]) for k in cheap), (cheap, ok)
+
+
+def test_cold_stage_stopped_at_its_limit_starts_the_warm_stages():
+    """hoist_over with 2x wider force limits (the claims map's force_scale 2): the SM cold
+    stage circles a feasible iterate (before: all 3000 iterations, then a cold solve on the
+    fine mesh, ~95 s). It stops at ``COLD_MAX_ITER`` and the warm stages start from that
+    iterate; the plan is the optimum the old path found (T = 2.6054 s) and passes the
+    re-check."""
+    from drake_crane.planning.planner import COLD_MAX_ITER
+    from drake_crane.study.axes import make_variants
+
+    (variant,) = make_variants(load_scenario("hoist_over"), "hoist_over", [("force_scale", [2.0])], 0.0)
+    messages: list[str] = []
+    result = plan_trajectory(variant.scenario, "SM", seed=0, progress=messages.append)
+    stages = result.solves
+    assert result.success, result.summary()
+    assert stages[0]["iterations"] == COLD_MAX_ITER and "iteration" in stages[0]["status"].lower(), stages[0]
+    assert any("stopped at its iteration limit at a feasible point" in m for m in messages), messages
+    assert [s["stage"].split(" (")[0] for s in stages[1:3]] == ["coarse solve 2", "coarse solve 3"], stages
+    assert result.iterations < COLD_MAX_ITER + 300, result.iterations
+    assert result.T == pytest.approx(2.6054, rel=1e-3)

@@ -9,9 +9,10 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    optimum are cheap there (19-250 intervals instead of 260-500). The 20 ms level halved
    the fine solve's iterations (hoist_over SM: 99 -> 33 fine iterations, solve 19.6 s ->
    12.8 s; T 0.01 % higher). The first (cold) stage starts from the guess with the options
-   of :data:`~.problem.IPOPT_OPTIONS`; the later (warm) coarse stages only start the next
-   stage, so they keep only the near-active path rows (``coarse_screen``, as the fine
-   solve) and stop earlier (:data:`COARSE_OPTIONS`);
+   of :data:`~.problem.IPOPT_OPTIONS` and at most :data:`COLD_MAX_ITER` iterations (a stop
+   there at a feasible iterate still starts the next stages); the later (warm) coarse
+   stages only start the next stage, so they keep only the near-active path rows
+   (``coarse_screen``, as the fine solve) and stop earlier (:data:`COARSE_OPTIONS`);
 2. the fine solve with N = round(T / dt) intervals (spacing within 10 % of ``planner.dt``),
    started from the previous solution resampled exactly (a piecewise quartic is also one on
    the finer mesh), with warm-start IPOPT options and, by default, only the path rows that
@@ -76,6 +77,24 @@ COARSE_OPTIONS: dict[str, object] = {
     "acceptable_obj_change_tol": 1e-4,
     "acceptable_iter": 2,
 }
+
+# Iteration limit of the cold first stage (a caller's ``max_iter`` option overrides it). From
+# the RRT* guess it took 39-134 iterations on the six shared cases. On hoist_over with 1.5x and
+# 2x wider force limits (the claims map's force_scale) the CM and SM cold stages circled a
+# feasible iterate for all 3000 iterations (20-26 s), and the fallback, a cold solve on the
+# fine mesh, took 250-1180 more: 48-115 s per plan. Stopped at 400 and continued with the warm
+# stages from that feasible iterate (:func:`_usable_start`), the same plans take 7-9 s with the
+# same T (within 0.03 %).
+COLD_MAX_ITER = 400
+
+
+def _usable_start(out: SolveOutput) -> bool:
+    """A stage stopped by its iteration limit at a feasible iterate (constraint violation at
+    most 1e-6): good enough to start the next stage from (the final re-check still judges
+    the plan)."""
+    violation = out.details.get("constraint_violation")
+    return (out.details.get("solution_result") == "SolutionResult.kIterationLimit"
+            and violation is not None and violation <= 1e-6)
 
 
 @dataclass
@@ -246,10 +265,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             Nc = max(8, int(round(previous.T / hc)))
             start = resample(previous, Nc)
             opts = {**COARSE_OPTIONS, **(fine_options or {}), **(coarse_options or {})}
+        cold = previous is None
+        if cold:
+            opts = {"max_iter": COLD_MAX_ITER, **(opts or {})}
         coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)",
-                     screened=coarse_screen and previous is not None)
+                     screened=coarse_screen and not cold)
         if not coarse.converged:
-            break
+            if not (cold and _usable_start(coarse)):
+                break
+            say(f"coarse solve {level + 1} stopped at its iteration limit at a feasible point; "
+                "the next stages start from there")
         previous = coarse.trajectory
         fine_options = dict(WARM_START_OPTIONS)
         fine_options.update(options or {})

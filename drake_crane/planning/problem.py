@@ -31,6 +31,7 @@ in the last interval.
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import tempfile
@@ -86,6 +87,21 @@ IPOPT_OPTIONS: dict[str, object] = {
     "max_iter": 3000,
     "print_level": 0,
 }
+
+
+class _NoIterationLimitWarning(logging.Filter):
+    """Drops Drake's warning that IPOPT stopped at its iteration limit (with a hint about
+    unbounded variables): the planner reports every solve's status itself, and a cold stage
+    stopped there may be expected (``planner.COLD_MAX_ITER``)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "maximum iteration limit" not in record.getMessage()
+
+
+def _constraint_violation(log_text: str) -> float | None:
+    """The final (unscaled) constraint violation IPOPT reports in its log, if any."""
+    m = re.search(r"Constraint violation\.*:\s*\S+\s+(\S+)", log_text)
+    return float(m.group(1)) if m else None
 
 
 def _read_ipopt_log(path: str) -> tuple[int, str]:
@@ -369,7 +385,12 @@ class TrajectoryProblem:
                 raise RuntimeError(f"solver {solver} is not available in this Drake build")
             self.stats.update(path_calls=0, path_time=0.0)
             t0 = time.perf_counter()
-            result = slv.Solve(self.prog, x0, opts)
+            drake_log, quiet = logging.getLogger("drake"), _NoIterationLimitWarning()
+            drake_log.addFilter(quiet)
+            try:
+                result = slv.Solve(self.prog, x0, opts)
+            finally:
+                drake_log.removeFilter(quiet)
             wall = time.perf_counter() - t0
             values = result.GetSolution(self.all_vars)
             traj = self.trajectory_from(values)
@@ -392,4 +413,5 @@ class TrajectoryProblem:
                                     "path_time": self.stats["path_time"],
                                     "n_vars": self.prog.num_vars(),
                                     "solution_result": str(result.get_solution_result()),
+                                    "constraint_violation": _constraint_violation(log_text),
                                     "log": log_text})
