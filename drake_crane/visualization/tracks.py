@@ -10,7 +10,7 @@ import numpy as np
 
 from ..dynamics import STATE_SIZE
 from ..flatness import trolley_coordinates
-from ..geometry import box_bounds
+from ..geometry import box_bounds, rope_points
 from ..io import Plan, Simulation
 
 
@@ -143,8 +143,7 @@ def sampled_collision_intervals(sim: Simulation, box, rope_points_count: int = 2
         return []
     lo, hi = box_bounds(box)
     trolley = np.column_stack([sim.states[:, 0], sim.states[:, 2], np.zeros(len(sim.t))])
-    w = np.linspace(0.0, 1.0, rope_points_count)[None, :, None]
-    points = (1 - w) * trolley[:, None, :] + w * np.asarray(sim.payload, float)[:, None, :]
+    points = rope_points(trolley, sim.payload, rope_points_count)  # (M, R, 3)
     inside = np.any(np.all((points > lo) & (points < hi), axis=-1), axis=1)
     if not inside.any():
         return []
