@@ -306,19 +306,20 @@ def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
     length = float(np.sum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)))
     T = max(0.5, length / 1.0)
     T_max = max(60.0, 10.0 * T)
+    growth = 1.08  # the duration grid: T, 1.08 T, 1.08^2 T, ... up to T_max
     while T <= T_max:
         guess = Guess(T=T, waypoints=waypoints, rrt_path=raw, spline=spline)
         # The clearance (most of the cost) only where everything else holds: same verdict.
         v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only,
                              clearance=False)
-        if max(v.values()) <= 0.0 or T * 1.08 > T_max:
+        if max(v.values()) <= 0.0 or T * growth > T_max:  # a pass, or the last grid point
             v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only)
         if max(v.values()) <= 0.0:
             if progress:
                 progress(f"guess: RRT* {len(raw)} states -> {len(waypoints)} waypoints, "
                          f"path {length:.3f} m, T = {T:.3f} s")
             return guess
-        T *= 1.08
+        T *= growth
     worst = {k: round(x, 4) for k, x in v.items() if x > 0}
     raise GuessFailed(f"no duration up to {T_max:.0f} s makes the smoothed RRT* path respect the "
                       f"limits (violations at the longest: {worst})")

@@ -257,17 +257,15 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         # Coarse stages: cheap iterations do the long way from the slow guess; each stage
         # starts from the previous one's solution, resampled exactly.
         hc = factor * dt
-        if previous is None:
+        cold = previous is None
+        if cold:
             Nc = max(8, int(round(mesh_ratio * guess.T / hc)))
-            start, opts = guess_on_mesh(guess, Nc), options
+            start, opts = guess_on_mesh(guess, Nc), {"max_iter": COLD_MAX_ITER, **(options or {})}
         else:
             # Warm: only feeds the next stage, so it may stop earlier, on the near-active rows.
             Nc = max(8, int(round(previous.T / hc)))
             start = resample(previous, Nc)
             opts = {**COARSE_OPTIONS, **(fine_options or {}), **(coarse_options or {})}
-        cold = previous is None
-        if cold:
-            opts = {"max_iter": COLD_MAX_ITER, **(opts or {})}
         coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)",
                      screened=coarse_screen and not cold)
         if not coarse.converged:
