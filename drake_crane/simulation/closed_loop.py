@@ -192,8 +192,10 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     diagram = builder.Build()
     diagram.set_name("closed_loop")
     bounds = np.cumsum([0] + sizes)
-    layout = {name: (int(bounds[i]) + columns.get(name, (0,))[0],
-                     int(bounds[i]) + columns.get(name, (0, sizes[i]))[1]) for i, name in enumerate(LOGGED)}
+    layout = {}
+    for i, name in enumerate(LOGGED):
+        first, end = columns.get(name, (0, sizes[i]))  # the logged columns of that port
+        layout[name] = (int(bounds[i]) + first, int(bounds[i]) + end)
     return ClosedLoop(diagram=diagram, plant=plant, friction=law, controller=controller,
                       feedforward=source, saturation=saturation, logger=logger, layout=layout,
                       initial_payload=initial_payload,
