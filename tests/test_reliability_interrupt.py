@@ -154,3 +154,66 @@ def test_a_silent_hang_times_out_instead_of_blocking(tmp_path):
     with open(printed, "w") as sink, pytest.raises(AssertionError, match="never reached the point"):
         _run_interrupted([sys.executable, "-c", "import time; time.sleep(600)"],
                          lambda _: "guess:" in printed.read_text(), timeout=2.0, wait=10, stdout=sink)
+
+
+# Ctrl-C while the loop thread is busy and a blocking call of distributed has not started:
+# ``distributed.utils.sync`` then schedules its ``cancel`` ahead of the call, and ``cancel``
+# reads the call's ``future`` before it exists (a NameError logged with a traceback by
+# tornado; it made the sweep test above fail about once in five runs).
+SYNC_RACE_DRIVER = textwrap.dedent(r"""
+    import asyncio, json, logging, signal, sys, threading, time
+    from tornado.ioloop import IOLoop
+    from distributed.utils import sync
+    from drake_crane.study.engine import dask_client
+
+    records = []
+
+    class Capture(logging.Handler):
+        def emit(self, record):
+            records.append(type(record.exc_info[1]).__name__ if record.exc_info else record.getMessage())
+
+    logging.getLogger("tornado.application").addHandler(Capture())
+    holder, started = {}, threading.Event()
+
+    def run():
+        asyncio.set_event_loop(asyncio.new_event_loop())
+        holder["loop"] = IOLoop.current()
+        started.set()
+        holder["loop"].start()
+
+    threading.Thread(target=run, daemon=True).start()
+    started.wait()
+
+    async def work():
+        await asyncio.sleep(0.01)
+
+    def race():
+        holder["loop"].add_callback(lambda: time.sleep(1.0))  # the loop is busy
+        main = threading.main_thread().ident
+        threading.Timer(0.3, lambda: signal.pthread_kill(main, signal.SIGINT)).start()
+        try:
+            sync(holder["loop"], work)
+        except KeyboardInterrupt:
+            time.sleep(1.5)  # the loop runs cancel, then the call
+            return
+        raise SystemExit("not interrupted")
+
+    if sys.argv[1] == "study":
+        with dask_client(jobs=1):
+            race()
+    else:
+        race()
+    print(json.dumps(records))
+""")
+
+
+@pytest.mark.parametrize("inside, expected", [("bare", ["NameError"]), ("study", [])])
+def test_the_sync_cancel_race_of_distributed_is_not_logged_by_a_study(inside, expected):
+    """Bare, the race logs distributed's NameError (so the reproduction is real); inside the
+    study's Dask client (``engine.dask_client``) nothing reaches stderr."""
+    out = subprocess.run([sys.executable, "-c", SYNC_RACE_DRIVER, inside], capture_output=True, text=True,
+                         timeout=120, cwd=str(Path(__file__).parent))
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == expected, out.stderr
+    if inside == "study":
+        assert "Traceback" not in out.stderr and "NameError" not in out.stderr, out.stderr

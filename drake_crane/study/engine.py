@@ -20,9 +20,38 @@ from typing import Iterator
 from ..errors import UserInputError
 
 
+class _SyncCancelRace(logging.Filter):
+    """Drops the error that distributed (2026.11) logs through tornado when Ctrl-C arrives
+    before one of its blocking calls has started: ``distributed.utils.sync`` then schedules
+    its ``cancel``, which reads the call's ``future`` before it is assigned (a NameError with
+    a traceback on stderr). The interrupt itself is the study's to handle."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        error = record.exc_info[1] if record.exc_info else None
+        if not isinstance(error, NameError) or error.__traceback__ is None:
+            return True
+        tb = error.__traceback__
+        while tb.tb_next is not None:
+            tb = tb.tb_next
+        code = tb.tb_frame.f_code
+        return not (code.co_name == "cancel"
+                    and code.co_filename.replace("\\", "/").endswith("distributed/utils.py"))
+
+
 @contextlib.contextmanager
 def dask_client(jobs: int | None = None, scheduler: str | None = None) -> Iterator:
     """A connected :class:`distributed.Client`; the local cluster (if any) is closed on exit."""
+    tornado_log, race = logging.getLogger("tornado.application"), _SyncCancelRace()
+    tornado_log.addFilter(race)
+    try:
+        with _client(jobs, scheduler) as client:
+            yield client
+    finally:
+        tornado_log.removeFilter(race)
+
+
+@contextlib.contextmanager
+def _client(jobs: int | None, scheduler: str | None) -> Iterator:
     import distributed
 
     if scheduler:
