@@ -14,10 +14,10 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_crane.dynamics import accelerations, rest_state
 from drake_crane.friction import friction_laws
 from drake_crane.scenario import load_scenario
-from drake_crane.simulation.friction_law import FrictionLawSystem, SimFrictionLaws
+from drake_crane.simulation.friction_law import CompiledFrictionLaw, FrictionLawSystem, SimFrictionLaws
 from drake_crane.simulation.stick_slip import (SLIP_NEG, SLIP_POS, STUCK, StickSlipCranePlant,
-                                               affine_accelerations, constrained_dynamics,
-                                               resolve_modes)
+                                               _crane_constants, _resolved_into, affine_accelerations,
+                                               compiled_entry, constrained_dynamics, resolve_modes)
 
 SCENARIO = load_scenario("hoist_over")
 CRANE = SCENARIO.crane
@@ -159,6 +159,41 @@ def plant_with_friction_law():
     ctx = diagram.CreateDefaultContext()
     pctx = plant.GetMyMutableContextFromRoot(ctx)
     return diagram, plant, ctx, pctx
+
+
+def test_compiled_entry_is_the_solve_without_dispatch():
+    """The plant's solve is called through numba's compiled entry (the speed-up is real on this
+    numba, not a silent fallback to the dispatcher) and gives the dispatcher's numbers."""
+    x = rest_state([0.2, 0.3, -0.5])
+    x[[1, 6, 7]] = 0.1, 0.05, 0.2
+    table = CompiledFrictionLaw(LAWS).table
+    by_dispatch, by_entry = np.empty(19), np.empty(19)
+    common = (_crane_constants(CRANE), x, np.array([1.0, -2.0, HOLD]), table, np.array([1.0, 0.0, 0.0]), False)
+    entry = compiled_entry(_resolved_into, *common, by_dispatch)
+    assert entry is not _resolved_into
+    entry(*common, by_entry)
+    np.testing.assert_array_equal(by_entry, by_dispatch)
+
+
+def test_plant_derivatives_are_the_constrained_dynamics_at_every_call():
+    """Successive derivative evaluations of the plant (the first one compiles the solve's
+    entry, the later ones call it) at random states, modes and forces equal the Python
+    reference ``constrained_dynamics``."""
+    diagram, plant, ctx, pctx = plant_with_friction_law()
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        x = rest_state([0.2, 0.3, -0.5]) + rng.uniform(-0.05, 0.05, 10)
+        modes = [int(m) for m in rng.integers(-1, 2, 3)]
+        for k, m in enumerate(modes):
+            x[2 * k + 1] = 0.0 if m == STUCK else 0.1 * m
+        F = [rng.uniform(-3, 3), rng.uniform(-3, 3), HOLD + rng.uniform(-1, 1)]
+        pctx.SetContinuousState(x)
+        pctx.SetDiscreteState(np.array(modes, dtype=float))
+        diagram.get_input_port().FixValue(ctx, F)
+        acc, _, _ = constrained_dynamics(CRANE, x.tolist(), F, LAWS.law_vector(x), modes, False)
+        xdot = plant.EvalTimeDerivatives(pctx).CopyToVector()
+        np.testing.assert_allclose(xdot[1::2], acc, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(xdot[0::2], x[1::2])
 
 
 def test_one_witness_per_mode_set_is_the_minimum_of_the_axis_conditions():
