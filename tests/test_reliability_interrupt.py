@@ -217,3 +217,72 @@ def test_the_sync_cancel_race_of_distributed_is_not_logged_by_a_study(inside, ex
     assert json.loads(out.stdout.strip().splitlines()[-1]) == expected, out.stderr
     if inside == "study":
         assert "Traceback" not in out.stderr and "NameError" not in out.stderr, out.stderr
+
+
+# Ctrl-C while the sweep's workers are busy: the study shuts its local cluster down, and a
+# worker with a stream to the study's process in use logs distributed's error with a
+# traceback: "Failed to communicate with scheduler during heartbeat" for a heartbeat in
+# flight, "failed during get data" for a result it was sending (each made the sweep test
+# above fail about once in ten runs). Reproduced deterministically: the worker's heartbeat
+# and a data transfer meet streams that are closed.
+CLOSED_STREAMS_DRIVER = textwrap.dedent(r"""
+    import json, logging, sys
+    import distributed
+    from distributed.comm.core import CommClosedError
+    from drake_crane.study.engine import dask_client
+
+    def closed(what):
+        return CommClosedError(f"in <TCP (closed) {what}>: Stream is closed")
+
+    class ClosedScheduler:  # the worker's scheduler RPC once the scheduler closed its end
+        def __getattr__(self, op):
+            async def call(**kwargs):
+                raise closed(f"ConnectionPool.{op}")
+            return call
+
+    class ClosedPeer:  # a peer that took the data and closed before answering
+        peer_address = "tcp://127.0.0.1:1"
+        async def write(self, msg, serializers=None):
+            return 0
+        async def read(self, deserializers=None):
+            raise closed("get data")
+        def abort(self):
+            pass
+
+    async def on_closed_streams(dask_worker):
+        rpc = dask_worker.scheduler
+        dask_worker.scheduler = ClosedScheduler()
+        try:
+            await dask_worker.heartbeat()
+        finally:
+            dask_worker.scheduler = rpc
+        try:
+            await dask_worker.get_data(ClosedPeer(), keys=[], who="tcp://127.0.0.1:1")
+        except OSError:
+            pass
+        return "both"
+
+    if sys.argv[1] == "study":
+        with dask_client(jobs=1) as client:
+            out = client.run(on_closed_streams)
+    else:  # the same local cluster without the study's worker plugin
+        with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                      dashboard_address=":0", silence_logs=logging.ERROR,
+                                      memory_limit=0) as cluster, distributed.Client(cluster) as client:
+            out = client.run(on_closed_streams)
+    print(json.dumps(sorted(out.values())))
+""")
+
+
+@pytest.mark.parametrize("inside", ["bare", "study"])
+def test_errors_about_streams_the_shutdown_closed_are_not_logged_by_a_study(inside):
+    """Bare, the worker logs both of distributed's errors (so the reproduction is real); on
+    the study's local cluster (``engine.dask_client``) nothing reaches stderr."""
+    out = subprocess.run([sys.executable, "-c", CLOSED_STREAMS_DRIVER, inside], capture_output=True, text=True,
+                         timeout=120, cwd=str(Path(__file__).parent))
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == ["both"], out.stderr
+    for message in ("Failed to communicate with scheduler during heartbeat", "failed during get data"):
+        assert (message in out.stderr) == (inside == "bare"), out.stderr
+    if inside == "study":
+        assert "Traceback" not in out.stderr, out.stderr

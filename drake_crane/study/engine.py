@@ -5,6 +5,8 @@ on this machine; with ``scheduler`` the same tasks go to an existing cluster (st
 ``dask scheduler`` and ``dask worker``). Local workers are born ignoring Ctrl-C (an ignored
 signal stays ignored across the spawn's exec, and Python then installs no handler of its
 own): Ctrl-C is the study's to handle, which cancels what is queued and keeps what finished.
+Two shutdown messages of distributed are filtered: :class:`_SyncCancelRace` here, and the
+workers' errors about streams that the shutdown closed (``worker_logs.py``, local clusters only).
 """
 
 from __future__ import annotations
@@ -78,6 +80,9 @@ def _client(jobs: int | None, scheduler: str | None) -> Iterator:
             signal.signal(signal.SIGINT, handler)
     client = distributed.Client(cluster)
     try:
+        from .worker_logs import QuietClosedStreams
+
+        client.register_plugin(QuietClosedStreams())
         yield client
     finally:
         _quiet_close(client, cluster)
