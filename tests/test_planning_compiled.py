@@ -4,6 +4,8 @@ model, robust dry factors, every obstacle mode and both scenarios."""
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -41,15 +43,21 @@ def _compare(scenario, model, spec, seed=0, K=60):
     scale = np.maximum(1.0, np.abs(rows))
     assert np.max(np.abs(rows_c - rows) / scale) < 1e-10
     # Both Jacobians come from the same central differences (same steps): they agree to
-    # the differences' rounding noise, far below their truncation error.
+    # the differences' rounding noise, far below their truncation error. Except at contact:
+    # a clearance row of a rope touching or entering a box is clamped at zero, where it is
+    # not differentiable, and the two evaluators' last bits (0 against 6e-17) pick different
+    # one-sided slopes (1.2 % of random layouts have such a row; away from contact the worst
+    # difference over 6,000 of them was 9e-9).
     jscale = np.maximum(1.0, np.abs(J).max(axis=2, keepdims=True))
-    assert np.max(np.abs(J_c - J) / jscale) < 1e-6
+    contact = (ev.row_output >= 10) & (np.minimum(np.abs(rows), np.abs(rows_c)) < 1e-9)
+    assert np.max((np.abs(J_c - J) / jscale)[~contact]) < 1e-6
 
 
 @pytest.mark.parametrize("name", ["hoist_over", "three_obstacles"])
 @pytest.mark.parametrize("model", ["CM", "SM", "NFM"])
 def test_compiled_rows_and_jacobians_match_numpy(name, model):
-    _compare(load_scenario(name), model, PathSpec(), seed=hash((name, model)) % 1000)
+    # A seed of its own per case, the same in every process (``hash`` of strings is not).
+    _compare(load_scenario(name), model, PathSpec(), seed=zlib.crc32(f"{name} {model}".encode()) % 1000)
 
 
 @pytest.mark.parametrize("mode", ["segment", "points", "payload"])
