@@ -107,3 +107,26 @@ def test_cold_stage_stopped_at_its_limit_starts_the_warm_stages():
     assert [s["stage"].split(" (")[0] for s in stages[1:3]] == ["coarse solve 2", "coarse solve 3"], stages
     assert result.iterations < COLD_MAX_ITER + 300, result.iterations
     assert result.T == pytest.approx(2.6054, rel=1e-3)
+
+
+def test_cold_stage_ending_locally_infeasible_is_retried_on_the_guess_spacing():
+    """hoist_over with 1.25x wider force limits, NFM: the guess (2.78 s) is already near the
+    optimum, so the cold mesh, sized for a T that halves, spaces its 17 knots 163 ms apart and
+    the stage ends locally infeasible. It is solved once more with 80 ms on the guess's own
+    duration, and the warm stages follow; before, a cold solve on the fine mesh took over
+    (22 s against 10 s here). The plan is the optimum that path found (T = 2.6054 s) and
+    passes the re-check."""
+    from drake_crane.study.axes import make_variants
+
+    (variant,) = make_variants(load_scenario("hoist_over"), "hoist_over", [("force_scale", [1.25])], 0.0)
+    messages: list[str] = []
+    result = plan_trajectory(variant.scenario, "NFM", seed=0, progress=messages.append)
+    stages = result.solves
+    assert result.success, result.summary()
+    assert stages[0]["status"] == "Local infeasibility" and stages[0]["N"] == 17, stages[0]
+    assert any("again with N = 35" in m for m in messages), messages
+    assert [s["stage"].split(" (")[0] for s in stages[1:4]] == ["coarse solve 1", "coarse solve 2",
+                                                                "coarse solve 3"], stages
+    assert stages[1]["N"] == 35 and stages[1]["converged"], stages[1]
+    assert [s["stage"].split(" (")[0] for s in stages[4:]] == ["solve 1"], stages  # no cold fine solve
+    assert result.T == pytest.approx(2.6054, rel=1e-3)

@@ -10,7 +10,9 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    the fine solve's iterations (hoist_over SM: 99 -> 33 fine iterations, solve 19.6 s ->
    12.8 s; T 0.01 % higher). The first (cold) stage starts from the guess with the options
    of :data:`~.problem.IPOPT_OPTIONS` and at most :data:`COLD_MAX_ITER` iterations (a stop
-   there at a feasible iterate still starts the next stages); the later (warm) coarse
+   there at a feasible iterate still starts the next stages; a failed one, e.g. locally
+   infeasible, on a mesh coarser than the level's spacing is solved once more at that
+   spacing on the guess's duration); the later (warm) coarse
    stages only start the next stage, so they keep only the near-active path rows
    (``coarse_screen``, as the fine solve) and stop earlier (:data:`COARSE_OPTIONS`);
 2. the fine solve with N = round(T / dt) intervals (spacing within 10 % of ``planner.dt``),
@@ -266,8 +268,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             Nc = max(8, int(round(previous.T / hc)))
             start = resample(previous, Nc)
             opts = {**COARSE_OPTIONS, **(fine_options or {}), **(coarse_options or {})}
-        coarse = run(Nc, hc, start, opts, f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)",
-                     screened=coarse_screen and not cold)
+        label = f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)"
+        coarse = run(Nc, hc, start, opts, label, screened=coarse_screen and not cold)
+        retry = max(8, int(round(guess.T / hc)))
+        if cold and not coarse.converged and not _usable_start(coarse) and retry > Nc:
+            # The cold mesh assumed that T halves; when it does not (strong actuators: the
+            # guess is already near the optimum), its spacing is up to 2x hc and the stage can
+            # fail (locally infeasible). Once more at hc on the guess's own duration, instead
+            # of the cold fine solve below.
+            say(f"{label}: {coarse.status}; again with N = {retry} (spacing {hc * 1000:.0f} ms on the guess)")
+            coarse = run(retry, hc, guess_on_mesh(guess, retry), opts, label)
         if not coarse.converged:
             if not (cold and _usable_start(coarse)):
                 break
