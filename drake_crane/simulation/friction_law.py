@@ -3,10 +3,10 @@
 :class:`SimFrictionLaws` holds the law of each axis as plain numbers: direction-dependent
 viscous coefficients and the position- and direction-dependent dry-friction bounds
 (:class:`DryFunction`, possibly perturbed, see ``uncertainty.py``). :class:`FrictionLawSystem`
-evaluates it for the plant: from the plant state, per axis the break-away bounds and the
-friction while slipping in each direction. Which of them applies is the plant's stick/slip
-mode (``stick_slip.py``), so the law can be swapped (nominal CM, perturbed CM, ...) without
-touching the plant.
+hands it to the plant as a :class:`CompiledFrictionLaw`, which the plant evaluates at its own
+state: per axis the break-away bounds and the friction while slipping in each direction.
+Which of them applies is the plant's stick/slip mode (``stick_slip.py``), so the law can be
+swapped (nominal CM, perturbed CM, ...) without touching the plant.
 
 Units: positions m, velocities m/s, forces N, viscous coefficients N s/m.
 """

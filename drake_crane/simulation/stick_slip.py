@@ -297,8 +297,9 @@ class StickSlipCranePlant(LeafSystem):
       * ``friction``: the friction forces actually applied [f_x, f_y, f_l] [N].
       * ``breakaway_margin``: per axis (C_pos - f, C_neg + f) [N] (1e30 while slipping).
 
-    The plant reuses its last evaluation while (state, modes, actuation, law) are unchanged
-    (see ``_evaluate``).
+    Within one context state, the ``resolved_dynamics`` port's cache serves the witnesses,
+    knot checks and loggers; the derivatives solve anew at each integrator stage (see
+    ``_evaluate``).
     """
 
     def __init__(self, crane: Crane, exact_rope_reaction: bool = False,
