@@ -2,7 +2,9 @@
 
 Hypothesis profiles (select with the environment variable ``HYPOTHESIS_PROFILE``):
 
-* ``ci`` (default): few examples per property, no deadline -- keeps the default run fast.
+* ``ci`` (default): few examples per property, no deadline, derandomized (the same examples
+  on every machine and every run, so a pass here is a pass on a user's machine) -- keeps the
+  default run fast.
 * ``slow``: many more examples, for a thorough run, e.g.
   ``HYPOTHESIS_PROFILE=slow pytest -m "slow or not slow"``.
 * ``dev``: a handful of examples, for quick local iteration.
@@ -18,7 +20,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, settings
 
-settings.register_profile("ci", max_examples=8, deadline=None,
+settings.register_profile("ci", max_examples=8, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("dev", max_examples=3, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])

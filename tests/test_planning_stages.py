@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 
@@ -22,6 +23,7 @@ import pytest
 from drake_crane.friction import DEFAULT_V_EPS, friction_laws
 from drake_crane.planning import plan_trajectory
 from drake_crane.planning.initial_guess import Guess, guess_violations, make_initial_guess
+from drake_crane.planning.problem import TrajectoryProblem
 from drake_crane.scenario import load_scenario
 
 
@@ -35,16 +37,20 @@ def _row_share(label: str) -> float | None:
 
 
 def test_warm_stages_run_on_screened_rows(planned):
+    """The stage layout is the planner's design, not the solver's path: a cold stage on
+    every row, warm stages on the screened rows, meshes of 80, 40, 20 ms and dt. Which rows
+    are near-active, how many iterations a stage takes and whether a warm coarse stage stops
+    early move with the CPU and the libraries, so they are not asserted (issue 26)."""
     plan = planned("hoist_over", "CM")
     stages = _stages(plan)
     assert len(stages) >= 4, stages
     dt = load_scenario("hoist_over").planner.dt
     spacing = [s["T"] / s["N"] for s in stages]
-    # The cold stage sees every row; every later stage only the near-active ones.
+    # The cold stage sees every row; every later stage only a strict subset.
     assert _row_share(stages[0]["stage"]) is None, stages[0]
     for s in stages[1:]:
         share = _row_share(s["stage"])
-        assert share is not None and 0.2 < share < 1.0, s
+        assert share is not None and 0.0 < share < 1.0, s
     # Meshes: the cold stage has half the guess's duration in 80 ms intervals; the warm ones
     # 40 and 20 ms at the previous stage's T (spacing moves with T), then dt.
     guess_T = float(plan.extras["guess_t"][-1])
@@ -52,7 +58,7 @@ def test_warm_stages_run_on_screened_rows(planned):
     for h, factor in zip(spacing[1:3], (4, 2)):
         assert abs(h - factor * dt) < 0.1 * factor * dt, (spacing, factor)
     assert abs(spacing[-1] - dt) <= 0.1 * dt, spacing
-    assert all(s["converged"] for s in stages), stages
+    assert stages[-1]["converged"] and plan.success, stages[-1]
 
 
 @pytest.mark.slow
@@ -88,45 +94,101 @@ def test_guess_duration_is_the_smallest_admissible_grid_point(name, model):
     assert all(np.isclose(cheap[k], ok[k]) for k in cheap), (cheap, ok)
 
 
-def test_cold_stage_stopped_at_its_limit_starts_the_warm_stages():
-    """hoist_over with 2x wider force limits (the claims map's force_scale 2): the SM cold
-    stage circles a feasible iterate (before: all 3000 iterations, then a cold solve on the
-    fine mesh, ~95 s). It stops at ``COLD_MAX_ITER`` and the warm stages start from that
-    iterate; the plan is the optimum the old path found (T = 2.6054 s) and passes the
-    re-check."""
+def _first_stage_reports(monkeypatch, status: str, solution_result: str,
+                         violation: float) -> list[int]:
+    """Make the first NLP solve of the next plan end with ``status`` (a real solve runs; only
+    its verdict is replaced), so a test creates a failed or stopped cold stage on any
+    machine instead of hoping IPOPT takes the same path as on the machine it was written on.
+    Returns the list of each solve's N, filled as the plan runs."""
+    real = TrajectoryProblem.solve
+    meshes: list[int] = []
+
+    def solve(self, *args, **kwargs):
+        out = real(self, *args, **kwargs)
+        meshes.append(self.mesh.N)
+        if len(meshes) == 1:
+            out = dataclasses.replace(out, converged=False, status=status, details={
+                **out.details, "solution_result": solution_result,
+                "constraint_violation": violation})
+        return out
+
+    monkeypatch.setattr(TrajectoryProblem, "solve", solve)
+    return meshes
+
+
+def _verified_near(result, plan) -> None:
+    """The plan succeeded, passed the dense re-check and is the same optimum as the
+    undisturbed plan (within the 1 % of docs/PLANNING.md's time-optimality check)."""
+    assert result.success and result.recheck.passed, result.summary()
+    assert abs(result.T - plan.duration) <= 0.01 * plan.duration, (result.T, plan.duration)
+
+
+def test_cold_stage_ending_locally_infeasible_is_retried_on_the_guess_spacing(monkeypatch, planned):
+    """A cold coarse stage that fails (not converged, no usable iterate) on a mesh coarser
+    than its level's spacing is solved once more at that spacing on the guess's own duration,
+    then the warm stages follow; no cold solve on the fine mesh. The failure is injected (on
+    the machine this was written on, hoist_over NFM at force_scale 1.25 failed so by itself;
+    elsewhere the same stage stops at an acceptable point, issue 26)."""
+    reference = planned("hoist_over", "CM")
+    meshes = _first_stage_reports(monkeypatch, "Local infeasibility",
+                                  "SolutionResult.kInfeasibleConstraints", 0.3)
+    messages: list[str] = []
+    result = plan_trajectory(load_scenario("hoist_over"), "CM", seed=0, progress=messages.append)
+    stages = result.solves
+    hc = 8 * load_scenario("hoist_over").planner.dt
+    retry = max(8, round(result.guess.T / hc))
+    assert meshes[0] < retry, (meshes, retry)  # the cold mesh was coarser than 80 ms
+    assert any(f"again with N = {retry}" in m for m in messages), messages
+    assert stages[1]["stage"].startswith("coarse solve 1") and stages[1]["N"] == retry, stages
+    # The warm stages start from the retried stage: every later stage is screened (a cold
+    # fall-back solve on the fine mesh would see every row).
+    assert all(_row_share(s["stage"]) is not None for s in stages[2:]), stages
+    assert stages[-1]["stage"].startswith("solve"), stages
+    _verified_near(result, reference)
+
+
+def test_cold_stage_stopped_at_its_limit_starts_the_warm_stages(monkeypatch, planned):
+    """A cold stage stopped by its iteration limit at a feasible iterate (violation <= 1e-6)
+    hands that iterate to the warm stages (said in the progress), with no retry and no cold
+    fine solve; the plan is the same optimum. Injected, as above."""
     from drake_crane.planning.planner import COLD_MAX_ITER
-    from drake_crane.study.axes import make_variants
 
-    (variant,) = make_variants(load_scenario("hoist_over"), "hoist_over", [("force_scale", [2.0])], 0.0)
+    reference = planned("hoist_over", "CM")
+    _first_stage_reports(monkeypatch, "Maximum iterations exceeded",
+                         "SolutionResult.kIterationLimit", 1e-8)
     messages: list[str] = []
-    result = plan_trajectory(variant.scenario, "SM", seed=0, progress=messages.append)
+    result = plan_trajectory(load_scenario("hoist_over"), "CM", seed=0, progress=messages.append)
     stages = result.solves
-    assert result.success, result.summary()
-    assert stages[0]["iterations"] == COLD_MAX_ITER and "iteration" in stages[0]["status"].lower(), stages[0]
     assert any("stopped at its iteration limit at a feasible point" in m for m in messages), messages
+    assert not any("again with N" in m for m in messages), messages
     assert [s["stage"].split(" (")[0] for s in stages[1:3]] == ["coarse solve 2", "coarse solve 3"], stages
-    assert result.iterations < COLD_MAX_ITER + 300, result.iterations
-    assert result.T == pytest.approx(2.6054, rel=1e-3)
+    assert all(_row_share(s["stage"]) is not None for s in stages[1:]), stages
+    _verified_near(result, reference)
 
 
-def test_cold_stage_ending_locally_infeasible_is_retried_on_the_guess_spacing():
-    """hoist_over with 1.25x wider force limits, NFM: the guess (2.78 s) is already near the
-    optimum, so the cold mesh, sized for a T that halves, spaces its 17 knots 163 ms apart and
-    the stage ends locally infeasible. It is solved once more with 80 ms on the guess's own
-    duration, and the warm stages follow; before, a cold solve on the fine mesh took over
-    (22 s against 10 s here). The plan is the optimum that path found (T = 2.6054 s) and
-    passes the re-check."""
+def test_cold_stage_stopped_at_an_infeasible_iterate_is_not_a_start(monkeypatch, planned):
+    """The same iteration-limit stop at an infeasible iterate (violation 1e-3) is no start
+    for the warm stages: the stage is retried on the guess spacing instead."""
+    reference = planned("hoist_over", "CM")
+    _first_stage_reports(monkeypatch, "Maximum iterations exceeded",
+                         "SolutionResult.kIterationLimit", 1e-3)
+    messages: list[str] = []
+    result = plan_trajectory(load_scenario("hoist_over"), "CM", seed=0, progress=messages.append)
+    assert not any("at a feasible point" in m for m in messages), messages
+    assert any("again with N" in m for m in messages), messages
+    _verified_near(result, reference)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scale, model", [(2.0, "SM"), (1.25, "NFM")])
+def test_strong_crane_plans_reach_the_optimum(scale, model):
+    """hoist_over with 2x / 1.25x wider force limits (the claims map's force_scale): the
+    cases that exposed the cold stage's iteration limit and its retry. Whatever path IPOPT
+    takes on this machine, the plan succeeds, passes the re-check and reaches the optimum
+    found by the older, slower paths (T = 2.6054 s within 0.2 %)."""
     from drake_crane.study.axes import make_variants
 
-    (variant,) = make_variants(load_scenario("hoist_over"), "hoist_over", [("force_scale", [1.25])], 0.0)
-    messages: list[str] = []
-    result = plan_trajectory(variant.scenario, "NFM", seed=0, progress=messages.append)
-    stages = result.solves
-    assert result.success, result.summary()
-    assert stages[0]["status"] == "Local infeasibility" and stages[0]["N"] == 17, stages[0]
-    assert any("again with N = 35" in m for m in messages), messages
-    assert [s["stage"].split(" (")[0] for s in stages[1:4]] == ["coarse solve 1", "coarse solve 2",
-                                                                "coarse solve 3"], stages
-    assert stages[1]["N"] == 35 and stages[1]["converged"], stages[1]
-    assert [s["stage"].split(" (")[0] for s in stages[4:]] == ["solve 1"], stages  # no cold fine solve
-    assert result.T == pytest.approx(2.6054, rel=1e-3)
+    (variant,) = make_variants(load_scenario("hoist_over"), "hoist_over", [("force_scale", [scale])], 0.0)
+    result = plan_trajectory(variant.scenario, model, seed=0, progress=None)
+    assert result.success and result.recheck.passed, result.summary()
+    assert result.T == pytest.approx(2.6054, rel=2e-3)
