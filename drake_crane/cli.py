@@ -1,7 +1,7 @@
 """The ``drake-crane`` command line: argument parsing and the single error path.
 
-Each sub-command's work lives in its own module (``run_*`` functions taking the parsed
-arguments and returning an exit status); this module only declares the arguments and
+Each sub-command is a module of :mod:`drake_crane.commands` (a ``run_*`` function taking the
+parsed arguments and returning an exit status); this module only declares the arguments and
 maps errors to exit codes: user mistakes -> 2, planning failures -> 1, Ctrl-C -> 130.
 """
 
@@ -64,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
     run.add_argument("--jobs", type=_positive_int, default=None, help="local Dask workers (default: all cores)")
     _study_options(run)
-    run.set_defaults(handler="drake_crane.study:run_main")
+    run.set_defaults(handler="drake_crane.commands.run:run_main")
 
     plan = sub.add_parser("plan", help="optimize a trajectory and write a plan file")
     plan.add_argument("scenario", help="YAML path or built-in scenario name")
@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
     _planning_options(plan)
-    plan.set_defaults(handler="drake_crane.planning.command:run_plan")
+    plan.set_defaults(handler="drake_crane.commands.plan:run_plan")
 
     sim = sub.add_parser("simulate", help="simulate a plan in the closed loop with stick-slip friction")
     sim.add_argument("scenario", help="YAML path or built-in scenario name (the simulated crane)")
@@ -101,7 +101,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free from 7000)")
     sim.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
                      help="with --meshcat: simulated seconds per wall-clock second (default 1)")
-    sim.set_defaults(handler="drake_crane.simulation.command:run_simulate")
+    sim.set_defaults(handler="drake_crane.commands.simulate:run_simulate")
 
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "
                                        "worst runs")
@@ -116,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("--worst", type=int, default=None, metavar="N",
                       help="with a study folder: how many of the worst sweep runs to show (collisions first, "
                            "then the largest tracking error; default 3)")
-    view.set_defaults(handler="drake_crane.visualization:run_view")
+    view.set_defaults(handler="drake_crane.commands.view:run_view")
 
     study = sub.add_parser("study", help="the full comparative study: CM vs SM vs NFM, sweep, figures")
     study.add_argument("scenarios", nargs="*", default=["three_obstacles", "hoist_over"],
@@ -134,7 +134,7 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the tasks on an existing Dask cluster (e.g. tcp://10.0.0.5:8786) "
                             "instead of a local cluster of --jobs workers")
-    study.set_defaults(handler="drake_crane.study:run_study")
+    study.set_defaults(handler="drake_crane.commands.study:run_study")
 
     ident = sub.add_parser("identify", help="fit the crane's complete friction model to motion logs (CSV)")
     ident.add_argument("scenario", help="YAML path or built-in scenario name (masses, inertias, limits)")
@@ -152,7 +152,7 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--exact-rope-reaction", action="store_true",
                        help="use the ERRATA's exact rope reaction in eqs. (1)-(2) (default: the paper's form, "
                             "as the planner and the simulator)")
-    ident.set_defaults(handler="drake_crane.identification.command:run_identify")
+    ident.set_defaults(handler="drake_crane.commands.identify:run_identify")
 
     excite = sub.add_parser("excite", help="an excitation motion to log for 'identify'")
     excite.add_argument("scenario", help="YAML path or built-in scenario name (prior friction, limits)")
@@ -167,7 +167,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="peak payload acceleration [m/s^2] (default 0.2)")
     excite.add_argument("--margin", type=float, default=0.02, metavar="M",
                         help="distance kept from the ends of every travel [m] (default 0.02)")
-    excite.set_defaults(handler="drake_crane.identification.command:run_excite")
+    excite.set_defaults(handler="drake_crane.commands.excite:run_excite")
     return parser
 
 

@@ -205,7 +205,7 @@ def test_failed_plan_raises_and_writes_nothing(tmp_path, beam):
     path = tmp_path / "impossible.yaml"
     path.write_text(text)
     out = tmp_path / "plan.npz"
-    from drake_crane.planning.command import run_plan
+    from drake_crane.commands.plan import run_plan
     import argparse
     args = argparse.Namespace(scenario=str(path), model="CM", output=str(out), seed=0, solver="ipopt", quiet=True)
     with pytest.raises(PlanningFailed):

@@ -80,7 +80,7 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
     def leave():
         raise KeyboardInterrupt  # what the user does after watching the replay
 
-    from drake_crane.simulation import command as sim_command
+    from drake_crane.commands import simulate as sim_command
 
     rates = []
     real_simulate = sim_command.simulate_plan

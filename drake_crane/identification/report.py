@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
+import json
 from pathlib import Path
 
 import matplotlib
@@ -11,8 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..io import _write_atomic  # noqa: E402
-from ..scenario import Scenario, polynomial  # noqa: E402
+from ..io import _write_atomic, versions  # noqa: E402
+from ..scenario import Scenario, polynomial, scenario_to_text  # noqa: E402
 from .fitting import BINS, COORDINATE, Identification  # noqa: E402
 from .motion import FrictionSamples  # noqa: E402
 
@@ -110,3 +112,13 @@ def figure_png(identification: Identification, prior: Scenario) -> bytes:
 def write_png(path: str | Path, data: bytes) -> Path:
     """Write PNG bytes atomically."""
     return _write_atomic(path, lambda out: out.write(data), "wb")
+
+
+def identified_scenario_text(scenario, identification, logs: list[str]) -> str:
+    """YAML of ``scenario`` with the identified friction, headed by its provenance."""
+    crane = dataclasses.replace(scenario.crane, friction=identification.friction())
+    text = scenario_to_text(dataclasses.replace(scenario, crane=crane))
+    header = [f"# crane.friction identified by 'drake-crane identify' (docs/IDENTIFICATION.md) from "
+              f"{', '.join(logs)}", f"# on the scenario {scenario.name or '(unnamed)'}; versions: "
+              f"{json.dumps(versions(), sort_keys=True)}"]
+    return "\n".join(header) + "\n" + text

@@ -10,7 +10,8 @@ Python API::
 Modules: ``friction_law`` (the friction law and its block), ``stick_slip`` (stick-slip plant), ``controller`` (PI +
 anti-windup, gains), ``feedforward`` (plan -> reference and u_ff), ``uncertainty``
 (seeded friction perturbation), ``closed_loop`` (the one DiagramBuilder function and the
-runner), ``metrics``, ``command`` (``drake-crane simulate``), ``diagram`` (Graphviz).
+runner), ``metrics``, ``diagram`` (Graphviz). The ``simulate`` command is
+:mod:`drake_crane.commands.simulate`.
 """
 
 from .closed_loop import (ACCURACY, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, ClosedLoop, build_closed_loop,

@@ -10,16 +10,17 @@ workers, or an existing cluster (``--scheduler``).
 
 Modules: ``axes`` (``--vary`` and the scenario variants), ``tasks`` (what a worker runs),
 ``engine`` (the Dask client, the progress bar), ``runner`` (the task graph, resume, writing
-results as they finish), ``outputs`` (figures, CSV, report), ``commands`` (the CLI handlers).
+results as they finish), ``outputs`` (figures, CSV, report), ``api`` (:func:`study_scenario`, :func:`run_sweep`);
+the CLI handlers are in :mod:`drake_crane.commands`.
 """
 
 from .axes import AXES, BASE_VARIANT, Variant, make_variants, parse_vary
-from .commands import run_main, run_study, run_sweep, study_scenario
+from .api import run_sweep, study_scenario
 from .outputs import scenario_figures, write_runs_csv
 from .runner import MODELS, RUNS_LOG, VARIATION_RANGE, ScenarioStudy, Settings, read_runs, variation_levels
 from .tasks import record
 
 __all__ = ["AXES", "BASE_VARIANT", "MODELS", "RUNS_LOG", "VARIATION_RANGE", "ScenarioStudy", "Settings",
            "Variant", "make_variants", "parse_vary", "read_runs", "record",
-           "run_main", "run_study", "run_sweep", "scenario_figures", "study_scenario", "variation_levels",
+           "run_sweep", "scenario_figures", "study_scenario", "variation_levels",
            "write_runs_csv"]

@@ -1,11 +1,11 @@
-"""Meshcat visualization of the crane: scene, live visualizer, replay, static HTML, ``view``.
+"""Meshcat visualization of the crane: scene, live visualizer, replay, static HTML.
 
 Modules: ``style`` (colours, sizes), ``camera`` (extents, view), ``labels`` (3-D text),
 ``scene`` (static scene and crane model), ``tracks`` (states and collision intervals from
 the files), ``animation`` (the replay), ``html_export`` (the offline file), ``live`` (the
 ``CraneVisualizer`` system), ``serve`` (Meshcat on localhost), ``study_files`` (reads a
-study folder), ``worst_runs`` (a study's worst sweep runs, re-simulated, as panels),
-``command`` (``view``).
+study folder), ``worst_runs`` (a study's worst sweep runs, re-simulated, as panels).
+The ``view`` command is :mod:`drake_crane.commands.view`.
 Everything public is re-exported here.
 
 Everything is drawn in the paper's coordinates (ERRATA): X along the rails, trolley plane
@@ -46,7 +46,6 @@ from the reported times if the samples show none. Accepted shapes of
 from .animation import Panel, ReplayInfo, replay, replay_panels, simulation_name
 from .camera import (DEFAULT_FOV, PANELS_FOV, camera_for, default_camera, floor_height, grid_camera, label_rotation,
                      panel_offset, panel_spacing, row_spacing, scene_bounds, workspace_bounds)
-from .command import run_view
 from .html_export import write_html, write_html_replay
 from .labels import add_label, text_mesh
 from .live import CraneVisualizer, add_visualizer
@@ -61,6 +60,6 @@ from .tracks import (collision_intervals, plan_payload, plan_states, sampled_col
 __all__ = ["CraneVisualizer", "Panel", "ReplayInfo", "add_crane", "add_label", "add_visualizer",
            "build_scene", "camera_for", "clear_scene", "collision_intervals", "crane_poses",
            "default_camera", "label_rotation", "panel_spacing", "plan_payload", "plan_states",
-           "replay", "replay_panels", "run_view", "sampled_collision_intervals", "serve_until_interrupted",
+           "replay", "replay_panels", "sampled_collision_intervals", "serve_until_interrupted",
            "set_crane_state", "simulation_name", "simulation_states", "start_meshcat", "text_mesh",
            "tube_mesh", "wait_for_browser", "write_html_replay"]

@@ -3,38 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import math
 
 from ..errors import PlanningFailed, UserInputError
 from ..io import check_output_path, save_plan
-from ..scenario import Scenario, load_scenario
-from .initial_guess import GuessFailed
-from .planner import plan_trajectory
-from .precheck import MAX_FRICTION_UNCERTAINTY
-
-
-def check_force_headroom(scenario: Scenario, value) -> float:
-    """``--force-headroom`` [N] as a float: finite, >= 0 and below half of the narrowest
-    actuator-force range (else no force is left to plan with)."""
-    headroom = float(value or 0.0)
-    lim = scenario.limits
-    narrowest = min(hi - lo for lo, hi in (lim.force_x, lim.force_y, lim.force_hoist))
-    if not math.isfinite(headroom) or headroom < 0.0 or headroom >= 0.5 * narrowest:
-        raise UserInputError(f"must be a number of newtons >= 0 and below half of the narrowest force "
-                             f"range ({0.5 * narrowest:g} N here), got {value}", field="--force-headroom")
-    return headroom
-
-
-def check_friction_uncertainty(value) -> float:
-    """``--friction-uncertainty`` P as a float in [0, 1.5) (the band |C~ - C| <= P C)."""
-    try:
-        P = float(value or 0.0)
-    except (TypeError, ValueError):
-        P = float("nan")
-    if not math.isfinite(P) or not 0.0 <= P < MAX_FRICTION_UNCERTAINTY:
-        raise UserInputError(f"must be a fraction of the model's dry friction in [0, {MAX_FRICTION_UNCERTAINTY:g}) "
-                             f"(e.g. 0.3 for +-30 %), got {value}", field="--friction-uncertainty")
-    return P
+from ..scenario import load_scenario
+from ..planning.initial_guess import GuessFailed
+from ..planning.planner import plan_trajectory
+from .options import check_force_headroom, check_friction_uncertainty
 
 
 def run_plan(args: argparse.Namespace) -> int:

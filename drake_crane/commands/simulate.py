@@ -2,8 +2,8 @@
 [--gains FILE] [--rest-hold TOL] [--force] [--meshcat [--port N] [--realtime-rate R]]``: closed-loop
 simulation of a plan, written as a FORMAT.md file.
 
-Without ``--gains`` the default gains of the scenario's crane are used (``default_gains.py``:
-pole placement per axis); a gains file may give some axes or gains only, the rest keep those
+Without ``--gains`` the default gains of the scenario's crane are used (pole placement per axis,
+``simulation/default_gains.py``); a gains file may give some axes or gains only, the rest keep those
 defaults. The command prints the gains it used and where they came from. With
 ``--meshcat`` the run is shown live: the command prints the Meshcat URL, waits for a
 browser to open it, simulates at ``R`` x real time with the crane drawn from the plant's
@@ -21,10 +21,10 @@ import sys
 from ..errors import PlanFileError, UserInputError
 from ..io import check_output_path, load_plan, save_simulation
 from ..scenario import load_scenario, scenario_from_text
-from .closed_loop import simulate_plan
-from .controller import PIGains
-from .default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
-from .uncertainty import MAX_VARIATION
+from ..simulation.closed_loop import simulate_plan
+from ..simulation.controller import PIGains
+from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
+from ..simulation.uncertainty import MAX_VARIATION
 
 
 def _summary(metrics: dict) -> str:

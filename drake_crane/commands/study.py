@@ -1,0 +1,96 @@
+"""``drake-crane study``: the comparative study of every scenario x every variant of the
+``--vary`` axes (docs/STUDY.md), on Dask; the work is in :mod:`drake_crane.study`."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from ..errors import PlanningFailed, UserInputError
+from ..io import versions
+from ..scenario import Scenario, load_scenario
+from ..study import tasks
+from ..study.axes import Variant, make_variants, parse_vary
+from ..study.outputs import write_study_outputs
+from ..study.runner import MODELS, Settings, check_manifest, check_variant_folders, run_variants, say
+from ..tuning import TUNING_EVALUATIONS
+from .options import check_force_headroom, check_friction_uncertainty
+
+
+def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
+    """One output folder per scenario: its name (else its file name), made unique."""
+    names: list[str] = []
+    for scenario, source in zip(scenarios, sources):
+        base = scenario.name or Path(source).stem or "scenario"
+        name, k = base, 2
+        while name in names:
+            name, k = f"{base}_{k}", k + 1
+        names.append(name)
+    return names
+
+
+def settings_from_args(args, runs: int) -> Settings:
+    """The study settings of ``run`` and ``study`` from their options (``--tuning-evaluations`` checked)."""
+    evaluations = getattr(args, "tuning_evaluations", TUNING_EVALUATIONS)
+    if evaluations is None or evaluations < 1:
+        raise UserInputError(f"must be a positive integer, got {evaluations}", field="--tuning-evaluations")
+    return Settings(runs=runs, seed=args.seed, force_headroom=float(getattr(args, "force_headroom", 0.0) or 0.0),
+                    tuning_evaluations=int(evaluations))
+
+
+def _engine_label(args, jobs: int | None) -> str:
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler:
+        return f"Dask scheduler {scheduler}"
+    return f"Dask LocalCluster of {jobs or os.cpu_count()} workers"
+
+
+def run_study(args) -> int:
+    """``drake-crane study``: every scenario x every variant of the ``--vary`` axes."""
+    if args.runs < 0:
+        raise UserInputError(f"--runs must be >= 0, got {args.runs}")
+    if args.jobs is not None and args.jobs < 1:
+        raise UserInputError(f"must be a positive integer, got {args.jobs}", field="--jobs")
+    scenarios = [load_scenario(s) for s in args.scenarios]
+    axes = parse_vary(getattr(args, "vary", None))
+    p = check_friction_uncertainty(getattr(args, "friction_uncertainty", 0.0))
+    if p > 0 and "friction_uncertainty" in (n for n, _ in axes):
+        raise UserInputError("give --friction-uncertainty or --vary friction_uncertainty=..., not both",
+                             field="--friction-uncertainty")
+    settings = settings_from_args(args, args.runs)
+    variants: list[Variant] = []
+    for scenario, key in zip(scenarios, _folder_names(scenarios, args.scenarios)):
+        for v in make_variants(scenario, key, axes, p):
+            check_force_headroom(v.scenario, settings.force_headroom)
+            variants.append(v)
+    failed: dict[str, str] = {}
+    feasible = []
+    for v in variants:
+        try:
+            for model in MODELS:
+                tasks.precheck(v.scenario, model, settings.force_headroom, v.friction_uncertainty)
+        except PlanningFailed as e:
+            failed[v.folder] = f"{v.folder}: the {model} plan: {e}"
+        else:
+            feasible.append(v)
+    if not feasible:
+        raise PlanningFailed("; ".join(failed.values()))
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise UserInputError("is not a folder (Not a directory); give the study's output folder",
+                             field="--output", source=str(out))
+    check_manifest(out, settings)
+    check_variant_folders(out, variants)
+    began = time.perf_counter()
+    studies, later = run_variants(feasible, out, settings, jobs=args.jobs, scheduler=getattr(args, "scheduler", None))
+    failed.update(later)
+    if not studies:
+        raise PlanningFailed("; ".join(failed.values()))
+    total = time.perf_counter() - began
+    report = write_study_outputs(out, studies, total_wall_time=total, versions=versions(),
+                                 engine=_engine_label(args, args.jobs),
+                                 failed=[(v, failed[v.folder]) for v in variants if v.folder in failed])
+    say(f"study finished in {total:.0f} s; report: {report}")
+    print(report)
+    return 0
