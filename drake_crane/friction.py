@@ -43,6 +43,9 @@ class FrictionModel(str, Enum):
             raise ValueError(f"unknown friction model '{value}' (choose CM, SM or NFM)") from None
 
 
+MODELS: tuple[str, ...] = tuple(m.value for m in FrictionModel)  # ("CM", "SM", "NFM"): the one list, in order
+
+
 def _indicators(v):
     """(1 if v > 0 else 0, 1 if v < 0 else 0) for float, arrays, AutoDiffXd, Expression."""
     if isinstance(v, (Expression, Variable)):

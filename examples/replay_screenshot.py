@@ -27,7 +27,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from drake_crane.io import load_plan, load_simulation
+from drake_crane.files import load_plan, load_simulation
 from drake_crane.scenario import load_scenario, scenario_from_text
 from drake_crane.visualization import simulation_name, write_html_replay
 
@@ -59,8 +59,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.study:
         from drake_crane.visualization import replay_panels, write_html
-        from drake_crane.visualization.study_files import read_study
-        from drake_crane.visualization.worst_runs import resimulate_worst, study_panels
+        from drake_crane.study.files import read_study
+        from drake_crane.study.worst_runs import resimulate_worst, study_panels
 
         study = read_study(args.study)
         panels = study_panels(study, resimulate_worst(study, args.worst))

@@ -27,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_crane.io import load_plan, save_plan
+from drake_crane.files import load_plan, save_plan
 from drake_crane.planning import plan_trajectory
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
 from drake_crane.simulation.controller import PIGains
 from drake_crane.study import variation_levels
-from drake_crane.tuning import tune_gains
+from drake_crane.study.tuning import tune_gains
 
 
 def _plan(scenario, folder: Path, model: str, uncertainty: float = 0.0, headroom: float = 0.0):

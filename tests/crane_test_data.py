@@ -20,7 +20,7 @@ import numpy as np
 from drake_crane.dynamics import payload_position_from_state
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
-from drake_crane.io import Plan, Simulation
+from drake_crane.files import Plan, Simulation
 from drake_crane.scenario import Scenario, scenario_to_text
 
 _S = np.polynomial.Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])

@@ -6,7 +6,7 @@ plan share these instead of solving again (the planning tests fill it first).
 
 from __future__ import annotations
 
-from drake_crane.io import Plan
+from drake_crane.files import Plan
 
 _PLANS: dict[tuple, Plan] = {}
 

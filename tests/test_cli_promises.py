@@ -21,7 +21,7 @@ import pytest
 import meshcat_html as mh
 from crane_test_data import make_plan, make_simulation
 from drake_crane.cli import main
-from drake_crane.io import load_plan, save_plan, save_simulation
+from drake_crane.files import load_plan, save_plan, save_simulation
 from drake_crane.scenario import load_scenario, scenario_from_text
 from test_reliability_cli import OPEN_FLOOR, edit, files_in, run_cli
 

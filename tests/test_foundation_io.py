@@ -9,7 +9,7 @@ import pytest
 from numpy.polynomial import Polynomial
 
 from drake_crane.errors import PlanFileError
-from drake_crane.io import (PLAN_KEYS, Plan, Simulation, load_plan, load_simulation, save_plan,
+from drake_crane.files import (PLAN_KEYS, Plan, Simulation, load_plan, load_simulation, save_plan,
                             save_simulation, versions)
 
 

@@ -23,7 +23,7 @@ from drake_crane.cli import main
 from drake_crane.dynamics import accelerations
 from drake_crane.identification.log import log_text, write_log
 from drake_crane.identification.motion import friction_forces
-from drake_crane.io import load_plan
+from drake_crane.files import load_plan
 from drake_crane.scenario import load_scenario, polynomial
 from drake_crane.simulation import simulate_plan
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from drake_crane.cli import main
-from drake_crane.io import load_plan
+from drake_crane.files import load_plan
 from drake_crane.planning import plan_trajectory
 from drake_crane.scenario import scenario_from_text
 from test_reliability_cli import OPEN_FLOOR

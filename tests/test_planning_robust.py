@@ -17,7 +17,7 @@ import pytest
 from drake_crane.cli import main
 from drake_crane.flatness import flat_map
 from drake_crane.friction import FrictionLaws, friction_laws
-from drake_crane.io import load_plan
+from drake_crane.files import load_plan
 from drake_crane.planning import plan_trajectory
 from drake_crane.planning.recheck import dense_samples, recheck
 from drake_crane.scenario import load_scenario, scenario_from_text

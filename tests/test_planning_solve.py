@@ -22,7 +22,7 @@ from drake_crane.errors import PlanningFailed
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
 from drake_crane.geometry import box_bounds, point_box_distance, segment_box_distance
-from drake_crane.io import Plan, load_plan
+from drake_crane.files import Plan, load_plan
 from drake_crane.planning import plan_trajectory, recheck
 from drake_crane.planning.evaluator import PathSpec
 from drake_crane.planning.initial_guess import make_initial_guess

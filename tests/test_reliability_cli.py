@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from drake_crane.cli import main
-from drake_crane.io import Simulation, load_plan, load_simulation, save_plan, save_simulation
+from drake_crane.files import Simulation, load_plan, load_simulation, save_plan, save_simulation
 from drake_crane.scenario import builtin_path, load_scenario, scenario_from_text
 
 from crane_test_data import make_plan

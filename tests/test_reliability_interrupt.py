@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_crane.io import save_plan
+from drake_crane.files import save_plan
 from drake_crane.scenario import scenario_from_text
 
 from crane_test_data import make_plan
@@ -87,7 +87,7 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path, tmp_path_factor
 SWEEP_DRIVER = textwrap.dedent("""
     import sys
     from pathlib import Path
-    from drake_crane.io import load_plan
+    from drake_crane.files import load_plan
     from drake_crane.scenario import load_scenario
     from drake_crane.simulation.controller import PIGains
     from drake_crane.study import run_sweep

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 
 from drake_crane.cli import main
 from drake_crane.errors import ScenarioError
-from drake_crane.io import load_plan
+from drake_crane.files import load_plan
 from drake_crane.planning.recheck import recheck
 from drake_crane.scenario import load_scenario, scenario_from_text
 

@@ -15,7 +15,7 @@ import pytest
 
 from drake_crane.cli import main
 from drake_crane.geometry import segment_box_distance
-from drake_crane.io import load_simulation, save_plan
+from drake_crane.files import load_simulation, save_plan
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
 from drake_crane.simulation.uncertainty import dry_profiles, simulator_friction

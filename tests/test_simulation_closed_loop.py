@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from drake_crane.io import load_simulation, save_simulation
+from drake_crane.files import load_simulation, save_simulation
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import ACCURACY, PIGains, simulate_plan
 from drake_crane.simulation.stick_slip import STUCK

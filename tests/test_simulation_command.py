@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from drake_crane.cli import main
-from drake_crane.io import load_simulation, save_plan
+from drake_crane.files import load_simulation, save_plan
 from drake_crane.scenario import load_scenario
 import meshcat_html as mh
 from crane_test_data import make_plan

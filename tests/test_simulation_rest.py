@@ -74,7 +74,8 @@ def test_rest_hold_outside_the_band_is_the_paper_pi(plan, paper_pi):
 def test_sweep_records_and_the_report_count_how_runs_end(paper_pi, held):
     """The study's record carries the rest state; the report's sweep table counts the runs
     not stopped and, among them, the creeping and hunting ones."""
-    from drake_crane.report import _sweep_table, sweep_summary
+    from drake_crane.study.claims import sweep_summary
+    from drake_crane.study.report import _sweep_table
     from drake_crane.study.tasks import record
 
     rows = [record({"scenario": "hoist_over"}, "CM", i, 0.0, i, sim) for i, sim in enumerate((paper_pi, held))]

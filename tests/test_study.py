@@ -14,7 +14,7 @@ import re
 import numpy as np
 import pytest
 
-from drake_crane.report import evaluate_claims, nominal_rows, sweep_summary
+from drake_crane.study.claims import evaluate_claims, nominal_rows, sweep_summary
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation.controller import PIGains
 from drake_crane.study import MODELS, study_scenario, variation_levels, write_runs_csv
@@ -74,8 +74,8 @@ def test_files_figures_and_gains(reduced_study):
 
 
 def test_report_tables_claims_and_versions(reduced_study, tmp_path):
-    from drake_crane.io import versions
-    from drake_crane.report import write_study_report
+    from drake_crane.files import versions
+    from drake_crane.study.report import write_study_report
 
     study, out = reduced_study
     report = write_study_report(tmp_path, [study], total_wall_time=1.0, versions=versions()).read_text()
@@ -130,8 +130,8 @@ def test_report_verdicts_are_the_claims_of_the_records(reduced_study, tmp_path):
     """Each claim line of the report carries the verdict of ``evaluate_claims`` computed here
     from the study's own simulations and sweep records (not a count of a word that
     "not reproduced" also contains)."""
-    from drake_crane.io import versions
-    from drake_crane.report import write_study_report
+    from drake_crane.files import versions
+    from drake_crane.study.report import write_study_report
 
     study, _ = reduced_study
     expected = evaluate_claims(nominal_rows(study), sweep_summary(study.records))
@@ -150,7 +150,7 @@ def test_tuned_gains_beat_the_default_gains(reduced_study):
     """Tuning improves on the default gains: a fresh simulation with the defaults gives a
     larger summed IAE on the NFM plan than the tuned gains (the start is in the history, so
     ``iae <= initial_iae`` alone could never fail)."""
-    from drake_crane.tuning import summed_iae
+    from drake_crane.study.tuning import summed_iae
 
     study, _ = reduced_study
     default = summed_iae(study.scenario, study.plans["NFM"], PIGains())
@@ -199,7 +199,7 @@ def test_trajectory_figure_marks_the_metrics_collisions():
     """The collision markers of the trajectory figure are the samples the metrics count."""
     from crane_test_data import make_plan
 
-    from drake_crane.figures import colliding_samples
+    from drake_crane.study.figures import colliding_samples
     from drake_crane.simulation import simulate_plan
 
     scenario = load_scenario("hoist_over")
@@ -213,8 +213,8 @@ def test_report_splits_collisions_at_the_planned_friction_band(reduced_study, tm
     collisions into runs with variation <= P and > P (counted here from the records)."""
     import dataclasses
 
-    from drake_crane.io import versions
-    from drake_crane.report import write_study_report
+    from drake_crane.files import versions
+    from drake_crane.study.report import write_study_report
     from drake_crane.study import Variant
 
     study, _ = reduced_study

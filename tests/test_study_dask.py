@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_crane.io import load_simulation
+from drake_crane.files import load_simulation
 from drake_crane.scenario import load_scenario, scenario_from_text
 from drake_crane.study import make_variants, parse_vary, variation_levels
-from drake_crane.tuning import KP_BOUNDS, TuningResult, describe_gains
+from drake_crane.study.tuning import KP_BOUNDS, TuningResult, describe_gains
 
 from test_reliability_cli import OPEN_FLOOR, files_in, run_cli
 

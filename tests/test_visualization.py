@@ -18,7 +18,7 @@ from crane_test_data import make_plan, make_simulation
 from drake_crane import cli
 from drake_crane import visualization as viz
 from drake_crane.dynamics import payload_position_from_state
-from drake_crane.io import save_plan, save_simulation
+from drake_crane.files import save_plan, save_simulation
 from drake_crane.plant import CranePlant
 from drake_crane.scenario import load_scenario
 

@@ -20,7 +20,7 @@ from drake_crane import cli
 from drake_crane.errors import UserInputError
 from drake_crane.scenario import load_scenario
 from drake_crane.study import MODELS, study_scenario
-from drake_crane.visualization import study_files, worst_runs
+from drake_crane.study import files as study_files, worst_runs
 from test_visualization_browser import CHROMIUM, blobs, colour_masks, screenshot
 
 

@@ -11,7 +11,7 @@ import sys
 
 from ..errors import UserInputError
 from ..identification.excitation import COLUMNS, ExcitationSettings, build_excitation, excitation_samples, obstacle_hits
-from ..io import check_output_path, save_plan, write_text_atomic
+from ..files import check_output_path, save_plan, write_text_atomic
 from ..scenario import load_scenario
 from .options import positive
 

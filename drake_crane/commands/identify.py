@@ -16,7 +16,7 @@ from ..identification.fitting import identify
 from ..identification.log import read_log
 from ..identification.motion import friction_samples
 from ..identification.report import figure_png, identified_scenario_text, report_text, write_png
-from ..io import check_output_path, write_text_atomic
+from ..files import check_output_path, write_text_atomic
 from ..scenario import load_scenario, scenario_from_text
 from .options import positive
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..errors import PlanningFailed, UserInputError
-from ..io import check_output_path, save_plan
+from ..files import check_output_path, save_plan
 from ..scenario import load_scenario
 from ..planning.initial_guess import GuessFailed
 from ..planning.planner import plan_trajectory

@@ -6,8 +6,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ..io import versions
-from ..report import write_study_report
+from ..files import versions
+from ..study.report import write_study_report
 from ..scenario import load_scenario
 from ..study.api import study_scenario
 from ..study.runner import say

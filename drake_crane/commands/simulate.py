@@ -19,7 +19,7 @@ import math
 import sys
 
 from ..errors import PlanFileError, UserInputError
-from ..io import check_output_path, load_plan, save_simulation
+from ..files import check_output_path, load_plan, save_simulation
 from ..scenario import load_scenario, scenario_from_text
 from ..simulation.closed_loop import simulate_plan
 from ..simulation.controller import PIGains

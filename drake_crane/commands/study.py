@@ -8,13 +8,14 @@ import time
 from pathlib import Path
 
 from ..errors import PlanningFailed, UserInputError
-from ..io import versions
+from ..files import versions
+from ..friction import MODELS
 from ..scenario import Scenario, load_scenario
 from ..study import tasks
 from ..study.axes import Variant, make_variants, parse_vary
 from ..study.outputs import write_study_outputs
-from ..study.runner import MODELS, Settings, check_manifest, check_variant_folders, run_variants, say
-from ..tuning import TUNING_EVALUATIONS
+from ..study.runner import Settings, check_manifest, check_variant_folders, run_variants, say
+from ..study.tuning import TUNING_EVALUATIONS
 from .options import check_force_headroom, check_friction_uncertainty
 
 

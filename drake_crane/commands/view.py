@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from ..errors import UserInputError
-from ..io import check_output_path, load_plan, load_simulation
+from ..files import check_output_path, load_plan, load_simulation
 from ..scenario import scenario_from_text
 from ..visualization.animation import _unique, replay, replay_panels, simulation_name
 from ..visualization.html_export import write_html, write_html_replay
@@ -59,8 +59,8 @@ def _serve(meshcat, info) -> None:
 
 def _view_study(args, n: int) -> int:
     """The ``n`` worst sweep runs of the study in ``args.plan``, re-simulated, beside its nominal runs."""
-    from ..visualization.study_files import read_study
-    from ..visualization.worst_runs import describe, resimulate_worst, run_title, study_panels
+    from ..study.files import read_study
+    from ..study.worst_runs import describe, resimulate_worst, run_title, study_panels
 
     if n < 1:
         raise UserInputError(f"must be at least 1, got {n}", field="--worst")

@@ -37,7 +37,7 @@ from ..errors import UserInputError
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, friction_laws
 from ..geometry import box_bounds, point_box_distance
-from ..io import Plan
+from ..files import Plan
 from ..scenario import Scenario, polynomial
 
 KNOT = 0.04  # knot spacing [s] (a multiple of the simulator's 10 ms sampling)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserInputError
-from ..io import write_text_atomic
+from ..files import write_text_atomic
 
 REQUIRED = ("t", "x_t", "y_t", "L", "F_x", "F_y", "F_l")
 ANGLES = ("alpha", "beta")

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..io import _write_atomic, versions  # noqa: E402
+from ..files import _write_atomic, versions  # noqa: E402
 from ..scenario import Scenario, polynomial, scenario_to_text  # noqa: E402
 from .fitting import BINS, COORDINATE, Identification  # noqa: E402
 from .motion import FrictionSamples  # noqa: E402

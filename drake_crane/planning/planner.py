@@ -1,4 +1,4 @@
-"""Orchestration: initial guess -> NLP solves (coarse to fine) -> dense re-check -> :class:`io.Plan`.
+"""Orchestration: initial guess -> NLP solves (coarse to fine) -> dense re-check -> :class:`files.Plan`.
 
 ``success`` is true only if the solver converged **and** the dense re-check passed.
 
@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import io
+from .. import files
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
@@ -103,7 +103,7 @@ def _usable_start(out: SolveOutput) -> bool:
 class PlanResult:
     """Everything a caller needs: the plan, its verdict and how it was obtained."""
 
-    plan: io.Plan
+    plan: files.Plan
     success: bool
     converged: bool
     status: str
@@ -149,7 +149,7 @@ def guess_on_mesh(guess: Guess, N: int) -> Trajectory:
 
 def resample(traj: Trajectory, N: int) -> Trajectory:
     """A trajectory moved onto N equal intervals: exact quartic values at the new knots."""
-    plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=np.zeros((len(traj.t), 10)),
+    plan = files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=np.zeros((len(traj.t), 10)),
                    forces=np.zeros((len(traj.t), 3)), model="CM", scenario="", solve_time=0.0,
                    success=False)
     return _on_mesh(plan.derivatives_at, traj.T, N)
@@ -335,13 +335,13 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         "solver_status": np.array(out.status),
         "solver": np.array(solver),
         "recheck": np.array(report.to_json()),
-        "versions": np.array(json.dumps(io.versions(), sort_keys=True)),
+        "versions": np.array(json.dumps(files.versions(), sort_keys=True)),
         "seed": np.array(int(seed)),
         "force_headroom": np.array(float(force_headroom)),
         "friction_uncertainty": np.array(float(spec.friction_uncertainty)),
         "solves": np.array(json.dumps(solves, sort_keys=True)),
     }
-    plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
+    plan = files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
                    model=model.value, scenario=scenario_to_text(scenario), solve_time=solve_time,
                    success=success, extras=extras)
     return PlanResult(plan=plan, success=success, converged=out.converged, status=out.status,

@@ -58,7 +58,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Saturation
 
 from ..dynamics import payload_position_from_state
-from ..io import Plan, Simulation, versions
+from ..files import Plan, Simulation, versions
 from ..scenario import Scenario, scenario_from_text
 from .controller import PIController, PIGains, RestHold
 from .default_gains import RULE, default_gains
@@ -144,7 +144,7 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     ``gains=None``: :func:`default_gains.default_gains` of ``scenario``'s crane.
     ``rest_hold`` [m]: the :class:`controller.RestHold` option from the plan's end on
     (None: the paper's PI with anti-windup). With a
-    ``pydrake.geometry.Meshcat``, a ``visualization.CraneVisualizer`` on the plant's
+    ``pydrake.geometry.Meshcat``, a ``visualization.live.CraneVisualizer`` on the plant's
     state shows the run live (path ``/live``).
     """
     gains = gains or default_gains(scenario)
@@ -170,7 +170,7 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
     visualizer = None
     if meshcat is not None:
-        from ..visualization import add_visualizer  # Meshcat only when asked for
+        from ..visualization.live import add_visualizer  # Meshcat only when asked for
         visualizer = add_visualizer(builder, plant.GetOutputPort("state"), meshcat, scenario)
 
     ports = {"state": plant.GetOutputPort("state"), "applied": saturation.get_output_port(),

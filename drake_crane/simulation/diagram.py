@@ -13,7 +13,7 @@ import re
 
 import numpy as np
 
-from ..io import Plan
+from ..files import Plan
 from ..scenario import Scenario, load_scenario
 
 _ID = re.compile(r"(clusters|cluster|\bs|\b_)(\d+)")

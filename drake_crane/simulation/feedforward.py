@@ -29,7 +29,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, friction_laws
-from ..io import Plan
+from ..files import Plan
 from ..scenario import Crane, Scenario
 
 NODES = 6  # Chebyshev-Lobatto nodes per segment (interpolation degree NODES - 1)

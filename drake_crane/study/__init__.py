@@ -10,17 +10,22 @@ workers, or an existing cluster (``--scheduler``).
 
 Modules: ``axes`` (``--vary`` and the scenario variants), ``tasks`` (what a worker runs),
 ``engine`` (the Dask client, the progress bar), ``runner`` (the task graph, resume, writing
-results as they finish), ``outputs`` (figures, CSV, report), ``api`` (:func:`study_scenario`, :func:`run_sweep`);
+results as they finish), ``outputs`` (figures, CSV), ``report`` (report.md), ``claims`` (the paper's claims and
+the numbers they judge), ``figures``, ``tuning`` (the PI gains by IAE), ``files`` (the
+folder's file names, :func:`read_runs`, :func:`read_study`), ``worst_runs`` (the worst
+sweep runs re-simulated, as panels for the viewer), ``api`` (:func:`study_scenario`, :func:`run_sweep`);
 the CLI handlers are in :mod:`drake_crane.commands`.
 """
 
 from .axes import AXES, BASE_VARIANT, Variant, make_variants, parse_vary
 from .api import run_sweep, study_scenario
 from .outputs import scenario_figures, write_runs_csv
-from .runner import MODELS, RUNS_LOG, VARIATION_RANGE, ScenarioStudy, Settings, read_runs, variation_levels
+from ..friction import MODELS
+from .files import RUNS_LOG, read_runs, read_study
+from .runner import VARIATION_RANGE, ScenarioStudy, Settings, variation_levels
 from .tasks import record
 
 __all__ = ["AXES", "BASE_VARIANT", "MODELS", "RUNS_LOG", "VARIATION_RANGE", "ScenarioStudy", "Settings",
-           "Variant", "make_variants", "parse_vary", "read_runs", "record",
+           "Variant", "make_variants", "parse_vary", "read_runs", "read_study", "record",
            "run_sweep", "scenario_figures", "study_scenario", "variation_levels",
            "write_runs_csv"]

@@ -8,14 +8,15 @@ from pathlib import Path
 from typing import Callable
 
 from ..errors import PlanningFailed
-from ..io import Plan
+from ..files import Plan
+from ..friction import MODELS
 from ..scenario import Scenario
 from ..simulation.controller import PIGains
-from ..tuning import TUNING_EVALUATIONS
+from .tuning import TUNING_EVALUATIONS
 from . import tasks
 from .axes import BASE_VARIANT, Variant
 from .engine import dask_client, drain, progress_bar
-from .runner import MODELS, ScenarioStudy, Settings, run_variants, say, variation_levels
+from .runner import ScenarioStudy, Settings, run_variants, say, variation_levels
 
 
 def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, jobs: int | None = None,

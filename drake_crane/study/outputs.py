@@ -8,9 +8,10 @@ import io
 import json
 from pathlib import Path
 
-from .. import figures
-from ..claims import claims_rows, write_claims_csv
-from ..io import write_text_atomic
+from . import figures
+from ..files import write_text_atomic
+from .claims import claims_rows, write_claims_csv
+from .report import write_study_report
 from ..simulation.uncertainty import dry_profiles, simulator_friction
 
 
@@ -51,8 +52,6 @@ def write_study_outputs(out: Path, studies: list, *, total_wall_time: float, ver
                         engine: str, failed: list | None = None) -> Path:
     """runs.csv, runs.json, claims.csv, fig_claims_map and report.md of a finished study;
     ``failed``: (variant, reason) of the variants that could not be planned (claims n/a)."""
-    from ..report import write_study_report
-
     records = [r for s in studies for r in s.records]
     write_runs_csv(out / "runs.csv", records)
     write_text_atomic(out / "runs.json", json.dumps(records, indent=1))

@@ -19,17 +19,17 @@ from typing import Callable
 import numpy as np
 
 from ..errors import PlanningFailed, UserInputError
-from ..io import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
+from ..files import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
+from ..friction import MODELS
 from ..scenario import Scenario
-from ..tuning import TUNING_EVALUATIONS, TuningResult, load_tuning, save_gains, save_tuning
 from . import tasks
 from .axes import Variant
 from .engine import dask_client, drain, progress_bar
+from .files import GAINS_FILE, MANIFEST, RUNS_LOG, SCENARIO_FILE, TUNING_FILE, VARIANT_FILE, plan_file, read_runs
+from .files import sim_file
+from .tuning import TUNING_EVALUATIONS, TuningResult, load_tuning, save_gains, save_tuning
 
-MODELS = ("CM", "SM", "NFM")
 VARIATION_RANGE = (0.02, 1.5)
-RUNS_LOG = "runs.jsonl"
-MANIFEST = "study.json"
 RUN_KEY = ("scenario", "variant", "model", "run")
 
 
@@ -77,19 +77,6 @@ class ScenarioStudy:
     variant: Variant | None = None
 
 
-def read_runs(path: Path) -> list[dict]:
-    """The whole lines of a ``runs.jsonl`` (a torn last line, e.g. after a crash, is dropped)."""
-    if not path.exists():
-        return []
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
-
-
 def run_key(row: dict) -> tuple:
     return tuple(row.get(k) for k in RUN_KEY)
 
@@ -113,7 +100,7 @@ def check_manifest(out: Path, settings: Settings) -> None:
 def check_variant_folders(out: Path, variants: list[Variant]) -> None:
     """A variant folder made for another scenario text is refused (before anything is written)."""
     for v in variants:
-        path = out / v.folder / "scenario.yaml"
+        path = out / v.folder / SCENARIO_FILE
         if path.exists() and path.read_text() != v.scenario.source_text:
             raise UserInputError(f"holds results of another scenario than {v.scenario_key} "
                                  f"(variant {v.name}); use another output folder", field="--output",
@@ -153,11 +140,11 @@ class _Session:
         self._spent(v, "planning", 0.0)
         plan_f = {}
         for model in MODELS:
-            path = folder / f"plan_{model}.npz"
+            path = folder / plan_file(model)
             given = plans[model] if plans else self._existing(path, load_plan)
             if given is not None:
                 if plans:
-                    from ..io import save_plan
+                    from ..files import save_plan
                     save_plan(path, given)
                 plan_f[model] = self.client.scatter([{"model": model, "T": given.duration,
                                                       "solve_time": given.solve_time,
@@ -169,7 +156,7 @@ class _Session:
             plan_f[model] = future
         tuning_f = None
         if s.tune:
-            tuning_f = self._existing(folder / "tuning.json", load_tuning)
+            tuning_f = self._existing(folder / TUNING_FILE, load_tuning)
             if tuning_f is None:
                 tuning_f = self.client.submit(tasks.tune_task, text, plan_f["NFM"], s.tuning_evaluations,
                                               priority=20, pure=False)
@@ -177,7 +164,7 @@ class _Session:
             else:
                 tuning_f = self.client.scatter([tuning_f])[0]
         for model in MODELS:
-            path = folder / f"sim_{model}.npz"
+            path = folder / sim_file(model)
             if self._existing(path, load_simulation) is None:
                 future = self.client.submit(tasks.nominal_task, text, plan_f[model], tuning_f,
                                             priority=10, pure=False)
@@ -188,7 +175,7 @@ class _Session:
             for model in MODELS:
                 if (v.scenario_key, v.name, model, i) in self.done:
                     continue
-                row_labels = {**labels, "plan": f"{v.folder}/plan_{model}.npz"}
+                row_labels = {**labels, "plan": f"{v.folder}/{plan_file(model)}"}
                 future = self.client.submit(tasks.sweep_task, text, plan_f[model], tuning_f, row_labels, i,
                                             float(p), s.seed + i, pure=False)
                 self._add(future, v, lambda r, v=v: self._sweep_done(v, r))
@@ -215,8 +202,8 @@ class _Session:
 
     def _tuning_done(self, v: Variant, r: TuningResult) -> None:
         folder = self.out / v.folder
-        save_gains(folder / "gains.json", r)
-        save_tuning(folder / "tuning.json", r)
+        save_gains(folder / GAINS_FILE, r)
+        save_tuning(folder / TUNING_FILE, r)
         self._spent(v, "tuning", r.wall_time)
         self.message(f"[{v.label}] gains: {r.describe()}")
 
@@ -248,8 +235,8 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
     write_text_atomic(out / MANIFEST, json.dumps({"settings": settings.to_dict()}, indent=1) + "\n")
     for v in variants:
         folder = out / v.folder
-        write_text_atomic(folder / "scenario.yaml", v.scenario.source_text)
-        write_text_atomic(folder / "variant.json", json.dumps(
+        write_text_atomic(folder / SCENARIO_FILE, v.scenario.source_text)
+        write_text_atomic(folder / VARIANT_FILE, json.dumps(
             {"scenario": v.scenario_key, "variant": v.name, "values": v.values,
              "friction_uncertainty": v.friction_uncertainty, "force_headroom": settings.force_headroom},
             indent=1) + "\n")
@@ -264,12 +251,12 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
         if v.folder in session.failed:
             continue
         folder = out / v.folder
-        loaded = {m: load_plan(folder / f"plan_{m}.npz") for m in MODELS}
-        tuning = load_tuning(folder / "tuning.json") if settings.tune else None
+        loaded = {m: load_plan(folder / plan_file(m)) for m in MODELS}
+        tuning = load_tuning(folder / TUNING_FILE) if settings.tune else None
         from ..simulation.controller import PIGains
 
         gains = tuning.gains if tuning else PIGains()
-        nominal = {m: load_simulation(folder / f"sim_{m}.npz") for m in MODELS}
+        nominal = {m: load_simulation(folder / sim_file(m)) for m in MODELS}
         mine = sorted((r for r in rows if (r.get("scenario"), r.get("variant")) == (v.scenario_key, v.name)
                        and r.get("run", -1) < settings.runs), key=lambda r: (r["model"], r["run"]))
         study = ScenarioStudy(v.scenario, loaded, tuning, gains, nominal, mine,

@@ -12,7 +12,7 @@ import functools
 import time
 
 from ..errors import PlanningFailed
-from ..io import Plan, Simulation, load_plan, load_simulation, npz_bytes
+from ..files import Plan, Simulation, load_plan, load_simulation, npz_bytes
 from ..scenario import Scenario, scenario_from_text
 from ..simulation.controller import PIGains
 
@@ -68,8 +68,8 @@ def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
 
 
 def tune_task(scenario_text: str, nfm_plan: dict, max_evaluations: int):
-    """PI gains by summed IAE on the NFM plan (:func:`drake_crane.tuning.tune_gains`)."""
-    from ..tuning import tune_gains
+    """PI gains by summed IAE on the NFM plan (:func:`drake_crane.study.tuning.tune_gains`)."""
+    from .tuning import tune_gains
 
     return tune_gains(_scenario(scenario_text), _plan(nfm_plan["file"]), max_evaluations=max_evaluations)
 

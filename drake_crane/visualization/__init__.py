@@ -3,8 +3,7 @@
 Modules: ``style`` (colours, sizes), ``camera`` (extents, view), ``labels`` (3-D text),
 ``scene`` (static scene and crane model), ``tracks`` (states and collision intervals from
 the files), ``animation`` (the replay), ``html_export`` (the offline file), ``live`` (the
-``CraneVisualizer`` system), ``serve`` (Meshcat on localhost), ``study_files`` (reads a
-study folder), ``worst_runs`` (a study's worst sweep runs, re-simulated, as panels).
+``CraneVisualizer`` system), ``serve`` (Meshcat on localhost).
 The ``view`` command is :mod:`drake_crane.commands.view`.
 Everything public is re-exported here.
 

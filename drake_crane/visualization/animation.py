@@ -12,7 +12,7 @@ from pydrake.geometry import Meshcat, MeshcatAnimation, Rgba
 from pydrake.math import RigidTransform
 
 from ..geometry import box_bounds
-from ..io import Plan, Simulation
+from ..files import Plan, Simulation
 from ..scenario import Scenario
 from .camera import PANELS_FOV, grid_camera, label_rotation, panel_offset
 from .labels import add_label

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from ..io import Plan, Simulation, write_text_atomic
+from ..files import Plan, Simulation, write_text_atomic
 from ..scenario import Scenario
 from .animation import replay
 from .style import DEFAULT_FPS

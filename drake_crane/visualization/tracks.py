@@ -11,7 +11,7 @@ import numpy as np
 from ..dynamics import STATE_SIZE
 from ..flatness import trolley_coordinates
 from ..geometry import box_bounds, rope_points
-from ..io import Plan, Simulation
+from ..files import Plan, Simulation
 
 
 def plan_states(plan: Plan, times, gravity: float) -> np.ndarray:

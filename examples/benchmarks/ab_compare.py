@@ -48,7 +48,7 @@ print(json.dumps({"solve": r.solve_time, "wall": time.perf_counter() - w0, "cpu"
 SIM_CHILD = r"""
 import json, sys, time
 import numpy as np
-from drake_crane.io import load_plan
+from drake_crane.files import load_plan
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import PIGains, simulate_plan
 name, path, repeat, out, gains = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5]

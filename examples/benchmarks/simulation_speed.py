@@ -24,7 +24,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests"))
 
-from drake_crane.io import load_plan  # noqa: E402
+from drake_crane.files import load_plan  # noqa: E402
 from drake_crane.scenario import load_scenario  # noqa: E402
 from drake_crane.simulation import ACCURACY, simulate_plan  # noqa: E402
 

@@ -16,10 +16,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from .friction import friction_laws  # noqa: E402
-from .io import Plan, Simulation  # noqa: E402
-from .scenario import Scenario, polynomial  # noqa: E402
-from .simulation.metrics import box_clearances  # noqa: E402
+from ..friction import friction_laws  # noqa: E402
+from ..files import Plan, Simulation  # noqa: E402
+from ..scenario import Scenario, polynomial  # noqa: E402
+from ..simulation.metrics import box_clearances  # noqa: E402
 
 MODEL_COLORS = {"CM": "#1f77b4", "SM": "#ff7f0e", "NFM": "#d62728"}
 MODELS = ("CM", "SM", "NFM")

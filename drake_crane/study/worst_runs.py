@@ -1,4 +1,5 @@
-"""The worst sweep runs of a study, re-simulated and laid out beside the nominal runs.
+"""The worst sweep runs of a study, re-simulated and laid out beside the nominal runs as
+:class:`~drake_crane.visualization.animation.Panel` s: the viewer is handed only what to draw.
 
 Ranking: runs with a collision first, then by the largest tracking error [m] (ties by
 model, then run number). Each chosen run is simulated again from the study's files
@@ -12,10 +13,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..io import Simulation
+from ..files import Simulation
 from ..simulation import simulate_plan
-from .animation import Panel
-from .study_files import StudyFiles
+from ..visualization.animation import Panel
+from ..visualization.style import sim_color
+from .files import StudyFiles
+from .tasks import record
 
 # Fields of a runs.jsonl row that are not metrics of the run: its inputs and labels (given),
 # and the speed of the machine that ran it.
@@ -43,8 +46,6 @@ def rank_worst(runs: list[dict], n: int) -> list[dict]:
 def rerun_row(row: dict, sim: Simulation) -> dict:
     """The runs.jsonl row that the study's own ``record`` makes of ``sim`` (its labels left
     empty: only the metrics are compared)."""
-    from ..study import record
-
     return record({}, row["model"], row["run"], row["variation"], row["seed"], sim)
 
 
@@ -97,8 +98,6 @@ def run_conditions(row: dict) -> str:
 def study_panels(study: StudyFiles, worst: list[WorstRun]) -> list[Panel]:
     """The nominal runs (one per model, first row) and then the worst runs, in rank order,
     each with its model's plan as the ghost and its model's colour."""
-    from .style import sim_color
-
     panels = [Panel(f"nominal_{m}", sim, study.plans[m], title=f"{m} nominal",
                     subtitle=describe_simulation(sim), color=sim_color(m)) for m, sim in study.nominal.items()]
     for w in worst:

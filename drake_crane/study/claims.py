@@ -1,7 +1,7 @@
 """The paper's five claims: each one's test, threshold and why, and the claims map.
 
-Every claim is tested on one variant's numbers (nominal rows of ``report.nominal_rows`` and
-the sweep summary of ``report.sweep_summary``); the verdict is ``True`` (reproduced),
+Every claim is tested on one variant's numbers (:func:`nominal_rows` of the nominal runs and
+:func:`sweep_summary` of the sweep, both here); the verdict is ``True`` (reproduced),
 ``False`` (not reproduced) or ``None`` (n/a: the numbers it needs are missing, e.g. no
 sweep). ``CLAIMS`` states each test and justifies its threshold from the paper's wording
 (Sec. IV, paper.tex); docs/STUDY.md repeats them.
@@ -12,10 +12,12 @@ from __future__ import annotations
 import csv
 import io
 from pathlib import Path
+from typing import Sequence
 
-from .io import write_text_atomic
+import numpy as np
 
-MODELS = ("CM", "SM", "NFM")
+from ..files import write_text_atomic
+from ..friction import MODELS
 PAPER_NFM_ERROR = 0.0224  # the paper's largest NFM payload error in the nominal case [m]
 PROLONGED = 0.10  # claim 1: NFM saturated >= 10 % of its plan duration
 CONTRAST = 3.0  # claim 1: NFM saturated >= 3 x as long as CM and as SM
@@ -62,6 +64,78 @@ CLAIMS = [
             "a 3 s stop). The former test (all three within 10 %) also failed when one model was clearly "
             "worst, which the paper does not exclude."},
 ]
+
+
+def nominal_rows(study) -> list[dict]:
+    """Per model: the nominal-case numbers used by the table and the claims."""
+    rows = []
+    for model in MODELS:
+        if model not in study.nominal:
+            continue
+        m = study.nominal[model].metrics
+        sim = study.nominal[model]
+        u_ff = np.asarray(sim.extras["u_ff"])
+        plan_end = sim.t <= study.plans[model].duration + 1e-9
+        deviation = np.abs(sim.forces - u_ff)[plan_end]
+        col = m["collisions"]
+        rows.append({
+            "model": model, "T": study.plans[model].duration, "solve_time": study.plans[model].solve_time,
+            "collision": col["any"], "payload_samples": col["payload"]["samples"],
+            "rope_samples": col["rope"]["samples"],
+            "depth": max(col["payload"]["max_depth"], col["rope"]["max_depth"]),
+            "stop_time": m["stop_time"]["crane"], "residual": m["residual_oscillation"],
+            "max_error": m["tracking"]["max"], "rms_error": m["tracking"]["rms"],
+            "saturation": m["saturation_time"], "saturation_total": sum(m["saturation_time"].values()),
+            "force_deviation_rms": float(np.sqrt(np.mean(deviation ** 2))),
+            "force_deviation_max": float(deviation.max()),
+            "iae": float(sum(m["iae"].values())),
+        })
+    return rows
+
+
+def collision_split(records: Sequence[dict], at: float) -> dict[str, tuple[int, int, int, int]]:
+    """Per model: (collisions, runs) with variation <= ``at`` and (collisions, runs) above it."""
+    out = {}
+    for model in MODELS:
+        rows = [r for r in records if r["model"] == model]
+        low = [r for r in rows if r["variation"] <= at + 1e-12]
+        high = [r for r in rows if r["variation"] > at + 1e-12]
+        if rows:
+            out[model] = (sum(r["collision"] for r in low), len(low), sum(r["collision"] for r in high), len(high))
+    return out
+
+
+def sweep_summary(records: Sequence[dict], up_to: float = 1.0) -> dict[str, dict]:
+    """Per model: collision rates and medians of stop time and residual oscillation."""
+    out = {}
+    for model in MODELS:
+        rows = [r for r in records if r["model"] == model]
+        if not rows:
+            continue
+        low = [r for r in rows if r["variation"] <= up_to + 1e-12]
+        high = [r for r in rows if r["variation"] > up_to + 1e-12]
+
+        def rate(rs):
+            return float(np.mean([r["collision"] for r in rs])) if rs else None
+
+        def median(rs, key):
+            values = [r[key] for r in rs if r[key] is not None]
+            return float(np.median(values)) if values else None
+
+        first = [r["variation"] for r in sorted(rows, key=lambda r: r["variation"]) if r["collision"]]
+        out[model] = {"runs": len(rows), "collision_rate": rate(rows), "collision_rate_low": rate(low),
+                      "collision_rate_high": rate(high), "collisions_low": sum(r["collision"] for r in low), "runs_low": len(low),
+                      "first_collision_variation": first[0] if first else None,
+                      "median_stop_low": median(low, "stop_time"),
+                      "median_residual_low": median(low, "residual_oscillation"),
+                      "median_error_low": median(low, "max_tracking_error"),
+                      "not_stopped": sum(r["stop_time"] is None for r in rows),
+                      # None for records written before the rest metrics existed
+                      "creeping": (sum(r.get("rest_state") == "creeping" for r in rows)
+                                   if all("rest_state" in r for r in rows) else None),
+                      "hunting": (sum(r.get("rest_state") == "hunting" for r in rows)
+                                  if all("rest_state" in r for r in rows) else None)}
+    return out
 
 
 def _claim(i: int, verdict, numbers: str) -> dict:
@@ -134,8 +208,6 @@ CSV_COLUMNS = ("scenario", "variant", "axis", "value", "claim", "verdict", "numb
 def claims_rows(studies, failed: list = ()) -> list[dict]:
     """One row per (scenario, variant, claim) for ``claims.csv``; the variants in ``failed``
     ((variant, reason) pairs: no plans) get n/a with the reason."""
-    from .report import nominal_rows, sweep_summary
-
     out = []
     for v, reason in failed:
         out += [{"scenario": v.scenario_key, "variant": v.name, "axis": v.axis_label, "value": v.value_label,

@@ -22,10 +22,10 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import minimize
 
-from .io import Plan, write_text_atomic
-from .scenario import Scenario
-from .simulation import simulate_plan
-from .simulation.controller import GAIN_AXES, AxisGains, PIGains
+from ..files import Plan, write_text_atomic
+from ..scenario import Scenario
+from ..simulation import simulate_plan
+from ..simulation.controller import GAIN_AXES, AxisGains, PIGains
 
 # Search box per axis [N/m] and [N/(m s)]: wide enough for the shared crane (M_x = 4.4 kg,
 # M_y = 1.8 kg) and narrow enough to keep every loop well inside the stable region.

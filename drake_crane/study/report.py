@@ -10,48 +10,16 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Sequence
 
-import numpy as np
-
-from .claims import CLAIMS, PAPER_NFM_ERROR, evaluate_claims  # noqa: F401  (re-exported)
-from .io import write_text_atomic
+from ..files import write_text_atomic
+from .claims import CLAIMS, claims_rows, collision_split, evaluate_claims, nominal_rows, sweep_summary
 from .tuning import describe_gains
-
-MODELS = ("CM", "SM", "NFM")
 
 
 def _fmt(value, scale: float = 1.0, digits: int = 3) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     return f"{value * scale:.{digits}f}"
-
-
-def nominal_rows(study) -> list[dict]:
-    """Per model: the nominal-case numbers used by the table and the claims."""
-    rows = []
-    for model in MODELS:
-        if model not in study.nominal:
-            continue
-        m = study.nominal[model].metrics
-        sim = study.nominal[model]
-        u_ff = np.asarray(sim.extras["u_ff"])
-        plan_end = sim.t <= study.plans[model].duration + 1e-9
-        deviation = np.abs(sim.forces - u_ff)[plan_end]
-        col = m["collisions"]
-        rows.append({
-            "model": model, "T": study.plans[model].duration, "solve_time": study.plans[model].solve_time,
-            "collision": col["any"], "payload_samples": col["payload"]["samples"],
-            "rope_samples": col["rope"]["samples"],
-            "depth": max(col["payload"]["max_depth"], col["rope"]["max_depth"]),
-            "stop_time": m["stop_time"]["crane"], "residual": m["residual_oscillation"],
-            "max_error": m["tracking"]["max"], "rms_error": m["tracking"]["rms"],
-            "saturation": m["saturation_time"], "saturation_total": sum(m["saturation_time"].values()),
-            "force_deviation_rms": float(np.sqrt(np.mean(deviation ** 2))),
-            "force_deviation_max": float(deviation.max()),
-            "iae": float(sum(m["iae"].values())),
-        })
-    return rows
 
 
 def _nominal_table(rows: list[dict]) -> str:
@@ -67,51 +35,6 @@ def _nominal_table(rows: list[dict]) -> str:
                      f"{_fmt(r['max_error'], 1000, 2)} / {_fmt(r['rms_error'], 1000, 2)} | {sat} | "
                      f"{_fmt(r['force_deviation_rms'], 1, 3)} | {_fmt(r['iae'], 1, 4)} |")
     return "\n".join(lines)
-
-
-def collision_split(records: Sequence[dict], at: float) -> dict[str, tuple[int, int, int, int]]:
-    """Per model: (collisions, runs) with variation <= ``at`` and (collisions, runs) above it."""
-    out = {}
-    for model in MODELS:
-        rows = [r for r in records if r["model"] == model]
-        low = [r for r in rows if r["variation"] <= at + 1e-12]
-        high = [r for r in rows if r["variation"] > at + 1e-12]
-        if rows:
-            out[model] = (sum(r["collision"] for r in low), len(low), sum(r["collision"] for r in high), len(high))
-    return out
-
-
-def sweep_summary(records: Sequence[dict], up_to: float = 1.0) -> dict[str, dict]:
-    """Per model: collision rates and medians of stop time and residual oscillation."""
-    out = {}
-    for model in MODELS:
-        rows = [r for r in records if r["model"] == model]
-        if not rows:
-            continue
-        low = [r for r in rows if r["variation"] <= up_to + 1e-12]
-        high = [r for r in rows if r["variation"] > up_to + 1e-12]
-
-        def rate(rs):
-            return float(np.mean([r["collision"] for r in rs])) if rs else None
-
-        def median(rs, key):
-            values = [r[key] for r in rs if r[key] is not None]
-            return float(np.median(values)) if values else None
-
-        first = [r["variation"] for r in sorted(rows, key=lambda r: r["variation"]) if r["collision"]]
-        out[model] = {"runs": len(rows), "collision_rate": rate(rows), "collision_rate_low": rate(low),
-                      "collision_rate_high": rate(high), "collisions_low": sum(r["collision"] for r in low), "runs_low": len(low),
-                      "first_collision_variation": first[0] if first else None,
-                      "median_stop_low": median(low, "stop_time"),
-                      "median_residual_low": median(low, "residual_oscillation"),
-                      "median_error_low": median(low, "max_tracking_error"),
-                      "not_stopped": sum(r["stop_time"] is None for r in rows),
-                      # None for records written before the rest metrics existed
-                      "creeping": (sum(r.get("rest_state") == "creeping" for r in rows)
-                                   if all("rest_state" in r for r in rows) else None),
-                      "hunting": (sum(r.get("rest_state") == "hunting" for r in rows)
-                                  if all("rest_state" in r for r in rows) else None)}
-    return out
 
 
 def _sweep_table(summary: dict[str, dict]) -> str:
@@ -131,8 +54,6 @@ def _sweep_table(summary: dict[str, dict]) -> str:
 
 def _claims_map_section(studies: list, figure: list[Path], failed: list = ()) -> list[str]:
     """The claims map: each variant's verdicts, the figure, and each claim's test and why."""
-    from .claims import claims_rows
-
     rows = claims_rows(studies, failed)
     lines = ["", "## The claims map", "",
              "Which of the paper's claims hold in which variant (`claims.csv` has the numbers of each). "
