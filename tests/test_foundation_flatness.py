@@ -1,6 +1,6 @@
 """Differential flatness: the flat map (payload -> state, forces) against the plant and analysis.
 
-* Open-loop round trip: forces from the flat map (smooth CM friction) drive ``CranePlant``
+* Open-loop round trip: forces from the flat map (smooth CM friction) drive ``ReferenceCranePlant``
   (same smooth friction computed from the plant's own state) in a Diagram; the simulated
   state follows the planned one. Both rope-reaction forms.
 * Rope tension = m_p |q| with q = [x_p'', y_p'', z_p'' + g] (Newton on the payload).
@@ -27,7 +27,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from drake_crane.dynamics import accelerations
 from drake_crane.flatness import flat_map, state_to_flat
 from drake_crane.friction import friction_laws
-from drake_crane.plant import CranePlant
+from drake_crane.reference_plant import ReferenceCranePlant
 
 # 126 s^5 - 420 s^6 + 540 s^7 - 315 s^8 + 70 s^9: 0 -> 1 with derivatives 1..4 zero at both ends.
 SMOOTHSTEP9 = np.polynomial.Polynomial([0, 0, 0, 0, 0, 126, -420, 540, -315, 70])
@@ -86,7 +86,7 @@ def simulate_open_loop(scenario, trajectory, *, plan_exact, plant_exact, duratio
     """Max |state - planned state| over [0, duration] sampled every 10 ms."""
     laws = friction_laws(scenario, "CM")
     builder = DiagramBuilder()
-    plant = builder.AddSystem(CranePlant(scenario.crane, exact_rope_reaction=plant_exact))
+    plant = builder.AddSystem(ReferenceCranePlant(scenario.crane, exact_rope_reaction=plant_exact))
     feed = builder.AddSystem(OpenLoopFeed(scenario.crane, laws, trajectory, plan_exact, v_eps))
     builder.Connect(plant.get_output_port(0), feed.get_input_port(0))
     builder.Connect(feed.get_output_port(0), plant.get_actuation_input_port())

@@ -1,4 +1,4 @@
-"""CranePlant against an independent oracle: a Drake MultibodyPlant of the same crane.
+"""ReferenceCranePlant against an independent oracle: a Drake MultibodyPlant of the same crane.
 
 The MultibodyPlant is built here from the geometry only (ERRATA "Geometry and signs"):
 prismatic x (rail, m_r) -> prismatic y (trolley, m_t) -> revolute beta -> revolute alpha
@@ -22,7 +22,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, SpatialInertia, UnitInertia
 
 from drake_crane.friction import friction_laws
-from drake_crane.plant import CranePlant
+from drake_crane.reference_plant import ReferenceCranePlant
 
 
 class CraneMBP:
@@ -82,7 +82,7 @@ class CraneMBP:
 
 
 def plant_accelerations(plant, context, state, actuation, friction):
-    """(x_t'', y_t'', L'', alpha'', beta'') of CranePlant, evaluated through its context."""
+    """(x_t'', y_t'', L'', alpha'', beta'') of ReferenceCranePlant, evaluated through its context."""
     context.SetContinuousState(state)
     plant.get_actuation_input_port().FixValue(context, np.asarray(actuation, float))
     plant.get_friction_input_port().FixValue(context, np.asarray(friction, float))
@@ -111,13 +111,13 @@ def random_crane(rng, base, hoist_inertia=None):
 
 
 def _compare(crane, laws, exact, rng, n=60):
-    """Max |CranePlant - MBP| acceleration over n random states/forces, and max scale.
+    """Max |ReferenceCranePlant - MBP| acceleration over n random states/forces, and max scale.
 
     Friction enters both as generalized forces subtracted on the actuated joints; its
     values come from the CM laws at each random state (any values would do).
     """
     oracle = CraneMBP(crane)
-    plant = CranePlant(crane, exact_rope_reaction=exact)
+    plant = ReferenceCranePlant(crane, exact_rope_reaction=exact)
     context = plant.CreateDefaultContext()
     worst, scale = 0.0, 0.0
     for state in random_states(rng, n):
@@ -152,7 +152,7 @@ def test_exact_rope_reaction_matches_multibody_plant(three_obstacles):
         worst, scale = _compare(crane, laws, exact=True, rng=rng)
         assert scale > 1.0  # the states are not trivial
         worst_all = max(worst_all, worst)
-    print(f"max |a_CranePlant(exact) - a_MBP| = {worst_all:.3e}")
+    print(f"max |a_ReferenceCranePlant(exact) - a_MBP| = {worst_all:.3e}")
     assert worst_all < 1e-9
 
 
@@ -165,7 +165,7 @@ def test_paper_form_matches_multibody_plant_without_hoist_inertia(three_obstacle
         for exact in (False, True):
             worst, _ = _compare(crane, laws, exact=exact, rng=rng, n=40)
             worst_all = max(worst_all, worst)
-    print(f"max |a_CranePlant(J_l=0) - a_MBP| = {worst_all:.3e}")
+    print(f"max |a_ReferenceCranePlant(J_l=0) - a_MBP| = {worst_all:.3e}")
     assert worst_all < 1e-9
 
 

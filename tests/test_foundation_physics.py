@@ -1,4 +1,4 @@
-"""Physics sanity of CranePlant: pendulum period, energy conservation, linearization.
+"""Physics sanity of ReferenceCranePlant: pendulum period, energy conservation, linearization.
 
 Expected values are analytic: small-swing period 2 pi sqrt(L/g) with the trolley and rope
 held (huge inertias), 2 pi / sqrt(g/L (1 + m_p/M)) with a free cart of mass M; the
@@ -15,13 +15,13 @@ import pytest
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.primitives import Linearize
 
-from drake_crane.plant import CranePlant, CranePlant_
+from drake_crane.reference_plant import ReferenceCranePlant, ReferenceCranePlant_
 
 HUGE = 1e9  # kg: an inertia that holds its axis still
 
 
 def make_simulator(crane, exact, state, actuation, accuracy=1e-10):
-    plant = CranePlant(crane, exact_rope_reaction=exact)
+    plant = ReferenceCranePlant(crane, exact_rope_reaction=exact)
     simulator = Simulator(plant)
     context = simulator.get_mutable_context()
     plant.get_actuation_input_port().FixValue(context, np.asarray(actuation, float))
@@ -122,7 +122,7 @@ def test_paper_form_with_hoist_inertia_is_not_conservative(three_obstacles):
 
 
 def linearized_eigenvalues(crane, exact, L):
-    plant = CranePlant(crane, exact_rope_reaction=exact)
+    plant = ReferenceCranePlant(crane, exact_rope_reaction=exact)
     context = plant.CreateDefaultContext()
     plant.SetRestState(context, [0.2, 0.3, -L])
     plant.get_actuation_input_port().FixValue(context, [0.0, 0.0, -crane.mass_payload * crane.gravity])
@@ -166,7 +166,7 @@ def test_plant_scalar_conversion_and_symbolic_dynamics(three_obstacles):
     """The AutoDiff and symbolic plants give the float plant's derivatives."""
     from pydrake.autodiffutils import AutoDiffXd
     from pydrake.symbolic import Expression
-    plant = CranePlant(three_obstacles.crane, exact_rope_reaction=True)
+    plant = ReferenceCranePlant(three_obstacles.crane, exact_rope_reaction=True)
     state = np.array([0.1, 0.2, 0.3, -0.1, 0.45, 0.05, 1.8, 0.5, 0.2, -0.4])
     u, f = np.array([1.0, -0.5, -4.0]), np.array([0.3, -0.2, 0.1])
     reference = None
@@ -183,11 +183,11 @@ def test_plant_scalar_conversion_and_symbolic_dynamics(three_obstacles):
         if reference is None:
             reference = xdot
         np.testing.assert_allclose(xdot, reference, rtol=1e-14)
-    assert CranePlant_[float] is CranePlant
+    assert ReferenceCranePlant_[float] is ReferenceCranePlant
 
 
 def test_plant_ports_and_rest_state(three_obstacles):
-    plant = CranePlant(three_obstacles.crane, initial_payload=(0.05, 0.05, -0.45))
+    plant = ReferenceCranePlant(three_obstacles.crane, initial_payload=(0.05, 0.05, -0.45))
     context = plant.CreateDefaultContext()
     np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(),
                                   [0.05, 0, 0.05, 0, 0.45, 0, np.pi / 2, 0, 0, 0])

@@ -11,7 +11,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
-from drake_crane.plant import CranePlant
+from drake_crane.reference_plant import ReferenceCranePlant
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation.controller import PIController
 from drake_crane.simulation.default_gains import (BANDWIDTH_FACTOR, axis_models, default_gains,
@@ -23,11 +23,11 @@ REST = np.array([0.25, 0.3, 0.45])  # trolley x, y and rope length of the operat
 
 def linearized_closed_loop(scenario, gains) -> np.ndarray:
     """Eigenvalues of the Jacobian (central differences of the diagram's time derivatives)
-    of CranePlant (eqs. 1-5) + viscous friction (the less damped direction) + PIController,
+    of ReferenceCranePlant (eqs. 1-5) + viscous friction (the less damped direction) + PIController,
     about rest at REST with the holding force as feedforward."""
     crane = scenario.crane
     builder = DiagramBuilder()
-    plant = builder.AddSystem(CranePlant(crane))
+    plant = builder.AddSystem(ReferenceCranePlant(crane))
     lower, upper = scenario.limits.force_bounds()
     pi = builder.AddSystem(PIController(gains, lower, upper))
     damping = np.zeros((3, 10))

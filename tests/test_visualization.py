@@ -19,7 +19,7 @@ from drake_crane import cli
 from drake_crane import visualization as viz
 from drake_crane.dynamics import payload_position_from_state
 from drake_crane.files import save_plan, save_simulation
-from drake_crane.plant import CranePlant
+from drake_crane.reference_plant import ReferenceCranePlant
 from drake_crane.scenario import load_scenario
 
 SCENARIOS = ("three_obstacles", "hoist_over")
@@ -150,10 +150,10 @@ def test_collision_metrics_are_read_defensively(metrics, expected):
 
 
 def test_live_visualizer_on_the_plant(meshcat):
-    """The visualizer takes CranePlant's state port; holding force keeps the payload at rest."""
+    """The visualizer takes ReferenceCranePlant's state port; holding force keeps the payload at rest."""
     scenario = load_scenario("three_obstacles")
     builder = DiagramBuilder()
-    plant = builder.AddSystem(CranePlant(scenario.crane, initial_payload=scenario.start))
+    plant = builder.AddSystem(ReferenceCranePlant(scenario.crane, initial_payload=scenario.start))
     hold = -scenario.crane.mass_payload * scenario.crane.gravity
     force = builder.AddSystem(ConstantVectorSource([0.0, 0.0, hold]))
     friction = builder.AddSystem(ConstantVectorSource([0.0, 0.0, 0.0]))

@@ -1,4 +1,8 @@
-"""``CranePlant``: the 5-DOF overhead crane of eqs. (1)-(5) as a Drake ``LeafSystem``.
+"""``ReferenceCranePlant``: the 5-DOF overhead crane of eqs. (1)-(5) as a Drake ``LeafSystem``,
+with friction as an input: the reference plant the tests check the physics on (a
+MultibodyPlant oracle, linearization, flatness round trips). The simulator's plant is
+:class:`~drake_crane.simulation.stick_slip.StickSlipCranePlant`; nothing in the package
+imports this one.
 
 Input ports
   * ``actuation``: [F_x, F_y, F_l] actuator forces [N] (F_l along increasing L).
@@ -21,8 +25,8 @@ from .dynamics import STATE_SIZE, payload_position, rest_state, state_derivative
 from .scenario import Crane
 
 
-@TemplateSystem.define("CranePlant_")
-def CranePlant_(T):
+@TemplateSystem.define("ReferenceCranePlant_")
+def ReferenceCranePlant_(T):
 
     class Impl(LeafSystem_[T]):
         """Overhead crane; ``exact_rope_reaction`` selects the ERRATA form of eqs. (1)-(2)."""
@@ -69,7 +73,7 @@ def CranePlant_(T):
     return Impl
 
 
-CranePlant = CranePlant_[None]
-"""The float instantiation (``CranePlant_[float]``)."""
+ReferenceCranePlant = ReferenceCranePlant_[None]
+"""The float instantiation (``ReferenceCranePlant_[float]``)."""
 
-__all__ = ["CranePlant", "CranePlant_", "STATE_SIZE"]
+__all__ = ["ReferenceCranePlant", "ReferenceCranePlant_", "STATE_SIZE"]
