@@ -13,8 +13,7 @@ import sys
 from importlib import import_module
 
 from .errors import DrakeCraneError
-
-MODELS = ("CM", "SM", "NFM")
+from .models import MODELS
 
 
 def _integer_at_least(minimum: int, kind: str):

@@ -38,6 +38,33 @@ def rest_state(payload: np.ndarray) -> np.ndarray:
     return np.array([x, 0.0, y, 0.0, -z, 0.0, REST_ALPHA, 0.0, 0.0, 0.0])
 
 
+def radial_force(m_p: float, g: float, L, alpha_dot, beta_dot, sa, cb):
+    """The rope-direction terms of eq. (3): m_p L (alpha'^2 + beta'^2 sin^2 alpha) + m_p g cos(beta) sin(alpha) [N]."""
+    return m_p * L * (alpha_dot * alpha_dot + beta_dot * beta_dot * sa * sa) + m_p * g * cb * sa
+
+
+def net_hoist_force(crane: Crane, L, L_ddot, x_t_ddot, y_t_ddot, alpha_dot, beta_dot, sa, ca, sb, cb):
+    """Eq. (3) solved for the net hoist force P = F_l - f_l [N] (used by the flat map and
+    by the identification); ``sa`` ... ``cb``: sin/cos of alpha and beta."""
+    m_p, J_l = crane.mass_payload, crane.inertia_hoist
+    radial = radial_force(m_p, crane.gravity, L, alpha_dot, beta_dot, sa, cb)
+    return (m_p + J_l) * L_ddot + m_p * (y_t_ddot * ca + x_t_ddot * sa * sb) - radial
+
+
+def rope_reaction(crane: Crane, P, L_ddot, exact_rope_reaction: bool = False):
+    """The rope reaction in eqs. (1)-(2) [N]: P (the paper's form) or P - J_l L'' (ERRATA)."""
+    return P - crane.inertia_hoist * L_ddot if exact_rope_reaction else P
+
+
+def swing_accelerations(g: float, L, L_dot, alpha_dot, beta_dot, sa, ca, sb, cb, x_t_ddot, y_t_ddot):
+    """(alpha'', beta'') [rad/s^2] of eqs. (4)-(5), which do not involve friction; ``sa`` ...
+    ``cb``: sin/cos of alpha and beta. Scalar-generic like the rest of this module."""
+    xdd, ydd, Ld, ad, bd = x_t_ddot, y_t_ddot, L_dot, alpha_dot, beta_dot
+    add = (ydd * sa - xdd * ca * sb + g * ca * cb + L * bd * bd * ca * sa - 2.0 * Ld * ad) / L
+    bdd = (-g * sb - xdd * cb - 2.0 * Ld * bd * sa - 2.0 * L * ad * bd * ca) / (L * sa)
+    return add, bdd
+
+
 def accelerations(crane: Crane, state, actuation, friction, *, exact_rope_reaction: bool = False):
     """Accelerations (x_t'', y_t'', L'', alpha'', beta'') of eqs. (1)-(5).
 
@@ -55,7 +82,7 @@ def accelerations(crane: Crane, state, actuation, friction, *, exact_rope_reacti
     P = F_l - f_l  # net hoist force
     xdd0 = (F_x - f_x - P * sa * sb) * (1.0 / M_x)
     ydd0 = (F_y - f_y - P * ca) * (1.0 / M_y)
-    radial = m_p * L * (ad * ad + bd * bd * sa * sa) + m_p * g * cb * sa
+    radial = radial_force(m_p, g, L, ad, bd, sa, cb)
     if exact_rope_reaction:
         # x'' = xdd0 + J_l sa sb L''/M_x, y'' = ydd0 + J_l ca L''/M_y substituted into (3).
         k_x = J_l * sa * sb * (1.0 / M_x)
@@ -67,8 +94,7 @@ def accelerations(crane: Crane, state, actuation, friction, *, exact_rope_reacti
     else:
         xdd, ydd = xdd0, ydd0
         Ldd = (P - m_p * (ydd * ca + xdd * sa * sb) + radial) * (1.0 / (m_p + J_l))
-    add = (ydd * sa - xdd * ca * sb + g * ca * cb + L * bd * bd * ca * sa - 2.0 * Ld * ad) / L
-    bdd = (-g * sb - xdd * cb - 2.0 * Ld * bd * sa - 2.0 * L * ad * bd * ca) / (L * sa)
+    add, bdd = swing_accelerations(g, L, Ld, ad, bd, sa, ca, sb, cb, xdd, ydd)
     return xdd, ydd, Ldd, add, bdd
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import PlanFileError, UserInputError
+from .models import MODELS
 
 PLAN_KEYS = ("t", "flat", "snap", "states", "forces", "model", "scenario", "solve_time", "success")
 SIM_KEYS = ("t", "states", "forces", "payload", "metrics")
@@ -211,7 +212,7 @@ def load_plan(path: str | Path, content: bytes | None = None) -> Plan:
     if n < 1 or not np.all(np.diff(a["t"]) > 0) or a["t"][0] != 0.0:
         raise PlanFileError("key 't' must start at 0 and increase strictly", source=str(path))
     model = str(a["model"])
-    if model not in ("CM", "SM", "NFM"):
+    if model not in MODELS:
         raise PlanFileError(f"key 'model' is '{model}', expected CM, SM or NFM", source=str(path))
     for key, kinds in (("success", "b"), ("solve_time", "iuf")):
         if a[key].shape != () or a[key].dtype.kind not in kinds:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dynamics import net_hoist_force, rope_reaction
 from .friction import DEFAULT_V_EPS, FrictionLaws
 from .scenario import Crane
 
@@ -149,13 +150,11 @@ def flat_map(crane: Crane, laws: FrictionLaws, derivatives: np.ndarray, *, smoot
     the plant the forces are meant for (paper form by default).
     """
     x_t, y_t, L, alpha, beta = trolley_coordinates(derivatives, crane.gravity)
-    m_p, J_l, g = crane.mass_payload, crane.inertia_hoist, crane.gravity
+    J_l = crane.inertia_hoist
     sa, ca, sb, cb = np.sin(alpha.v), np.cos(alpha.v), np.sin(beta.v), np.cos(beta.v)
     f_x, f_y, f_l = laws.forces(x_t.v, x_t.d, y_t.v, y_t.d, L.v, L.d, smooth=smooth, v_eps=v_eps)
-    # Eq. (3) solved for the net hoist force P = F_l - f_l.
-    radial = m_p * L.v * (alpha.d * alpha.d + beta.d * beta.d * sa * sa) + m_p * g * cb * sa
-    P = (m_p + J_l) * L.dd + m_p * (y_t.dd * ca + x_t.dd * sa * sb) - radial
-    reaction = P - J_l * L.dd if exact_rope_reaction else P  # rope reaction in eqs. (1)-(2)
+    P = net_hoist_force(crane, L.v, L.dd, x_t.dd, y_t.dd, alpha.d, beta.d, sa, ca, sb, cb)
+    reaction = rope_reaction(crane, P, L.dd, exact_rope_reaction)
     F_x = crane.mass_x * x_t.dd + f_x + reaction * sa * sb
     F_y = crane.mass_y * y_t.dd + f_y + reaction * ca
     F_l = P + f_l

@@ -17,33 +17,17 @@ velocity (it is subtracted in eqs. 1-3).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from enum import Enum
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Variable, if_then_else
 
+from .models import MODELS, FrictionModel  # noqa: F401  (re-exported: the models' home is models.py)
 from .scenario import Scenario, polynomial
 
 DEFAULT_V_EPS = 2e-3  # smoothing velocity of tanh in the smooth form [m/s]
 
 
-class FrictionModel(str, Enum):
-    """The paper's three friction models."""
-
-    CM = "CM"  # complete: direction- and position-dependent
-    SM = "SM"  # simplified: mean viscous, constant mean dry magnitude per axis
-    NFM = "NFM"  # no dry friction: the SM viscous terms only
-
-    @classmethod
-    def parse(cls, value: "str | FrictionModel") -> "FrictionModel":
-        try:
-            return cls(str(value.value if isinstance(value, FrictionModel) else value).upper())
-        except ValueError:
-            raise ValueError(f"unknown friction model '{value}' (choose CM, SM or NFM)") from None
-
-
-MODELS: tuple[str, ...] = tuple(m.value for m in FrictionModel)  # ("CM", "SM", "NFM"): the one list, in order
 
 
 def _indicators(v):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import PlanningFailed, UserInputError
 from ..files import versions
-from ..friction import MODELS
+from ..models import MODELS
 from ..scenario import Scenario, load_scenario
 from ..study import tasks
 from ..study.axes import Variant, make_variants, parse_vary

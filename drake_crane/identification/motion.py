@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from ..dynamics import REST_ALPHA
+from ..dynamics import REST_ALPHA, net_hoist_force, rope_reaction, swing_accelerations
 from ..scenario import Crane
 from .log import LogError, MotionLog
 
@@ -91,8 +91,7 @@ def reconstruct_angles(crane: Crane, t: np.ndarray, q: np.ndarray, qd: np.ndarra
         x2, y2, l, l1 = u
         a, ad, b, bd = y
         sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
-        add = (y2 * sa - x2 * ca * sb + g * ca * cb + l * bd * bd * ca * sa - 2.0 * l1 * ad) / l
-        bdd = (-g * sb - x2 * cb - 2.0 * l1 * bd * sa - 2.0 * l * ad * bd * ca) / (l * sa)
+        add, bdd = swing_accelerations(g, l, l1, ad, bd, sa, ca, sb, cb, x2, y2)
         return ad, add, bd, bdd
 
     n = len(t)
@@ -119,15 +118,13 @@ def reconstruct_angles(crane: Crane, t: np.ndarray, q: np.ndarray, qd: np.ndarra
 def friction_forces(crane: Crane, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, angles: np.ndarray,
                     rates: np.ndarray, forces: np.ndarray, exact_rope_reaction: bool = False) -> np.ndarray:
     """Friction (f_x, f_y, f_l) (M, 3) [N] from eqs. (1)-(3) solved for it (module docstring)."""
-    m_p, J_l, g = crane.mass_payload, crane.inertia_hoist, crane.gravity
     a, b = angles[:, 0], angles[:, 1]
     ad, bd = rates[:, 0], rates[:, 1]
     sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
     xdd, ydd, Ldd = qdd[:, 0], qdd[:, 1], qdd[:, 2]
     L = q[:, 2]
-    radial = m_p * L * (ad * ad + bd * bd * sa * sa) + m_p * g * cb * sa
-    P = (m_p + J_l) * Ldd + m_p * (ydd * ca + xdd * sa * sb) - radial  # eq. (3): F_l - f_l
-    R = P - J_l * Ldd if exact_rope_reaction else P
+    P = net_hoist_force(crane, L, Ldd, xdd, ydd, ad, bd, sa, ca, sb, cb)  # eq. (3): F_l - f_l
+    R = rope_reaction(crane, P, Ldd, exact_rope_reaction)
     f_x = forces[:, 0] - crane.mass_x * xdd - R * sa * sb
     f_y = forces[:, 1] - crane.mass_y * ydd - R * ca
     f_l = forces[:, 2] - P

@@ -22,15 +22,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from ..friction import AxisLaw, FrictionLaws
+from ..scenario import polynomial
 
 POSITION_INDEX = (0, 2, 4)  # x_t, y_t, L in the 10-state (velocities follow each)
-
-
-def _horner(coefficients: Sequence[float], x: float) -> float:
-    result = coefficients[-1]
-    for c in coefficients[-2::-1]:
-        result = result * x + c
-    return result
 
 
 @dataclass(frozen=True)
@@ -64,7 +58,7 @@ class DryFunction:
         return 1.0 + self.variation * r
 
     def __call__(self, p: float) -> float:
-        value = _horner(self.coefficients, p)
+        value = polynomial(self.coefficients, p)
         if self.variation != 0.0:
             value *= self.factor(p)
         return max(0.0, value) if self.variation != 0.0 else value

@@ -20,7 +20,7 @@ the CLI handlers are in :mod:`drake_crane.commands`.
 from .axes import AXES, BASE_VARIANT, Variant, make_variants, parse_vary
 from .api import run_sweep, study_scenario
 from .outputs import scenario_figures, write_runs_csv
-from ..friction import MODELS
+from ..models import MODELS
 from .files import RUNS_LOG, read_runs, read_study
 from .runner import VARIATION_RANGE, ScenarioStudy, Settings, variation_levels
 from .tasks import record

@@ -9,7 +9,7 @@ from typing import Callable
 
 from ..errors import PlanningFailed
 from ..files import Plan
-from ..friction import MODELS
+from ..models import MODELS
 from ..scenario import Scenario
 from ..simulation.controller import PIGains
 from .tuning import TUNING_EVALUATIONS

@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from ..files import write_text_atomic
-from ..friction import MODELS
+from ..models import MODELS
 PAPER_NFM_ERROR = 0.0224  # the paper's largest NFM payload error in the nominal case [m]
 PROLONGED = 0.10  # claim 1: NFM saturated >= 10 % of its plan duration
 CONTRAST = 3.0  # claim 1: NFM saturated >= 3 x as long as CM and as SM

@@ -17,12 +17,12 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from ..friction import friction_laws  # noqa: E402
+from ..models import MODELS  # noqa: E402
 from ..files import Plan, Simulation  # noqa: E402
 from ..scenario import Scenario, polynomial  # noqa: E402
 from ..simulation.metrics import box_clearances  # noqa: E402
+from ..visualization.style import MODEL_COLORS  # noqa: E402
 
-MODEL_COLORS = {"CM": "#1f77b4", "SM": "#ff7f0e", "NFM": "#d62728"}
-MODELS = ("CM", "SM", "NFM")
 BOX_COLOR = "#7f7f7f"
 plt.rcParams.update({"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7,
                      "xtick.labelsize": 7, "ytick.labelsize": 7, "figure.dpi": 150})

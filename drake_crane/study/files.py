@@ -22,7 +22,7 @@ from pathlib import Path
 
 from ..errors import UserInputError
 from ..files import Plan, Simulation, load_plan, load_simulation
-from ..friction import MODELS
+from ..models import MODELS
 from ..scenario import Scenario, load_scenario, scenario_from_text
 from ..simulation.controller import PIGains
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import PlanningFailed, UserInputError
 from ..files import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
-from ..friction import MODELS
+from ..models import MODELS
 from ..scenario import Scenario
 from . import tasks
 from .axes import Variant

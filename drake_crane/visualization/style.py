@@ -1,5 +1,8 @@
 """Colours and sizes of everything the viewer draws (distinct hues so people and the
-browser test can tell the parts apart), and Meshcat-safe names. Sizes in metres."""
+browser test can tell the parts apart), and Meshcat-safe names. Sizes in metres.
+
+:data:`MODEL_COLORS` is the one colour of each friction model, used by the viewer and by
+the study's figures (``study/figures.py``) alike."""
 
 from __future__ import annotations
 
@@ -12,9 +15,10 @@ COLLISION_COLOR = Rgba(1.0, 0.0, 0.0, 0.85)
 PLAN_COLOR = Rgba(0.05, 0.75, 0.2, 1.0)
 GHOST_OPACITY = 0.3
 GHOST_PAYLOAD_SCALE = 0.85  # a ghost crane's payload radius, relative to PAYLOAD_RADIUS
-SIM_COLORS = {"CM": Rgba(1.0, 0.45, 0.0, 1.0),  # orange
-              "SM": Rgba(0.85, 0.1, 0.85, 1.0),  # magenta
-              "NFM": Rgba(0.95, 0.85, 0.0, 1.0)}  # yellow
+MODEL_COLORS = {"CM": (1.0, 0.45, 0.0),  # orange (RGB in 0..1, as matplotlib takes it)
+                "SM": (0.85, 0.1, 0.85),  # magenta
+                "NFM": (0.85, 0.7, 0.0)}  # dark yellow (readable on the figures' white too)
+SIM_COLORS = {model: Rgba(*rgb, 1.0) for model, rgb in MODEL_COLORS.items()}
 EXTRA_COLORS = (Rgba(0.0, 0.8, 0.8, 1.0), Rgba(0.55, 0.3, 0.1, 1.0), Rgba(0.5, 0.5, 0.5, 1.0))
 LIVE_COLOR = Rgba(1.0, 0.45, 0.0, 1.0)
 FRAME_COLOR = Rgba(0.35, 0.35, 0.4, 1.0)
