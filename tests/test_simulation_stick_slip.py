@@ -15,9 +15,10 @@ from drake_crane.dynamics import accelerations, rest_state
 from drake_crane.friction import friction_laws
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation.friction_law import CompiledFrictionLaw, FrictionLawSystem, SimFrictionLaws
-from drake_crane.simulation.stick_slip import (SLIP_NEG, SLIP_POS, STUCK, StickSlipCranePlant,
-                                               _crane_constants, _resolved_into, affine_accelerations,
-                                               compiled_entry, constrained_dynamics, resolve_modes)
+from drake_crane.simulation.stick_slip import StickSlipCranePlant
+from drake_crane.simulation.stick_slip_kernels import _crane_constants, _resolved_into, affine_accelerations, compiled_entry
+from drake_crane.simulation.stick_slip_modes import (SLIP_NEG, SLIP_POS, STUCK, constrained_dynamics,
+                                                     resolve_modes)
 
 SCENARIO = load_scenario("hoist_over")
 CRANE = SCENARIO.crane
