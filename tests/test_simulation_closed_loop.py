@@ -137,7 +137,7 @@ def test_feedforward_jump_on_a_publish_time_does_not_abort(tmp_path):
 
 
 def test_sample_schedule_has_every_knot():
-    from drake_crane.simulation.closed_loop import sample_schedule
+    from drake_crane.simulation.runner import sample_schedule
     knots = [0.0, 0.01, 0.02, 0.05, 0.06]
     schedule = sample_schedule(knots, 0.1, 0.01)
     times = [t for t, _, _ in schedule]

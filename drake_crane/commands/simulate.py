@@ -21,7 +21,7 @@ import sys
 from ..errors import PlanFileError, UserInputError
 from ..files import check_output_path, load_plan, save_simulation
 from ..scenario import load_scenario, scenario_from_text
-from ..simulation.closed_loop import simulate_plan
+from ..simulation.results import simulate_plan
 from ..simulation.controller import PIGains
 from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
 from ..simulation.uncertainty import MAX_VARIATION

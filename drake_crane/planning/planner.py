@@ -9,7 +9,7 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    optimum are cheap there (19-250 intervals instead of 260-500). The 20 ms level halved
    the fine solve's iterations (hoist_over SM: 99 -> 33 fine iterations, solve 19.6 s ->
    12.8 s; T 0.01 % higher). The first (cold) stage starts from the guess with the options
-   of :data:`~.problem.IPOPT_OPTIONS` and at most :data:`COLD_MAX_ITER` iterations (a stop
+   of :data:`~.ipopt.IPOPT_OPTIONS` and at most :data:`COLD_MAX_ITER` iterations (a stop
    there at a feasible iterate still starts the next stages; a failed one, e.g. locally
    infeasible, on a mesh coarser than the level's spacing is solved once more at that
    spacing on the guess's duration); the later (warm) coarse
@@ -40,7 +40,8 @@ from ..scenario import Scenario, scenario_to_text
 from .evaluator import PathEvaluator, PathSpec
 from .initial_guess import Guess, GuessFailed, make_initial_guess
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
-from .problem import Mesh, SolveOutput, Trajectory, TrajectoryProblem, screen_rows
+from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
+from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
 
 # Scales of the decision variables by derivative order (position, velocity, acceleration,

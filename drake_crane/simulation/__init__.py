@@ -9,13 +9,14 @@ Python API::
 
 Modules: ``friction_law`` (the friction law and its block), ``stick_slip`` (stick-slip plant), ``controller`` (PI +
 anti-windup, gains), ``feedforward`` (plan -> reference and u_ff), ``uncertainty``
-(seeded friction perturbation), ``closed_loop`` (the one DiagramBuilder function and the
-runner), ``metrics``, ``diagram`` (Graphviz). The ``simulate`` command is
+(seeded friction perturbation), ``closed_loop`` (the one DiagramBuilder function), ``runner``
+(advancing it knot by knot), ``results`` (``simulate_plan``), ``metrics``, ``diagram`` (Graphviz). The ``simulate`` command is
 :mod:`drake_crane.commands.simulate`.
 """
 
-from .closed_loop import (ACCURACY, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, ClosedLoop, build_closed_loop,
-                          run_closed_loop, simulate_plan)
+from .closed_loop import ACCURACY, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, ClosedLoop, build_closed_loop
+from .results import simulate_plan
+from .runner import run_closed_loop
 from .controller import AxisGains, PIController, PIGains
 from .feedforward import FeedforwardSource
 from .metrics import compute_metrics

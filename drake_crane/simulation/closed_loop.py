@@ -1,7 +1,10 @@
 """THE closed loop: feedforward -> PI -> saturation -> stick-slip plant <- friction law.
 
-``build_closed_loop`` is the one place where the ``DiagramBuilder`` is wired;
-``simulate_plan`` runs it and returns an :class:`io.Simulation`.
+``build_closed_loop`` (here) is the one place where the ``DiagramBuilder`` is wired;
+``runner.run_closed_loop`` advances it knot by knot and ``results.simulate_plan`` runs it
+and returns a :class:`files.Simulation`. A plain ``Simulator(loop.diagram).AdvanceTo(T)``
+does not run the loop (the feedforward would stay on its first piece and no stick-mode
+re-check would follow a knot): use ``run_closed_loop`` or ``simulate_plan``.
 
 Choices (measured, see ``tests/test_simulation_closed_loop.py`` and
 ``examples/benchmarks/simulation_speed.py``):
@@ -45,25 +48,17 @@ Choices (measured, see ``tests/test_simulation_closed_loop.py`` and
 
 from __future__ import annotations
 
-import functools
-import json
-import math
-import time
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
-from pydrake.systems.analysis import InitializeParams, ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, Saturation
 
-from ..dynamics import payload_position_from_state
-from ..files import Plan, Simulation, versions
+from ..files import Plan
 from ..scenario import Scenario, scenario_from_text
 from .controller import PIController, PIGains, RestHold
-from .default_gains import RULE, default_gains
-from .feedforward import FeedforwardSource, plan_exact_rope_reaction, plan_v_eps
-from .metrics import compute_metrics
+from .default_gains import default_gains
+from .feedforward import FeedforwardSource, plan_exact_rope_reaction
 from .friction_law import FrictionLawSystem, SimFrictionLaws
 from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
@@ -109,12 +104,6 @@ class ClosedLoop:
 
 
 _PARSED: dict[str, Scenario] = {}  # embedded scenario texts already parsed (YAML is slow)
-
-
-@functools.lru_cache(maxsize=1)
-def _versions_json() -> str:
-    """``io.versions()`` as JSON, once per process (package metadata lookups are slow)."""
-    return json.dumps(versions(), sort_keys=True)
 
 
 def plan_scenario(plan: Plan, fallback: Scenario) -> Scenario:
@@ -200,213 +189,3 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
                       feedforward=source, saturation=saturation, logger=logger, layout=layout,
                       initial_payload=initial_payload,
                       publishers=(logger,) if visualizer is None else (logger, visualizer))
-
-
-def sample_schedule(knots: Sequence[float], end_time: float, sample_period: float = SAMPLE_PERIOD
-                    ) -> list[tuple[float, int | None, bool]]:
-    """The times the runner stops at: (time, k, publish) after t = 0.
-
-    Every knot is a stop (k = index of the interval starting there, ``len(knots) - 1`` at the
-    plan's end; None for other stops). A knot interval longer than ``1.25 * sample_period``
-    gets equally spaced stops in between. After the plan's end: every ``sample_period`` up to
-    ``end_time``. ``publish`` says whether the logger records there: every stop, except knots
-    closer than ``sample_period / 2`` to the previous recorded one (plans with dense knots
-    keep 100-200 Hz output; the plan's end is always recorded).
-    """
-    out: list[tuple[float, int | None, bool]] = []
-    n = len(knots) - 1
-    last = knots[0]
-    for k in range(n):
-        a, b = knots[k], knots[k + 1]
-        parts = max(1, int(np.ceil((b - a) / (1.25 * sample_period) - 1e-9)))
-        for j in range(1, parts):
-            out.append((a + (b - a) * j / parts, None, True))
-            last = out[-1][0]
-        publish = (b - last) >= 0.5 * sample_period - 1e-12 or k + 1 == n
-        out.append((b, k + 1, publish))
-        if publish:
-            last = b
-    T = knots[-1]
-    count = int(np.floor((end_time - T) / sample_period + 1e-9))
-    out.extend((T + j * sample_period, None, True) for j in range(1, count + 1))
-    if end_time > out[-1][0] + 1e-12:
-        out.append((end_time, None, True))
-    return out
-
-
-class _SwitchForecast:
-    """Linear forecast of the next mode switch from the plant's switch conditions
-    (``StickSlipCranePlant.SwitchConditions``) at the runner's stops: the time at which the
-    first decreasing term reaches zero, with the exact rate of a slipping axis's term
-    (its acceleration) and, for a stuck axis, the secant through the last two stops in the
-    same mode set (inf when nothing is predicted)."""
-
-    def __init__(self, plant: StickSlipCranePlant, plant_context):
-        self._plant, self._context = plant, plant_context
-        self._last: tuple | None = None
-        self.time = math.inf
-
-    def observe(self, t: float) -> None:
-        modes, terms, rates = self._plant.SwitchConditions(self._context)
-        last = self._last
-        best = math.inf
-        secant = last is not None and last[0] == modes and t > last[1]
-        for k, (w, rate) in enumerate(zip(terms, rates)):
-            if rate is None and secant:
-                rate = (w - last[2][k]) / (t - last[1])
-            if rate is not None and rate < 0.0 and w > 0.0:
-                best = min(best, t - w / rate)
-        self._last = (modes, t, terms)
-        self.time = best
-
-    def stop_before(self, now: float, target: float, isolation: float) -> float | None:
-        """Where to stop before advancing to ``target`` (None: go straight there): a lead
-        of FORECAST_LEAD times the predicted gap (at least ``isolation``) short of the
-        predicted switch, or ``isolation`` past it once it is within two isolation windows
-        (then Drake isolates it from a bracket of a few windows)."""
-        gap = self.time - now
-        stop = self.time - max(FORECAST_LEAD * gap, isolation) if gap > 2.0 * isolation else self.time + isolation
-        return stop if now < stop < target - isolation else None
-
-
-def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCURACY,
-                    max_step: float = MAX_STEP, integrator: str = INTEGRATOR,
-                    witness_isolation: float = WITNESS_ISOLATION, sample_period: float = SAMPLE_PERIOD,
-                    switch_forecast: bool = True, realtime_rate: float = 0.0
-                    ) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
-    """Simulate from rest to ``end_time`` [s]: returns (t, signals, solver statistics, wall [s]).
-
-    The simulation advances sample by sample (``sample_schedule``): at each knot the
-    feedforward source switches to the next piece and the plant re-checks its stick modes
-    (a stuck axis whose bound the jump of u_ff exceeded breaks away right there), then the
-    logger is published (so a sample at a knot holds the values just after it). With
-    ``switch_forecast`` it also stops just short of predicted mode switches (see the module
-    docstring; no samples there). Statistics: integrator steps and derivative evaluations,
-    re-initializations after a knot check, forecast stops. ``realtime_rate`` > 0 paces the
-    run to that multiple of real time (for watching it live; 0 = as fast as possible).
-    """
-    simulator = Simulator(loop.diagram)
-    simulator.set_target_realtime_rate(float(realtime_rate))
-    ResetIntegratorFromFlags(simulator, integrator, max_step)
-    integ = simulator.get_mutable_integrator()
-    context = simulator.get_mutable_context()
-    context.SetAccuracy(witness_isolation / _ISOLATION_SCALE)
-    plant_context = loop.plant.GetMyMutableContextFromRoot(context)
-    source_context = loop.feedforward.GetMyMutableContextFromRoot(context)
-    loop.plant.SetRestState(plant_context, loop.initial_payload)
-    loop.feedforward.SetSegment(source_context, 0)
-    loop.plant.ClearEvents()
-    stats = {"steps": 0, "derivative_evaluations": 0, "reinitializations": 0, "forecast_stops": 0}
-
-    def collect() -> None:
-        stats["steps"] += integ.get_num_steps_taken()
-        stats["derivative_evaluations"] += integ.get_num_derivative_evaluations()
-
-    published = [(system, system.GetMyContextFromRoot(context)) for system in loop.publishers]
-
-    def publish() -> None:
-        for system, system_context in published:
-            system.ForcedPublish(system_context)
-
-    wall = time.perf_counter()
-    simulator.Initialize()
-    integ.set_target_accuracy(accuracy)  # after Initialize, which copies the context accuracy
-    publish()
-    forecast = _SwitchForecast(loop.plant, plant_context) if switch_forecast else None
-    if forecast is not None:
-        forecast.observe(context.get_time())
-    for t, knot, sample in sample_schedule(loop.feedforward.knots, end_time, sample_period):
-        if forecast is not None:
-            for _ in range(FORECAST_STOPS):
-                stop = forecast.stop_before(context.get_time(), t, witness_isolation)
-                if stop is None:
-                    break
-                simulator.AdvanceTo(stop)
-                stats["forecast_stops"] += 1
-                forecast.observe(stop)
-        simulator.AdvanceTo(t)
-        if knot is not None:
-            loop.feedforward.SetSegment(source_context, knot)
-            if loop.plant.ResolveIfInconsistent(plant_context):
-                # Modes changed outside an event: the Simulator must re-read the witnesses.
-                collect()
-                simulator.Initialize(InitializeParams(suppress_initialization_events=True))
-                integ.set_target_accuracy(accuracy)
-                stats["reinitializations"] += 1
-        if forecast is not None:
-            forecast.observe(t)
-        if sample:
-            publish()
-    collect()
-    wall = time.perf_counter() - wall
-    t, data = loop.signals(context)
-    return t, data, stats, wall
-
-
-def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
-                  friction_variation: float = 0.0, seed: int = 0, *, settle: float = SETTLE,
-                  accuracy: float = ACCURACY, max_step: float = MAX_STEP,
-                  witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
-                  friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True,
-                  realtime_rate: float = 0.0, gains_source: str | None = None,
-                  rest_hold: float | None = None) -> Simulation:
-    """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
-
-    ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
-    pole-placement rule). ``extras["gains"]`` holds the gains used, ``extras["gains_source"]``
-    where they came from (``gains_source``, else "default rule ..." or "given by the caller").
-    ``rest_hold`` [m]: hold each axis's integrator within this error band after the plan's
-    end (:class:`controller.RestHold`, an option; None = the paper's PI).
-
-    ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
-    ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
-    ``realtime_rate``: pace the run to this multiple of real time (0: as fast as possible).
-
-    Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
-    payload, friction, modes, stick-slip events, settings, versions).
-    """
-    if gains_source is None:
-        gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
-    loop = build_closed_loop(scenario, plan, gains, friction=friction, meshcat=meshcat,
-                             friction_variation=friction_variation, seed=seed,
-                             exact_rope_reaction=exact_rope_reaction, rest_hold=rest_hold)
-    end_time = plan.duration + float(settle)
-    t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
-                                           witness_isolation=witness_isolation, sample_period=sample_period,
-                                           switch_forecast=switch_forecast, realtime_rate=realtime_rate)
-    data["payload"] = payload_position_from_state(data["state"])
-    data["command"] = data["feedforward"] + data["feedback"]
-    planned = plan.derivatives_at(t)[..., 0]
-    events = loop.plant.events
-    metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
-                              data["command"], data["error"], plan.duration, events,
-                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
-    metrics["solver"] = {"integrator": INTEGRATOR, "accuracy": accuracy, "max_step": max_step,
-                         "witness_isolation": witness_isolation,
-                         "sample_period": sample_period, "settle": float(settle),
-                         "steps": int(stats["steps"]),
-                         "derivative_evaluations": int(stats["derivative_evaluations"]),
-                         "reinitializations": int(stats["reinitializations"]),
-                         "switch_forecast": bool(switch_forecast),
-                         "forecast_stops": int(stats["forecast_stops"]),
-                         "mode_switches": len(events), "wall_time": wall,
-                         "real_time_factor": end_time / wall if wall > 0 else float("inf")}
-    gains = loop.controller.gains
-    extras = {
-        "reference": data["reference"], "u_ff": data["feedforward"], "u_fb": data["feedback"],
-        "u_command": data["command"], "planned_payload": planned, "friction": data["friction"],
-        "modes": data["mode"].astype(np.int8),
-        "switch_events": np.array([[e[0], *e[1], *e[2]] for e in events], dtype=float).reshape(-1, 7),
-        "scenario": np.array(scenario.source_text), "plan_model": np.array(plan.model),
-        "friction_variation": np.array(float(friction_variation)), "seed": np.array(int(seed)),
-        "gains": np.array(json.dumps(gains.to_dict(), sort_keys=True)),
-        "gains_source": np.array(str(gains_source)),
-        "rest_hold": np.array(float("nan") if rest_hold is None else float(rest_hold)),
-        "sample_period": np.array(float(sample_period)), "settle": np.array(float(settle)),
-        "plan_duration": np.array(plan.duration),
-        "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
-        "v_eps": np.array(plan_v_eps(plan)),
-        "versions": np.array(_versions_json()),
-    }
-    return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
-                      metrics=metrics, extras=extras)

@@ -173,7 +173,7 @@ class FeedforwardSource(Diagram):
     """Outputs ``reference`` [x_t, y_t, L] [m] and ``feedforward`` u_ff [N] of a plan over time.
 
     u_ff jumps at the knots (piecewise-constant snap). The runner
-    (``closed_loop.run_closed_loop``) advances the simulation knot by knot and calls
+    (``runner.run_closed_loop``) advances the simulation knot by knot and calls
     :meth:`SetSegment` at each knot, so that every integration step sees one smooth piece,
     including the one-sided value at its end (a jump inside a step costs explicit RK methods
     their order -- measured 0.15 mm of payload error at accuracy 1e-4 on a planner plan --

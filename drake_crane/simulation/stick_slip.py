@@ -220,7 +220,7 @@ class StickSlipCranePlant(LeafSystem):
         """(modes, terms, rates): per axis the term of the active witness function (whose
         value is their minimum) and its time derivative where it is known exactly. Slipping
         +/-: ``+-v + eps_v`` and ``+-v'``; stuck: ``min(C_pos - f, C_neg + f) + eps_f`` and
-        None. For the runner's switch forecast (``closed_loop.run_closed_loop``)."""
+        None. For the runner's switch forecast (``runner.run_closed_loop``)."""
         modes = tuple(self._mode.Eval(context).tolist())
         r = self._resolved.Eval(context).tolist()
         terms: list[float] = []

@@ -1,0 +1,93 @@
+"""The NLP's mesh and trajectory types (:class:`Mesh`, :class:`Trajectory`,
+:class:`SolveOutput`), the normalized-time form of a trajectory, and the screening of the
+path rows worth keeping near a reference trajectory (:func:`screen_rows`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .evaluator import PathEvaluator
+
+
+@dataclass
+class Mesh:
+    """N intervals over the reference duration T0 [s]."""
+
+    N: int
+    T0: float
+
+    @property
+    def h0(self) -> float:
+        return self.T0 / self.N
+
+
+@dataclass
+class Trajectory:
+    """A discrete flat trajectory in physical units: knots, flat states, snaps."""
+
+    t: np.ndarray  # (N+1,) [s]
+    flat: np.ndarray  # (N+1, 12) [x, x', x'', x''', y, ..., z''']
+    snap: np.ndarray  # (N, 3) [m/s^4]
+
+    @property
+    def T(self) -> float:
+        return float(self.t[-1])
+
+
+@dataclass
+class SolveOutput:
+    trajectory: Trajectory
+    converged: bool
+    status: str
+    iterations: int
+    solve_time: float  # wall time of the solver call [s]
+    cost: float
+    details: dict = field(default_factory=dict)
+
+
+def _normalize(traj: Trajectory, mesh: Mesh):
+    """Normalized (Y (N+1,3,4), W (N,3), c) for a trajectory whose duration defines c."""
+    c = traj.T / mesh.T0
+    Y = traj.flat.reshape(-1, 3, 4) * (c ** np.arange(4.0))
+    W = traj.snap * c ** 4
+    return Y, W, c
+
+
+def screen_rows(evaluator: PathEvaluator, traj: Trajectory, mesh: Mesh, *, window: int = 6,
+                force_fraction: float = 0.5, limit_fraction: float = 0.25,
+                clearance_distance: float = 0.06) -> np.ndarray:
+    """(N, R) mask of the path rows worth keeping near a reference trajectory on ``mesh``.
+
+    A row is kept if, within ``window`` intervals, its slack is below ``force_fraction`` (force
+    rows) or ``limit_fraction`` (trolley/rope/tension rows) of the limit range, or the
+    clearance is below margin + ``clearance_distance`` (obstacle rows). The caller re-checks
+    the result densely and re-solves with every row if a dropped row is violated.
+    """
+    Y, W, c = _normalize(traj, mesh)
+    rows, _ = evaluator.evaluate(Y[:-1], W, np.full(mesh.N, c), mesh.h0, jacobian=False)
+    lo, hi = evaluator.lower, evaluator.upper
+    out = evaluator.row_output
+    slack = np.minimum(rows - lo, hi - rows)
+    rng = np.where(np.isfinite(hi - lo), hi - lo, np.nan)
+    lim = evaluator.scenario.limits
+    force_range = np.array([np.diff(lim.force_x)[0], np.diff(lim.force_y)[0], np.diff(lim.force_hoist)[0]])
+    scale = np.ones_like(lo)
+    thresh = np.ones_like(lo)
+    for r, o in enumerate(out):
+        if o < 6:
+            scale[r], thresh[r] = force_range[o % 3], force_fraction
+        elif o < 9:
+            scale[r], thresh[r] = rng[r], limit_fraction
+        elif o == 9:
+            scale[r], thresh[r] = evaluator.scenario.crane.gravity, limit_fraction
+        else:
+            scale[r], thresh[r] = 1.0, clearance_distance
+    near = slack / scale < thresh
+    keep = near.copy()
+    for s in range(1, window + 1):
+        keep[s:] |= near[:-s]
+        keep[:-s] |= near[s:]
+    keep[0] = True  # the first interval keeps everything (its snap is free and forces jump)
+    return keep

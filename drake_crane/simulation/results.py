@@ -1,0 +1,95 @@
+"""``simulate_plan``: build the closed loop, run it and package the FORMAT.md simulation
+(metrics, solver statistics, extras, versions). The entry point of the simulator."""
+
+from __future__ import annotations
+
+import functools
+import json
+
+import numpy as np
+
+from ..dynamics import payload_position_from_state
+from ..files import Plan, Simulation, versions
+from ..scenario import Scenario
+from .closed_loop import ACCURACY, INTEGRATOR, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, build_closed_loop
+from .controller import PIGains
+from .default_gains import RULE
+from .feedforward import plan_v_eps
+from .friction_law import SimFrictionLaws
+from .metrics import compute_metrics
+from .runner import run_closed_loop
+
+
+@functools.lru_cache(maxsize=1)
+def _versions_json() -> str:
+    """``io.versions()`` as JSON, once per process (package metadata lookups are slow)."""
+    return json.dumps(versions(), sort_keys=True)
+
+
+def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
+                  friction_variation: float = 0.0, seed: int = 0, *, settle: float = SETTLE,
+                  accuracy: float = ACCURACY, max_step: float = MAX_STEP,
+                  witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
+                  friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True,
+                  realtime_rate: float = 0.0, gains_source: str | None = None,
+                  rest_hold: float | None = None) -> Simulation:
+    """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
+
+    ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
+    pole-placement rule). ``extras["gains"]`` holds the gains used, ``extras["gains_source"]``
+    where they came from (``gains_source``, else "default rule ..." or "given by the caller").
+    ``rest_hold`` [m]: hold each axis's integrator within this error band after the plan's
+    end (:class:`controller.RestHold`, an option; None = the paper's PI).
+
+    ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
+    ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
+    ``realtime_rate``: pace the run to this multiple of real time (0: as fast as possible).
+
+    Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
+    payload, friction, modes, stick-slip events, settings, versions).
+    """
+    if gains_source is None:
+        gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
+    loop = build_closed_loop(scenario, plan, gains, friction=friction, meshcat=meshcat,
+                             friction_variation=friction_variation, seed=seed,
+                             exact_rope_reaction=exact_rope_reaction, rest_hold=rest_hold)
+    end_time = plan.duration + float(settle)
+    t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
+                                           witness_isolation=witness_isolation, sample_period=sample_period,
+                                           switch_forecast=switch_forecast, realtime_rate=realtime_rate)
+    data["payload"] = payload_position_from_state(data["state"])
+    data["command"] = data["feedforward"] + data["feedback"]
+    planned = plan.derivatives_at(t)[..., 0]
+    events = loop.plant.events
+    metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
+                              data["command"], data["error"], plan.duration, events,
+                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
+    metrics["solver"] = {"integrator": INTEGRATOR, "accuracy": accuracy, "max_step": max_step,
+                         "witness_isolation": witness_isolation,
+                         "sample_period": sample_period, "settle": float(settle),
+                         "steps": int(stats["steps"]),
+                         "derivative_evaluations": int(stats["derivative_evaluations"]),
+                         "reinitializations": int(stats["reinitializations"]),
+                         "switch_forecast": bool(switch_forecast),
+                         "forecast_stops": int(stats["forecast_stops"]),
+                         "mode_switches": len(events), "wall_time": wall,
+                         "real_time_factor": end_time / wall if wall > 0 else float("inf")}
+    gains = loop.controller.gains
+    extras = {
+        "reference": data["reference"], "u_ff": data["feedforward"], "u_fb": data["feedback"],
+        "u_command": data["command"], "planned_payload": planned, "friction": data["friction"],
+        "modes": data["mode"].astype(np.int8),
+        "switch_events": np.array([[e[0], *e[1], *e[2]] for e in events], dtype=float).reshape(-1, 7),
+        "scenario": np.array(scenario.source_text), "plan_model": np.array(plan.model),
+        "friction_variation": np.array(float(friction_variation)), "seed": np.array(int(seed)),
+        "gains": np.array(json.dumps(gains.to_dict(), sort_keys=True)),
+        "gains_source": np.array(str(gains_source)),
+        "rest_hold": np.array(float("nan") if rest_hold is None else float(rest_hold)),
+        "sample_period": np.array(float(sample_period)), "settle": np.array(float(settle)),
+        "plan_duration": np.array(plan.duration),
+        "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
+        "v_eps": np.array(plan_v_eps(plan)),
+        "versions": np.array(_versions_json()),
+    }
+    return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
+                      metrics=metrics, extras=extras)
