@@ -20,7 +20,8 @@ Scene tree (each folder can be toggled in the Meshcat control panel)
   ``/plan/crane``: the planned crane (solid when there is no simulation, else a faint
   "ghost"). With several plans (by model): ``/plan/<name>/...`` in the model's colour.
 * ``/sim/<name>`` (``CM``, ``SM``, ``NFM``, ...): simulated payload path and crane in the
-  simulation's colour (CM orange, SM magenta, NFM yellow); ``/sim/<name>/collisions/<box>``
+  simulation's colour (CM orange, SM magenta, NFM dark yellow: ``style.MODEL_COLORS``, as
+  in the study's figures); ``/sim/<name>/collisions/<box>``
   is a red copy of the box, visible while that simulation collides with the box.
 * ``/live``: the crane drawn by :class:`CraneVisualizer` during a running simulation.
 
