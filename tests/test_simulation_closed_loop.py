@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from drake_crane.io import load_simulation, save_simulation
+from drake_crane.files import load_simulation, save_simulation
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import ACCURACY, PIGains, simulate_plan
 from drake_crane.simulation.stick_slip import STUCK
@@ -137,7 +137,7 @@ def test_feedforward_jump_on_a_publish_time_does_not_abort(tmp_path):
 
 
 def test_sample_schedule_has_every_knot():
-    from drake_crane.simulation.closed_loop import sample_schedule
+    from drake_crane.simulation.runner import sample_schedule
     knots = [0.0, 0.01, 0.02, 0.05, 0.06]
     schedule = sample_schedule(knots, 0.1, 0.01)
     times = [t for t, _, _ in schedule]

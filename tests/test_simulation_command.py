@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from drake_crane.cli import main
-from drake_crane.io import load_simulation, save_plan
+from drake_crane.files import load_simulation, save_plan
 from drake_crane.scenario import load_scenario
 import meshcat_html as mh
 from crane_test_data import make_plan
@@ -80,7 +80,7 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
     def leave():
         raise KeyboardInterrupt  # what the user does after watching the replay
 
-    from drake_crane.simulation import command as sim_command
+    from drake_crane.commands import simulate as sim_command
 
     rates = []
     real_simulate = sim_command.simulate_plan

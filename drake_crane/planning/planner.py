@@ -1,4 +1,4 @@
-"""Orchestration: initial guess -> NLP solves (coarse to fine) -> dense re-check -> :class:`io.Plan`.
+"""Orchestration: initial guess -> NLP solves (coarse to fine) -> dense re-check -> :class:`files.Plan`.
 
 ``success`` is true only if the solver converged **and** the dense re-check passed.
 
@@ -9,7 +9,7 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    optimum are cheap there (19-250 intervals instead of 260-500). The 20 ms level halved
    the fine solve's iterations (hoist_over SM: 99 -> 33 fine iterations, solve 19.6 s ->
    12.8 s; T 0.01 % higher). The first (cold) stage starts from the guess with the options
-   of :data:`~.problem.IPOPT_OPTIONS` and at most :data:`COLD_MAX_ITER` iterations (a stop
+   of :data:`~.ipopt.IPOPT_OPTIONS` and at most :data:`COLD_MAX_ITER` iterations (a stop
    there at a feasible iterate still starts the next stages; a failed one, e.g. locally
    infeasible, on a mesh coarser than the level's spacing is solved once more at that
    spacing on the guess's duration); the later (warm) coarse
@@ -33,14 +33,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import io
+from .. import files
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
 from .evaluator import PathEvaluator, PathSpec
 from .initial_guess import Guess, GuessFailed, make_initial_guess
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
-from .problem import Mesh, SolveOutput, Trajectory, TrajectoryProblem, screen_rows
+from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
+from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
 
 # Scales of the decision variables by derivative order (position, velocity, acceleration,
@@ -103,7 +104,7 @@ def _usable_start(out: SolveOutput) -> bool:
 class PlanResult:
     """Everything a caller needs: the plan, its verdict and how it was obtained."""
 
-    plan: io.Plan
+    plan: files.Plan
     success: bool
     converged: bool
     status: str
@@ -149,7 +150,7 @@ def guess_on_mesh(guess: Guess, N: int) -> Trajectory:
 
 def resample(traj: Trajectory, N: int) -> Trajectory:
     """A trajectory moved onto N equal intervals: exact quartic values at the new knots."""
-    plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=np.zeros((len(traj.t), 10)),
+    plan = files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=np.zeros((len(traj.t), 10)),
                    forces=np.zeros((len(traj.t), 3)), model="CM", scenario="", solve_time=0.0,
                    success=False)
     return _on_mesh(plan.derivatives_at, traj.T, N)
@@ -335,13 +336,13 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         "solver_status": np.array(out.status),
         "solver": np.array(solver),
         "recheck": np.array(report.to_json()),
-        "versions": np.array(json.dumps(io.versions(), sort_keys=True)),
+        "versions": np.array(json.dumps(files.versions(), sort_keys=True)),
         "seed": np.array(int(seed)),
         "force_headroom": np.array(float(force_headroom)),
         "friction_uncertainty": np.array(float(spec.friction_uncertainty)),
         "solves": np.array(json.dumps(solves, sort_keys=True)),
     }
-    plan = io.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
+    plan = files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
                    model=model.value, scenario=scenario_to_text(scenario), solve_time=solve_time,
                    success=success, extras=extras)
     return PlanResult(plan=plan, success=success, converged=out.converged, status=out.status,
