@@ -41,6 +41,9 @@ def _planning_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--friction-uncertainty", type=float, default=0.0, metavar="P",
                         help="plan robustly for a real dry friction anywhere within +-P of the model's "
                              "(0 <= P < 1.5, e.g. 0.3; default 0: the nominal model)")
+    parser.add_argument("--payload-mass", default=None, metavar="LO:HI",
+                        help="plan for every payload mass in [LO, HI] kg (it must contain the scenario's "
+                             "mass_payload, the mass of the stored feedforward; default: mass_payload only)")
 
 
 def _study_options(parser: argparse.ArgumentParser) -> None:
@@ -92,6 +95,13 @@ def _parser() -> argparse.ArgumentParser:
                      help="option (not the paper's PI): after the plan's end, hold each axis's integrator "
                           "while its error is within TOL metres, so that the crane stays at rest instead of "
                           "creeping its last millimetre against stiction (default: off)")
+    sim.add_argument("--payload-mass", type=float, default=None, metavar="M",
+                     help="simulate the crane carrying a payload of M kg (default: the scenario's mass_payload); "
+                          "a mass outside the plan's payload-mass range is simulated with a warning")
+    sim.add_argument("--feedforward", choices=("lift", "plan"), default=None,
+                     help="with --payload-mass: 'lift' recomputes the feedforward for M from the plan's flat "
+                          "trajectory (the default), 'plan' feeds the plan's stored feedforward (the operator "
+                          "does not know the load)")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--meshcat", action="store_true",

@@ -157,6 +157,15 @@ class Plan:
         """The dry-friction band P the plan is robust to (0 for a nominal plan; older files)."""
         return float(self.extras.get("friction_uncertainty", 0.0))
 
+    @property
+    def payload_mass(self) -> tuple[float, float] | None:
+        """The payload-mass range [kg] the plan holds for (None: only the scenario's
+        mass_payload; older files)."""
+        if "payload_mass" not in self.extras:
+            return None
+        lo, hi = (float(m) for m in np.asarray(self.extras["payload_mass"], float).reshape(2))
+        return lo, hi
+
     def derivatives_at(self, times) -> np.ndarray:
         """Payload derivatives (..., 3, 5) at ``times`` [s] from the exact quartic pieces.
 

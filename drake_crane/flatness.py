@@ -18,6 +18,7 @@ state and 3-vector snap.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,6 +121,16 @@ class FlatMap:
         """Trolley position (..., 3) [m]."""
         s = self.state
         return np.stack([s[..., 0], s[..., 2], 0.0 * s[..., 0]], axis=-1)
+
+
+def crane_with_payload(crane: Crane, mass: float) -> Crane:
+    """``crane`` carrying a payload of ``mass`` [kg] instead of its ``mass_payload``.
+
+    Along a fixed flat output only the forces change with the payload mass, affinely
+    (:func:`flat_map`: P = F_l - f_l = J_l L'' + m_p (...), F_x and F_y add P times the rope
+    direction, the friction follows the motion); the rope tension is m_p times a factor of the
+    motion, so its sign does not depend on m_p."""
+    return dataclasses.replace(crane, mass_payload=float(mass))
 
 
 def trolley_coordinates(derivatives: np.ndarray, gravity: float):

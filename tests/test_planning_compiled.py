@@ -81,3 +81,12 @@ def test_compiled_single_interval_equals_the_batch():
     for k in range(5):
         r1, J1 = fast.evaluate(Y[k:k + 1], W[k:k + 1], c[k:k + 1], 0.01)
         assert np.array_equal(r1[0], rows[k]) and np.array_equal(J1[0], J[k])
+
+
+def test_compiled_matches_numpy_with_a_payload_mass_range():
+    """Force rows at both ends of a payload-mass range, with the friction band on top."""
+    spec = PathSpec(payload_mass=(0.35, 0.65), friction_uncertainty=0.2)
+    ev = PathEvaluator(load_scenario("hoist_over"), friction_laws(load_scenario("hoist_over"), "CM"), 2e-3, spec)
+    assert list(ev.masses) == [0.35, 0.65] and ev.n_rows == PathEvaluator(
+        ev.scenario, ev.laws, 2e-3, PathSpec()).n_rows + 6 * len(spec.force_sigmas)
+    _compare(load_scenario("hoist_over"), "CM", spec, seed=13)

@@ -8,8 +8,9 @@ from ..errors import PlanningFailed, UserInputError
 from ..files import check_output_path, save_plan
 from ..scenario import load_scenario
 from ..planning.initial_guess import GuessFailed
+from ..planning.mass_range import describe_range
 from ..planning.planner import plan_trajectory
-from .options import check_force_headroom, check_friction_uncertainty
+from .options import check_force_headroom, check_friction_uncertainty, check_payload_mass_option
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -24,10 +25,11 @@ def run_plan(args: argparse.Namespace) -> int:
     options = None if max_iter is None else {"max_iter": int(max_iter)}
     headroom = check_force_headroom(scenario, getattr(args, "force_headroom", 0.0))
     band = check_friction_uncertainty(getattr(args, "friction_uncertainty", 0.0))
+    masses = check_payload_mass_option(scenario, getattr(args, "payload_mass", None))
     try:
         result = plan_trajectory(scenario, args.model, seed=int(args.seed), progress=progress,
                                  solver=getattr(args, "solver", "ipopt"), options=options,
-                                 force_headroom=headroom, friction_uncertainty=band)
+                                 force_headroom=headroom, friction_uncertainty=band, payload_mass=masses)
     except GuessFailed as e:
         raise PlanningFailed(f"no initial guess: {e}") from None
     print(f"T = {result.T:.4f} s")
@@ -36,6 +38,9 @@ def run_plan(args: argparse.Namespace) -> int:
     print(f"knots = {result.knots}")
     if band > 0:
         print(f"friction uncertainty = {band:g} (robust to dry friction within +-{band:.0%} of the {args.model} model's)")
+    if masses is not None:
+        print(f"payload mass = {describe_range(masses)} (nominal {scenario.crane.mass_payload:g} kg, "
+              "the mass of the stored feedforward)")
     print(f"solver status = {result.status}")
     print(result.recheck.summary())
     if not result.success:

@@ -21,11 +21,12 @@ def run_main(args) -> int:
     scenario = load_scenario(args.scenario)
     headroom = check_force_headroom(scenario, getattr(args, "force_headroom", 0.0))
     p = check_friction_uncertainty(getattr(args, "friction_uncertainty", 0.0))
-    settings = settings_from_args(args, 0)
+    settings = settings_from_args(args, 0, [scenario])
     out = Path(args.output)
     began = time.perf_counter()
     study = study_scenario(scenario, out, runs=0, seed=args.seed, tuning_evaluations=settings.tuning_evaluations,
-                           force_headroom=headroom, friction_uncertainty=p, jobs=getattr(args, "jobs", None))
+                           force_headroom=headroom, friction_uncertainty=p, jobs=getattr(args, "jobs", None),
+                           payload_mass=settings.payload_mass)
     html = write_html_replay(scenario, study.plans, study.nominal, out / "replay.html")
     total = time.perf_counter() - began
     report = write_study_report(out, [study], total_wall_time=total, versions=versions(),

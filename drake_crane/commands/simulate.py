@@ -17,13 +17,16 @@ import dataclasses
 import json
 import math
 import sys
+import warnings
 
 from ..errors import PlanFileError, UserInputError
 from ..files import check_output_path, load_plan, save_simulation
 from ..scenario import load_scenario, scenario_from_text
-from ..simulation.results import simulate_plan
+from ..simulation.closed_loop import plan_scenario
 from ..simulation.controller import PIGains
 from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
+from ..simulation.feedforward import carry_payload
+from ..simulation.results import simulate_plan
 from ..simulation.uncertainty import MAX_VARIATION
 
 
@@ -142,10 +145,21 @@ def run_simulate(args: argparse.Namespace) -> int:
     rate = float(getattr(args, "realtime_rate", 1.0))
     if live and not (math.isfinite(rate) and rate > 0.0):
         raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
+    mass, mode = _payload_options(args)
+    if mass is not None:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            _, _, controlled, _ = carry_payload(plan, scenario, plan_scenario(plan, scenario), mass, mode)
+        for w in caught:  # a mass outside the plan's range
+            print(f"drake-crane simulate: warning: {args.plan}: {w.message}", file=sys.stderr)
+        if not getattr(args, "gains", None):  # the default gains follow what the feedforward knows
+            gains = default_gains(controlled)
     meshcat = _start_live_view(args, plan, rate) if live else None
-    sim = simulate_plan(scenario, plan, gains=gains, friction_variation=p, seed=int(args.seed),
-                        meshcat=meshcat, realtime_rate=rate if live else 0.0, gains_source=source,
-                        rest_hold=hold)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above
+        sim = simulate_plan(scenario, plan, gains=gains, friction_variation=p, seed=int(args.seed),
+                            meshcat=meshcat, realtime_rate=rate if live else 0.0, gains_source=source,
+                            rest_hold=hold, payload_mass=mass, feedforward=mode)
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
     band = plan.friction_uncertainty
@@ -156,6 +170,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     if p > band > 0 and plan.model == "CM":  # the simulator perturbs the CM friction
         print(f"drake-crane simulate: note: the friction variation {p:g} exceeds the plan's band "
               f"{band:g}: its force limits are not guaranteed", file=sys.stderr)
+    print(_payload_line(plan, scenario, mass, mode))
     print(f"PI gains        {describe(gains)}\n                from: {source}")
     if hold is not None:
         print(f"rest hold       integrators held within {hold * 1000:g} mm of the reference after the plan's end "
@@ -169,6 +184,32 @@ def run_simulate(args: argparse.Namespace) -> int:
               "Ctrl-C to quit)", flush=True)
         viz.serve_until_interrupted()
     return 0
+
+
+def _payload_options(args) -> tuple[float | None, str | None]:
+    """``--payload-mass M`` [kg] (None: the scenario's) and ``--feedforward`` (lift by default)."""
+    mass = getattr(args, "payload_mass", None)
+    mode = getattr(args, "feedforward", None)
+    if mass is None:
+        if mode is not None:
+            raise UserInputError("needs --payload-mass M (without it the feedforward is the plan's, for the "
+                                 "scenario's mass_payload)", field="--feedforward")
+        return None, None
+    if not (math.isfinite(mass) and mass > 0.0):
+        raise UserInputError(f"must be a positive payload mass in kg, got {mass}", field="--payload-mass")
+    return float(mass), mode or "lift"
+
+
+def _payload_line(plan, scenario, mass: float | None, mode: str | None) -> str:
+    """The payload simulated, the plan's payload-mass range and the feedforward used."""
+    nominal = plan_scenario(plan, scenario).crane.mass_payload
+    made_for = (f"plan's payload-mass range {plan.payload_mass[0]:g}-{plan.payload_mass[1]:g} kg"
+                if plan.payload_mass else f"plan made for {nominal:g} kg only")
+    if mass is None:
+        return f"payload         {scenario.crane.mass_payload:g} kg ({made_for}); feedforward: the plan's"
+    ff = (f"lift (recomputed for {mass:g} kg from the plan's flat trajectory)" if mode == "lift"
+          else f"plan (the stored one, for {nominal:g} kg)")
+    return f"payload         {mass:g} kg ({made_for}); feedforward: {ff}"
 
 
 def _start_live_view(args, plan, rate: float):

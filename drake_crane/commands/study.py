@@ -16,7 +16,7 @@ from ..study.axes import Variant, make_variants, parse_vary
 from ..study.outputs import write_study_outputs
 from ..study.runner import Settings, check_manifest, check_variant_folders, run_variants, say
 from ..study.tuning import TUNING_EVALUATIONS
-from .options import check_force_headroom, check_friction_uncertainty
+from .options import check_force_headroom, check_friction_uncertainty, check_payload_mass_option
 
 
 def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
@@ -31,13 +31,17 @@ def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
     return names
 
 
-def settings_from_args(args, runs: int) -> Settings:
-    """The study settings of ``run`` and ``study`` from their options (``--tuning-evaluations`` checked)."""
+def settings_from_args(args, runs: int, scenarios=()) -> Settings:
+    """The study settings of ``run`` and ``study`` from their options (``--tuning-evaluations``
+    checked; ``--payload-mass`` against every scenario's nominal mass)."""
     evaluations = getattr(args, "tuning_evaluations", TUNING_EVALUATIONS)
     if evaluations is None or evaluations < 1:
         raise UserInputError(f"must be a positive integer, got {evaluations}", field="--tuning-evaluations")
+    masses = None
+    for scenario in scenarios:
+        masses = check_payload_mass_option(scenario, getattr(args, "payload_mass", None))
     return Settings(runs=runs, seed=args.seed, force_headroom=float(getattr(args, "force_headroom", 0.0) or 0.0),
-                    tuning_evaluations=int(evaluations))
+                    tuning_evaluations=int(evaluations), payload_mass=masses)
 
 
 def _engine_label(args, jobs: int | None) -> str:
@@ -59,18 +63,20 @@ def run_study(args) -> int:
     if p > 0 and "friction_uncertainty" in (n for n, _ in axes):
         raise UserInputError("give --friction-uncertainty or --vary friction_uncertainty=..., not both",
                              field="--friction-uncertainty")
-    settings = settings_from_args(args, args.runs)
     variants: list[Variant] = []
     for scenario, key in zip(scenarios, _folder_names(scenarios, args.scenarios)):
         for v in make_variants(scenario, key, axes, p):
-            check_force_headroom(v.scenario, settings.force_headroom)
             variants.append(v)
+    settings = settings_from_args(args, args.runs, [v.scenario for v in variants])
+    for v in variants:
+        check_force_headroom(v.scenario, settings.force_headroom)
     failed: dict[str, str] = {}
     feasible = []
     for v in variants:
         try:
             for model in MODELS:
-                tasks.precheck(v.scenario, model, settings.force_headroom, v.friction_uncertainty)
+                tasks.precheck(v.scenario, model, settings.force_headroom, v.friction_uncertainty,
+                               settings.payload_mass)
         except PlanningFailed as e:
             failed[v.folder] = f"{v.folder}: the {model} plan: {e}"
         else:

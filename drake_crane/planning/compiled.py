@@ -69,13 +69,14 @@ def _poly(c, k, side, p):
 
 
 @njit(cache=True)
-def _flat_outputs(D, crane, visc, dry, factors, v_eps, shift, out):
-    """out[0:10] = [F_up (3), F_lo (3), x_t, y_t, L, q_z] from D (15,) = axis-major orders.
+def _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, out):
+    """out[i, 0:10] = [F_up (3), F_lo (3), x_t, y_t, L, q_z] for payload mass ``masses[i]``
+    from D (15,) = axis-major orders (the kinematics once, the forces per mass).
 
-    ``crane`` = (m_x, m_y, m_p, J_l, g); ``visc`` (3, 2) = (D+, D-) per axis; ``dry`` (3, 2, 5)
-    the C_pos / C_neg coefficients; ``factors`` (2, 2) the dry factors of the upper and
-    lower rows (``PathSpec.dry_factors``)."""
-    m_x, m_y, m_p, J_l, g = crane[0], crane[1], crane[2], crane[3], crane[4]
+    ``crane`` = (m_x, m_y, m_p, J_l, g) (its m_p unused); ``visc`` (3, 2) = (D+, D-) per axis;
+    ``dry`` (3, 2, 5) the C_pos / C_neg coefficients; ``factors`` (2, 2) the dry factors of the
+    upper and lower rows (``PathSpec.dry_factors``)."""
+    m_x, m_y, J_l, g = crane[0], crane[1], crane[3], crane[4]
     qx0, qx1, qx2 = D[2], D[3], D[4]
     qy0, qy1, qy2 = D[7], D[8], D[9]
     qz0, qz1, qz2 = D[12] + g, D[13], D[14]
@@ -98,19 +99,17 @@ def _flat_outputs(D, crane, visc, dry, factors, v_eps, shift, out):
     al0, al1, al2 = _atan2(h0, h1, h2, -qy0, -qy1, -qy2)
     be0, be1, be2 = _atan2(-qx0, -qx1, -qx2, qz0, qz1, qz2)
     sa, ca, sb, cb = math.sin(al0), math.cos(al0), math.sin(be0), math.cos(be0)
-    radial = m_p * L0 * (al1 * al1 + be1 * be1 * sa * sa) + m_p * g * cb * sa
-    P = (m_p + J_l) * L2 + m_p * (yt2 * ca + xt2 * sa * sb) - radial
-    base0 = m_x * xt2 + P * sa * sb
-    base1 = m_y * yt2 + P * ca
-    base2 = P
+    # P = F_l - f_l is affine in m_p: P = J_l L'' + m_p * per_mass.
+    per_mass = L2 + yt2 * ca + xt2 * sa * sb - (L0 * (al1 * al1 + be1 * be1 * sa * sa) + g * cb * sa)
     inv = 1.0 / v_eps
+    friction = np.empty(6)
     for axis in range(3):
         if axis == 0:
-            p, v, base = xt0, xt1, base0
+            p, v = xt0, xt1
         elif axis == 1:
-            p, v, base = yt0, yt1, base1
+            p, v = yt0, yt1
         else:
-            p, v, base = L0, L1, base2
+            p, v = L0, L1
         s = math.tanh(v * inv)
         viscous = (0.5 * (1.0 + s) * visc[axis, 0] + 0.5 * (1.0 - s) * visc[axis, 1]) * v
         c_pos = _poly(dry, axis, 0, p)
@@ -119,11 +118,19 @@ def _flat_outputs(D, crane, visc, dry, factors, v_eps, shift, out):
             sgn = 1.0 if row == 0 else -1.0
             su = math.tanh((v + sgn * shift) * inv)
             d = 0.5 * (1.0 + su) * (factors[row, 0] * c_pos) - 0.5 * (1.0 - su) * (factors[row, 1] * c_neg)
-            out[3 * row + axis] = base + viscous + d
-    out[6] = xt0
-    out[7] = yt0
-    out[8] = L0
-    out[9] = qz0
+            friction[3 * row + axis] = viscous + d
+    for i in range(masses.shape[0]):
+        P = J_l * L2 + masses[i] * per_mass
+        base0 = m_x * xt2 + P * sa * sb
+        base1 = m_y * yt2 + P * ca
+        for row in range(2):
+            out[i, 3 * row] = base0 + friction[3 * row]
+            out[i, 3 * row + 1] = base1 + friction[3 * row + 1]
+            out[i, 3 * row + 2] = P + friction[3 * row + 2]
+        out[i, 6] = xt0
+        out[i, 7] = yt0
+        out[i, 8] = L0
+        out[i, 9] = qz0
 
 
 @njit(cache=True)
@@ -185,8 +192,8 @@ def _point_box(pt, lo, hi, n):
 
 
 @njit(cache=True)
-def _evaluate(V, scale, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los, his, mode,
-              n_points, row_sample, row_output, jacobian, rows, J):
+def _evaluate(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shift, los, his, mode,
+              n_points, row_sample, row_output, row_mass, jacobian, rows, J):
     """Rows (K, R) and, if ``jacobian``, J (K, R, 16) of the intervals with locals
     Z = V * scale (K, 16) (normalized y (12, axis-major), w (3), c); J is w.r.t. V."""
     K = V.shape[0]
@@ -198,14 +205,15 @@ def _evaluate(V, scale, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los
     n_box = los.shape[0]
     n_obs = n_box * (n_points if mode == 1 else 1)
     n_out = 10 + n_obs
-    per = np.empty((S, n_out))
-    dper = np.zeros((S, n_out, 15))
+    n_m = masses.shape[0]
+    per = np.zeros((n_m, S, n_out))  # clearances only in per[0] (mass independent)
+    dper = np.zeros((n_m, S, n_out, 15))
     dD = np.zeros((S, 15, N_LOCAL))
     D = np.empty(15)
     Dp = np.empty(15)
-    op = np.empty(10)
-    om = np.empty(10)
-    base = np.empty(10)
+    op = np.empty((n_m, 10))
+    om = np.empty((n_m, 10))
+    base = np.empty((n_m, 10))
     a = np.empty(3)
     b = np.empty(3)
     pt = np.empty(3)
@@ -231,22 +239,24 @@ def _evaluate(V, scale, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los
             if jacobian:
                 for q in range(15):
                     dD[si, q, 15] = -(q % 5) * D[q] / c
-            _flat_outputs(D, crane, visc, dry, factors, v_eps, shift, base)
-            for o in range(10):
-                per[si, o] = base[o]
+            _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, base)
+            for i in range(n_m):
+                for o in range(10):
+                    per[i, si, o] = base[i, o]
             if jacobian:
                 for q in range(15):
                     step = 2e-6 * max(abs(D[q]), floor[q % 5])
                     for r in range(15):
                         Dp[r] = D[r]
                     Dp[q] = D[q] + step
-                    _flat_outputs(Dp, crane, visc, dry, factors, v_eps, shift, op)
+                    _flat_outputs(Dp, crane, masses, visc, dry, factors, v_eps, shift, op)
                     Dp[q] = D[q] - step
-                    _flat_outputs(Dp, crane, visc, dry, factors, v_eps, shift, om)
-                    for o in range(10):
-                        dper[si, o, q] = (op[o] - om[o]) / (2.0 * step)
+                    _flat_outputs(Dp, crane, masses, visc, dry, factors, v_eps, shift, om)
+                    for i in range(n_m):
+                        for o in range(10):
+                            dper[i, si, o, q] = (op[i, o] - om[i, o]) / (2.0 * step)
             # Clearances of the rope segment / rope points / payload against every box.
-            a[0], a[1], a[2] = base[6], base[7], 0.0
+            a[0], a[1], a[2] = base[0, 6], base[0, 7], 0.0
             b[0], b[1], b[2] = D[0], D[5], D[10]
             col = 10
             for bi in range(n_box):
@@ -268,22 +278,22 @@ def _evaluate(V, scale, h0, sigmas, crane, visc, dry, factors, v_eps, shift, los
                     else:
                         d = _point_box(b, lo, hi, n)
                         wt, wp = 0.0, 1.0
-                    per[si, col] = d
+                    per[0, si, col] = d
                     if jacobian:
                         for q in range(15):
-                            g = wt * (n[0] * dper[si, 6, q] + n[1] * dper[si, 7, q])
+                            g = wt * (n[0] * dper[0, si, 6, q] + n[1] * dper[0, si, 7, q])
                             if q % 5 == 0:
                                 g += wp * n[q // 5]
-                            dper[si, col, q] = g
+                            dper[0, si, col, q] = g
                     col += 1
         for r in range(row_sample.shape[0]):
-            si, o = row_sample[r], row_output[r]
-            rows[k, r] = per[si, o]
+            si, o, mi = row_sample[r], row_output[r], row_mass[r]
+            rows[k, r] = per[mi, si, o]
             if jacobian:
                 for m in range(N_LOCAL):
                     acc = 0.0
                     for q in range(15):
-                        acc += dper[si, o, q] * dD[si, q, m]
+                        acc += dper[mi, si, o, q] * dD[si, q, m]
                     J[k, r, m] = acc * scale[m]
 
 
@@ -295,6 +305,7 @@ class CompiledPathEvaluator:
         sc, sp, laws = reference.scenario, reference.spec, reference.laws
         cr = sc.crane
         self._crane = np.array([cr.mass_x, cr.mass_y, cr.mass_payload, cr.inertia_hoist, cr.gravity], float)
+        self._masses = np.asarray(reference.masses, float)
         self._visc = np.array([[law.viscous_pos, law.viscous_neg] for law in laws.axes], float)
         self._dry = np.array([[law.dry_pos, law.dry_neg] for law in laws.axes], float)
         assert self._dry.shape == (3, 2, 5), "dry friction must be 4th-order polynomials"
@@ -309,6 +320,7 @@ class CompiledPathEvaluator:
         self._sigmas = np.asarray(reference.sigmas, float)
         self._row_sample = np.asarray(reference.row_sample, np.int64)
         self._row_output = np.asarray(reference.row_output, np.int64)
+        self._row_mass = np.asarray(reference.row_mass, np.int64)
         self.n_rows = reference.n_rows
 
     def evaluate(self, Y: np.ndarray, W: np.ndarray, c: np.ndarray, h0: float, jacobian: bool = True):
@@ -326,9 +338,9 @@ class CompiledPathEvaluator:
         V = np.ascontiguousarray(V, dtype=float).reshape(-1, N_LOCAL)
         rows = np.empty((V.shape[0], self.n_rows))
         J = np.empty((V.shape[0], self.n_rows, N_LOCAL)) if jacobian else _NO_JACOBIAN
-        _evaluate(V, scale, float(h0), self._sigmas, self._crane, self._visc, self._dry, self._factors,
-                  self._v_eps, self._shift, self._los, self._his, self._mode, self._n_points,
-                  self._row_sample, self._row_output, bool(jacobian), rows, J)
+        _evaluate(V, scale, float(h0), self._sigmas, self._crane, self._masses, self._visc, self._dry,
+                  self._factors, self._v_eps, self._shift, self._los, self._his, self._mode, self._n_points,
+                  self._row_sample, self._row_output, self._row_mass, bool(jacobian), rows, J)
         return rows, (J if jacobian else None)
 
 

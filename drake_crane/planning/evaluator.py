@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..flatness import flat_map
+from ..flatness import crane_with_payload, flat_map
 from ..friction import FrictionLaws
 from ..geometry import box_bounds
 from ..scenario import Scenario
@@ -121,6 +121,18 @@ class PathSpec:
     # up to this fraction, pointwise (|C~(q) - C(q)| <= P C(q), per axis and direction); each
     # force-limit row holds for the worst C~ of that band (see ``dry_factors``).
     friction_uncertainty: float = 0.0
+    # Payload-mass range (lo, hi) [kg] the force rows hold for (None: the crane's mass_payload).
+    # Along a fixed flat path every force is affine in m_p (the trolley and rope motion do not
+    # depend on it), so rows at both ends hold for every mass in between.
+    payload_mass: tuple[float, float] | None = None
+
+    def masses(self, nominal: float) -> tuple[float, ...]:
+        """The payload masses [kg] the force rows are evaluated at: both ends of the range, or
+        ``nominal`` alone."""
+        if self.payload_mass is None:
+            return (float(nominal),)
+        lo, hi = (float(m) for m in self.payload_mass)
+        return (lo,) if lo == hi else (lo, hi)
 
     def dry_factors(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """((k_pos, k_neg) of the upper-limit rows, (k_pos, k_neg) of the lower-limit rows).
@@ -162,31 +174,36 @@ class PathEvaluator:
         g = s.crane.gravity
         clearance = s.planner.safety_margin + sp.clearance_extra
         # Per-sample outputs: 0-2 F_up, 3-5 F_lo, 6 x_t, 7 y_t, 8 L, 9 q_z, 10.. clearances.
-        # Rows: (sample index, output index, lower, upper, name).
+        # Rows: (sample index, output index, lower, upper, payload-mass index); the force rows
+        # once per mass of ``spec.masses``, every other row (mass independent) once.
+        self.masses = np.array(sp.masses(s.crane.mass_payload), float)
         rows = []
-        for si in where(sp.force_sigmas):
-            for a in range(3):
-                rows.append((si, a, -np.inf, fhi[a] - back))
-            for a in range(3):
-                rows.append((si, 3 + a, flo[a] + back, np.inf))
+        for mi in range(len(self.masses)):
+            for si in where(sp.force_sigmas):
+                for a in range(3):
+                    rows.append((si, a, -np.inf, fhi[a] - back, mi))
+                for a in range(3):
+                    rows.append((si, 3 + a, flo[a] + back, np.inf, mi))
         for si in where(sp.limit_sigmas):
-            rows.append((si, 6, lim.trolley_x[0], lim.trolley_x[1]))
-            rows.append((si, 7, lim.trolley_y[0], lim.trolley_y[1]))
-            rows.append((si, 8, lim.rope_length[0], lim.rope_length[1]))
-            rows.append((si, 9, sp.q_min_fraction * g, np.inf))
+            rows.append((si, 6, lim.trolley_x[0], lim.trolley_x[1], 0))
+            rows.append((si, 7, lim.trolley_y[0], lim.trolley_y[1], 0))
+            rows.append((si, 8, lim.rope_length[0], lim.rope_length[1], 0))
+            rows.append((si, 9, sp.q_min_fraction * g, np.inf, 0))
         for si in where(sp.obstacle_sigmas):
             for j in range(self.n_obstacle_rows):
-                rows.append((si, 10 + j, clearance, np.inf))
+                rows.append((si, 10 + j, clearance, np.inf, 0))
         self.row_sample = np.array([r[0] for r in rows], dtype=int)
         self.row_output = np.array([r[1] for r in rows], dtype=int)
         self.lower = np.array([r[2] for r in rows])
         self.upper = np.array([r[3] for r in rows])
+        self.row_mass = np.array([r[4] for r in rows], dtype=int)
         self.n_rows = len(rows)
 
     # -- flat map pieces on float arrays ------------------------------------------------
-    def _flat_outputs(self, D: np.ndarray) -> np.ndarray:
-        """(..., 10) = [F_up (3), F_lo (3), x_t, y_t, L, q_z] from derivatives (..., 3, 5)."""
-        crane = self.scenario.crane
+    def _flat_outputs(self, D: np.ndarray, mass: float | None = None) -> np.ndarray:
+        """(..., 10) = [F_up (3), F_lo (3), x_t, y_t, L, q_z] from derivatives (..., 3, 5), for
+        payload mass ``mass`` [kg] (default: the crane's)."""
+        crane = self.scenario.crane if mass is None else crane_with_payload(self.scenario.crane, mass)
         fm = flat_map(crane, self.laws, D, smooth=True, v_eps=self.v_eps)
         base = fm.forces - fm.friction  # forces without friction
         st = fm.state
@@ -272,17 +289,20 @@ class PathEvaluator:
             idx = np.arange(15)
             pert[1 + idx, :, :, idx] += step.transpose(2, 0, 1)
             pert[16 + idx, :, :, idx] -= step.transpose(2, 0, 1)
-            out = self._flat_outputs(pert.reshape(31, K, S, 3, 5))  # (31, K, S, 10)
-            base = out[0]
-            dflat = (out[1:16] - out[16:31]) / (2.0 * step.transpose(2, 0, 1)[..., None])  # (15, K, S, 10)
-            dflat = np.moveaxis(dflat, 0, -1)  # (K, S, 10, 15)
-            obst, dobst = self._obstacles(D, base[..., 6:8], dflat[..., 6:8, :])
+            bases, dflats = [], []
+            for m in self.masses:
+                out = self._flat_outputs(pert.reshape(31, K, S, 3, 5), m)  # (31, K, S, 10)
+                bases.append(out[0])
+                dflat = (out[1:16] - out[16:31]) / (2.0 * step.transpose(2, 0, 1)[..., None])  # (15, K, S, 10)
+                dflats.append(np.moveaxis(dflat, 0, -1))  # (K, S, 10, 15)
+            obst, dobst = self._obstacles(D, bases[0][..., 6:8], dflats[0][..., 6:8, :])
         else:
-            base = self._flat_outputs(D)
-            obst, _ = self._obstacles(D, base[..., 6:8], None)
-        per_sample = np.concatenate([base, obst], axis=-1)  # (K, S, n_out)
-        rows = per_sample[:, self.row_sample, self.row_output]
+            bases = [self._flat_outputs(D, m) for m in self.masses]
+            obst, _ = self._obstacles(D, bases[0][..., 6:8], None)
+        # (K, n_masses, S, n_out); the positions and clearances do not depend on the mass.
+        per_sample = np.stack([np.concatenate([b, obst], axis=-1) for b in bases], axis=1)
+        rows = per_sample[:, self.row_mass, self.row_sample, self.row_output]
         if not jacobian:
             return rows, None
-        Js = np.matmul(np.concatenate([dflat, dobst], axis=-2), dD)  # (K, S, n_out, 16)
-        return rows, Js[:, self.row_sample, self.row_output]
+        Js = np.stack([np.matmul(np.concatenate([df, dobst], axis=-2), dD) for df in dflats], axis=1)
+        return rows, Js[:, self.row_mass, self.row_sample, self.row_output]

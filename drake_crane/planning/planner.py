@@ -38,6 +38,7 @@ from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
 from .evaluator import PathEvaluator, PathSpec
+from .mass_range import check_payload_mass
 from .initial_guess import Guess, GuessFailed, make_initial_guess
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
 from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
@@ -167,10 +168,16 @@ def knot_forces(scenario: Scenario, model, traj: Trajectory, v_eps: float):
 
 
 def path_spec(spec: PathSpec | None = None, *, force_headroom: float = 0.0,
-              friction_uncertainty: float = 0.0) -> PathSpec:
-    """``spec`` (default :class:`PathSpec`) with a force headroom [N] and a dry-friction band P
-    applied, as :func:`plan_trajectory` plans with them; ``ValueError`` for values out of range."""
+              friction_uncertainty: float = 0.0, payload_mass: tuple[float, float] | None = None,
+              scenario: Scenario | None = None) -> PathSpec:
+    """``spec`` (default :class:`PathSpec`) with a force headroom [N], a dry-friction band P and a
+    payload-mass range [kg] (checked against ``scenario``'s nominal mass) applied, as
+    :func:`plan_trajectory` plans with them; ``ValueError`` for values out of range."""
     spec = spec or PathSpec()
+    if payload_mass is not None:
+        if scenario is None:
+            raise ValueError("a payload-mass range needs the scenario (its nominal mass_payload)")
+        spec = dataclasses.replace(spec, payload_mass=check_payload_mass(scenario, payload_mass))
     if not (np.isfinite(force_headroom) and force_headroom >= 0.0):
         raise ValueError(f"force_headroom must be a finite number >= 0 N, got {force_headroom}")
     if not (np.isfinite(friction_uncertainty) and 0.0 <= friction_uncertainty < MAX_FRICTION_UNCERTAINTY):
@@ -191,7 +198,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                     guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4, 2),
                     screen: bool = True, force_headroom: float = 0.0,
                     friction_uncertainty: float = 0.0, coarse_screen: bool = True,
-                    coarse_options: dict | None = None) -> PlanResult:
+                    coarse_options: dict | None = None,
+                    payload_mass: tuple[float, float] | None = None) -> PlanResult:
     """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
 
     ``force_headroom`` [N] tightens every actuator-force limit by that much (on top of the
@@ -206,6 +214,12 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     docs/PLANNING.md, "Robust plans"). A P the crane's force limits cannot carry raises
     :class:`~drake_crane.errors.PlanningFailed` before any solve.
 
+    ``payload_mass`` (lo, hi) [kg] makes the plan hold for every payload mass in that range
+    (it must contain the scenario's ``crane.mass_payload``, the nominal mass its stored
+    feedforward is for): every force row, the rope tension and the break-away pre-check at
+    both ends (forces are affine in m_p along a fixed flat path, :mod:`.mass_range`), together
+    with the friction band when both are given; the re-check verifies both ends.
+
     ``coarse_screen`` keeps only the near-active path rows in the warm coarse stages (as
     ``screen`` does in the fine one); ``coarse_options`` are IPOPT options for those stages
     on top of :data:`COARSE_OPTIONS` and ``options``.
@@ -219,14 +233,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     say = progress or (lambda *_: None)
     model = FrictionModel.parse(model)
     laws = friction_laws(scenario, model)
-    spec = path_spec(spec, force_headroom=force_headroom, friction_uncertainty=friction_uncertainty)
+    spec = path_spec(spec, force_headroom=force_headroom, friction_uncertainty=friction_uncertainty,
+                     payload_mass=payload_mass, scenario=scenario)
     scales = DEFAULT_SCALES if scales is None else np.asarray(scales, float)
     t_start = time.perf_counter()
     # Infeasible on the way (the friction band eats the force range) or at the fixed start and
     # goal knots (e.g. no force room for the dry friction): fail now, not after minutes.
     check_feasibility(scenario, laws, spec, v_eps)
     if guess is None:
-        guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say)
+        guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say,
+                                   masses=spec.payload_mass)
     dt = scenario.planner.dt
     solves: list[dict] = []
     logs: list[str] = []
@@ -312,7 +328,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     assert out is not None
     traj = out.trajectory
     report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
-                     q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty)
+                     q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
+                     payload_mass=spec.payload_mass)
     if out.converged and not report.passed and out.details.get("screened"):
         say("re-check failed on the screened problem; solving again with every path row")
         opts = dict(WARM_START_OPTIONS)
@@ -320,7 +337,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         out = run(len(traj.snap), dt, traj, opts, "full solve")
         traj = out.trajectory
         report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
-                         q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty)
+                         q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
+                     payload_mass=spec.payload_mass)
     success = bool(out.converged and report.passed)
     states, forces = knot_forces(scenario, model, traj, v_eps)
     iterations = int(sum(max(0, s["iterations"]) for s in solves))
@@ -342,6 +360,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         "friction_uncertainty": np.array(float(spec.friction_uncertainty)),
         "solves": np.array(json.dumps(solves, sort_keys=True)),
     }
+    if spec.payload_mass is not None:
+        extras["payload_mass"] = np.array(spec.payload_mass, float)
     plan = files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
                    model=model.value, scenario=scenario_to_text(scenario), solve_time=solve_time,
                    success=success, extras=extras)

@@ -45,11 +45,12 @@ def boundary_violations(evaluator: PathEvaluator, tol: float = 1e-6) -> list[str
     bad = (rows < lo - tol) | (rows > hi + tol)
     out: list[str] = []
     seen = set()
+    ranged = evaluator.spec.payload_mass is not None
     for k, r in zip(*np.nonzero(bad)):
-        o = int(evaluator.row_output[r])
-        if o in seen:
+        o, mi = int(evaluator.row_output[r]), int(evaluator.row_mass[r])
+        if (o, mi) in seen:
             continue
-        seen.add(o)
+        seen.add((o, mi))
         where, point = ("goal", s.goal) if k == 0 else ("start", s.start)
         rows_k = rows[k]
         name, side = _OUTPUTS.get(o, (f"clearance row {o - 10}", None))
@@ -59,7 +60,13 @@ def boundary_violations(evaluator: PathEvaluator, tol: float = 1e-6) -> list[str
                     else "pushing against the dry friction in the - direction")
             band = evaluator.spec.friction_uncertainty
             band = f" with the dry friction up to {band:.0%} above the model's" if band > 0 else ""
-            out.append(f"{name} ({side} limit): at rest at the {where} {list(point)}, breaking away "
+            mass = evaluator.masses[mi]
+            end = ("" if not ranged else
+                   f" at the {'lower' if mi == 0 and len(evaluator.masses) > 1 else 'upper'} end of the "
+                   f"payload-mass range, {mass:g} kg (holding it takes {-mass * s.crane.gravity:+.4g} N),")
+            if ranged and len(evaluator.masses) == 1:
+                end = f" at the payload mass {mass:g} kg (holding it takes {-mass * s.crane.gravity:+.4g} N),"
+            out.append(f"{name} ({side} limit){end} at rest at the {where} {list(point)}, breaking away "
                        f"({what}){band} needs {rows_k[r]:+.4g} N but the planner's bound is {bound:+.4g} N "
                        f"(limits.{name} = {getattr(s.limits, name)}, less a {evaluator.spec.force_backoff:g} N "
                        f"back-off)")
@@ -117,7 +124,8 @@ def check_boundary_feasibility(evaluator: PathEvaluator) -> None:
         raise PlanningFailed(
             "infeasible limits, found before optimization (solver status: not started): the "
             "planner's constraints are violated at the fixed start or goal knot, so no trajectory can "
-            "satisfy them; widen the limits. Violated: " + "; ".join(problems))
+            "satisfy them; widen the limits" + (" or narrow --payload-mass" if evaluator.spec.payload_mass else "")
+            + ". Violated: " + "; ".join(problems))
 
 
 def check_feasibility(scenario: Scenario, laws: FrictionLaws, spec: PathSpec,

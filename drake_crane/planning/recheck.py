@@ -18,6 +18,11 @@ every constraint is checked:
   limit against the smallest; within ``v_near`` of zero velocity both directions count
   (break-away toward + and toward -), since a trolley that sticks must be able to start
   again either way;
+* with a payload-mass range [lo, hi] (plans for every load in it): the forces again at both
+  ends (rows ``range_force_*``; with P > 0 at the band's corners, the band's worst forces at
+  each end), which suffices because along the plan's flat path every force is affine in the
+  payload mass (:func:`drake_crane.flatness.crane_with_payload`); the rope tension at both
+  ends too (it is m_p times a factor of the motion);
 * rest at start and goal, zero final snap, knot-to-knot consistency of the piecewise
   quartic (the discrete dynamics), and knot spacing within 10 % of ``planner.dt``.
 
@@ -31,7 +36,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..flatness import flat_map
+from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
 from ..geometry import box_bounds, segment_box_distance
 from ..scenario import Scenario
@@ -65,6 +70,7 @@ class RecheckReport:
     samples: int = 0
     model: str = ""
     friction_uncertainty: float = 0.0  # P of the band rows (0: none)
+    payload_mass: tuple[float, float] | None = None  # [kg] range of the range rows (None: none)
 
     def worst(self, name: str) -> CheckResult:
         return next(c for c in self.checks if c.name == name)
@@ -83,11 +89,18 @@ class RecheckReport:
         if band_rows:
             lines.append("  worst robust force slack: " + ", ".join(
                 f"{c.name[len('band_force_'):]} {-c.violation:+.4g} N" for c in band_rows))
+        range_rows = [c for c in self.checks if c.name.startswith("range_force_")]
+        if range_rows:
+            lo, hi = self.payload_mass
+            corners = " and the band's corners" if self.friction_uncertainty > 0 else ""
+            lines.append(f"  worst force slack over the payload mass {lo:g}-{hi:g} kg (both ends{corners}): "
+                         + ", ".join(f"{c.name[len('range_force_'):]} {-c.violation:+.4g} N" for c in range_rows))
         return "\n".join(lines)
 
     def to_json(self) -> str:
         return json.dumps({"passed": self.passed, "samples": self.samples, "model": self.model,
                            "friction_uncertainty": self.friction_uncertainty,
+                           "payload_mass": None if self.payload_mass is None else list(self.payload_mass),
                            "checks": [asdict(c) for c in self.checks]}, sort_keys=True)
 
 
@@ -137,11 +150,13 @@ def band_forces(laws: FrictionLaws, state: np.ndarray, forces_without_friction: 
 def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, snap: np.ndarray, *,
             sub: int = 10, rel_tol: float = 1e-3, clearance_tol: float = 1e-3,
             q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
-            friction_uncertainty: float = 0.0) -> RecheckReport:
+            friction_uncertainty: float = 0.0,
+            payload_mass: tuple[float, float] | None = None) -> RecheckReport:
     """Check every constraint of the plan (t, flat, snap) densely; see the module docstring.
 
     ``friction_uncertainty`` P adds the robust force rows (``band_force_*``) of the band
-    |C~ - C| <= P C of the plan's own ``model``."""
+    |C~ - C| <= P C of the plan's own ``model``; ``payload_mass`` (lo, hi) [kg] the force rows
+    at both ends of the mass range (``range_force_*``, with the band's corners if P > 0)."""
     laws = friction_laws(scenario, model)
     crane = scenario.crane
     lim = scenario.limits
@@ -174,10 +189,24 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
         f_up, f_lo = band_forces(laws, st, fm.forces - fm.friction, friction_uncertainty)
         for a, name in enumerate(("force_x", "force_y", "force_hoist")):
             limit_check(f"band_{name}", f_up[..., a], *getattr(lim, name), "N", lower_values=f_lo[..., a])
+    tension = np.asarray(fm.tension, float)
+    if payload_mass is not None:
+        ups, lows = [], []
+        for m in payload_mass:
+            fm_m = flat_map(crane_with_payload(crane, m), laws, d, smooth=False)
+            if friction_uncertainty > 0:
+                f_up, f_lo = band_forces(laws, st, fm_m.forces - fm_m.friction, friction_uncertainty)
+            else:
+                f_up, f_lo = fm_m.forces, fm_m.forces
+            ups.append(f_up)
+            lows.append(f_lo)
+            tension = np.minimum(tension, np.asarray(fm_m.tension, float))
+        f_up, f_lo = np.maximum(*ups), np.minimum(*lows)
+        for a, name in enumerate(("force_x", "force_y", "force_hoist")):
+            limit_check(f"range_{name}", f_up[..., a], *getattr(lim, name), "N", lower_values=f_lo[..., a])
     q_min = q_min_fraction * crane.gravity
     qz = d[..., 2, 2] + crane.gravity
     limit_check("z_acc_plus_g", qz, q_min, np.inf, "m/s^2")
-    tension = np.asarray(fm.tension, float)
     i = np.unravel_index(int(np.argmin(tension)), tension.shape)
     checks.append(CheckResult("rope_tension", bool(tension[i] > 0), float(-tension[i]), 0.0,
                               float(tension[i]), 0.0, float(times[i]), int(intervals[i]), "N"))
@@ -219,4 +248,5 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     dev = float(np.max(np.abs(h - dt)) / dt)
     checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), dt, 0.0, 0, "s"))
     return RecheckReport(passed=all(c.ok for c in checks), checks=checks, samples=int(times.size),
-                         model=laws.model.value, friction_uncertainty=float(friction_uncertainty))
+                         model=laws.model.value, friction_uncertainty=float(friction_uncertainty),
+                         payload_mass=None if payload_mass is None else tuple(float(m) for m in payload_mass))

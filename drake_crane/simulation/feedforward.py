@@ -18,6 +18,9 @@ the runner exactly at the knots (see :class:`FeedforwardSource`).
 from __future__ import annotations
 
 import bisect
+import dataclasses
+import math
+import warnings
 from collections import OrderedDict
 
 import numpy as np
@@ -27,7 +30,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, InputPortIndex
 from pydrake.systems.primitives import Demultiplexer, PortSwitch, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..flatness import flat_map
+from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, friction_laws
 from ..files import Plan
 from ..scenario import Crane, Scenario
@@ -57,6 +60,64 @@ def exact_feedforward(plan: Plan, crane: Crane, scenario: Scenario, times: np.nd
     fm = flat_map(crane, friction_laws(scenario, plan.model), d, smooth=True, v_eps=plan_v_eps(plan),
                   exact_rope_reaction=era)
     return fm.state[..., 0:5:2], fm.forces
+
+
+FEEDFORWARD_MODES = ("lift", "plan")  # recompute u_ff for the simulated payload / the plan's own
+
+
+def scenario_with_payload(scenario: Scenario, mass: float) -> Scenario:
+    """``scenario`` with its crane carrying a payload of ``mass`` [kg] (same source text: the
+    mass is recorded apart, e.g. in the simulation's extras)."""
+    return dataclasses.replace(scenario, crane=crane_with_payload(scenario.crane, mass))
+
+
+def feedforward_for_mass(plan: Plan, scenario: Scenario, mass: float, times: np.ndarray | None = None,
+                         exact_rope_reaction: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The feedforward of the lift: reference [x_t, y_t, L] (..., 3) [m] and u_ff [F_x, F_y, F_l]
+    (..., 3) [N] for a payload of ``mass`` [kg], recomputed from the plan's flat trajectory.
+
+    ``scenario`` is the crane model the feedforward uses (normally the plan's own, whose
+    friction model ``plan.model`` selects); ``times`` [s] default to the plan's knots (each
+    with the snap of the interval that starts there: the plan's ``forces`` at its nominal
+    mass). The reference does not depend on the mass (the payload path is the flat output);
+    along it the forces are affine in the mass."""
+    times = plan.t if times is None else times
+    return exact_feedforward(plan, crane_with_payload(scenario.crane, mass), scenario, times,
+                             exact_rope_reaction)
+
+
+def payload_mass_warning(plan: Plan, nominal: float, mass: float) -> str | None:
+    """Why simulating ``mass`` [kg] leaves the plan's guarantees (None: it is inside the plan's
+    payload-mass range, or the plan's only mass ``nominal``)."""
+    made_for = plan.payload_mass or (float(nominal), float(nominal))
+    lo, hi = made_for
+    if lo - 1e-12 <= mass <= hi + 1e-12:
+        return None
+    what = f"the payload-mass range {lo:g}-{hi:g} kg" if plan.payload_mass else f"the payload mass {lo:g} kg only"
+    return (f"the payload mass {mass:g} kg is outside the plan's range: it was made for {what}, so its "
+            "force limits and break-away checks are not guaranteed for this load (plan --payload-mass LO:HI)")
+
+
+def carry_payload(plan: Plan, scenario: Scenario, planning: Scenario, payload_mass: float | None,
+                  feedforward: str | None) -> tuple[Scenario, Scenario, Scenario, str | None]:
+    """(simulated scenario, feedforward scenario, scenario of the default gains, mode) for a run
+    of ``plan`` carrying ``payload_mass`` [kg] (None: the scenario's) with ``feedforward``
+    (``lift``, the default with a mass, or ``plan``); ``planning`` is the plan's own scenario.
+    Warns (``UserWarning``) for a mass outside the plan's range; ``ValueError`` for bad values."""
+    if feedforward not in (None, *FEEDFORWARD_MODES):
+        raise ValueError(f"feedforward must be one of {FEEDFORWARD_MODES}, got {feedforward!r}")
+    if payload_mass is None:
+        return scenario, planning, scenario, None
+    if not (math.isfinite(payload_mass) and payload_mass > 0.0):
+        raise ValueError(f"payload_mass must be a positive mass in kg, got {payload_mass}")
+    mode = feedforward or "lift"
+    warning = payload_mass_warning(plan, planning.crane.mass_payload, float(payload_mass))
+    if warning:
+        warnings.warn(warning, UserWarning, stacklevel=3)
+    carried = scenario_with_payload(scenario, payload_mass)
+    if mode == "lift":
+        return carried, scenario_with_payload(planning, payload_mass), carried, mode
+    return carried, planning, scenario, mode
 
 
 def _channels(plan: Plan, scenario: Scenario, laws, era: bool, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -141,8 +202,8 @@ def _tables(plan: Plan, scenario: Scenario, exact_rope_reaction: bool | None):
     plan object and the model inputs (a few entries; the cache keeps the plan alive, so its
     id is not reused while cached)."""
     era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else exact_rope_reaction
-    key = (id(plan), plan.model, plan.duration, len(plan.t), scenario.source_text, bool(era),
-           plan_v_eps(plan))
+    key = (id(plan), plan.model, plan.duration, len(plan.t), scenario.source_text,
+           float(scenario.crane.mass_payload), bool(era), plan_v_eps(plan))  # the mass: scenario_with_payload
     if key in _TABLES:
         _TABLES.move_to_end(key)
         return _TABLES[key][1:]

@@ -11,10 +11,11 @@ import numpy as np
 from ..dynamics import payload_position_from_state
 from ..files import Plan, Simulation, versions
 from ..scenario import Scenario
-from .closed_loop import ACCURACY, INTEGRATOR, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, build_closed_loop
+from .closed_loop import (ACCURACY, INTEGRATOR, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, build_closed_loop,
+                          plan_scenario)
 from .controller import PIGains
-from .default_gains import RULE
-from .feedforward import plan_v_eps
+from .default_gains import RULE, default_gains
+from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
 from .metrics import compute_metrics
 from .runner import run_closed_loop
@@ -32,7 +33,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
                   friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True,
                   realtime_rate: float = 0.0, gains_source: str | None = None,
-                  rest_hold: float | None = None) -> Simulation:
+                  rest_hold: float | None = None, payload_mass: float | None = None,
+                  feedforward: str | None = None) -> Simulation:
     """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
 
     ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
@@ -45,14 +47,28 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
     ``realtime_rate``: pace the run to this multiple of real time (0: as fast as possible).
 
+    ``payload_mass`` M [kg]: the simulated crane carries M instead of its ``mass_payload``;
+    ``feedforward`` then says what the feedforward knows: ``"lift"`` (default) recomputes it
+    for M from the plan's flat trajectory (:func:`feedforward.feedforward_for_mass`), ``"plan"``
+    feeds the plan's stored one (its nominal mass: the operator does not know the load). The
+    default gains follow the same knowledge (the hoist's mass M or the nominal). A mass
+    outside the plan's range is simulated with a ``UserWarning``
+    (:func:`feedforward.payload_mass_warning`).
+
     Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
     payload, friction, modes, stick-slip events, settings, versions).
     """
     if gains_source is None:
         gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
+    planning = plan_scenario(plan, scenario)
+    mode = None
+    if payload_mass is not None or feedforward is not None:
+        scenario, planning, controlled, mode = carry_payload(plan, scenario, planning, payload_mass, feedforward)
+        gains = gains or default_gains(controlled)
     loop = build_closed_loop(scenario, plan, gains, friction=friction, meshcat=meshcat,
                              friction_variation=friction_variation, seed=seed,
-                             exact_rope_reaction=exact_rope_reaction, rest_hold=rest_hold)
+                             exact_rope_reaction=exact_rope_reaction, rest_hold=rest_hold,
+                             planning_scenario=planning)
     end_time = plan.duration + float(settle)
     t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
                                            witness_isolation=witness_isolation, sample_period=sample_period,
@@ -90,6 +106,10 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
         "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
         "v_eps": np.array(plan_v_eps(plan)),
         "versions": np.array(_versions_json()),
+        "payload_mass": np.array(float(scenario.crane.mass_payload)),
+        "feedforward": np.array(mode or "plan"),
     }
+    if plan.payload_mass is not None:
+        extras["plan_payload_mass"] = np.array(plan.payload_mass, float)
     return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
                       metrics=metrics, extras=extras)

@@ -23,17 +23,20 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
                    tune: bool = True, tuning_evaluations: int = TUNING_EVALUATIONS,
                    plans: dict[str, Plan] | None = None, force_headroom: float = 0.0,
                    friction_uncertainty: float = 0.0, scheduler: str | None = None,
-                   progress: Callable[[str], None] = say) -> ScenarioStudy:
+                   progress: Callable[[str], None] = say,
+                   payload_mass: tuple[float, float] | None = None) -> ScenarioStudy:
     """Plans, tuning, nominal comparison, sweep and figures of one scenario into ``out``
-    (computed afresh). ``plans`` (successful CM, SM and NFM plans) skips the planning."""
+    (computed afresh). ``plans`` (successful CM, SM and NFM plans) skips the planning.
+    ``payload_mass`` (lo, hi) [kg]: plans for that range, and each sweep run carries a mass
+    drawn uniformly in it (``runner.payload_draws``), simulated with both feedforward modes."""
     if plans is not None and (set(plans) != set(MODELS) or not all(p.success for p in plans.values())):
         raise PlanningFailed("the study needs successful CM, SM and NFM plans")
     variant = Variant(scenario.name, BASE_VARIANT, {}, scenario, float(friction_uncertainty), ".")
     if plans is None:
         for model in MODELS:
-            tasks.precheck(scenario, model, float(force_headroom), float(friction_uncertainty))
+            tasks.precheck(scenario, model, float(force_headroom), float(friction_uncertainty), payload_mass)
     settings = Settings(runs=runs, seed=seed, force_headroom=float(force_headroom),
-                        tuning_evaluations=tuning_evaluations, tune=tune)
+                        tuning_evaluations=tuning_evaluations, tune=tune, payload_mass=payload_mass)
     studies, failed = run_variants([variant], Path(out), settings, jobs=jobs, scheduler=scheduler, resume=False,
                                    plans=plans, message=progress, show_bar=progress is say)
     if failed:

@@ -93,6 +93,20 @@ def nominal_rows(study) -> list[dict]:
     return rows
 
 
+def feedforward_modes(records: Sequence[dict]) -> list[str]:
+    """The feedforward modes of a random-load sweep, lift first ([] without random loads)."""
+    modes = {r["feedforward"] for r in records if r.get("feedforward")}
+    return sorted(modes, key=lambda m: (m != "lift", m))
+
+
+def primary_records(records: Sequence[dict]) -> list[dict]:
+    """The sweep runs the tables, figures and claims count: with random loads every run is
+    simulated with both feedforward modes, and these are the lift's (the default of
+    ``simulate --payload-mass``); otherwise all of them."""
+    modes = feedforward_modes(records)
+    return [r for r in records if r.get("feedforward") == modes[0]] if modes else list(records)
+
+
 def collision_split(records: Sequence[dict], at: float) -> dict[str, tuple[int, int, int, int]]:
     """Per model: (collisions, runs) with variation <= ``at`` and (collisions, runs) above it."""
     out = {}
@@ -214,7 +228,7 @@ def claims_rows(studies, failed: list = ()) -> list[dict]:
                  "claim": c["id"], "verdict": "n/a", "numbers": f"no plans: {reason}"} for c in CLAIMS]
     for study in studies:
         v = study.variant
-        claims = evaluate_claims(nominal_rows(study), sweep_summary(study.records))
+        claims = evaluate_claims(nominal_rows(study), sweep_summary(primary_records(study.records)))
         for c in claims:
             out.append({"scenario": v.scenario_key if v else study.scenario.name,
                         "variant": v.name if v else "base",

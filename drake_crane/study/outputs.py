@@ -12,6 +12,7 @@ from . import figures
 from ..files import write_text_atomic
 from .claims import claims_rows, write_claims_csv
 from .report import write_study_report
+from .claims import primary_records
 from ..simulation.uncertainty import dry_profiles, simulator_friction
 
 
@@ -23,16 +24,17 @@ def scenario_figures(study, out: Path) -> dict[str, list[Path]]:
         "forces": figures.forces(s, study.nominal, out / "fig_forces"),
         "trajectories": figures.trajectories(s, study.plans, study.nominal, out / "fig_trajectories"),
     }
-    if study.records:
-        levels = sorted({(r["variation"], r["seed"]) for r in study.records})
+    records = primary_records(study.records)  # random loads: the lift feedforward's runs
+    if records:
+        levels = sorted({(r["variation"], r["seed"]) for r in records})
         profiles = []
         for variation, seed in levels:
             prof = dry_profiles(simulator_friction(s, variation, seed), s)
             prof["variation"] = variation
             profiles.append(prof)
         figs["friction_profiles"] = figures.friction_profiles(s, profiles, out / "fig_friction_profiles")
-        figs["sweep"] = figures.sweep(s.name, study.records, out / "fig_sweep")
-        figs["collision_rate"] = figures.collision_rate(s.name, study.records, out / "fig_collision_rate")
+        figs["sweep"] = figures.sweep(s.name, records, out / "fig_sweep")
+        figs["collision_rate"] = figures.collision_rate(s.name, records, out / "fig_collision_rate")
     return figs
 
 

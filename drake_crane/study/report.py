@@ -12,7 +12,8 @@ import math
 from pathlib import Path
 
 from ..files import write_text_atomic
-from .claims import CLAIMS, claims_rows, collision_split, evaluate_claims, nominal_rows, sweep_summary
+from .claims import (CLAIMS, claims_rows, collision_split, evaluate_claims, feedforward_modes, nominal_rows,
+                     primary_records, sweep_summary)
 from .tuning import describe_gains
 
 
@@ -85,6 +86,19 @@ def _verdict(v) -> str:
     return {True: "**reproduced**", False: "**not reproduced**"}.get(v, "n/a")
 
 
+def _random_load_section(records: Sequence[dict], modes: list[str]) -> list[str]:
+    """The sweep split by feedforward mode: per model and mode, the same table's numbers."""
+    masses = [r["payload_mass"] for r in records if r.get("payload_mass") is not None]
+    out = [f"Random loads: each run's payload mass drawn uniformly in the plans' range "
+           f"({min(masses):.3f}-{max(masses):.3f} kg drawn), simulated with both feedforward modes "
+           "(lift: recomputed for the run's mass; plan: the plan's stored one, for the nominal mass). "
+           "The table above is the lift's; by mode:", ""]
+    for mode in modes:
+        summary = sweep_summary([r for r in records if r.get("feedforward") == mode])
+        out += [f"Feedforward `{mode}`:", "", _sweep_table(summary), ""]
+    return out
+
+
 def write_study_report(out: Path, studies: list, *, total_wall_time: float, versions: dict,
                        html_replay: Path | None = None, flat: bool = False,
                        claims_map: list[Path] | None = None, engine: str = "", failed: list = ()) -> Path:
@@ -102,7 +116,9 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
         s = study.scenario
         folder = Path(".") if flat else Path(study.folder or s.name)
         rows = nominal_rows(study)
-        sweep = sweep_summary(study.records)
+        modes = feedforward_modes(study.records)
+        records = primary_records(study.records)
+        sweep = sweep_summary(records)
         claims = evaluate_claims(rows, sweep)
         variant = getattr(study, "variant", None)
         title = f"## Scenario `{s.name}`" + (f", variant `{variant.name}`" if variant and variant.values else "")
@@ -139,8 +155,10 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
                       "pushing a stuck axis's last millimetre against stiction; it comes to rest later); "
                       "hunting: an axis still moving whose error changed sign twice or more after the plan "
                       "(docs/SIMULATION.md, \"Coming to rest\")."]
+            if modes:
+                lines += ["", *_random_load_section(study.records, modes)]
             if p > 0:
-                split = collision_split(study.records, p)
+                split = collision_split(records, p)
                 lines += ["", f"Collision rate split at the planned-for uncertainty P = {100 * p:.0f}%:", "",
                           "| model | collisions, variation <= P | collisions, variation > P |", "|---|---|---|"]
                 for model, (cl, nl, ch, nh) in split.items():
@@ -162,6 +180,9 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
                                              "gains": study.gains.to_dict(),
                                              "force_headroom": headroom,
                                              "friction_uncertainty": p,
+                                             "sweep_by_feedforward": {m: sweep_summary(
+                                                 [r for r in study.records if r.get("feedforward") == m])
+                                                 for m in modes},
                                              "variant": variant.name if variant else "base",
                                              "values": variant.values if variant else {},
                                              "tuning_at_bounds": study.tuning.at_bounds if study.tuning else []}

@@ -30,12 +30,18 @@ from .files import sim_file
 from .tuning import TUNING_EVALUATIONS, TuningResult, load_tuning, save_gains, save_tuning
 
 VARIATION_RANGE = (0.02, 1.5)
-RUN_KEY = ("scenario", "variant", "model", "run")
+RUN_KEY = ("scenario", "variant", "model", "run", "feedforward")  # feedforward: None without a mass range
 
 
 def say(message: str) -> None:
     """Progress output (stderr, flushed)."""
     print(message, file=sys.stderr, flush=True)
+
+
+def payload_draws(runs: int, seed: int, payload_mass: tuple[float, float]) -> np.ndarray:
+    """The sweep runs' payload masses [kg]: uniform in the range, one per run (the same for
+    every model and both feedforward modes), from the study's seed."""
+    return np.random.default_rng([int(seed), 25]).uniform(*payload_mass, size=runs)
 
 
 def variation_levels(runs: int) -> np.ndarray:
@@ -54,10 +60,14 @@ class Settings:
     force_headroom: float = 0.0  # [N]
     tuning_evaluations: int = TUNING_EVALUATIONS
     tune: bool = True
+    payload_mass: tuple[float, float] | None = None  # [kg] range the plans hold for, drawn per sweep run
 
     def to_dict(self) -> dict:
-        return {"runs": self.runs, "seed": self.seed, "force_headroom": self.force_headroom,
-                "tuning_evaluations": self.tuning_evaluations if self.tune else 0}
+        out = {"runs": self.runs, "seed": self.seed, "force_headroom": self.force_headroom,
+               "tuning_evaluations": self.tuning_evaluations if self.tune else 0}
+        if self.payload_mass is not None:
+            out["payload_mass"] = list(self.payload_mass)
+        return out
 
 
 @dataclass
@@ -92,6 +102,8 @@ def check_manifest(out: Path, settings: Settings) -> None:
         return
     new = settings.to_dict()
     diff = [f"{k} {old.get(k)} (now {v})" for k, v in new.items() if k in old and old[k] != v]
+    if old.get("payload_mass") != new.get("payload_mass") and not ("payload_mass" in old and "payload_mass" in new):
+        diff.append(f"payload_mass {old.get('payload_mass')} (now {new.get('payload_mass')})")
     if diff:
         raise UserInputError(f"holds a study made with other settings: {', '.join(diff)}; "
                              "use another output folder or the same settings", field="--output", source=str(out))
@@ -151,7 +163,7 @@ class _Session:
                                                       "file": path.read_bytes()}])[0]
                 continue
             future = self.client.submit(tasks.plan_task, text, model, s.seed, s.force_headroom,
-                                        v.friction_uncertainty, priority=30, pure=False)
+                                        v.friction_uncertainty, s.payload_mass, priority=30, pure=False)
             self._add(future, v, lambda r, v=v, path=path: self._plan_done(v, path, r))
             plan_f[model] = future
         tuning_f = None
@@ -171,14 +183,20 @@ class _Session:
                 self._add(future, v, lambda r, v=v, path=path: self._nominal_done(v, path, r))
         labels = {"scenario": v.scenario_key, "variant": v.name, **v.values,
                   "friction_uncertainty": v.friction_uncertainty, "force_headroom": s.force_headroom}
+        # With a payload-mass range each run carries its own drawn mass, simulated with both
+        # feedforward modes (the lift's and the plan's), so the report can compare them pairwise.
+        masses = payload_draws(s.runs, s.seed, s.payload_mass) if s.payload_mass and s.runs > 0 else None
+        modes = ("lift", "plan") if masses is not None else (None,)
         for i, p in enumerate(variation_levels(s.runs) if s.runs > 0 else []):
             for model in MODELS:
-                if (v.scenario_key, v.name, model, i) in self.done:
-                    continue
-                row_labels = {**labels, "plan": f"{v.folder}/{plan_file(model)}"}
-                future = self.client.submit(tasks.sweep_task, text, plan_f[model], tuning_f, row_labels, i,
-                                            float(p), s.seed + i, pure=False)
-                self._add(future, v, lambda r, v=v: self._sweep_done(v, r))
+                for mode in modes:
+                    if (v.scenario_key, v.name, model, i, mode) in self.done:
+                        continue
+                    row_labels = {**labels, "plan": f"{v.folder}/{plan_file(model)}"}
+                    mass = None if masses is None else float(masses[i])
+                    future = self.client.submit(tasks.sweep_task, text, plan_f[model], tuning_f, row_labels, i,
+                                                float(p), s.seed + i, mass, mode, pure=False)
+                    self._add(future, v, lambda r, v=v: self._sweep_done(v, r))
 
     def _add(self, future, v: Variant, callback) -> None:
         self.handlers[future] = callback
@@ -238,7 +256,8 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
         write_text_atomic(folder / SCENARIO_FILE, v.scenario.source_text)
         write_text_atomic(folder / VARIANT_FILE, json.dumps(
             {"scenario": v.scenario_key, "variant": v.name, "values": v.values,
-             "friction_uncertainty": v.friction_uncertainty, "force_headroom": settings.force_headroom},
+             "friction_uncertainty": v.friction_uncertainty, "force_headroom": settings.force_headroom,
+             "payload_mass": None if settings.payload_mass is None else list(settings.payload_mass)},
             indent=1) + "\n")
     with dask_client(jobs, scheduler) as client:
         session = _Session(client, out, settings, resume, message)
@@ -258,7 +277,8 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
         gains = tuning.gains if tuning else PIGains()
         nominal = {m: load_simulation(folder / sim_file(m)) for m in MODELS}
         mine = sorted((r for r in rows if (r.get("scenario"), r.get("variant")) == (v.scenario_key, v.name)
-                       and r.get("run", -1) < settings.runs), key=lambda r: (r["model"], r["run"]))
+                       and r.get("run", -1) < settings.runs),
+                      key=lambda r: (r["model"], r["run"], r.get("feedforward") or ""))
         study = ScenarioStudy(v.scenario, loaded, tuning, gains, nominal, mine,
                               wall_time=session.wall.get(v.folder, {}), folder=v.folder,
                               force_headroom=settings.force_headroom, variant=v)

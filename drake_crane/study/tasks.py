@@ -36,7 +36,8 @@ def _gains(tuning) -> PIGains:
     return tuning.gains
 
 
-def precheck(scenario: Scenario, model: str, force_headroom: float, friction_uncertainty: float) -> None:
+def precheck(scenario: Scenario, model: str, force_headroom: float, friction_uncertainty: float,
+             payload_mass: tuple[float, float] | None = None) -> None:
     """Raise :class:`PlanningFailed` now (milliseconds, before any cluster starts) if the limits
     are infeasible for ``model`` at the fixed start/goal knots or for the friction band: the
     same pre-checks :func:`~drake_crane.planning.plan_trajectory` runs before its guess."""
@@ -45,12 +46,14 @@ def precheck(scenario: Scenario, model: str, force_headroom: float, friction_unc
     from ..planning.precheck import check_feasibility
 
     check_feasibility(scenario, friction_laws(scenario, model),
-                      path_spec(force_headroom=force_headroom, friction_uncertainty=friction_uncertainty))
+                      path_spec(force_headroom=force_headroom, friction_uncertainty=friction_uncertainty,
+                                payload_mass=payload_mass, scenario=scenario))
 
 
 def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
-              friction_uncertainty: float) -> dict:
-    """Plan with ``model``; returns ``{"model", "T", "solve_time", "file": plan file bytes}``."""
+              friction_uncertainty: float, payload_mass: tuple[float, float] | None = None) -> dict:
+    """Plan with ``model`` (for a payload-mass range, if given); returns ``{"model", "T",
+    "solve_time", "file": plan file bytes}``."""
     from ..planning import plan_trajectory
     from ..planning.initial_guess import GuessFailed
 
@@ -58,7 +61,7 @@ def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
     scenario = _scenario(scenario_text)
     try:
         result = plan_trajectory(scenario, model, seed=seed, progress=None, force_headroom=force_headroom,
-                                 friction_uncertainty=friction_uncertainty)
+                                 friction_uncertainty=friction_uncertainty, payload_mass=payload_mass)
     except GuessFailed as e:
         raise PlanningFailed(f"{scenario.name}: no initial guess for the {model} plan: {e}") from None
     if not result.plan.success:
@@ -84,15 +87,20 @@ def nominal_task(scenario_text: str, plan: dict, tuning) -> dict:
 
 
 def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, variation: float,
-               seed: int) -> dict:
+               seed: int, payload_mass: float | None = None, feedforward: str | None = None) -> dict:
     """One robustness run: the plan with the simulator's dry friction perturbed by
-    ``variation`` (seeded); returns its :func:`record` with ``labels`` in front."""
+    ``variation`` (seeded), carrying ``payload_mass`` [kg] with that ``feedforward`` mode if given
+    (``simulate_plan``); returns its :func:`record` with ``labels`` in front."""
     from ..simulation import simulate_plan
 
     began = time.perf_counter()
     sim = simulate_plan(_scenario(scenario_text), _plan(plan["file"]), _gains(tuning),
-                        friction_variation=variation, seed=seed)
+                        friction_variation=variation, seed=seed, payload_mass=payload_mass,
+                        feedforward=feedforward)
     row = record(labels, plan["model"], run, variation, seed, sim)
+    if payload_mass is not None:
+        row["payload_mass"] = float(sim.extras["payload_mass"])
+        row["feedforward"] = str(sim.extras["feedforward"])
     row["wall_time"] = time.perf_counter() - began
     return row
 
