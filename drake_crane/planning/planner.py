@@ -239,7 +239,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         mask = screen_rows(evaluator, start, mesh) if screened else None
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=scales, spec=spec,
                                     row_mask=mask)
-        res = problem.solve(start, solver=solver, options=opts)
+        res = problem.solve(start, solver=solver, options=opts, progress=progress or None, label=label)
         res.details["screened"] = screened
         if mask is not None:
             label += f" ({mask.mean():.0%} of path rows)"

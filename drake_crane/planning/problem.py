@@ -45,7 +45,9 @@ from ..scenario import Scenario
 from .compiled import CompiledPathEvaluator
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
 from .ipopt import IPOPT_OPTIONS, _constraint_violation, _NoIterationLimitWarning, _read_ipopt_log
+from .live import IpoptLogTail
 from .mesh import Mesh, SolveOutput, Trajectory, _normalize
+
 
 def _values(x: np.ndarray) -> tuple[np.ndarray, bool]:
     """A binding's input as floats, and whether Drake asked for the gradient (AutoDiffXd)."""
@@ -206,8 +208,11 @@ class TrajectoryProblem:
         return Trajectory(t=t, flat=flat, snap=snap)
 
     def solve(self, guess: Trajectory, *, solver: str = "ipopt", options: dict | None = None,
-              progress=None) -> SolveOutput:
-        """Solve from ``guess`` (N + 1 knots). Returns the trajectory and solver status."""
+              progress=None, label: str = "solve") -> SolveOutput:
+        """Solve from ``guess`` (N + 1 knots). Returns the trajectory and solver status.
+
+        ``progress`` (IPOPT only) receives a live line about once a second while the solve
+        runs (:mod:`.live`), named by ``label``."""
         x0 = self.decision_values(guess)
         opts = SolverOptions()
         own_log = None  # the IPOPT log file this call creates (and always removes)
@@ -229,6 +234,9 @@ class TrajectoryProblem:
             merged.setdefault("file_print_level", 5)
             for k, v in merged.items():
                 opts.SetOption(sid, k, v)
+            if progress is not None:
+                self.prog.AddVisualizationCallback(IpoptLogTail(merged["output_file"], progress, label),
+                                                   [self.vc[0]])
         # From here on the log file is removed however the call ends (a Ctrl-C can arrive
         # inside a constraint callback or between the solve and the read of the log).
         try:
