@@ -332,4 +332,23 @@ class CompiledPathEvaluator:
         return rows, (J if jacobian else None)
 
 
-__all__ = ["CompiledPathEvaluator", "FACTORIAL"]
+def compile_ahead() -> float:
+    """Compile the kernels now, for the argument types the planner passes, into numba's
+    on-disk cache (or load them from it), so that the first plan after an install does not
+    pay for it (the README's install step). Returns the seconds it took [s]."""
+    import time
+
+    from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
+    from ..scenario import load_scenario
+
+    t0 = time.perf_counter()
+    scenario = load_scenario("hoist_over")
+    reference = PathEvaluator(scenario, friction_laws(scenario, FrictionModel.CM), DEFAULT_V_EPS)
+    locals_ = np.tile(np.linspace(0.1, 1.0, N_LOCAL), (2, 1))  # any values: only the types count
+    for jacobian in (True, False):
+        CompiledPathEvaluator(reference).evaluate_locals(locals_, np.ones(N_LOCAL), 0.01, jacobian)
+    return time.perf_counter() - t0
+
+
+__all__ = ["CompiledPathEvaluator", "FACTORIAL", "compile_ahead"]
+
