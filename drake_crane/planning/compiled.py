@@ -19,10 +19,13 @@ Units: m, s, N. Derivative order per axis 0..4 (position .. snap).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from numba import njit
 
+from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
+from ..scenario import load_scenario
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
@@ -336,11 +339,6 @@ def compile_ahead() -> float:
     """Compile the kernels now, for the argument types the planner passes, into numba's
     on-disk cache (or load them from it), so that the first plan after an install does not
     pay for it (the README's install step). Returns the seconds it took [s]."""
-    import time
-
-    from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
-    from ..scenario import load_scenario
-
     t0 = time.perf_counter()
     scenario = load_scenario("hoist_over")
     reference = PathEvaluator(scenario, friction_laws(scenario, FrictionModel.CM), DEFAULT_V_EPS)

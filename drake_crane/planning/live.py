@@ -4,9 +4,9 @@ once a second, so that a stage of several seconds is not silence between stage l
 With Drake's ``IpoptSolver`` the numbers are IPOPT's own iteration lines, read from its
 output file as it grows (IPOPT flushes the file after each iteration); the read is
 triggered by a visualization callback on the program, which Drake calls on every objective
-evaluation and which only reads: it changes neither the problem nor the iterates. The
-``cyipopt`` path (:mod:`.exact`) reports the same numbers from IPOPT's intermediate
-callback.
+evaluation and which only reads: it changes neither the problem nor the iterates.
+:meth:`LiveProgress.report` takes the same numbers from any other source (issue 24's
+cyipopt probe feeds it from IPOPT's intermediate callback).
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ class LiveProgress:
         self.say, self.label = say, label
         self.period = PERIOD if period is None else float(period)
         self.start = self.last = time.perf_counter()
-        self.lines = 0  # live lines said so far
 
     def due(self) -> bool:
         """Whether a line may be said now (``period`` seconds since the start or the last)."""
@@ -41,7 +40,6 @@ class LiveProgress:
         if not self.due():
             return
         self.last = now = time.perf_counter()
-        self.lines += 1
         self.say(f"  {self.label}: iteration {iteration}, objective {objective:.5g}, "
                  f"constraint violation {violation:.1e}, {now - self.start:.0f} s")
 

@@ -34,6 +34,7 @@ from drake_crane.friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from drake_crane.planning import planner
 from drake_crane.planning.evaluator import N_LOCAL, PathEvaluator
 from drake_crane.planning.initial_guess import make_initial_guess
+from drake_crane.planning.live import LiveProgress
 from drake_crane.planning.problem import (IPOPT_OPTIONS, Mesh, SolveOutput, Trajectory,
                                           TrajectoryProblem, screen_rows)
 from drake_crane.scenario import load_scenario
@@ -84,7 +85,7 @@ class Adapter:
         blocks = N_LOCAL * np.arange(N)[:, None]
         self.hrow, self.hcol = (blocks + self.il).ravel(), (blocks + self.jl).ravel()
         self.iterations, self.hessian_time, self._memo = 0, 0.0, None
-        self.say = None  # a live-progress reporter (see .live)
+        self.say: LiveProgress | None = None  # live lines from IPOPT's intermediate callback
 
     def _locals(self, x):
         return x[:N_LOCAL * self.N].reshape(self.N, N_LOCAL)
@@ -185,6 +186,7 @@ def adapter_solve(hessian: str):
 
     def solve(self, guess, *, solver="ipopt", options=None, progress=None, label="solve"):
         adapter = Adapter(self)
+        adapter.say = None if progress is None else LiveProgress(progress, label)
         nlp = ipopt_problem(adapter, options or {}, hessian)
         t0 = time.perf_counter()
         x, info = nlp.solve(self.decision_values(guess))
