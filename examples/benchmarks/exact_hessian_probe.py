@@ -34,9 +34,10 @@ from drake_crane.friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from drake_crane.planning import planner
 from drake_crane.planning.evaluator import N_LOCAL, PathEvaluator
 from drake_crane.planning.initial_guess import make_initial_guess
+from drake_crane.planning.ipopt import IPOPT_OPTIONS
 from drake_crane.planning.live import LiveProgress
-from drake_crane.planning.problem import (IPOPT_OPTIONS, Mesh, SolveOutput, Trajectory,
-                                          TrajectoryProblem, screen_rows)
+from drake_crane.planning.mesh import Mesh, SolveOutput, Trajectory, screen_rows
+from drake_crane.planning.problem import TrajectoryProblem
 from drake_crane.scenario import load_scenario
 
 # Options of the Drake path that name SPRAL or the quasi-Newton method.
@@ -181,6 +182,32 @@ def ipopt_problem(adapter: Adapter, options: dict, hessian: str):
     return nlp
 
 
+STAGES: list = []  # (problem, start, adapter, x, info) of every stage adapter_solve ran
+
+
+def transfer_multipliers(old: Adapter, info: dict, new: Adapter):
+    """The multipliers of a solved stage moved onto the next stage's mesh (same T): each new
+    interval takes its time's old interval; path-row multipliers scale with the spacing
+    (N_old / N_new), the dynamics and c-equality rows' (costates) and the bound multipliers
+    do not."""
+    No, Nn = old.N, new.N
+    k_old = np.minimum((np.arange(Nn) * No) // Nn, No - 1)
+    R = new.problem.row_mask.shape[1]
+    path = np.zeros((No, R))
+    path[old.kk, old.rr] = info["mult_g"][old.m_eq:]
+    dyn_old = info["mult_g"][:12 * No].reshape(No, 12)
+    c_old = info["mult_g"][12 * No:old.m_eq]
+    lam = np.concatenate([dyn_old[k_old].ravel(), c_old[np.minimum(k_old[:-1], No - 2)],
+                          (path[k_old] * (No / Nn))[new.kk, new.rr]])
+    zs = []
+    for z in (info["mult_x_L"], info["mult_x_U"]):
+        zo = z[:N_LOCAL * No].reshape(No, N_LOCAL)
+        zn = np.concatenate([zo[k_old].ravel(), z[N_LOCAL * No:]])  # the last knot's 12
+        zn[N_LOCAL * (Nn - 1) + 12:N_LOCAL * (Nn - 1) + 15] = zo[No - 1, 12:15]  # zero final snap
+        zs.append(zn)
+    return lam, zs[0], zs[1]
+
+
 def adapter_solve(hessian: str):
     """A drop-in for ``TrajectoryProblem.solve`` that solves through the adapter."""
 
@@ -190,6 +217,7 @@ def adapter_solve(hessian: str):
         nlp = ipopt_problem(adapter, options or {}, hessian)
         t0 = time.perf_counter()
         x, info = nlp.solve(self.decision_values(guess))
+        STAGES.append((self, guess, adapter, x, info))
         msg = info["status_msg"]
         return SolveOutput(trajectory=self.trajectory_from(x), converged=info["status"] in (0, 1),
                            status=msg.decode() if isinstance(msg, bytes) else str(msg),
@@ -213,7 +241,7 @@ def cold_stage(name: str):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("mode", choices=("stage", "plan", "check", "dual"))
+    ap.add_argument("mode", choices=("stage", "plan", "check", "dual", "transfer"))
     ap.add_argument("--scenario", default="hoist_over")
     ap.add_argument("--hessian", choices=("exact", "lbfgs"), default="exact")
     args = ap.parse_args()
@@ -235,6 +263,26 @@ def main() -> None:
         r = planner.plan_trajectory(load_scenario(args.scenario), "CM", seed=0, progress=print)
         print(f"plan: {r.iterations} iterations, {time.process_time() - c0:.2f} s CPU, T = {r.T:.6f} s, "
               f"success {r.success}")
+    elif args.mode == "transfer":
+        TrajectoryProblem.solve = adapter_solve("lbfgs")
+        planner.plan_trajectory(load_scenario(args.scenario), "CM", seed=0, progress=None, max_remesh=0)
+        (p3, _, a3, x3, i3), (pf, start, af, _, _) = STAGES[2], STAGES[3]
+        for with_duals in (False, True):
+            adapter = Adapter(pf)
+            options = dict(planner.WARM_START_OPTIONS)
+            if with_duals:
+                options.update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                                "warm_start_mult_bound_push": 1e-6, "warm_start_slack_bound_push": 1e-6})
+            nlp = ipopt_problem(adapter, options, "lbfgs")
+            c0 = time.process_time()
+            if with_duals:
+                lam, zl, zu = transfer_multipliers(a3, i3, adapter)
+                x, info = nlp.solve(pf.decision_values(start), lagrange=lam, zl=zl, zu=zu)
+            else:
+                x, info = nlp.solve(pf.decision_values(start))
+            print(f"fine stage from the 20 ms stage, {'x + multipliers' if with_duals else 'x only'}: "
+                  f"{adapter.iterations} iterations, {time.process_time() - c0:.2f} s CPU, "
+                  f"T = {pf.trajectory_from(x).T:.6f} s, status {info['status']}", flush=True)
     elif args.mode == "check":
         problem, start = cold_stage(args.scenario)
         adapter = Adapter(problem)
