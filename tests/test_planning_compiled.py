@@ -81,3 +81,26 @@ def test_compiled_single_interval_equals_the_batch():
     for k in range(5):
         r1, J1 = fast.evaluate(Y[k:k + 1], W[k:k + 1], c[k:k + 1], 0.01)
         assert np.array_equal(r1[0], rows[k]) and np.array_equal(J1[0], J[k])
+
+
+def test_compile_ahead_compiles_what_the_planner_calls():
+    """The install step (``python -m drake_crane.planning.warm``) is only worth its time if
+    it compiles the kernel for exactly the argument types the optimizer's bindings pass:
+    after ``compile_ahead``, evaluating a real problem's interval adds no new compiled
+    signature (numba would compile it then, on the first plan)."""
+    from drake_crane.friction import DEFAULT_V_EPS, FrictionModel
+    from drake_crane.planning import compiled
+    from drake_crane.planning.mesh import Mesh
+    from drake_crane.planning.planner import DEFAULT_SCALES
+    from drake_crane.planning.problem import TrajectoryProblem
+
+    compiled.compile_ahead()
+    signatures = list(compiled._evaluate.signatures)
+    assert signatures
+    scenario = load_scenario("three_obstacles")
+    problem = TrajectoryProblem(scenario, friction_laws(scenario, FrictionModel.SM), Mesh(8, 0.8),
+                                v_eps=DEFAULT_V_EPS, scales=DEFAULT_SCALES)
+    locals_ = np.linspace(0.2, 1.0, 16)
+    for jacobian in (True, False):
+        problem._compute(locals_, 1, jacobian)
+    assert list(compiled._evaluate.signatures) == signatures
