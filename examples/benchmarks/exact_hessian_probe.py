@@ -7,12 +7,14 @@ next to Drake's ``IpoptSolver``. A measurement tool, not part of the package: it
     python examples/benchmarks/exact_hessian_probe.py plan  [--scenario S] [--hessian exact|lbfgs]
     python examples/benchmarks/exact_hessian_probe.py check [--scenario S]
     python examples/benchmarks/exact_hessian_probe.py dual  [--scenario S]
+    python examples/benchmarks/exact_hessian_probe.py transfer [--scenario S]
 
 ``stage``: the cold 80 ms stage (CM, RRT* guess, seed 0) through Drake and through the
 adapter: iterations, CPU [s], T. ``plan``: the whole plan with every stage through the
 adapter. ``check``: the adapter's Hessian of the Lagrangian (random multipliers) against
 central differences of its gradient. ``dual``: the fine stage re-solved from its own
-optimum, with and without the multipliers.
+optimum, with and without the multipliers. ``transfer``: the fine stage from the 20 ms
+stage's solution, with and without that stage's multipliers carried onto the fine mesh.
 
 The adapter reads the program's bindings: bounding boxes -> variable bounds, linear
 equalities -> sparse rows, linear costs -> a constant gradient; the snap cost and the path
