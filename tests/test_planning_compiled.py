@@ -90,3 +90,26 @@ def test_compiled_matches_numpy_with_a_payload_mass_range():
     assert list(ev.masses) == [0.35, 0.65] and ev.n_rows == PathEvaluator(
         ev.scenario, ev.laws, 2e-3, PathSpec()).n_rows + 6 * len(spec.force_sigmas)
     _compare(load_scenario("hoist_over"), "CM", spec, seed=13)
+
+
+def test_compile_ahead_compiles_what_the_planner_calls():
+    """The install step (``python -m drake_crane.planning.warm``) is only worth its time if
+    it compiles the kernel for exactly the argument types the optimizer's bindings pass:
+    after ``compile_ahead``, evaluating a real problem's interval adds no new compiled
+    signature (numba would compile it then, on the first plan)."""
+    from drake_crane.friction import DEFAULT_V_EPS, FrictionModel
+    from drake_crane.planning import compiled
+    from drake_crane.planning.mesh import Mesh
+    from drake_crane.planning.planner import DEFAULT_SCALES
+    from drake_crane.planning.problem import TrajectoryProblem
+
+    compiled.compile_ahead()
+    signatures = list(compiled._evaluate.signatures)
+    assert signatures
+    scenario = load_scenario("three_obstacles")
+    problem = TrajectoryProblem(scenario, friction_laws(scenario, FrictionModel.SM), Mesh(8, 0.8),
+                                v_eps=DEFAULT_V_EPS, scales=DEFAULT_SCALES)
+    locals_ = np.linspace(0.2, 1.0, 16)
+    for jacobian in (True, False):
+        problem._compute(locals_, 1, jacobian)
+    assert list(compiled._evaluate.signatures) == signatures
