@@ -50,11 +50,20 @@ def _study_options(parser: argparse.ArgumentParser) -> None:
                         help="closed-loop runs of the PI tuning after the start (default 120)")
 
 
+def _version() -> str:
+    from . import __version__
+    return __version__
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drake-crane",
         description="Friction-aware, collision-free time-optimal trajectories for 3D overhead cranes.")
+    parser.add_argument("--version", action="version", version=f"drake-crane {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    scenarios = sub.add_parser("scenarios", help="list the built-in scenarios, one line each")
+    scenarios.set_defaults(handler="drake_crane.scenario_command:run_scenarios")
 
     run = sub.add_parser("run", help="plan CM/SM/NFM on a scenario, simulate, report (the main job)")
     run.add_argument("scenario", nargs="?", default="three_obstacles",
@@ -101,6 +110,17 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
                      help="with --meshcat: simulated seconds per wall-clock second (default 1)")
     sim.set_defaults(handler="drake_crane.commands.simulate:run_simulate")
+
+    export = sub.add_parser("export", help="a plan as a reference table for a controller (.csv, .json, .mat)")
+    export.add_argument("plan", help="plan file (.npz) from 'drake-crane plan'")
+    export.add_argument("-o", "--output", required=True,
+                        help="table to write; the suffix picks the format: .csv (one header line), .json, "
+                             ".mat (MATLAB)")
+    export.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
+                        help="samples per second, from t = 0 through the plan's end T (default 1000)")
+    export.add_argument("--payload-mass", type=float, default=None, metavar="M",
+                        help="feedforward forces for a payload of M kg (default: the plan's)")
+    export.set_defaults(handler="drake_crane.simulation.export_command:run_export")
 
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "
                                        "worst runs")

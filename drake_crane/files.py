@@ -36,10 +36,14 @@ def versions() -> dict[str, str]:
     return out
 
 
-def check_output_path(path: str | Path, field: str = "--output") -> Path:
-    """Raise :class:`UserInputError` now if ``path`` cannot be written later (creates nothing);
-    ``field`` names the argument that gave it."""
+def check_output_path(path: str | Path, field: str = "--output", suffixes: tuple[str, ...] = ()) -> Path:
+    """Raise :class:`UserInputError` now if ``path`` cannot be written later (leaves nothing
+    behind); ``field`` names the argument that gave it; ``suffixes`` (e.g. ``(".npz",)``), if
+    given, are the file types the command writes."""
     path = Path(path)
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UserInputError(f"unknown file type '{path.suffix or '(none)'}': give a name ending in "
+                             f"{' or '.join(suffixes)}", field=field, source=str(path))
     if path.is_dir():
         raise UserInputError("is a folder; give the name of the file to write", field=field,
                              source=str(path))
@@ -52,6 +56,13 @@ def check_output_path(path: str | Path, field: str = "--output") -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UserInputError(f"cannot create the file: folder '{parent}' is not writable",
                              field=field, source=str(path))
+    try:  # os.access says yes to root even where no file can be made (/proc, read-only mounts)
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=parent)
+    except OSError as e:
+        raise UserInputError(f"cannot create the file in folder '{parent}': {e.strerror or e}",
+                             field=field, source=str(path)) from None
+    os.close(fd)
+    os.unlink(probe)
     return path
 
 
@@ -109,6 +120,17 @@ def _read_npz(path: str | Path, required: tuple[str, ...], kind: str, content: b
     path = Path(path)
     if content is None and not path.exists():
         raise PlanFileError(f"no such {kind} file", source=str(path))
+    try:
+        if content is None:
+            with path.open("rb") as f:
+                head = f.read(4)
+        else:
+            head = content[:4]
+    except OSError as e:
+        raise PlanFileError(f"cannot read the {kind} file: {e.strerror or e}", source=str(path)) from None
+    if head[:2] != b"PK":  # np.load would try a .npy or a pickle and advise allow_pickle
+        raise PlanFileError(f"not a {kind} file (.npz): not a zip archive (it starts with {head!r})",
+                            source=str(path))
     try:
         with np.load(path if content is None else _io.BytesIO(content), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}

@@ -27,7 +27,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, InputPortIndex
 from pydrake.systems.primitives import Demultiplexer, PortSwitch, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..flatness import flat_map
+from ..flatness import FlatMap, flat_map
 from ..friction import DEFAULT_V_EPS, friction_laws
 from ..files import Plan
 from ..scenario import Crane, Scenario
@@ -45,17 +45,25 @@ def plan_exact_rope_reaction(plan: Plan) -> bool:
     return bool(plan.extras["exact_rope_reaction"]) if "exact_rope_reaction" in plan.extras else False
 
 
-def exact_feedforward(plan: Plan, crane: Crane, scenario: Scenario, times: np.ndarray,
-                      exact_rope_reaction: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Reference (..., 3) and u_ff (..., 3) at ``times`` straight from the flat map (slow path)."""
+def plan_flat_map(plan: Plan, crane: Crane, scenario: Scenario, times: np.ndarray,
+                  exact_rope_reaction: bool | None = None) -> tuple[np.ndarray, FlatMap]:
+    """The payload derivatives (..., 3, 5) and the flat map at ``times`` [s] as the feedforward
+    source sees them: the plan's friction model in its smooth form with the plan's ``v_eps``,
+    and from T on the payload at rest at the goal (so u_ff at T is the static holding force)."""
     times = np.asarray(times, dtype=float)
     era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else exact_rope_reaction
     d = plan.derivatives_at(times)
     after = times >= plan.duration
     if np.any(after):
         d[after, :, 1:] = 0.0  # at rest at the goal after the end
-    fm = flat_map(crane, friction_laws(scenario, plan.model), d, smooth=True, v_eps=plan_v_eps(plan),
-                  exact_rope_reaction=era)
+    return d, flat_map(crane, friction_laws(scenario, plan.model), d, smooth=True, v_eps=plan_v_eps(plan),
+                       exact_rope_reaction=era)
+
+
+def exact_feedforward(plan: Plan, crane: Crane, scenario: Scenario, times: np.ndarray,
+                      exact_rope_reaction: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Reference (..., 3) and u_ff (..., 3) at ``times`` straight from the flat map (slow path)."""
+    fm = plan_flat_map(plan, crane, scenario, times, exact_rope_reaction)[1]
     return fm.state[..., 0:5:2], fm.forces
 
 

@@ -1,0 +1,31 @@
+"""``drake-crane export PLAN.npz -o OUT.{csv,json,mat} [--rate HZ] [--payload-mass M]``:
+a plan as a reference table for a controller (docs/FORMAT.md "Reference")."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..io import load_plan
+from .export import check_export_path, reference_table, write_reference
+
+
+def run_export(args: argparse.Namespace) -> int:
+    """The ``export`` sub-command; returns the exit status."""
+    output = check_export_path(args.output)  # before any work
+    plan = load_plan(args.plan)
+    if not plan.success:
+        print(f"drake-crane export: warning: {args.plan}: the plan is marked failed (success = false)",
+              file=sys.stderr)
+    reference = reference_table(plan, args.rate, args.payload_mass)
+    meta = reference.metadata
+    for axis, excess in meta["force_limit_excess"].items():
+        if excess > 1e-9:
+            print(f"drake-crane export: warning: the {axis} feedforward exceeds its force limit by "
+                  f"{excess:.3g} N for a {meta['payload_mass']:g} kg payload", file=sys.stderr)
+    write_reference(output, reference)
+    mass = (f"payload {meta['payload_mass']:g} kg (plan's {meta['payload_mass_plan']:g} kg)"
+            if args.payload_mass is not None else f"payload {meta['payload_mass']:g} kg")
+    print(f"exported {plan.model} plan '{args.plan}' (T = {meta['T']:.4f} s): {meta['samples']} samples at "
+          f"{meta['rate']:g} Hz, {len(reference.columns)} columns, {mass} -> {output}")
+    return 0

@@ -1,0 +1,143 @@
+"""``drake-crane export``: a plan as a reference table (docs/FORMAT.md "Reference").
+
+Round trip against the plan's own pieces (``Plan.derivatives_at``), the reverse flat map
+(payload from the exported trolley, rope and swing columns) and the plan's knots; the three
+file formats; the payload-mass feedforward; bad input before any work.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from scipy.io import loadmat
+
+from drake_crane.cli import main
+from drake_crane.flatness import Jet, payload_jets
+from drake_crane.identification.log import COLUMNS as LOG_COLUMNS
+from drake_crane.io import save_plan
+from drake_crane.simulation.export import COLUMNS, IDENTIFICATION_COLUMNS, reference_table, sample_times
+
+G = 9.81
+
+
+@pytest.fixture(scope="module")
+def plan_file(tmp_path_factory, planned):
+    path = tmp_path_factory.mktemp("export") / "hoist_over_cm.npz"
+    save_plan(path, planned("hoist_over", "CM"))
+    return path
+
+
+@pytest.fixture(scope="module")
+def csv_1khz(plan_file):
+    out = plan_file.with_name("reference.csv")
+    assert main(["export", str(plan_file), "-o", str(out), "--rate", "1000"]) == 0
+    return out
+
+
+def test_sample_times_are_exact_multiples_of_the_period_and_end_at_T():
+    t = sample_times(1.2345, 1000.0)
+    assert t[0] == 0.0 and t[-1] == 1.2345 and len(t) == 1236
+    np.testing.assert_array_equal(t[:-1], np.arange(1235) / 1000.0)
+    t = sample_times(0.5, 100.0)  # T a multiple of the period: no duplicate last sample
+    assert len(t) == 51 and t[-1] == 0.5 and np.all(np.diff(t) > 0)
+
+
+def test_the_1khz_csv_reads_with_csv_and_numpy_uniform_steps_knot_values(csv_1khz, planned):
+    plan = planned("hoist_over", "CM")
+    with open(csv_1khz, newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    assert tuple(header[:9]) == LOG_COLUMNS == IDENTIFICATION_COLUMNS and header == list(COLUMNS)
+    assert all(len(r) == len(header) for r in body)
+    table = np.genfromtxt(csv_1khz, delimiter=",", names=True)
+    assert table.dtype.names == tuple(header)
+    np.testing.assert_allclose(np.array([float(r[0]) for r in body]), table["t"], rtol=0, atol=0)
+    t = table["t"]
+    steps = np.diff(t)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(plan.duration, abs=1e-12)
+    np.testing.assert_allclose(steps[:-1], 1e-3, rtol=0, atol=1e-12)  # uniform 1 ms
+    assert 0.0 < steps[-1] <= 1e-3 + 1e-12  # the last step ends exactly at T
+    # At every interior knot t_k: the two samples after it lie on the knot's own quartic
+    # piece (knots are ~10 ms apart); extrapolated linearly back to t_k they give the plan's
+    # knot values to O(h^2) (h = 1 ms): positions within 1e-7 m, forces within 2e-3 N.
+    k = np.arange(1, len(plan.t) - 1)
+    j = np.searchsorted(t, plan.t[k], side="left")
+    assert np.all(t[j + 1] < plan.t[k + 1])
+    w = (plan.t[k] - t[j]) / (t[j + 1] - t[j])
+    for col, values, tol in (("x_t", plan.states[k, 0], 1e-7), ("y_t", plan.states[k, 2], 1e-7),
+                             ("L", plan.states[k, 4], 1e-7), ("F_x", plan.forces[k, 0], 2e-3),
+                             ("F_y", plan.forces[k, 1], 2e-3), ("F_l", plan.forces[k, 2], 2e-3)):
+        estimate = table[col][j] + w * (table[col][j + 1] - table[col][j])
+        assert np.max(np.abs(estimate - values)) < tol, col
+
+
+def test_round_trip_against_the_plan_pieces_and_the_reverse_flat_map(planned):
+    plan = planned("hoist_over", "CM")
+    ref = reference_table(plan, 250.0)
+    c = ref.columns
+    inside = c["t"] < plan.duration
+    d = plan.derivatives_at(c["t"][inside])
+    for order, suffix in enumerate(("", "_dot", "_ddot")):  # payload columns = the plan's pieces
+        for axis, name in enumerate(("x_p", "y_p", "z_p")):
+            np.testing.assert_allclose(c[name + suffix][inside], d[:, axis, order], rtol=0, atol=1e-12)
+    # the reverse map of the exported trolley/rope/swing jets gives the payload jets back
+    jets = tuple(Jet(c[n], c[n + "_dot"], c[n + "_ddot"]) for n in ("x_t", "y_t", "L", "alpha", "beta"))
+    for jet, name in zip(payload_jets(jets), ("x_p", "y_p", "z_p")):
+        np.testing.assert_allclose(jet.v, c[name], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(jet.d, c[name + "_dot"], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(jet.dd, c[name + "_ddot"], rtol=0, atol=1e-6)
+    assert abs(c["alpha"][0] - np.pi / 2) < 1e-9 and abs(c["beta"][0]) < 1e-9  # the angle convention
+    assert ref.metadata["model"] == "CM" and ref.metadata["T"] == plan.duration
+
+
+def test_payload_mass_moves_the_holding_force_by_the_extra_weight(csv_1khz, plan_file, planned):
+    heavy = csv_1khz.with_name("heavy.csv")
+    assert main(["export", str(plan_file), "-o", str(heavy), "--rate", "1000", "--payload-mass", "0.6"]) == 0
+    a = np.genfromtxt(csv_1khz, delimiter=",", names=True)
+    b = np.genfromtxt(heavy, delimiter=",", names=True)
+    assert planned("hoist_over", "CM").extras  # the plan's payload is the scenario's 0.5 kg
+    for row in (0, -1):  # at rest at the start and at T
+        assert b["F_l"][row] - a["F_l"][row] == pytest.approx(-0.1 * G, abs=1e-9)
+        assert a["F_l"][row] == pytest.approx(-0.5 * G, abs=1e-9)
+    for col in ("x_t", "y_t", "L", "alpha", "beta", "x_p", "z_p"):  # the motion does not change
+        np.testing.assert_array_equal(a[col], b[col])
+    assert np.max(np.abs(b["F_x"] - a["F_x"])) > 1e-3  # the swing reaction scales with the mass
+
+
+def test_json_and_mat_carry_the_columns_and_the_metadata(plan_file, tmp_path):
+    js, mat = tmp_path / "r.json", tmp_path / "r.mat"
+    assert main(["export", str(plan_file), "-o", str(js), "--rate", "100"]) == 0
+    assert main(["export", str(plan_file), "-o", str(mat), "--rate", "100", "--payload-mass", "0.7"]) == 0
+    doc = json.loads(js.read_text())
+    meta = doc["metadata"]
+    assert doc["columns"] == list(COLUMNS) and meta["units"]["F_l"] == "N"
+    assert meta["scenario"] == "hoist_over" and meta["model"] == "CM" and meta["payload_mass"] == 0.5
+    assert meta["friction_uncertainty"] == 0.0 and meta["version"] and "alpha = pi/2" in meta["conventions"]
+    assert len(doc["data"]["t"]) == meta["samples"] and doc["data"]["t"][-1] == meta["T"]
+    m = loadmat(mat, simplify_cells=True)
+    assert m["metadata"]["payload_mass"] == 0.7 and m["metadata"]["payload_mass_plan"] == 0.5
+    np.testing.assert_allclose(m["t"], doc["data"]["t"], rtol=0, atol=0)
+    np.testing.assert_allclose(m["x_t"], doc["data"]["x_t"], rtol=0, atol=0)
+    assert set(IDENTIFICATION_COLUMNS) <= set(m)
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["-o", "{tmp}/r.txt"], "--output"),  # unknown suffix
+    (["-o", "/proc/r.csv"], "--output"),  # os.access says yes to root here; nothing can be made
+    (["-o", "{tmp}/r.csv", "--rate", "0"], "--rate"),
+    (["-o", "{tmp}/r.csv", "--payload-mass", "-1"], "--payload-mass"),
+])
+def test_bad_export_arguments_exit_2_and_write_nothing(plan_file, tmp_path, capsys, argv, field):
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert main(["export", str(plan_file)] + argv) == 2
+    err = capsys.readouterr().err
+    assert field in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_output_is_checked_before_the_plan_is_read(tmp_path, capsys):
+    assert main(["export", str(tmp_path / "missing.npz"), "-o", str(tmp_path / "r.xlsx")]) == 2
+    assert "unknown file type '.xlsx'" in capsys.readouterr().err
