@@ -60,18 +60,29 @@ def test_the_1khz_csv_reads_with_csv_and_numpy_uniform_steps_knot_values(csv_1kh
     assert t[0] == 0.0 and t[-1] == pytest.approx(plan.duration, abs=1e-12)
     np.testing.assert_allclose(steps[:-1], 1e-3, rtol=0, atol=1e-12)  # uniform 1 ms
     assert 0.0 < steps[-1] <= 1e-3 + 1e-12  # the last step ends exactly at T
-    # At every interior knot t_k: the two samples after it lie on the knot's own quartic
-    # piece (knots are ~10 ms apart); extrapolated linearly back to t_k they give the plan's
-    # knot values to O(h^2) (h = 1 ms): positions within 1e-7 m, forces within 2e-3 N.
+    # At every interior knot t_k: the three samples after it lie on the knot's own quartic
+    # piece (knots are ~10 ms apart); the parabola through them, extrapolated back to t_k
+    # (less than 1 ms), gives the plan's knot values: positions and angles within 1e-8 (m,
+    # rad), their rates within 1e-7 (m/s, rad/s),
+    # forces within 1e-6 N where the axis moves faster than 20 mm/s and within 0.05 N
+    # (under 1 % of a force range) near a velocity reversal, where the smooth friction
+    # tanh(v / v_eps) turns within a millisecond (measured: 2e-9 m, 1.6e-8 m/s, 6e-8 N, 0.014 N).
     k = np.arange(1, len(plan.t) - 1)
     j = np.searchsorted(t, plan.t[k], side="left")
-    assert np.all(t[j + 1] < plan.t[k + 1])
-    w = (plan.t[k] - t[j]) / (t[j + 1] - t[j])
-    for col, values, tol in (("x_t", plan.states[k, 0], 1e-7), ("y_t", plan.states[k, 2], 1e-7),
-                             ("L", plan.states[k, 4], 1e-7), ("F_x", plan.forces[k, 0], 2e-3),
-                             ("F_y", plan.forces[k, 1], 2e-3), ("F_l", plan.forces[k, 2], 2e-3)):
-        estimate = table[col][j] + w * (table[col][j + 1] - table[col][j])
-        assert np.max(np.abs(estimate - values)) < tol, col
+    assert np.all(t[j + 2] < plan.t[k + 1])
+    x = (plan.t[k] - t[j]) / 1e-3
+    weights = ((x - 1) * (x - 2) / 2, -x * (x - 2), x * (x - 1) / 2)
+
+    def at_knots(col):
+        return sum(w * table[col][j + i] for i, w in enumerate(weights))
+
+    for i, col in enumerate(("x_t", "x_t_dot", "y_t", "y_t_dot", "L", "L_dot", "alpha", "alpha_dot", "beta",
+                             "beta_dot")):
+        assert np.max(np.abs(at_knots(col) - plan.states[k, i])) < (1e-7 if i % 2 else 1e-8), col
+    for i, col in enumerate(("F_x", "F_y", "F_l")):
+        error = np.abs(at_knots(col) - plan.forces[k, i])
+        moving = np.abs(plan.states[k, 2 * i + 1]) > 0.02
+        assert np.max(error) < 0.05 and np.all(error[moving] < 1e-6), col
 
 
 def test_round_trip_against_the_plan_pieces_and_the_reverse_flat_map(planned):
@@ -93,12 +104,11 @@ def test_round_trip_against_the_plan_pieces_and_the_reverse_flat_map(planned):
     assert ref.metadata["model"] == "CM" and ref.metadata["T"] == plan.duration
 
 
-def test_payload_mass_moves_the_holding_force_by_the_extra_weight(csv_1khz, plan_file, planned):
+def test_payload_mass_moves_the_holding_force_by_the_extra_weight(csv_1khz, plan_file):
     heavy = csv_1khz.with_name("heavy.csv")
     assert main(["export", str(plan_file), "-o", str(heavy), "--rate", "1000", "--payload-mass", "0.6"]) == 0
     a = np.genfromtxt(csv_1khz, delimiter=",", names=True)
     b = np.genfromtxt(heavy, delimiter=",", names=True)
-    assert planned("hoist_over", "CM").extras  # the plan's payload is the scenario's 0.5 kg
     for row in (0, -1):  # at rest at the start and at T
         assert b["F_l"][row] - a["F_l"][row] == pytest.approx(-0.1 * G, abs=1e-9)
         assert a["F_l"][row] == pytest.approx(-0.5 * G, abs=1e-9)
