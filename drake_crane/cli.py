@@ -103,6 +103,9 @@ def _parser() -> argparse.ArgumentParser:
                           "creeping its last millimetre against stiction (default: off)")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
+    sim.add_argument("--check", action="store_true",
+                     help="exit 3 when the run collides or does not come to rest (the verdict line says why)")
+    sim.add_argument("--json", metavar="FILE", help="also write the run's full metrics to FILE (.json)")
     sim.add_argument("--meshcat", action="store_true",
                      help="watch the run live in Meshcat: waits for a browser, runs at --realtime-rate, "
                           "then keeps serving the recorded replay until Ctrl-C")

@@ -27,16 +27,50 @@ def test_simulate_writes_file_and_prints_metrics(plan_file, tmp_path, capsys):
     gains = tmp_path / "gains.json"
     gains.write_text(json.dumps({"x": {"kp": 150, "ki": 100}}))
     out = tmp_path / "sim.npz"
+    metrics = tmp_path / "metrics.json"
     code = main(["simulate", "hoist_over", str(plan_file), "-o", str(out), "--friction-variation", "0.3",
-                 "--seed", "4", "--gains", str(gains)])
+                 "--seed", "4", "--gains", str(gains), "--json", str(metrics)])
     assert code == 0
     printed = capsys.readouterr().out
     assert "tracking error" in printed and "residual swing" in printed
     sim = load_simulation(out)
     assert json.loads(str(sim.extras["gains"]))["x"]["kp"] == 150.0
     assert float(sim.extras["friction_variation"]) == 0.3 and int(sim.extras["seed"]) == 4
-    metrics_line = [line for line in printed.splitlines() if line.startswith("metrics JSON: ")][0]
-    assert json.loads(metrics_line[len("metrics JSON: "):]) == sim.metrics
+    assert json.loads(metrics.read_text()) == sim.metrics  # the full metrics: the file and --json
+    assert "{" not in printed and len(printed) < 2000  # not on stdout
+    assert printed.splitlines()[-1].startswith("verdict: ")
+
+
+@pytest.fixture(scope="module")
+def colliding_plan_file(tmp_path_factory):
+    """A rest-to-rest plan straight through hoist_over's wall (no lift)."""
+    path = tmp_path_factory.mktemp("plans") / "through_the_wall.npz"
+    save_plan(path, make_plan(SCENARIO, duration=2.5, dt=0.02, lift=0.0))
+    return path
+
+
+def test_check_exits_3_on_a_colliding_run_and_0_on_a_clean_one(colliding_plan_file, planned, tmp_path,
+                                                               capsys):
+    """One verdict line each, last; --check turns a failed verdict into exit 3, without
+    --check the run exits 0 whatever its verdict. The clean run: the planner's CM plan."""
+    clean = tmp_path / "plan.npz"
+    save_plan(clean, planned("hoist_over", "CM"))
+    assert main(["simulate", "hoist_over", str(colliding_plan_file), "-o", str(tmp_path / "a.npz"),
+                 "--check"]) == 3
+    bad = capsys.readouterr().out.splitlines()
+    assert main(["simulate", "hoist_over", str(clean), "-o", str(tmp_path / "b.npz"), "--check"]) == 0
+    good = capsys.readouterr().out.splitlines()
+    assert main(["simulate", "hoist_over", str(colliding_plan_file), "-o", str(tmp_path / "c.npz")]) == 0
+    assert [line for line in bad if line.startswith("verdict: ")] == [bad[-1]]
+    assert bad[-1].startswith("verdict: FAIL: COLLIDES: payload in wall from ") and "mm" in bad[-1]
+    assert good[-1].startswith("verdict: PASS: collision-free; at rest at the end; max tracking error ")
+    assert "goal error" in good[-1]
+
+
+def test_simulate_refuses_an_output_that_is_not_npz(plan_file, tmp_path, capsys):
+    """``-o out.csv`` used to write a zip archive named .csv."""
+    assert main(["simulate", "hoist_over", str(plan_file), "-o", str(tmp_path / "out.csv")]) == 2
+    assert "--output" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
 
 
 def test_failed_plan_needs_force(tmp_path, capsys):

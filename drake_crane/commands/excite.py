@@ -21,7 +21,7 @@ def run_excite(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     output = check_output_path(args.output)
     if args.plan:
-        check_output_path(args.plan)
+        check_output_path(args.plan, field="--plan", suffixes=(".npz",))
     if args.speeds < 1:
         raise UserInputError(f"must be at least 1, got {args.speeds}", field="--speeds")
     headroom = float(args.force_headroom)

@@ -15,7 +15,7 @@ from .options import check_force_headroom, check_friction_uncertainty
 def run_plan(args: argparse.Namespace) -> int:
     """Plan, print the summary, write the plan only if it is a verified success."""
     scenario = load_scenario(args.scenario)
-    check_output_path(args.output)  # before minutes of planning, not after
+    check_output_path(args.output, suffixes=(".npz",))  # before minutes of planning, not after
     quiet = bool(getattr(args, "quiet", False))
     progress = None if quiet else print
     max_iter = getattr(args, "max_iterations", None)

@@ -1,6 +1,8 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
-[--gains FILE] [--rest-hold TOL] [--force] [--meshcat [--port N] [--realtime-rate R]]``: closed-loop
-simulation of a plan, written as a FORMAT.md file.
+[--gains FILE] [--rest-hold TOL] [--force] [--check] [--json FILE] [--meshcat [--port N]
+[--realtime-rate R]]``: closed-loop simulation of a plan, written as a FORMAT.md file (the
+metrics inside it, and with ``--json`` in a JSON file), a summary and one verdict line
+(``verdict.py``); ``--check`` exits 3 when the run collides or does not come to rest.
 
 Without ``--gains`` the default gains of the scenario's crane are used (pole placement per axis,
 ``simulation/default_gains.py``); a gains file may give some axes or gains only, the rest keep those
@@ -19,12 +21,13 @@ import math
 import sys
 
 from ..errors import PlanFileError, UserInputError
-from ..files import check_output_path, load_plan, save_simulation
+from ..files import check_output_path, load_plan, save_simulation, write_text_atomic
 from ..scenario import load_scenario, scenario_from_text
 from ..simulation.results import simulate_plan
 from ..simulation.controller import PIGains
 from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
 from ..simulation.uncertainty import MAX_VARIATION
+from ..simulation.verdict import CHECK_FAILED, passes, verdict_line
 
 
 def _summary(metrics: dict) -> str:
@@ -115,7 +118,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     """The ``simulate`` sub-command; returns the exit status."""
     scenario = load_scenario(args.scenario)
     plan = load_plan(args.plan)
-    check_output_path(args.output)
+    check_output_path(args.output, suffixes=(".npz",))
+    json_path = getattr(args, "json", None)
+    if json_path is not None:
+        json_path = check_output_path(json_path, field="--json", suffixes=(".json",))
     if not plan.success and not getattr(args, "force", False):
         raise PlanFileError("the plan is marked failed (success = false); use --force to simulate it "
                             "anyway", source=str(args.plan))
@@ -161,14 +167,17 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"rest hold       integrators held within {hold * 1000:g} mm of the reference after the plan's end "
               "(option, not the paper's PI)")
     print(_summary(sim.metrics))
-    print("metrics JSON: " + json.dumps(sim.metrics, sort_keys=True), flush=True)
+    if json_path is not None:
+        write_text_atomic(json_path, json.dumps(sim.metrics, indent=1, sort_keys=True) + "\n")
+        print(f"metrics         -> {json_path}")
+    print(verdict_line(sim.metrics), flush=True)
     if meshcat is not None:
         from .. import visualization as viz
         meshcat.PublishRecording()
         print(f"Meshcat: {meshcat.web_url()}  (the run is now a replay with the animation controls; "
               "Ctrl-C to quit)", flush=True)
         viz.serve_until_interrupted()
-    return 0
+    return CHECK_FAILED if getattr(args, "check", False) and not passes(sim.metrics) else 0
 
 
 def _start_live_view(args, plan, rate: float):
