@@ -130,7 +130,9 @@ def _parser() -> argparse.ArgumentParser:
     view.add_argument("plan", metavar="PLAN_OR_STUDY_DIR",
                       help="plan file (.npz), or a study folder: its worst sweep runs, re-simulated, beside "
                            "its nominal runs")
-    view.add_argument("simulations", nargs="*", help="simulation files (.npz) to replay beside the plan")
+    view.add_argument("simulations", nargs="*", metavar="FILE",
+                      help="more plan files (e.g. the CM, SM and NFM plans of 'run') and simulation files "
+                           "(.npz) of the same scenario, to replay together")
     view.add_argument("--html", help="write a self-contained HTML replay here instead of serving")
     view.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free from 7000)")
     view.add_argument("--side-by-side", action="store_true",

@@ -220,6 +220,38 @@ def test_view_command_reports_bad_files(tmp_path, capsys):
     assert not (tmp_path / "x.html").exists()
 
 
+def test_view_takes_several_plans_as_the_replay_of_run_has_them(tmp_path):
+    """``view CM.npz SM.npz NFM.npz sim...`` rebuilds the three-plan replay of ``run``."""
+    scenario = load_scenario("hoist_over")
+    files = []
+    for model, duration in (("CM", 3.0), ("SM", 2.8), ("NFM", 2.6)):
+        plan = make_plan(scenario, duration=duration, lift=0.3, model=model)
+        files.append(save_plan(tmp_path / f"plan_{model}.npz", plan))
+        files.append(save_simulation(tmp_path / f"sim_{model}.npz", make_simulation(scenario, plan, lift=0.3)))
+    out = tmp_path / "replay.html"
+    assert cli.main(["view", *map(str, files), "--html", str(out)]) == 0
+    sent = {"/".join(p.split("/")[:3]) for p in mh.object_paths(mh.messages(out))}
+    assert {f"/plan/{m}" for m in ("CM", "SM", "NFM")} | {f"/sim/{m}" for m in ("CM", "SM", "NFM")} <= sent
+
+
+def test_view_refuses_a_simulation_of_another_scenario(tmp_path, capsys):
+    """A hoist_over plan with a three_obstacles simulation used to be drawn silently."""
+    from drake_crane.scenario import scenario_to_text
+
+    hoist, other = load_scenario("hoist_over"), load_scenario("three_obstacles")
+    plan_file = save_plan(tmp_path / "plan.npz", make_plan(hoist, lift=0.3))
+    sim = make_simulation(other, make_plan(other, lift=0.2), lift=0.2)
+    sim.extras["scenario"] = np.array(scenario_to_text(other))
+    sim_file = save_simulation(tmp_path / "sim.npz", sim)
+    out = tmp_path / "replay.html"
+    assert cli.main(["view", str(plan_file), str(sim_file), "--html", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "sim.npz" in err and "three_obstacles" in err and "hoist_over" in err and err.count("\n") == 1
+    assert not out.exists()
+    assert cli.main(["view", str(sim_file), str(plan_file), "--html", str(out)]) == 2  # plan first
+    assert "give its plan file first" in capsys.readouterr().err
+
+
 def test_several_plans_pair_with_their_simulations(meshcat):
     """Plans by model: each has its ghost beside the simulation of the same name."""
     scenario = load_scenario("hoist_over")

@@ -7,9 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import UserInputError
-from ..files import check_output_path, load_plan, load_simulation
-from ..scenario import scenario_from_text
+from ..errors import PlanFileError, UserInputError
+from ..files import Plan, Simulation, check_output_path, load_plan, load_simulation
+from ..scenario import Scenario, scenario_from_text
 from ..visualization.animation import _unique, replay, replay_panels, simulation_name
 from ..visualization.html_export import write_html, write_html_replay
 from ..visualization.serve import serve_until_interrupted, start_meshcat
@@ -18,7 +18,7 @@ DEFAULT_WORST = 3  # worst sweep runs shown when --worst is not given
 
 
 def run_view(args) -> int:
-    """``drake-crane view PLAN.npz [SIM.npz ...] [--html OUT.html] [--port N]``, or
+    """``drake-crane view PLAN.npz [PLAN.npz ...] [SIM.npz ...] [--html OUT.html] [--port N]``, or
     ``drake-crane view STUDY_DIR [--worst N] [--html OUT.html] [--port N]``.
 
     Honours ``args.side_by_side`` and ``args.worst`` if the parser declares them.
@@ -29,9 +29,15 @@ def run_view(args) -> int:
     if worst is not None:
         raise UserInputError("--worst needs a study folder (made by 'drake-crane study'), not a file",
                              field="--worst", source=str(args.plan))
-    plan = load_plan(args.plan)
-    scenario = scenario_from_text(plan.scenario, source=f"{args.plan} (key 'scenario')")
-    loaded = [(file, load_simulation(file)) for file in args.simulations]
+    if args.html:
+        check_output_path(args.html, field="--html")
+    plans, loaded = _load_files([args.plan, *args.simulations])
+    first_file, first = plans[0]
+    scenario = scenario_from_text(first.scenario, source=f"{first_file} (key 'scenario')")
+    for file, item in plans[1:] + loaded:
+        _check_same_task(scenario, first_file, item, file)
+    named = _unique((p.model, p) for _, p in plans)
+    plan = first if len(plans) == 1 else named
     sims = _unique((simulation_name(sim, Path(file).stem), sim) for file, sim in loaded)
     side_by_side = bool(getattr(args, "side_by_side", False))
     if args.html:
@@ -43,6 +49,38 @@ def run_view(args) -> int:
     info = replay(meshcat, scenario, plan, sims, side_by_side=side_by_side)
     _serve(meshcat, info)
     return 0
+
+
+def _load_files(files: list[str]) -> tuple[list[tuple[str, Plan]], list[tuple[str, Simulation]]]:
+    """The plan files and the simulation files among ``files`` (told apart by their keys);
+    at least one plan, the first file."""
+    plans, sims = [], []
+    for file in files:
+        try:
+            plans.append((file, load_plan(file)))
+        except PlanFileError as not_a_plan:
+            try:
+                sims.append((file, load_simulation(file)))
+            except PlanFileError:
+                raise not_a_plan from None
+            if not plans:
+                raise PlanFileError("is a simulation file; give its plan file first (then the simulations)",
+                                    source=file)
+    return plans, sims
+
+
+def _check_same_task(scenario: Scenario, plan_file: str, item: Plan | Simulation, file: str) -> None:
+    """A plan or simulation made for another task (start, goal, obstacles) than the first plan's
+    cannot be drawn in its scene: exit 2 naming both."""
+    text = item.scenario if isinstance(item, Plan) else str(item.extras.get("scenario", ""))
+    if not text.strip():
+        return
+    other = scenario_from_text(text, source=f"{file} (scenario)")
+    for name in ("start", "goal", "obstacles"):
+        if getattr(other, name) != getattr(scenario, name):
+            raise UserInputError(f"made for scenario '{other.name}', another task than the plan {plan_file} "
+                                 f"('{scenario.name}': its {name} differs); replay files of one scenario "
+                                 "together", source=file)
 
 
 def _wrote(out: Path, start: float) -> None:
