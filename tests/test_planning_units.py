@@ -204,3 +204,21 @@ def test_recheck_catches_a_rope_through_a_box_and_force_jumps(hoist, hoist_guess
     assert good.worst("force_x").ok
     times, _, d = dense_samples(traj.t, traj.flat, traj.snap)
     assert times.shape == (400, 11)
+
+
+def test_recheck_rows_name_units_and_say_slack_or_within_tolerance(hoist, hoist_guess):
+    """Rows used to read ``rest_start worst +0  vs bound +0`` (no unit) and mark a positive
+    "violation" ok without saying that the tolerance covers it."""
+    from drake_crane.planning.recheck import CheckResult
+
+    inside = CheckResult("clearance[wall]", True, 2.55e-5, 1e-3, 0.00997, 0.01, 1.79, 180, "m")
+    assert "vs bound +0.01 m (beyond by 2.55e-05 m, within the tolerance 0.001 m)" in inside.line()
+    slack = CheckResult("force_x", True, -0.002, 0.008, 7.998, 8.0, 1.28, 129, "N")
+    assert "worst +7.998 N vs bound +8 N (slack 0.002 N)" in slack.line()
+    failed = CheckResult("force_y", False, 0.05, 0.005, 5.05, 5.0, 0.7, 70, "N")
+    assert failed.line().lstrip().startswith("FAIL") and "over the tolerance 0.005 N" in failed.line()
+    traj = resample(guess_on_mesh(hoist_guess, 40), 400)
+    report = recheck(hoist, "CM", traj.t, traj.flat, traj.snap)
+    for check in report.checks:
+        assert check.unit, f"{check.name} has no unit"
+        assert "  vs" not in check.line() and "violation" not in check.line(), check.line()

@@ -49,13 +49,28 @@ class CheckResult:
     bound: float  # the bound it is compared with
     time: float  # [s]
     interval: int
-    unit: str = ""
+    unit: str = ""  # of the value and the bound
+    violation_unit: str | None = None  # of the violation and the tolerance (None: ``unit``)
 
     def line(self) -> str:
+        """One row: the worst value against its bound with the slack (satisfied) or the amount
+        beyond it and whether the tolerance covers it; an error row (a deviation whose bound
+        is 0) gives the error against its tolerance."""
         status = "ok  " if self.ok else "FAIL"
-        return (f"  {status} {self.name:<22s} worst {self.value:+.6g} {self.unit} vs bound "
-                f"{self.bound:+.6g} (violation {self.violation:+.3g}, tol {self.tolerance:.3g}) "
-                f"at t = {self.time:.4f} s, interval {self.interval}")
+        unit = f" {self.unit}" if self.unit else ""
+        v_unit = unit if self.violation_unit is None else f" {self.violation_unit}"
+        where = f"at t = {self.time:.4f} s, interval {self.interval}"
+        verdict = "within" if self.ok else "over"
+        if self.bound == 0.0 and self.value == self.violation and self.violation_unit is None:
+            return (f"  {status} {self.name:<22s} error {abs(self.value):.3g}{unit} ({verdict} the tolerance "
+                    f"{self.tolerance:.3g}{unit}) {where}")
+        if self.violation <= 0.0:
+            margin = f"slack {abs(self.violation):.3g}{v_unit}"
+        else:
+            margin = (f"{'beyond by' if self.violation_unit is None else 'off by'} {self.violation:.3g}{v_unit}, "
+                      f"{verdict} the tolerance {self.tolerance:.3g}{v_unit}")
+        return (f"  {status} {self.name:<22s} worst {self.value:+.6g}{unit} vs bound {self.bound:+.6g}{unit} "
+                f"({margin}) {where}")
 
 
 @dataclass
@@ -201,9 +216,11 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     err_goal = float(np.max(np.abs(flat[-1] - goal)))
     err_snap = float(np.max(np.abs(snap[-1])))
     T = float(t[-1])
-    checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0, 0))
+    flat_error = "(SI)"  # the largest error over the flat state: m, m/s, m/s^2, m/s^3
+    checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0, 0,
+                              flat_error))
     checks.append(CheckResult("rest_goal", err_goal <= rest_tol, err_goal, rest_tol, err_goal, 0.0, T,
-                              len(snap) - 1))
+                              len(snap) - 1, flat_error))
     checks.append(CheckResult("final_snap", err_snap <= rest_tol, err_snap, rest_tol, err_snap, 0.0, T,
                               len(snap) - 1, "m/s^4"))
     # Continuity of the piecewise quartic: the end of interval k is knot k+1.
@@ -213,10 +230,11 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     i = int(np.argmax(np.max(cont, axis=1)))
     cont_max = float(np.max(cont))
     checks.append(CheckResult("knot_continuity", cont_max <= 1e-6, cont_max, 1e-6, cont_max, 0.0,
-                              float(t[i + 1]), i))
+                              float(t[i + 1]), i, "relative"))
     h = np.diff(t)
     dt = scenario.planner.dt
     dev = float(np.max(np.abs(h - dt)) / dt)
-    checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), dt, 0.0, 0, "s"))
+    checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), dt, 0.0, 0, "s",
+                              "relative"))
     return RecheckReport(passed=all(c.ok for c in checks), checks=checks, samples=int(times.size),
                          model=laws.model.value, friction_uncertainty=float(friction_uncertainty))
