@@ -93,7 +93,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("plan", help="plan file (.npz) from 'drake-crane plan'")
     sim.add_argument("-o", "--output", required=True, help="simulation file to write (.npz)")
     sim.add_argument("--friction-variation", type=float, default=0.0,
-                     help="random dry-friction perturbation, fraction of nominal (0.02..1.5; default 0)")
+                     help="run on a crane whose dry friction differs from the scenario's by up to this "
+                          "fraction at every position (seeded smooth random profiles, 0..1.5; default 0; "
+                          "docs/SIMULATION.md, 'Friction uncertainty')")
     sim.add_argument("--seed", type=_seed, default=0, help="seed of the friction perturbation")
     sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning; default: gains "
                                      "derived from the scenario's crane (pole placement, printed)")

@@ -116,6 +116,7 @@ def test_round_trip_identifies_the_true_friction(excited, capsys):
     out = folder / "identified.yaml"
     rc, stdout, err = run_cli(["identify", "hoist_over", folder / "log.csv", "-o", out], capsys)
     assert rc == 0, err
+    assert "warning" not in err  # a log of a crane whose friction differs from the prior
     errors = check_against_truth(excited, out)
     print(errors, file=sys.__stdout__)
     assert_within_tolerances(errors)
@@ -132,6 +133,16 @@ def test_round_trip_identifies_the_true_friction(excited, capsys):
     assert ident.limits == excited["prior"].limits and ident.obstacles == excited["prior"].obstacles
     assert ident.crane.mass_x == excited["prior"].crane.mass_x
     assert "versions" in out.read_text().splitlines()[1]
+
+
+def test_fitting_the_excite_table_itself_warns(excited, capsys):
+    """The excite CSV holds the commanded feedforward of the prior friction: its fit restates
+    the prior and used to be reported as a perfect identification without a word."""
+    folder = excited["folder"]
+    rc, _, err = run_cli(["identify", "hoist_over", folder / "excitation.csv", "-o", folder / "echo.yaml"],
+                         capsys)
+    assert rc == 0
+    assert "warning: the fit restates hoist_over's own friction" in err and "'excite' table" in err
 
 
 def test_round_trip_without_angles_reconstructs_the_swing(excited, capsys):

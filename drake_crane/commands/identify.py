@@ -9,10 +9,11 @@ and prints the fit report. Every check of the logs runs before anything is writt
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..errors import ScenarioError, UserInputError
-from ..identification.fitting import identify
+from ..identification.fitting import PRIOR_ECHO, change_from, identify
 from ..identification.log import read_log
 from ..identification.motion import friction_samples
 from ..identification.report import figure_png, identified_scenario_text, report_text, write_png
@@ -41,6 +42,12 @@ def run_identify(args: argparse.Namespace) -> int:
                              field=e.field, source=str(output)) from None
     png = figure_png(identification, scenario)  # everything that can fail before any file is written
     print(report_text(identification, samples))
+    change = change_from(scenario.crane.friction, identification)
+    if change < PRIOR_ECHO:
+        print(f"drake-crane identify: warning: the fit restates {args.scenario}'s own friction (within "
+              f"{change:.1%} on every coefficient and over the travel): is the log the 'excite' table (the "
+              "commanded feedforward, computed from that friction) rather than a log of the crane running "
+              "it? A fit to it proves nothing", file=sys.stderr)
     write_text_atomic(output, text)
     write_png(figure_path, png)
     print(f"identified friction -> {output}; figure -> {figure_path}")

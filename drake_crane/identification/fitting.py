@@ -168,3 +168,27 @@ def identify(scenario: Scenario, samples: list[FrictionSamples], *, v_slip: floa
             coverage=_coverage(p, *travel["hoist"]), viscous=D, dry=(C, 0.0, 0.0, 0.0, 0.0),
             residual_rms=float(np.sqrt(np.mean(residual ** 2))), position=p, velocity=vs, friction=fs)
     return Identification(fits=fits, travel=travel)
+
+
+PRIOR_ECHO = 0.01  # an identified model this close to the scenario's (relative) is the prior restated
+
+
+def change_from(prior: Friction, identification: Identification) -> float:
+    """The largest relative difference between the identified friction and ``prior``: over
+    the viscous coefficients and the dry functions (sampled over each axis's travel, relative
+    to the prior's largest value there). Near 0 means the logs only restate ``prior``, e.g.
+    the ``excite`` table itself, whose forces are the feedforward computed from it."""
+    fitted = identification.friction()
+    changes = []
+    for name in ("x", "y"):
+        a, b = getattr(prior, name), getattr(fitted, name)
+        p = np.linspace(*identification.travel[name], 101)
+        for sign in ("pos", "neg"):
+            va, vb = getattr(a, f"viscous_{sign}"), getattr(b, f"viscous_{sign}")
+            changes.append(abs(vb - va) / max(abs(va), 1e-12))
+            ca, cb = (polynomial(np.asarray(getattr(f, f"dry_{sign}"), float), p) for f in (a, b))
+            changes.append(float(np.max(np.abs(cb - ca)) / max(float(np.max(np.abs(ca))), 1e-12)))
+    for key in ("viscous", "dry"):
+        va, vb = getattr(prior.hoist, key), getattr(fitted.hoist, key)
+        changes.append(abs(vb - va) / max(abs(va), 1e-12))
+    return max(changes)
