@@ -135,7 +135,9 @@ def _read_npz(path: str | Path, required: tuple[str, ...], kind: str, content: b
         with np.load(path if content is None else _io.BytesIO(content), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
     except Exception as e:  # zipfile, pickle and format errors all mean "not a valid file"
-        raise PlanFileError(f"not a readable {kind} file (.npz): {e}", source=str(path)) from None
+        why = ("an array holds Python objects (pickled data), which no plan or simulation file has"
+               if "allow_pickle" in str(e) else str(e))  # not numpy's advice to load it unsafely
+        raise PlanFileError(f"not a readable {kind} file (.npz): {why}", source=str(path)) from None
     missing = [k for k in required if k not in arrays]
     if missing:
         other = {"plan": ("simulation", SIM_KEYS), "simulation": ("plan", PLAN_KEYS)}[kind]

@@ -94,7 +94,8 @@ def _save_raw(path, arrays):
 
 @pytest.mark.parametrize("problem, expected", [
     ("missing file", "no such plan file"),
-    ("garbage", "not a readable plan file"),
+    ("garbage", "not a plan file (.npz): not a zip archive"),
+    ("text", "not a plan file (.npz): not a zip archive (it starts with b'name')"),
     ("truncated", "not a readable plan file"),
     ("missing snap", "missing keys ['snap']"),
     ("missing several", "missing keys ['model', 'success']"),
@@ -104,7 +105,7 @@ def _save_raw(path, arrays):
     ("t not from 0", "key 't' must start at 0"),
     ("t decreasing", "key 't' must start at 0 and increase strictly"),
     ("bad model", "key 'model' is 'XM', expected CM, SM or NFM"),
-    ("pickled", "not a readable plan file"),
+    ("pickled", "not a readable plan file (.npz): an array holds Python objects"),
 ])
 def test_corrupt_plan_files(tmp_path, problem, expected):
     plan = make_plan(np.random.default_rng(33))
@@ -112,6 +113,8 @@ def test_corrupt_plan_files(tmp_path, problem, expected):
     path = tmp_path / "plan.npz"
     if problem == "garbage":
         path.write_bytes(b"this is not a zip file")
+    elif problem == "text":  # e.g. a scenario given where the plan goes
+        path.write_text("name: hoist_over\ncrane:\n  gravity: 9.81\n")
     elif problem == "truncated":
         save_plan(path, plan)
         path.write_bytes(path.read_bytes()[:200])
@@ -138,7 +141,7 @@ def test_corrupt_plan_files(tmp_path, problem, expected):
     with pytest.raises(PlanFileError) as info:
         load_plan(path)
     assert expected in str(info.value)
-    assert str(path) in str(info.value)
+    assert str(path) in str(info.value) and "allow_pickle" not in str(info.value)
     assert info.value.exit_code == 2
 
 

@@ -271,7 +271,7 @@ def test_bad_plan_files_exit_2_and_write_nothing(tmp_path, capsys, open_floor):
     cases = [
         (tmp_path / "missing.npz", "no such plan file"),
         (truncated, "not a readable plan file"),
-        (text, "not a readable plan file"),
+        (text, "not a plan file (.npz): not a zip archive"),
         (sim_file, "it is a simulation file; pass a plan file here"),
         (_rewrite(plan, tmp_path / "shape.npz", flat=good.flat[:, :11]), "key 'flat' has shape"),
         (_rewrite(plan, tmp_path / "short.npz", snap=good.snap[:-1]), "key 'snap' has shape"),

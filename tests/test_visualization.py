@@ -249,7 +249,7 @@ def test_view_refuses_a_simulation_of_another_scenario(tmp_path, capsys):
     assert "sim.npz" in err and "three_obstacles" in err and "hoist_over" in err and err.count("\n") == 1
     assert not out.exists()
     assert cli.main(["view", str(sim_file), str(plan_file), "--html", str(out)]) == 2  # plan first
-    assert "give its plan file first" in capsys.readouterr().err
+    assert "it is a simulation file; pass a plan file here" in capsys.readouterr().err
 
 
 def test_several_plans_pair_with_their_simulations(meshcat):

@@ -59,13 +59,12 @@ def _load_files(files: list[str]) -> tuple[list[tuple[str, Plan]], list[tuple[st
         try:
             plans.append((file, load_plan(file)))
         except PlanFileError as not_a_plan:
+            if not plans:  # the first file must be a plan ("it is a simulation file; pass a plan ...")
+                raise
             try:
                 sims.append((file, load_simulation(file)))
             except PlanFileError:
                 raise not_a_plan from None
-            if not plans:
-                raise PlanFileError("is a simulation file; give its plan file first (then the simulations)",
-                                    source=file)
     return plans, sims
 
 
