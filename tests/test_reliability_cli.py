@@ -384,3 +384,14 @@ def test_study_and_run_with_infeasible_limits_exit_1_and_write_no_result(tmp_pat
     rc, _, err = run_cli(argv, capsys)
     assert rc == 1 and "infeasible limits" in err and "force_hoist" in err  # before any guess or solve
     assert [p for p in out.rglob("*") if p.is_file()] == []  # no plan, report or runs file
+
+
+@pytest.mark.parametrize("output, words", [
+    ("/proc/x.npz", "cannot create the file in folder '/proc'"),  # os.access says yes to root here
+    ("{tmp}/plan.csv", "unknown file type '.csv'"),
+])
+def test_plan_output_is_refused_before_any_planning(tmp_path, capsys, no_planning, output, words):
+    """``-o /proc/x.npz`` used to be accepted, the whole plan run, then "cannot write"."""
+    rc, _, err = run_cli(["plan", "hoist_over", "-o", output.format(tmp=tmp_path)], capsys)
+    assert rc == 2 and words in err and "--output" in err, err
+    assert list(tmp_path.iterdir()) == []
