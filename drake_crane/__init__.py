@@ -26,12 +26,12 @@ except metadata.PackageNotFoundError:  # a source tree on PYTHONPATH without an 
 _API = {
     "load_scenario": "scenario", "builtin_scenarios": "scenario", "scenario_from_text": "scenario",
     "Scenario": "scenario",
-    "Plan": "io", "Simulation": "io", "load_plan": "io", "save_plan": "io",
-    "load_simulation": "io", "save_simulation": "io",
+    "Plan": "files", "Simulation": "files", "load_plan": "files", "save_plan": "files",
+    "load_simulation": "files", "save_simulation": "files",
     "plan_trajectory": "planning", "PlanResult": "planning",
     "simulate_plan": "simulation", "PIGains": "simulation",
     "export": "simulation.export", "reference_table": "simulation.export",
-    "study_scenario": "study", "run_sweep": "study", "tune_gains": "tuning",
+    "study_scenario": "study.api", "run_sweep": "study.api", "tune_gains": "study.tuning",
     "DrakeCraneError": "errors", "UserInputError": "errors", "PlanningFailed": "errors",
 }
 

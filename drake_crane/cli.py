@@ -63,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     scenarios = sub.add_parser("scenarios", help="list the built-in scenarios, one line each")
-    scenarios.set_defaults(handler="drake_crane.scenario_command:run_scenarios")
+    scenarios.set_defaults(handler="drake_crane.commands.scenarios:run_scenarios")
 
     run = sub.add_parser("run", help="plan CM/SM/NFM on a scenario, simulate, report (the main job)")
     run.add_argument("scenario", nargs="?", default="three_obstacles",
@@ -125,7 +125,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="samples per second, from t = 0 through the plan's end T (default 1000)")
     export.add_argument("--payload-mass", type=float, default=None, metavar="M",
                         help="feedforward forces for a payload of M kg (default: the plan's)")
-    export.set_defaults(handler="drake_crane.simulation.export_command:run_export")
+    export.set_defaults(handler="drake_crane.commands.export:run_export")
 
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "
                                        "worst runs")

@@ -53,10 +53,11 @@ def test_every_relative_link_resolves(doc):
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
 def test_every_file_named_in_backticks_exists(doc):
     """`docs/X.md`, `../paper/ERRATA.md`, `examples/tutorial.ipynb`: a path written as code
-    must be a file of the repository (relative to the document or to the repository root)."""
+    must be a file of the repository (relative to the document, to the repository root or to
+    the package, as `study/tuning.py`)."""
     missing = []
     for name in re.findall(r"`((?:\.\./|[\w-]+/)+[\w.-]+\.(?:md|ipynb|py|yaml))`", doc.read_text()):
-        candidates = [(doc.parent / name).resolve(), (REPO / name).resolve()]
+        candidates = [(base / name).resolve() for base in (doc.parent, REPO, REPO / "drake_crane")]
         if not any(c.exists() and REPO in c.parents for c in candidates):
             missing.append(name)
     assert not missing, f"{doc.name} names files that are not in the repository: {missing}"

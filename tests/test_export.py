@@ -17,7 +17,7 @@ from scipy.io import loadmat
 from drake_crane.cli import main
 from drake_crane.flatness import Jet, payload_jets
 from drake_crane.identification.log import COLUMNS as LOG_COLUMNS
-from drake_crane.io import save_plan
+from drake_crane.files import save_plan
 from drake_crane.simulation.export import COLUMNS, IDENTIFICATION_COLUMNS, reference_table, sample_times
 
 G = 9.81

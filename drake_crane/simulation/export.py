@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserInputError
-from ..io import Plan, check_output_path, versions, write_bytes_atomic, write_text_atomic
+from ..files import Plan, check_output_path, versions, write_bytes_atomic, write_text_atomic
 from ..scenario import Crane, Scenario, scenario_from_text
 from .feedforward import plan_flat_map
 
@@ -192,10 +192,10 @@ def write_reference(path: str | Path, reference: Reference) -> Path:
 
 def export(plan: Plan | str | Path, output: str | Path, rate: float = 1000.0,
            payload_mass: float | None = None) -> Reference:
-    """Export a plan (a :class:`~drake_crane.io.Plan` or a plan file) as a reference table at
+    """Export a plan (a :class:`~drake_crane.files.Plan` or a plan file) as a reference table at
     ``rate`` [Hz] to ``output`` (.csv, .json or .mat), for a payload of ``payload_mass`` [kg]
     (default: the plan's); returns the table."""
-    from ..io import load_plan
+    from ..files import load_plan
 
     check_export_path(output)
     if not isinstance(plan, Plan):

@@ -35,6 +35,12 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   rest_hold: float | None = None) -> Simulation:
     """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
 
+    ``friction_variation`` p (a fraction, 0..1.5) with ``seed``: the simulated dry friction
+    differs from the scenario's by up to p of it at every position (``uncertainty.py``).
+    ``settle`` [s]: simulated time after the plan's end; ``accuracy`` (relative), ``max_step``
+    [s], ``witness_isolation`` [s] and ``sample_period`` [s] (of the logged samples) set the
+    integrator.
+
     ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
     pole-placement rule). ``extras["gains"]`` holds the gains used, ``extras["gains_source"]``
     where they came from (``gains_source``, else "default rule ..." or "given by the caller").

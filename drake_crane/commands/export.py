@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..io import load_plan
-from .export import check_export_path, reference_table, write_reference
+from ..files import load_plan
+from ..simulation.export import check_export_path, reference_table, write_reference
 
 
 def run_export(args: argparse.Namespace) -> int:

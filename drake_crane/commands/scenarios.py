@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .scenario import builtin_path, builtin_scenarios, load_scenario
+from ..scenario import builtin_path, builtin_scenarios, load_scenario
 
 
 def _about(text: str) -> str:
