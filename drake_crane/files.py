@@ -41,12 +41,12 @@ def check_output_path(path: str | Path, field: str = "--output", suffixes: tuple
     behind); ``field`` names the argument that gave it; ``suffixes`` (e.g. ``(".npz",)``), if
     given, are the file types the command writes."""
     path = Path(path)
-    if suffixes and path.suffix.lower() not in suffixes:
-        raise UserInputError(f"unknown file type '{path.suffix or '(none)'}': give a name ending in "
-                             f"{' or '.join(suffixes)}", field=field, source=str(path))
     if path.is_dir():
         raise UserInputError("is a folder; give the name of the file to write", field=field,
                              source=str(path))
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UserInputError(f"unknown file type '{path.suffix or '(none)'}': give a name ending in "
+                             f"{' or '.join(suffixes)}", field=field, source=str(path))
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
