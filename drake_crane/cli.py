@@ -53,11 +53,20 @@ def _study_options(parser: argparse.ArgumentParser) -> None:
                         help="closed-loop runs of the PI tuning after the start (default 120)")
 
 
+def _version() -> str:
+    from . import __version__
+    return __version__
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drake-crane",
         description="Friction-aware, collision-free time-optimal trajectories for 3D overhead cranes.")
+    parser.add_argument("--version", action="version", version=f"drake-crane {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    scenarios = sub.add_parser("scenarios", help="list the built-in scenarios, one line each")
+    scenarios.set_defaults(handler="drake_crane.commands.scenarios:run_scenarios")
 
     run = sub.add_parser("run", help="plan CM/SM/NFM on a scenario, simulate, report (the main job)")
     run.add_argument("scenario", nargs="?", default="three_obstacles",
@@ -87,7 +96,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("plan", help="plan file (.npz) from 'drake-crane plan'")
     sim.add_argument("-o", "--output", required=True, help="simulation file to write (.npz)")
     sim.add_argument("--friction-variation", type=float, default=0.0,
-                     help="random dry-friction perturbation, fraction of nominal (0.02..1.5; default 0)")
+                     help="run on a crane whose dry friction differs from the scenario's by up to this "
+                          "fraction at every position (seeded smooth random profiles, 0..1.5; default 0; "
+                          "docs/SIMULATION.md, 'Friction uncertainty')")
     sim.add_argument("--seed", type=_seed, default=0, help="seed of the friction perturbation")
     sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning; default: gains "
                                      "derived from the scenario's crane (pole placement, printed)")
@@ -104,6 +115,9 @@ def _parser() -> argparse.ArgumentParser:
                           "does not know the load)")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
+    sim.add_argument("--check", action="store_true",
+                     help="exit 3 when the run collides or does not come to rest (the verdict line says why)")
+    sim.add_argument("--json", metavar="FILE", help="also write the run's full metrics to FILE (.json)")
     sim.add_argument("--meshcat", action="store_true",
                      help="watch the run live in Meshcat: waits for a browser, runs at --realtime-rate, "
                           "then keeps serving the recorded replay until Ctrl-C")
@@ -112,12 +126,25 @@ def _parser() -> argparse.ArgumentParser:
                      help="with --meshcat: simulated seconds per wall-clock second (default 1)")
     sim.set_defaults(handler="drake_crane.commands.simulate:run_simulate")
 
+    export = sub.add_parser("export", help="a plan as a reference table for a controller (.csv, .json, .mat)")
+    export.add_argument("plan", help="plan file (.npz) from 'drake-crane plan'")
+    export.add_argument("-o", "--output", required=True,
+                        help="table to write; the suffix picks the format: .csv (one header line), .json, "
+                             ".mat (MATLAB)")
+    export.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
+                        help="samples per second, from t = 0 through the plan's end T (default 1000)")
+    export.add_argument("--payload-mass", type=float, default=None, metavar="M",
+                        help="feedforward forces for a payload of M kg (default: the plan's)")
+    export.set_defaults(handler="drake_crane.commands.export:run_export")
+
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "
                                        "worst runs")
     view.add_argument("plan", metavar="PLAN_OR_STUDY_DIR",
                       help="plan file (.npz), or a study folder: its worst sweep runs, re-simulated, beside "
                            "its nominal runs")
-    view.add_argument("simulations", nargs="*", help="simulation files (.npz) to replay beside the plan")
+    view.add_argument("simulations", nargs="*", metavar="FILE",
+                      help="more plan files (e.g. the CM, SM and NFM plans of 'run') and simulation files "
+                           "(.npz) of the same scenario, to replay together")
     view.add_argument("--html", help="write a self-contained HTML replay here instead of serving")
     view.add_argument("--port", type=int, default=None, help="Meshcat port (default: first free from 7000)")
     view.add_argument("--side-by-side", action="store_true",
