@@ -1,0 +1,236 @@
+"""Complete reachability check of the payload workspace at the safety margin (before any RRT*).
+
+The initial guess moves the payload with its rope *hanging*: a payload point p is free when p
+and the vertical rope segment above it, up to the trolley plane z = 0, clear every box by the
+margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test). That free set
+is **closed upwards**: the rope of a higher payload is a part of the rope of a lower one, so
+a free point stays free when it is hoisted. Every free point therefore reaches the top slice
+z = -L_min (the shortest rope) straight up, and a path exists between start and goal if and
+only if one exists *in that slice*: the 3-D question is a 2-D one, exactly.
+
+In the slice each box is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z is
+the vertical gap between the box and the rope [z_top, 0] (a box under the hoisted payload
+only counts if it is within the margin of it). The slice is covered by a grid of
+``resolution`` (default 1 mm); the clearance is 1-Lipschitz in (x, y), so a cell can hold a
+free point only if its centre's clearance is at least margin - r (r = half the cell
+diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
+joined with 8-connectivity, which any continuous path respects: if start and goal fall in
+different components, no collision-free hanging-rope path exists at that margin (a
+certificate, no false "no path"). Passages within r of twice the margin are the grid's
+undecided band: they count as open here, and the guess stage then reports a failed search
+instead. The **conservative** grid (centre clearance >= margin + r) gives the converse: a
+chain of its cells is a path that certainly clears the margin (segments between neighbouring
+centres stay in the two cells).
+
+Units: m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from ..errors import PlanningFailed
+from ..scenario import Scenario
+
+RESOLUTION = 0.001  # grid cell [m] of the check (the undecided band is +-0.7 mm of clearance)
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+@dataclass
+class Slice:
+    """The top slice z = -L_min of the hanging-rope workspace on a grid."""
+
+    x: np.ndarray  # (nx,) cell centres [m]
+    y: np.ndarray  # (ny,) cell centres [m]
+    z_top: float  # payload height of the slice [m]
+    clearance: np.ndarray  # (nboxes, nx, ny) clearance of each box at the centres [m]
+    half_diagonal: float  # r [m]
+    names: list[str]  # obstacle names (boxes without a name: "obstacle k")
+
+    def free(self, margin: float, optimistic: bool = True) -> np.ndarray:
+        """Cells that may hold (optimistic) or only hold (conservative) free points."""
+        best = self.clearance.min(axis=0) if len(self.clearance) else np.full((len(self.x), len(self.y)), np.inf)
+        return best >= margin - self.half_diagonal if optimistic else best >= margin + self.half_diagonal
+
+    def cell(self, p) -> tuple[int, int]:
+        """Index of the cell that contains the payload's (x, y)."""
+        hx, hy = self.x[1] - self.x[0] if len(self.x) > 1 else 1.0, self.y[1] - self.y[0] if len(self.y) > 1 else 1.0
+        i = int(np.clip(math.floor((p[0] - self.x[0]) / hx + 0.5), 0, len(self.x) - 1))
+        j = int(np.clip(math.floor((p[1] - self.y[0]) / hy + 0.5), 0, len(self.y) - 1))
+        return i, j
+
+
+@dataclass
+class Reachability:
+    """The check's verdict and what the messages need."""
+
+    reachable: bool
+    margin: float  # [m]
+    resolution: float  # [m]
+    closing: list[str]  # what closes the way (empty if reachable)
+    largest_margin: float  # the largest margin with a certain path (conservative grid) [m]
+
+    def describe(self) -> str:
+        """One line for the progress output."""
+        verdict = "a" if self.reachable else "no"
+        return (f"reachability: {verdict} hanging-rope payload path at the {self.margin * 1000:g} mm margin "
+                f"(complete check, {self.resolution * 1000:g} mm grid)")
+
+
+def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
+    """Per-box clearance of the hoisted payload and its rope on the grid of the top slice."""
+    lim = scenario.limits
+    z_top = -float(lim.rope_length[0])
+    axes = []
+    for lo, hi in (lim.trolley_x, lim.trolley_y):
+        n = max(1, int(math.ceil((hi - lo) / resolution - 1e-9)))
+        h = (hi - lo) / n
+        axes.append((lo + h * (np.arange(n) + 0.5), h))
+    (x, hx), (y, hy) = axes
+    rows = []
+    names = []
+    for k, box in enumerate(scenario.obstacles):
+        dx = np.maximum(0.0, np.maximum(box.x[0] - x, x - box.x[1]))
+        dy = np.maximum(0.0, np.maximum(box.y[0] - y, y - box.y[1]))
+        gz = max(0.0, box.z[0], z_top - box.z[1])  # vertical gap to the rope [z_top, 0]
+        rows.append(np.sqrt(np.add.outer(dx * dx + gz * gz, dy * dy)))
+        names.append(box.name or f"obstacle {k}")
+    clearance = np.array(rows) if rows else np.zeros((0, len(x), len(y)))
+    return Slice(x=x, y=y, z_top=z_top, clearance=clearance, half_diagonal=0.5 * math.hypot(hx, hy),
+                 names=names)
+
+
+def _connected(sl: Slice, free: np.ndarray, a, b) -> bool:
+    labels, _ = ndimage.label(free, structure=_EIGHT)
+    la, lb = labels[sl.cell(a)], labels[sl.cell(b)]
+    return bool(la != 0 and la == lb)
+
+
+def _largest(sl: Slice, scenario: Scenario, optimistic: bool, hi: float, tol: float = 1e-4) -> float:
+    """Largest margin in [0, hi] at which start and goal connect (bisection; 0 if none)."""
+    lo = 0.0
+    if not _connected(sl, sl.free(lo, optimistic), scenario.start, scenario.goal):
+        return 0.0
+    if _connected(sl, sl.free(hi, optimistic), scenario.start, scenario.goal):
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if _connected(sl, sl.free(mid, optimistic), scenario.start, scenario.goal):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _closing(sl: Slice, scenario: Scenario, margin: float, free: np.ndarray, labels: np.ndarray) -> list[str]:
+    """The obstacle pairs (or obstacle and workspace bound) that border both the start's and the
+    goal's component and leave less than the rope and payload need, cheapest to open first."""
+    lim = scenario.limits
+    r = sl.half_diagonal
+    near = 2.0 * r + 1e-12
+    sides = []  # per component: the elements that border it
+    for p in (scenario.start, scenario.goal):
+        comp = labels == labels[sl.cell(p)]
+        edge = comp & ~ndimage.binary_erosion(comp, structure=_EIGHT, border_value=0)
+        border = {k for k in range(len(sl.names)) if np.any(edge & (sl.clearance[k] - margin <= near))}
+        for name, axis, side in (("x_min", 0, 0), ("x_max", 0, -1), ("y_min", 1, 0), ("y_max", 1, -1)):
+            strip = np.zeros_like(comp)
+            index = [slice(None), slice(None)]
+            index[axis] = side
+            strip[tuple(index)] = True
+            if np.any(comp & strip):
+                border.add(name)
+        sides.append(border)
+    shared = sides[0] & sides[1] or sides[0]
+    boxes = scenario.obstacles
+    bound = {"x_min": (0, lim.trolley_x[0], "limits.trolley_x"), "x_max": (0, lim.trolley_x[1], "limits.trolley_x"),
+             "y_min": (1, lim.trolley_y[0], "limits.trolley_y"), "y_max": (1, lim.trolley_y[1], "limits.trolley_y")}
+
+    def reach(k: int) -> float:  # horizontal clearance a box needs at the slice
+        b = boxes[k]
+        gz = max(0.0, b.z[0], sl.z_top - b.z[1])
+        return math.sqrt(max(0.0, margin * margin - gz * gz))
+
+    found = []
+    items = sorted(shared, key=str)
+    for i, a in enumerate(items):
+        for b in items[i + 1:]:
+            if isinstance(a, str) and isinstance(b, str):
+                continue
+            if isinstance(a, str):
+                a, b = b, a
+            A = boxes[a]
+            if isinstance(b, str):
+                axis, value, field = bound[b]
+                span = (A.x, A.y)[axis]
+                gap = max(0.0, span[0] - value) if b.endswith("min") else max(0.0, value - span[1])
+                need = reach(a)
+                what = (f"{sl.names[a]} and the workspace bound {b[0]} = {value:g} m ({field}) leave "
+                        f"{gap * 1000:.1f} mm")
+            else:
+                B = boxes[b]
+                dx = max(0.0, A.x[0] - B.x[1], B.x[0] - A.x[1])
+                dy = max(0.0, A.y[0] - B.y[1], B.y[0] - A.y[1])
+                gap = math.hypot(dx, dy)
+                need = reach(a) + reach(b)
+                what = f"{sl.names[a]} and {sl.names[b]} leave a {gap * 1000:.1f} mm gap"
+            if gap < need:
+                found.append((gap <= 0.0, need - gap, f"{what} where the hanging rope and payload need "
+                                                      f"{need * 1000:.1f} mm at the {margin * 1000:g} mm margin"))
+    # Gaps first, cheapest to open first; obstacles that touch (a wall built against the
+    # bound) only if nothing else closes the way.
+    found.sort()
+    return [text for shut, _, text in found if not shut] or [text for _, _, text in found]
+
+
+def check_reachability(scenario: Scenario, resolution: float = RESOLUTION,
+                       margin: float | None = None) -> Reachability:
+    """Whether a hanging-rope payload path from start to goal exists at ``margin`` (default the
+    scenario's safety margin) [m]; complete to the grid's ``resolution`` (see the module)."""
+    margin = float(scenario.planner.safety_margin if margin is None else margin)
+    sl = top_slice(scenario, resolution)
+    free = sl.free(margin)
+    labels, _ = ndimage.label(free, structure=_EIGHT)
+    ls, lg = labels[sl.cell(scenario.start)], labels[sl.cell(scenario.goal)]
+    reachable = bool(ls != 0 and ls == lg)
+    closing = [] if reachable else _closing(sl, scenario, margin, free, labels)
+    largest = 0.0 if reachable else _largest(sl, scenario, False, margin)
+    return Reachability(reachable=reachable, margin=margin, resolution=resolution, closing=closing,
+                        largest_margin=largest)
+
+
+def widest_way(scenario: Scenario, resolution: float = RESOLUTION) -> float:
+    """The largest clearance [m] a hanging-rope path from start to goal can keep everywhere
+    (optimistic grid, to the resolution): what the narrowest passage on the best way leaves."""
+    sl = top_slice(scenario, resolution)
+    top = float(np.max(sl.clearance.min(axis=0))) if len(sl.names) else 1.0
+    return _largest(sl, scenario, True, top)
+
+
+def no_path_message(result: Reachability) -> str:
+    """The "no path" answer: what closes the way, the gap against the margin, what to change."""
+    m = result.margin * 1000
+    parts = [f"no collision-free payload path exists at safety_margin {m:g} mm, found before the "
+             f"initial guess (complete check of the hanging-rope workspace on a "
+             f"{result.resolution * 1000:g} mm grid; solver status: not started)"]
+    if result.closing:
+        parts.append("the way from the start to the goal is closed where " + "; and where ".join(result.closing[:3]))
+    if result.largest_margin > 0:
+        parts.append(f"widen the gap, move an obstacle, or lower planner.safety_margin to "
+                     f"{math.floor(result.largest_margin * 1e4) / 10:g} mm or less (a path exists there)")
+    else:
+        parts.append("widen the gap or move an obstacle (no margin opens it)")
+    return ": ".join(parts[:2]) + "; " + "; ".join(parts[2:]) if len(parts) > 2 else ": ".join(parts)
+
+
+def require_path(scenario: Scenario, resolution: float = RESOLUTION) -> Reachability:
+    """:func:`check_reachability`, raising :class:`PlanningFailed` with :func:`no_path_message`
+    when no path exists."""
+    result = check_reachability(scenario, resolution)
+    if not result.reachable:
+        raise PlanningFailed(no_path_message(result))
+    return result
