@@ -64,10 +64,10 @@ class PlanningStarted(AssertionError):
 def no_planning(monkeypatch):
     """Make the RRT* guess and every NLP solve raise: the test proves that a rejection comes
     before any planning (instead of a wall-clock bound, which a loaded machine breaks)."""
-    from drake_crane.planning import planner, problem
+    from drake_crane.planning import guess_stage, problem
 
     def started(*args, **kwargs):
         raise PlanningStarted("the expensive planning path was entered")
 
-    monkeypatch.setattr(planner, "make_initial_guess", started)
+    monkeypatch.setattr(guess_stage, "make_initial_guess", started)
     monkeypatch.setattr(problem.TrajectoryProblem, "solve", started)

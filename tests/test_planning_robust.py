@@ -97,12 +97,12 @@ def test_friction_uncertainty_round_trips_through_the_plan_file(tmp_path, capsys
 
 
 def test_infeasible_band_exits_1_before_any_guess_or_solve(tmp_path, capsys, monkeypatch):
-    import drake_crane.planning.planner as planner
+    import drake_crane.planning.guess_stage as guess_stage
 
     def never(*_, **__):
         raise AssertionError("the initial guess must not be computed for an infeasible band")
 
-    monkeypatch.setattr(planner, "make_initial_guess", never)
+    monkeypatch.setattr(guess_stage, "make_initial_guess", never)
     for name in ("three_obstacles", "hoist_over"):
         out = tmp_path / f"{name}.npz"
         assert main(["plan", name, "-o", str(out), "--friction-uncertainty", "0.5"]) == 1

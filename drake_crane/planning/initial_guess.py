@@ -109,8 +109,11 @@ def _workspace(scenario: Scenario) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- RRT*
 def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, iterations: int = 4000,
-                  step: float = 0.05, payload_only: bool = False) -> np.ndarray:
-    """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded)."""
+                  step: float = 0.05, payload_only: bool = False, algorithm: str = "RRTstar") -> np.ndarray:
+    """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded).
+
+    ``algorithm`` names another OMPL geometric planner (the guess stage's retries use
+    ``"RRTConnect"``, which stops at its first path: narrow passages)."""
     import ompl.base as ob
     import ompl.geometric as og
     import ompl.util as ou
@@ -150,9 +153,10 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     ss.setStartAndGoalStates(s0, s1)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(0.002)
-    planner = og.RRTstar(si)
+    planner = getattr(og, algorithm)(si)
     planner.setRange(step)
-    planner.setGoalBias(0.05)
+    if hasattr(planner, "setGoalBias"):
+        planner.setGoalBias(0.05)
     ss.setPlanner(planner)
     count = [0]
 
@@ -162,7 +166,8 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
 
     ss.solve(ob.PlannerTerminationCondition(done))
     if not ss.haveExactSolutionPath():
-        raise GuessFailed(f"RRT* found no collision-free payload path in {iterations} iterations "
+        name = "RRT*" if algorithm == "RRTstar" else algorithm
+        raise GuessFailed(f"{name} found no collision-free payload path in {iterations} iterations "
                           f"(clearance {clearance * 1000:.0f} mm)")
     path = ss.getSolutionPath()
     pts = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
@@ -243,10 +248,13 @@ def smooth_path(waypoints: np.ndarray, spacing: float = 0.01, degree: int = 5) -
 # ---------------------------------------------------------------------------- duration
 def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_eps: float,
                      force_factor: float = 0.9, samples_per_second: int = 400,
-                     payload_only: bool = False, clearance: bool = True) -> dict:
+                     payload_only: bool = False, clearance: bool = True,
+                     clearance_slack: float = 0.004) -> dict:
     """Worst limit violations of a guess (<= 0 means satisfied), for choosing its duration.
 
-    ``clearance=False`` leaves out the (costly) obstacle clearance."""
+    ``clearance=False`` leaves out the (costly) obstacle clearance; the moving rope must clear
+    every box by the margin plus ``clearance_slack`` [m] (negative: a guess that may enter
+    the margin by that much, which the NLP then repairs)."""
     n = max(50, int(guess.T * samples_per_second))
     t = np.linspace(0.0, guess.T, n)
     d = guess.derivatives(t)
@@ -278,26 +286,34 @@ def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_
         else:
             dist, _ = segment_box_distance(trolley, payload, blo, bhi)
         clearance = min(clearance, float(np.min(dist)))
-    out["clearance"] = scenario.planner.safety_margin + 0.004 - clearance
+    out["clearance"] = scenario.planner.safety_margin + clearance_slack - clearance
     return out
+
+
+SPACINGS = (0.10, 0.07, 0.05, 0.035, 0.025, 0.015, 0.01)  # control-polygon spacings tried [m]
 
 
 def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
                        v_eps: float = DEFAULT_V_EPS, extra: float = 0.02,
                        rrt_iterations: int = 4000, progress=None,
-                       payload_only: bool = False) -> Guess:
+                       payload_only: bool = False, algorithm: str = "RRTstar",
+                       clearance_slack: float = 0.004, spacings: tuple[float, ...] = SPACINGS) -> Guess:
     """RRT* path -> shortcut -> quintic B-spline -> smallest admissible duration.
 
     ``payload_only`` ignores the rope in every clearance check (the formulation the paper
-    improves on; used to show that the rope matters).
+    improves on; used to show that the rope matters). ``algorithm``, ``extra`` [m],
+    ``rrt_iterations``, ``clearance_slack`` [m] (see :func:`guess_violations`) and
+    ``spacings`` [m] are what the guess stage's retries change (:mod:`.guess_stage`).
     """
     clearance = scenario.planner.safety_margin + extra
-    raw = rrt_star_path(scenario, seed, extra=extra, iterations=rrt_iterations, payload_only=payload_only)
+    raw = rrt_star_path(scenario, seed, extra=extra, iterations=rrt_iterations, payload_only=payload_only,
+                        algorithm=algorithm)
     waypoints = shortcut(scenario, raw, clearance, payload_only=payload_only)
     # The coarsest control polygon whose (hanging) curve keeps half of the extra clearance:
-    # coarser polygons round the corners more, so the guess needs less acceleration.
+    # coarser polygons round the corners more, so the guess needs less acceleration; finer
+    # ones keep the corners a tight passage needs.
     spline = None
-    for spacing in (0.10, 0.07, 0.05, 0.035, 0.025, 0.015, 0.01):
+    for spacing in spacings:
         spline = smooth_path(waypoints, spacing=spacing)
         curve = spline(np.linspace(0.0, 1.0, 2000))
         if np.min(hanging_clearance(scenario, curve, payload_only)) >= \
@@ -313,10 +329,11 @@ def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
         v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only,
                              clearance=False)
         if max(v.values()) <= 0.0 or T * growth > T_max:  # a pass, or the last grid point
-            v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only)
+            v = guess_violations(scenario, laws, guess, v_eps=v_eps, payload_only=payload_only,
+                                 clearance_slack=clearance_slack)
         if max(v.values()) <= 0.0:
             if progress:
-                progress(f"guess: RRT* {len(raw)} states -> {len(waypoints)} waypoints, "
+                progress(f"guess: {'RRT*' if algorithm == 'RRTstar' else algorithm} {len(raw)} states -> {len(waypoints)} waypoints, "
                          f"path {length:.3f} m, T = {T:.3f} s")
             return guess
         T *= growth

@@ -38,7 +38,8 @@ from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
 from .evaluator import PathEvaluator, PathSpec
-from .initial_guess import Guess, GuessFailed, make_initial_guess
+from .guess_stage import find_guess
+from .initial_guess import Guess, GuessFailed
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
 from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
 from .problem import TrajectoryProblem
@@ -211,9 +212,11 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     on top of :data:`COARSE_OPTIONS` and ``options``.
 
     ``progress`` receives one-line status messages (``None`` for silence). Raises
-    :class:`~drake_crane.planning.initial_guess.GuessFailed` when no initial guess exists and
-    :class:`~drake_crane.errors.PlanningFailed` when the limits are infeasible at the start or
-    goal or for the friction band (:func:`~drake_crane.planning.precheck.check_feasibility`);
+    :class:`~drake_crane.planning.initial_guess.GuessFailed` when a payload path exists but the
+    guess stage found no guess, and :class:`~drake_crane.errors.PlanningFailed` when no
+    hanging-rope payload path exists at the margin (:mod:`.reachability`) or the limits are
+    infeasible at the start or goal or for the friction band
+    (:func:`~drake_crane.planning.precheck.check_feasibility`);
     a failed optimization or re-check is reported through ``PlanResult.success``.
     """
     say = progress or (lambda *_: None)
@@ -226,7 +229,9 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     # goal knots (e.g. no force room for the dry friction): fail now, not after minutes.
     check_feasibility(scenario, laws, spec, v_eps)
     if guess is None:
-        guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say)
+        # No hanging-rope path at the margin: PlanningFailed now; else RRT* and, only if it
+        # fails, the retries (docs/PLANNING.md, "The guess stage").
+        guess = find_guess(scenario, laws, seed, v_eps=v_eps, progress=say)
     dt = scenario.planner.dt
     solves: list[dict] = []
     logs: list[str] = []

@@ -1,0 +1,95 @@
+"""The guess stage: a complete reachability check, then initial-guess attempts that adapt.
+
+1. :func:`~.reachability.require_path`: if no hanging-rope payload path exists at the safety
+   margin, :class:`~drake_crane.errors.PlanningFailed` now, naming what closes the way
+   (milliseconds; no RRT* runs).
+2. The first attempt is the guess the planner always made (:data:`FIRST`: RRT*, margin +
+   20 mm, 4000 iterations), so layouts it solves keep their guess, plan and time.
+3. Only if it fails (no path found, or no duration keeps the smoothed path inside the
+   limits), :data:`RETRIES` in order: OMPL's RRTConnect (bidirectional; on the narrow
+   layouts of tests/layouts.py it finds a path in 0.01-2 s where RRT* with 20,000
+   iterations often does not), a budget of 20,000 iterations, less extra clearance (10,
+   4, then 1 mm above the margin), finer control polygons (keeping the corners a tight
+   passage needs) and a guess that may enter the margin by up to 5 mm (the NLP starts from
+   it and repairs it; the dense re-check still decides success).
+4. If every attempt fails although a path exists, :class:`~.initial_guess.GuessFailed` says so
+   (different from the "no path" answer), with the widest way's clearance and each attempt.
+
+Units: m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..friction import DEFAULT_V_EPS, FrictionLaws
+from ..scenario import Scenario
+from .initial_guess import SPACINGS, Guess, GuessFailed, make_initial_guess
+from .reachability import RESOLUTION, require_path, widest_way
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One try of the initial guess."""
+
+    algorithm: str  # OMPL geometric planner
+    extra: float  # clearance above the margin the path search keeps [m]
+    iterations: int  # the search's budget
+    clearance_slack: float  # the smoothed guess's clearance above the margin (< 0: inside) [m]
+    spacings: tuple[float, ...] = SPACINGS  # control-polygon spacings tried [m]
+
+    def describe(self) -> str:
+        name = "RRT*" if self.algorithm == "RRTstar" else self.algorithm
+        return (f"{name}, {self.iterations} iterations, margin + {self.extra * 1000:g} mm, "
+                f"guess clearance margin {self.clearance_slack * 1000:+g} mm")
+
+
+FIRST = Attempt("RRTstar", 0.02, 4000, 0.004)
+_FINE = SPACINGS + (0.007, 0.005)
+RETRIES = (
+    Attempt("RRTConnect", 0.01, 20000, 0.002, _FINE),
+    Attempt("RRTConnect", 0.004, 20000, 0.0, _FINE),
+    Attempt("RRTConnect", 0.001, 20000, -0.005, _FINE),
+)
+
+
+def find_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *, v_eps: float = DEFAULT_V_EPS,
+               progress=None, retry: bool = True, complete_check: bool = True,
+               resolution: float = RESOLUTION) -> Guess:
+    """The initial guess of :func:`~.planner.plan_trajectory` (see the module).
+
+    ``retry=False`` makes only the first attempt and ``complete_check=False`` skips the
+    reachability check (both for tests that show what they do)."""
+    say = progress or (lambda *_: None)
+    if complete_check:
+        require_path(scenario, resolution)
+    failures = []
+    for k, attempt in enumerate((FIRST,) + (RETRIES if retry else ())):
+        try:
+            guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say, extra=attempt.extra,
+                                       rrt_iterations=attempt.iterations, algorithm=attempt.algorithm,
+                                       clearance_slack=attempt.clearance_slack, spacings=attempt.spacings)
+        except GuessFailed as e:
+            failures.append(f"{attempt.describe()}: {e}")
+            if retry and k < len(RETRIES):
+                say(f"guess attempt {k + 1} failed ({e}); retrying with {RETRIES[k].describe()}")
+            continue
+        if k:
+            say(f"guess attempt {k + 1} succeeded ({attempt.describe()})")
+        return guess
+    raise GuessFailed(search_failed_message(scenario, failures, complete_check, resolution))
+
+
+def search_failed_message(scenario: Scenario, failures: list[str], checked: bool,
+                          resolution: float = RESOLUTION) -> str:
+    """Why no guess: a path exists (the check said so) but every attempt failed; what to try."""
+    margin = scenario.planner.safety_margin
+    tried = "; ".join(f"({i + 1}) {f}" for i, f in enumerate(failures))
+    if not checked:
+        return f"every attempt failed: {tried}"
+    wide = widest_way(scenario, resolution)
+    return (f"a collision-free hanging-rope payload path exists at safety_margin {margin * 1000:g} mm "
+            f"(complete check, {resolution * 1000:g} mm grid; its narrowest passage leaves "
+            f"{wide * 1000:.1f} mm of clearance, {(wide - margin) * 1000:.1f} mm beyond the margin), but the "
+            f"search found no usable guess: {tried}; try another --seed, widen the narrowest passage or "
+            f"lower planner.safety_margin")
