@@ -22,7 +22,7 @@ from drake_crane.planning import guess_stage, plan_trajectory
 from drake_crane.planning.initial_guess import GuessFailed, hanging_clearance, make_initial_guess
 from drake_crane.planning.reachability import check_reachability, no_path_message, require_path
 from drake_crane.scenario import Box, load_scenario
-from layouts import LAYOUTS, beams, pocket, slot, write
+from layouts import LAYOUTS, pocket, slot, write
 
 MARGIN = 0.01  # the shared scenarios' safety margin [m]
 

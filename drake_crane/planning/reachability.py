@@ -53,15 +53,13 @@ class Slice:
 
     def free(self, margin: float, optimistic: bool = True) -> np.ndarray:
         """Cells that may hold (optimistic) or only hold (conservative) free points."""
-        best = self.clearance.min(axis=0) if len(self.clearance) else np.full((len(self.x), len(self.y)), np.inf)
+        shape = (len(self.x), len(self.y))
+        best = self.clearance.min(axis=0) if len(self.clearance) else np.full(shape, np.inf)
         return best >= margin - self.half_diagonal if optimistic else best >= margin + self.half_diagonal
 
     def cell(self, p) -> tuple[int, int]:
-        """Index of the cell that contains the payload's (x, y)."""
-        hx, hy = self.x[1] - self.x[0] if len(self.x) > 1 else 1.0, self.y[1] - self.y[0] if len(self.y) > 1 else 1.0
-        i = int(np.clip(math.floor((p[0] - self.x[0]) / hx + 0.5), 0, len(self.x) - 1))
-        j = int(np.clip(math.floor((p[1] - self.y[0]) / hy + 0.5), 0, len(self.y) - 1))
-        return i, j
+        """Index of the cell whose centre is nearest the payload's (x, y)."""
+        return int(np.argmin(np.abs(self.x - p[0]))), int(np.argmin(np.abs(self.y - p[1])))
 
 
 @dataclass
@@ -126,7 +124,7 @@ def _largest(sl: Slice, scenario: Scenario, optimistic: bool, hi: float, tol: fl
     return lo
 
 
-def _closing(sl: Slice, scenario: Scenario, margin: float, free: np.ndarray, labels: np.ndarray) -> list[str]:
+def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -> list[str]:
     """The obstacle pairs (or obstacle and workspace bound) that border both the start's and the
     goal's component and leave less than the rope and payload need, cheapest to open first."""
     lim = scenario.limits
@@ -147,8 +145,9 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, free: np.ndarray, lab
         sides.append(border)
     shared = sides[0] & sides[1] or sides[0]
     boxes = scenario.obstacles
-    bound = {"x_min": (0, lim.trolley_x[0], "limits.trolley_x"), "x_max": (0, lim.trolley_x[1], "limits.trolley_x"),
-             "y_min": (1, lim.trolley_y[0], "limits.trolley_y"), "y_max": (1, lim.trolley_y[1], "limits.trolley_y")}
+    bound = {f"{a}_{end}": (axis, values[k], f"limits.trolley_{a}")
+             for axis, (a, values) in enumerate((("x", lim.trolley_x), ("y", lim.trolley_y)))
+             for k, end in enumerate(("min", "max"))}
 
     def reach(k: int) -> float:  # horizontal clearance a box needs at the slice
         b = boxes[k]
@@ -179,8 +178,8 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, free: np.ndarray, lab
                 need = reach(a) + reach(b)
                 what = f"{sl.names[a]} and {sl.names[b]} leave a {gap * 1000:.1f} mm gap"
             if gap < need:
-                found.append((gap <= 0.0, need - gap, f"{what} where the hanging rope and payload need "
-                                                      f"{need * 1000:.1f} mm at the {margin * 1000:g} mm margin"))
+                found.append((gap <= 0.0, need - gap, f"{what} where the hanging rope and payload "
+                                                      f"need {need * 1000:.1f} mm at the {margin * 1000:g} mm margin"))
     # Gaps first, cheapest to open first; obstacles that touch (a wall built against the
     # bound) only if nothing else closes the way.
     found.sort()
@@ -197,7 +196,7 @@ def check_reachability(scenario: Scenario, resolution: float = RESOLUTION,
     labels, _ = ndimage.label(free, structure=_EIGHT)
     ls, lg = labels[sl.cell(scenario.start)], labels[sl.cell(scenario.goal)]
     reachable = bool(ls != 0 and ls == lg)
-    closing = [] if reachable else _closing(sl, scenario, margin, free, labels)
+    closing = [] if reachable else _closing(sl, scenario, margin, labels)
     largest = 0.0 if reachable else _largest(sl, scenario, False, margin)
     return Reachability(reachable=reachable, margin=margin, resolution=resolution, closing=closing,
                         largest_margin=largest)
