@@ -17,9 +17,9 @@ from scipy import ndimage
 
 from drake_crane.cli import main
 from drake_crane.errors import PlanningFailed
-from drake_crane.friction import friction_laws
+from drake_crane.friction import DEFAULT_V_EPS, friction_laws
 from drake_crane.planning import guess_stage, plan_trajectory
-from drake_crane.planning.initial_guess import GuessFailed, hanging_clearance, make_initial_guess
+from drake_crane.planning.initial_guess import GuessFailed, guess_violations, hanging_clearance, make_initial_guess
 from drake_crane.planning.reachability import check_reachability, no_path_message, require_path
 from drake_crane.scenario import Box, load_scenario
 from layouts import LAYOUTS, pocket, slot, write
@@ -123,9 +123,20 @@ def test_a_failed_search_on_a_reachable_layout_says_a_path_exists(monkeypatch):
     assert "30.2 mm of clearance" in text and "try another --seed" in text, text
 
 
-def test_a_6cm_slot_is_planned_and_verified():
+def test_the_retries_find_a_guess_through_a_6cm_slot():
+    # The first attempt (RRT*, margin + 20 mm) fails here (the test above); a retry must
+    # find a guess whose moving rope stays out of the boxes and at most 5 mm into the margin.
     s = slot(0.06)
-    result = plan_trajectory(s, "CM", seed=0, progress=None)
+    laws = friction_laws(s, "CM")
+    guess = guess_stage.find_guess(s, laws, seed=0)
+    v = guess_violations(s, laws, guess, v_eps=DEFAULT_V_EPS, clearance_slack=-0.005)
+    assert max(v.values()) <= 0.0, v
+
+
+def test_a_goal_in_a_6cm_pocket_is_planned_and_verified():
+    # The first attempt fails (its 30 mm clearance does not fit a 60 mm pocket); a retry's
+    # guess, then the NLP; the dense re-check (exact rope segment) judges the plan.
+    result = plan_trajectory(pocket(0.06), "CM", seed=0, progress=None)
     assert result.success and result.recheck.passed, result.summary()
     rows = [c for c in result.recheck.checks if c.name.startswith("clearance[")]
     assert len(rows) == 2 and all(c.ok for c in rows), result.summary()

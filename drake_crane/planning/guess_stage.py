@@ -12,6 +12,8 @@
    4, then 1 mm above the margin), finer control polygons (keeping the corners a tight
    passage needs) and a guess that may enter the margin by up to 5 mm (the NLP starts from
    it and repairs it; the dense re-check still decides success).
+   An attempt whose search clearance (margin + extra) the check proves closes the way is
+   skipped (one more labelling of the check's grid, about 10 ms).
 4. If every attempt fails although a path exists, :class:`~.initial_guess.GuessFailed` says so
    (different from the "no path" answer), with the widest way's clearance and each attempt.
 
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 from ..friction import DEFAULT_V_EPS, FrictionLaws
 from ..scenario import Scenario
 from .initial_guess import SPACINGS, Guess, GuessFailed, make_initial_guess
-from .reachability import RESOLUTION, require_path, widest_way
+from .reachability import RESOLUTION, may_connect, require_path, top_slice, widest_way
 
 
 @dataclass(frozen=True)
@@ -61,18 +63,26 @@ def find_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *, v_eps: 
     ``retry=False`` makes only the first attempt and ``complete_check=False`` skips the
     reachability check (both for tests that show what they do)."""
     say = progress or (lambda *_: None)
+    sl = None
     if complete_check:
-        require_path(scenario, resolution)
+        sl = top_slice(scenario, resolution)
+        require_path(scenario, resolution, sl)
     failures = []
+    margin = scenario.planner.safety_margin
     for k, attempt in enumerate((FIRST,) + (RETRIES if retry else ())):
+        if sl is not None and not may_connect(sl, scenario, margin + attempt.extra):
+            # The check proves this search's clearance closes the way: skip it.
+            failures.append(f"{attempt.describe()}: skipped, no hanging-rope path keeps "
+                            f"margin + {attempt.extra * 1000:g} mm (complete check)")
+            say(f"guess attempt {k + 1} skipped: {failures[-1]}")
+            continue
         try:
             guess = make_initial_guess(scenario, laws, seed, v_eps=v_eps, progress=say, extra=attempt.extra,
                                        rrt_iterations=attempt.iterations, algorithm=attempt.algorithm,
                                        clearance_slack=attempt.clearance_slack, spacings=attempt.spacings)
         except GuessFailed as e:
             failures.append(f"{attempt.describe()}: {e}")
-            if retry and k < len(RETRIES):
-                say(f"guess attempt {k + 1} failed ({e}); retrying with {RETRIES[k].describe()}")
+            say(f"guess attempt {k + 1} ({attempt.describe()}) failed: {e}")
             continue
         if k:
             say(f"guess attempt {k + 1} succeeded ({attempt.describe()})")

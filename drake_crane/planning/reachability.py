@@ -108,6 +108,12 @@ def _connected(sl: Slice, free: np.ndarray, a, b) -> bool:
     return bool(la != 0 and la == lb)
 
 
+def may_connect(sl: Slice, scenario: Scenario, clearance: float) -> bool:
+    """False only if no hanging-rope path from start to goal keeps ``clearance`` [m] (the
+    optimistic grid; a search at that clearance cannot succeed). About 10 ms."""
+    return _connected(sl, sl.free(clearance), scenario.start, scenario.goal)
+
+
 def _largest(sl: Slice, scenario: Scenario, optimistic: bool, hi: float, tol: float = 1e-4) -> float:
     """Largest margin in [0, hi] at which start and goal connect (bisection; 0 if none)."""
     lo = 0.0
@@ -187,11 +193,12 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
 
 
 def check_reachability(scenario: Scenario, resolution: float = RESOLUTION,
-                       margin: float | None = None) -> Reachability:
+                       margin: float | None = None, sl: Slice | None = None) -> Reachability:
     """Whether a hanging-rope payload path from start to goal exists at ``margin`` (default the
-    scenario's safety margin) [m]; complete to the grid's ``resolution`` (see the module)."""
+    scenario's safety margin) [m]; complete to the grid's ``resolution`` (see the module).
+    ``sl``: the :func:`top_slice` of ``scenario`` at ``resolution``, if already computed."""
     margin = float(scenario.planner.safety_margin if margin is None else margin)
-    sl = top_slice(scenario, resolution)
+    sl = top_slice(scenario, resolution) if sl is None else sl
     free = sl.free(margin)
     labels, _ = ndimage.label(free, structure=_EIGHT)
     ls, lg = labels[sl.cell(scenario.start)], labels[sl.cell(scenario.goal)]
@@ -226,10 +233,10 @@ def no_path_message(result: Reachability) -> str:
     return ": ".join(parts[:2]) + "; " + "; ".join(parts[2:]) if len(parts) > 2 else ": ".join(parts)
 
 
-def require_path(scenario: Scenario, resolution: float = RESOLUTION) -> Reachability:
+def require_path(scenario: Scenario, resolution: float = RESOLUTION, sl: Slice | None = None) -> Reachability:
     """:func:`check_reachability`, raising :class:`PlanningFailed` with :func:`no_path_message`
     when no path exists."""
-    result = check_reachability(scenario, resolution)
+    result = check_reachability(scenario, resolution, sl=sl)
     if not result.reachable:
         raise PlanningFailed(no_path_message(result))
     return result
