@@ -22,7 +22,7 @@ from drake_crane.planning import guess_stage, plan_trajectory
 from drake_crane.planning.initial_guess import GuessFailed, guess_violations, hanging_clearance, make_initial_guess
 from drake_crane.planning.reachability import check_reachability, no_path_message, require_path
 from drake_crane.scenario import Box, load_scenario
-from layouts import LAYOUTS, pocket, slot, write
+from layouts import LAYOUTS, beams, pocket, slot, write
 
 MARGIN = 0.01  # the shared scenarios' safety margin [m]
 
@@ -76,17 +76,25 @@ def _voxel_flood_connected(scenario, h: float = 0.01) -> bool:
     return bool(a and a == b)
 
 
-@given(st.lists(st.tuples(st.floats(0.12, 0.38), st.floats(0.0, 0.6), st.floats(0.01, 0.10),
-                          st.floats(0.05, 0.4), st.floats(-0.45, -0.10)), min_size=1, max_size=5))
-def test_no_path_is_said_only_where_a_3d_voxel_flood_finds_none(walls):
-    # Random walls between start and goal, tall or low; whenever the 3-D conservative flood
-    # fill connects start and goal, the check must not answer "no path".
+@given(st.floats(-0.45, -0.10), st.lists(st.tuples(st.floats(0.12, 0.38), st.floats(0.0, 0.6), st.floats(0.01, 0.10),
+                                                   st.floats(0.05, 0.4), st.floats(-0.45, -0.10)), max_size=4))
+def test_no_path_is_said_only_where_a_3d_voxel_flood_finds_none(top, walls):
+    # A wall across the whole cell of random height (hoistable or not) and random walls, tall
+    # or low; whenever the 3-D conservative flood fill connects start and goal, the check
+    # must not answer "no path".
     s = load_scenario("hoist_over")
-    boxes = [Box(name=f"w{k}", x=[x, x + t], y=[y, min(0.6, y + w)], z=[-0.75, top])
-             for k, (x, y, t, w, top) in enumerate(walls)]
+    boxes = [Box(name="across", x=[0.24, 0.27], y=[0.0, 0.6], z=[-0.75, top])]
+    boxes += [Box(name=f"w{k}", x=[x, x + t], y=[y, min(0.6, y + w)], z=[-0.75, top])
+              for k, (x, y, t, w, top) in enumerate(walls)]
     s = dataclasses.replace(s, obstacles=boxes, start=[0.05, 0.30, -0.30], goal=[0.45, 0.30, -0.30])
     if _voxel_flood_connected(s):
         assert check_reachability(s).reachable
+
+
+def test_low_walls_are_hoisted_over_and_hanging_beams_are_not():
+    assert check_reachability(load_scenario("hoist_over")).reachable  # its wall's top is 0.21 m below
+    assert check_reachability(beams(0.06)).reachable  # over the low wall, between the beams
+    assert not check_reachability(beams(0.015)).reachable  # the rope cannot pass through a beam
 
 
 def test_no_path_slot_exits_1_at_once_and_writes_nothing(tmp_path, capsys, no_planning):
