@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 from ..friction import DEFAULT_V_EPS, FrictionLaws
 from ..scenario import Scenario
-from .initial_guess import SPACINGS, Guess, GuessFailed, make_initial_guess
+from .initial_guess import SPACINGS, Guess, GuessFailed, make_initial_guess, planner_name
 from .reachability import RESOLUTION, may_connect, require_path, top_slice, widest_way
 
 
@@ -41,8 +41,7 @@ class Attempt:
     spacings: tuple[float, ...] = SPACINGS  # control-polygon spacings tried [m]
 
     def describe(self) -> str:
-        name = "RRT*" if self.algorithm == "RRTstar" else self.algorithm
-        return (f"{name}, {self.iterations} iterations, margin + {self.extra * 1000:g} mm, "
+        return (f"{planner_name(self.algorithm)}, {self.iterations} iterations, margin + {self.extra * 1000:g} mm, "
                 f"guess clearance margin {self.clearance_slack * 1000:+g} mm")
 
 

@@ -108,6 +108,11 @@ def _workspace(scenario: Scenario) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- RRT*
+def planner_name(algorithm: str) -> str:
+    """How messages name an OMPL planner ("RRT*" for ``RRTstar``)."""
+    return "RRT*" if algorithm == "RRTstar" else algorithm
+
+
 def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, iterations: int = 4000,
                   step: float = 0.05, payload_only: bool = False, algorithm: str = "RRTstar") -> np.ndarray:
     """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded).
@@ -166,8 +171,7 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
 
     ss.solve(ob.PlannerTerminationCondition(done))
     if not ss.haveExactSolutionPath():
-        name = "RRT*" if algorithm == "RRTstar" else algorithm
-        raise GuessFailed(f"{name} found no collision-free payload path in {iterations} iterations "
+        raise GuessFailed(f"{planner_name(algorithm)} found no collision-free payload path in {iterations} iterations "
                           f"(clearance {clearance * 1000:.0f} mm)")
     path = ss.getSolutionPath()
     pts = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
@@ -333,10 +337,10 @@ def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
                                  clearance_slack=clearance_slack)
         if max(v.values()) <= 0.0:
             if progress:
-                progress(f"guess: {'RRT*' if algorithm == 'RRTstar' else algorithm} {len(raw)} states -> {len(waypoints)} waypoints, "
-                         f"path {length:.3f} m, T = {T:.3f} s")
+                progress(f"guess: {planner_name(algorithm)} {len(raw)} states -> {len(waypoints)} "
+                         f"waypoints, path {length:.3f} m, T = {T:.3f} s")
             return guess
         T *= growth
     worst = {k: round(x, 4) for k, x in v.items() if x > 0}
-    raise GuessFailed(f"no duration up to {T_max:.0f} s makes the smoothed RRT* path respect the "
+    raise GuessFailed(f"no duration up to {T_max:.0f} s makes the smoothed {planner_name(algorithm)} path respect the "
                       f"limits (violations at the longest: {worst})")
