@@ -184,7 +184,7 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
                 need = reach(a) + reach(b)
                 what = f"{sl.names[a]} and {sl.names[b]} leave a {gap * 1000:.1f} mm gap"
             if gap < need:
-                found.append((gap <= 0.0, need - gap, f"{what} where the hanging rope and payload "
+                found.append((gap <= 0.0, need - gap, f"{what}, where the hanging rope and payload "
                                                       f"need {need * 1000:.1f} mm at the {margin * 1000:g} mm margin"))
     # Gaps first, cheapest to open first; obstacles that touch (a wall built against the
     # bound) only if nothing else closes the way.
@@ -224,7 +224,7 @@ def no_path_message(result: Reachability) -> str:
              f"initial guess (complete check of the hanging-rope workspace on a "
              f"{result.resolution * 1000:g} mm grid; solver status: not started)"]
     if result.closing:
-        parts.append("the way from the start to the goal is closed where " + "; and where ".join(result.closing[:3]))
+        parts.append("the way from the start to the goal is closed: " + "; ".join(result.closing[:3]))
     if result.largest_margin > 0:
         parts.append(f"widen the gap, move an obstacle, or lower planner.safety_margin to "
                      f"{math.floor(result.largest_margin * 1e4) / 10:g} mm or less (a path exists there)")
