@@ -6,12 +6,13 @@
 2. The first attempt is the guess the planner always made (:data:`FIRST`: RRT*, margin +
    20 mm, 4000 iterations), so layouts it solves keep their guess, plan and time.
 3. Only if it fails (no path found, or no duration keeps the smoothed path inside the
-   limits), :data:`RETRIES` in order: OMPL's RRTConnect (bidirectional; on the narrow
-   layouts of tests/layouts.py it finds a path in 0.01-2 s where RRT* with 20,000
-   iterations often does not), a budget of 20,000 iterations, less extra clearance (10,
-   4, then 1 mm above the margin), finer control polygons (keeping the corners a tight
-   passage needs) and a guess that may enter the margin by up to 5 mm (the NLP starts from
-   it and repairs it; the dense re-check still decides success).
+   limits), :data:`RETRIES` in order: OMPL's RRTConnect (bidirectional, stops at its first
+   path; on the layouts of tests/layouts.py, seeds 0-2, it found a path at margin + 4 mm in
+   0.01-2.1 s, where RRT* with the same 20,000 iterations took 96-138 s on the 4 cm slot), a
+   budget of 20,000 iterations, less extra clearance (10, 4, then 1 mm above the margin),
+   finer control polygons (keeping the corners a tight passage needs) and a guess that may
+   enter the margin by up to 5 mm (the NLP starts from it and repairs it; the dense
+   re-check still decides success).
    An attempt whose search clearance (margin + extra) the check proves closes the way is
    skipped (one more labelling of the check's grid, about 10 ms).
 4. If every attempt fails although a path exists, :class:`~.initial_guess.GuessFailed` says so
