@@ -199,7 +199,9 @@ def test_no_path_exits_1(tmp_path, capsys):
     path.write_text(edit("rope_length: [0.15, 0.70]", "rope_length: [0.50, 0.70]",
                          builtin_path("hoist_over").read_text()))
     rc, _, err = run_cli(["plan", path, "-o", tmp_path / "p.npz", "--quiet"], capsys)
-    assert rc == 1 and "no initial guess" in err and "no collision-free payload path" in err
+    # The complete check answers before any RRT* (issue 22), naming the wall and the bounds.
+    assert rc == 1 and "no collision-free payload path exists at safety_margin 10 mm" in err, err
+    assert "wall and the workspace bound y" in err and "no margin opens it" in err, err
     assert files_in(tmp_path) == {"no_path.yaml"}
 
 
