@@ -113,9 +113,17 @@ def _workspace(scenario: Scenario) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- RRT*
+def planner_name(algorithm: str) -> str:
+    """How messages name an OMPL planner ("RRT*" for ``RRTstar``)."""
+    return "RRT*" if algorithm == "RRTstar" else algorithm
+
+
 def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, iterations: int = 4000,
-                  step: float = 0.05, payload_only: bool = False) -> np.ndarray:
-    """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded)."""
+                  step: float = 0.05, payload_only: bool = False, algorithm: str = "RRTstar") -> np.ndarray:
+    """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded).
+
+    ``algorithm`` names another OMPL geometric planner (the guess stage's retries use
+    ``"RRTConnect"``, which stops at its first path: narrow passages)."""
     import ompl.base as ob
     import ompl.geometric as og
     import ompl.util as ou
@@ -155,9 +163,10 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     ss.setStartAndGoalStates(s0, s1)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(0.002)
-    planner = og.RRTstar(si)
+    planner = getattr(og, algorithm)(si)
     planner.setRange(step)
-    planner.setGoalBias(0.05)
+    if hasattr(planner, "setGoalBias"):
+        planner.setGoalBias(0.05)
     ss.setPlanner(planner)
     count = [0]
 
@@ -167,7 +176,7 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
 
     ss.solve(ob.PlannerTerminationCondition(done))
     if not ss.haveExactSolutionPath():
-        raise GuessFailed(f"RRT* found no collision-free payload path in {iterations} iterations "
+        raise GuessFailed(f"{planner_name(algorithm)} found no collision-free payload path in {iterations} iterations "
                           f"(clearance {clearance * 1000:.0f} mm)")
     path = ss.getSolutionPath()
     pts = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
@@ -256,11 +265,13 @@ def smooth_path(waypoints: np.ndarray, spacing: float = 0.01, degree: int = 5,
 def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_eps: float,
                      force_factor: float = 0.9, samples_per_second: int = 400,
                      payload_only: bool = False, clearance: bool = True,
-                     masses: tuple[float, ...] | None = None) -> dict:
+                     masses: tuple[float, ...] | None = None, clearance_slack: float = 0.004) -> dict:
     """Worst limit violations of a guess (<= 0 means satisfied), for choosing its duration.
 
-    ``clearance=False`` leaves out the (costly) obstacle clearance; ``masses`` [kg] are the
-    payload masses the forces must hold for (default: the crane's)."""
+    ``clearance=False`` leaves out the (costly) obstacle clearance; the moving rope must clear
+    every box by the margin plus ``clearance_slack`` [m] (negative: a guess that may enter
+    the margin by that much, which the NLP then repairs); ``masses`` [kg] are the payload
+    masses the forces must hold for (default: the crane's)."""
     n = max(50, int(guess.T * samples_per_second))
     t = np.linspace(0.0, guess.T, n)
     d = guess.derivatives(t)
@@ -301,31 +312,40 @@ def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_
         else:
             dist, _ = segment_box_distance(trolley, payload, blo, bhi)
         clearance = min(clearance, float(np.min(dist)))
-    out["clearance"] = scenario.planner.safety_margin + 0.004 - clearance
+    out["clearance"] = scenario.planner.safety_margin + clearance_slack - clearance
     return out
+
+
+SPACINGS = (0.10, 0.07, 0.05, 0.035, 0.025, 0.015, 0.01)  # control-polygon spacings tried [m]
 
 
 def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
                        v_eps: float = DEFAULT_V_EPS, extra: float = 0.02,
                        rrt_iterations: int = 4000, progress=None,
-                       payload_only: bool = False, masses: tuple[float, ...] | None = None) -> Guess:
+                       payload_only: bool = False, masses: tuple[float, ...] | None = None,
+                       algorithm: str = "RRTstar", clearance_slack: float = 0.004,
+                       spacings: tuple[float, ...] = SPACINGS) -> Guess:
     """RRT* path -> shortcut -> quintic B-spline -> smallest admissible duration.
 
     ``payload_only`` ignores the rope in every clearance check (the formulation the paper
     improves on; used to show that the rope matters); ``masses`` [kg]: the payload masses the
-    guess's forces must hold for (default: the crane's).
+    guess's forces must hold for (default: the crane's). ``algorithm``, ``extra`` [m],
+    ``rrt_iterations``, ``clearance_slack`` [m] (see :func:`guess_violations`) and
+    ``spacings`` [m] are what the guess stage's retries change (:mod:`.guess_stage`).
     """
     clearance = scenario.planner.safety_margin + extra
-    raw = rrt_star_path(scenario, seed, extra=extra, iterations=rrt_iterations, payload_only=payload_only)
+    raw = rrt_star_path(scenario, seed, extra=extra, iterations=rrt_iterations, payload_only=payload_only,
+                        algorithm=algorithm)
     waypoints = shortcut(scenario, raw, clearance, payload_only=payload_only)
     # The coarsest control polygon whose (hanging) curve keeps half of the extra clearance:
-    # coarser polygons round the corners more, so the guess needs less acceleration.
+    # coarser polygons round the corners more, so the guess needs less acceleration; finer
+    # ones keep the corners a tight passage needs.
     spline = None
     # A payload-mass range slows the hoist down (hoisting the heavy end, lowering the light
     # one): the vertical moves get proportionally more control points, so the uniform time
     # scaling below spends its time there instead of slowing the whole path down.
     stretch = (1.0, 1.0) if masses is None else vertical_stretch(scenario, laws, masses)
-    for spacing in (0.10, 0.07, 0.05, 0.035, 0.025, 0.015, 0.01):
+    for spacing in spacings:
         spline = smooth_path(waypoints, spacing=spacing, stretch=stretch)
         curve = spline(np.linspace(0.0, 1.0, 2000))
         if np.min(hanging_clearance(scenario, curve, payload_only)) >= \
@@ -335,7 +355,7 @@ def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
     T0 = max(0.5, length / 1.0)
     T_max = max(60.0, 10.0 * T0)
     guess, v = _shortest_duration(scenario, laws, Guess(T0, waypoints, raw, spline), T_max, v_eps=v_eps,
-                                  payload_only=payload_only, masses=masses)
+                                  payload_only=payload_only, masses=masses, clearance_slack=clearance_slack)
     if masses is not None:
         # The slow moves of a range make a long plan: a profile at constant speed between short
         # ramps is up to half as long as smoothstep9's for the same peak speed (but needs more
@@ -343,22 +363,24 @@ def make_initial_guess(scenario: Scenario, laws: FrictionLaws, seed: int = 0, *,
         # nearer the optimum, on a smaller mesh.
         limit = T_max if guess is None else guess.T
         plateau, _ = _shortest_duration(scenario, laws, Guess(T0, waypoints, raw, spline, PLATEAU_RAMP), limit,
-                                        v_eps=v_eps, payload_only=payload_only, masses=masses)
+                                        v_eps=v_eps, payload_only=payload_only, masses=masses,
+                                        clearance_slack=clearance_slack)
         if plateau is not None and (guess is None or plateau.T < guess.T):
             guess = plateau
     if guess is None:
         worst = {k: round(x, 4) for k, x in v.items() if x > 0}
-        raise GuessFailed(f"no duration up to {T_max:.0f} s makes the smoothed RRT* path respect the "
-                          f"limits (violations at the longest: {worst})")
+        raise GuessFailed(f"no duration up to {T_max:.0f} s makes the smoothed {planner_name(algorithm)} path "
+                          f"respect the limits (violations at the longest: {worst})")
     if progress:
         profile = "" if guess.ramp is None else f", constant-speed profile (ramps {guess.ramp:.0%})"
-        progress(f"guess: RRT* {len(raw)} states -> {len(waypoints)} waypoints, "
+        progress(f"guess: {planner_name(algorithm)} {len(raw)} states -> {len(waypoints)} waypoints, "
                  f"path {length:.3f} m, T = {guess.T:.3f} s{profile}")
     return guess
 
 
 def _shortest_duration(scenario: Scenario, laws: FrictionLaws, guess: Guess, T_max: float, *,
-                       v_eps: float, payload_only: bool, masses) -> tuple[Guess | None, dict]:
+                       v_eps: float, payload_only: bool, masses,
+                       clearance_slack: float = 0.004) -> tuple[Guess | None, dict]:
     """The shortest duration on the grid T0, 1.08 T0, ... up to ``T_max`` for which ``guess``'s
     path (T0 = ``guess.T``) respects the limits: (that guess, {}) or (None, the violations at
     the longest)."""
@@ -369,10 +391,10 @@ def _shortest_duration(scenario: Scenario, laws: FrictionLaws, guess: Guess, T_m
         trial = dataclasses.replace(guess, T=T)
         # The clearance (most of the cost) only where everything else holds: same verdict.
         v = guess_violations(scenario, laws, trial, v_eps=v_eps, payload_only=payload_only,
-                             clearance=False, masses=masses)
+                             clearance=False, masses=masses, clearance_slack=clearance_slack)
         if max(v.values()) <= 0.0 or T * growth > T_max:  # a pass, or the last grid point
             v = guess_violations(scenario, laws, trial, v_eps=v_eps, payload_only=payload_only,
-                                 masses=masses)
+                                 masses=masses, clearance_slack=clearance_slack)
         if max(v.values()) <= 0.0:
             return trial, {}
         T *= growth
