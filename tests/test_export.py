@@ -57,7 +57,9 @@ def test_the_1khz_csv_reads_with_csv_and_numpy_uniform_steps_knot_values(csv_1kh
     np.testing.assert_allclose(np.array([float(r[0]) for r in body]), table["t"], rtol=0, atol=0)
     t = table["t"]
     steps = np.diff(t)
-    assert t[0] == 0.0 and t[-1] == pytest.approx(plan.duration, abs=1e-12)
+    # The CSV carries 12 significant digits (%.12g): T comes back to 5e-12 relative, which
+    # depends on T's own digits; the k / 1000 s samples come back exactly.
+    assert t[0] == 0.0 and t[-1] == pytest.approx(plan.duration, rel=1e-11, abs=0)
     np.testing.assert_allclose(steps[:-1], 1e-3, rtol=0, atol=1e-12)  # uniform 1 ms
     assert 0.0 < steps[-1] <= 1e-3 + 1e-12  # the last step ends exactly at T
     # At every interior knot t_k: the three samples after it lie on the knot's own quartic

@@ -108,7 +108,7 @@ def test_infeasible_range_exits_1_at_once_naming_hoist_end_and_forces(tmp_path, 
     def never(*_, **__):
         raise AssertionError("the initial guess must not be computed for an infeasible range")
 
-    monkeypatch.setattr(planner, "make_initial_guess", never)
+    monkeypatch.setattr(planner, "find_guess", never)  # the whole guess stage, its check included
     out = tmp_path / "p.npz"
     assert main(["plan", name, "-o", str(out), "--payload-mass", value]) == 1
     err = capsys.readouterr().err
