@@ -3,7 +3,7 @@
 Usage::
 
     python examples/payload_range_price.py OUT_DIR [--scenarios three_obstacles hoist_over]
-        [--widths 0,0.1,0.2,0.3] [--uncertainty 0,0.3] [--runs 20] [--jobs 2]
+        [--widths 0,0.1,0.2,0.3] [--uncertainty 0,0.3] [--runs 20] [--jobs 2] [--replot]
 
 Per scenario, width w and friction band P: the CM plan for ``--payload-mass`` 0.5 (1 -+ w) kg
 (w = 0: the nominal plan) with ``--friction-uncertainty P``; a range the hoist cannot carry
@@ -13,7 +13,8 @@ gains, run i carrying a payload drawn uniformly in 0.35-0.65 kg and a dry-fricti
 drawn uniformly in 2 %..30 % (seeded by i), with the lift feedforward (recomputed for the
 run's mass) and with the plan's. Writes ``price.csv`` (one row per plan), ``runs.csv`` and
 ``price.png``/``.svg`` (T against the range width, one line per P, the collision rates
-written beside the points) and prints a Markdown table. Plans are cached in OUT_DIR.
+written beside the points) and prints a Markdown table. Plans are cached in OUT_DIR;
+``--replot`` only redraws the figure and the table from OUT_DIR/price.csv.
 """
 
 from __future__ import annotations
@@ -76,8 +77,14 @@ def main(argv=None) -> int:
     ap.add_argument("--uncertainty", default="0,0.3")
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--replot", action="store_true", help="redraw figure and table from OUT/price.csv")
     a = ap.parse_args(argv)
     out = Path(a.out)
+    if a.replot:
+        rows = _read_csv(out / "price.csv")
+        _figure(rows, out / "price", a.runs)
+        print(_table(rows, a.runs))
+        return 0
     out.mkdir(parents=True, exist_ok=True)
     widths = [float(w) for w in a.widths.split(",")]
     bands = [float(p) for p in a.uncertainty.split(",")]
@@ -117,6 +124,16 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
+def _read_csv(path: Path) -> list[dict]:
+    """The rows of price.csv with numbers as numbers (empty cells: None)."""
+    def value(key: str, text: str):
+        if text == "" or key == "note" or key == "scenario":
+            return None if text == "" and key not in ("note", "scenario") else text
+        return float(text) if key in ("width", "P", "T", "planning_time") else int(float(text))
+    with open(path, newline="") as f:
+        return [{k: value(k, v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
 def _table(rows: list[dict], runs: int) -> str:
     lines = ["| scenario | payload mass | P | T [s] | T vs nominal | collisions (lift / plan feedforward) "
              f"of {runs} | at rest (lift / plan) |", "|---|---|---|---|---|---|---|"]
@@ -147,12 +164,14 @@ def _figure(rows: list[dict], path: Path, runs: int) -> None:
             for xi, r in zip(x, pts):
                 ax.annotate(f"{r['collisions_lift']}/{r['collisions_plan']}", (xi, r["T"]), textcoords="offset points",
                             xytext=(4, 4), fontsize=8)
-        ax.set_title(f"{name}: T of the CM plan (labels: collisions lift/plan of {runs})")
+        ax.set_title(f"{name}: T of the CM plan")
         ax.set_xlabel("payload-mass range +- [% of 0.5 kg]")
         ax.set_ylabel("T [s]")
         ax.grid(alpha=0.3)
         ax.legend()
-    fig.tight_layout()
+    fig.suptitle(f"labels: collisions of {runs} random-load runs (0.35-0.65 kg, friction 2-30 %), "
+                 "lift / plan feedforward", fontsize=9, y=0.02, va="bottom")
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     for ext in ("png", "svg"):
         fig.savefig(path.with_suffix(f".{ext}"), dpi=120)
     plt.close(fig)

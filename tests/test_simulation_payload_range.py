@@ -23,12 +23,9 @@ from test_planning_mass_range import force_excess
 from test_planning_robust import band_excess
 
 CASES = {"wide": ((0.35, 0.65), 0.0), "band": ((0.4, 0.6), 0.2)}
-# hoist_over's range plans are long (lifting 0.65 kg over the obstacle: at most 0.021 m/s
-# within the hoist's 7.5 N) and the planner does not yet converge on them (issue 25 stays
-# open); they are kept here, skipped, so the case is not forgotten.
-SCENARIOS = ["three_obstacles",
-             pytest.param("hoist_over", marks=pytest.mark.skip(
-                 reason="issue 25 open: the planner does not converge on hoist_over's range plans"))]
+# hoist_over's 0.35-0.65 kg plan is long (lifting 0.65 kg over the wall: at most 0.021 m/s
+# within the hoist's 7.5 N; T ~ 17 s): a long plan of docs/PLANNING.md.
+SCENARIOS = ["three_obstacles", "hoist_over"]
 _PLANS: dict = {}
 
 pytestmark = pytest.mark.slow

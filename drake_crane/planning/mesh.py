@@ -1,5 +1,6 @@
 """The NLP's mesh and trajectory types (:class:`Mesh`, :class:`Trajectory`,
-:class:`SolveOutput`), the normalized-time form of a trajectory, and the screening of the
+:class:`SolveOutput`), the knot spacing a plan of a given duration gets
+(:func:`knot_spacing`), the normalized-time form of a trajectory, and the screening of the
 path rows worth keeping near a reference trajectory (:func:`screen_rows`)."""
 
 from __future__ import annotations
@@ -9,6 +10,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .evaluator import PathEvaluator
+
+
+# Most knot intervals of a plan: a plan longer than MAX_INTERVALS x planner.dt spreads this many
+# intervals over its duration instead of taking dt (:func:`knot_spacing`). 600 x 10 ms = 6 s is
+# above every shared nominal plan (2.6-5.0 s), so those keep dt; a slow range plan (hoist_over
+# for 0.35-0.65 kg, T ~ 17 s) gets ~28 ms knots instead of 1,700 intervals of 10 ms.
+MAX_INTERVALS = 600
+
+
+def knot_spacing(dt: float, T: float, max_intervals: int = MAX_INTERVALS) -> float:
+    """The knot spacing [s] a plan of duration ``T`` [s] is planned and re-checked on: the
+    scenario's ``planner.dt``, or ``T / max_intervals`` when that is longer."""
+    return max(float(dt), float(T) / int(max_intervals))
 
 
 @dataclass

@@ -22,6 +22,11 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    the fine problem is solved again with every row;
 3. re-mesh: if the optimum's spacing T / N is more than ``remesh_tolerance`` from dt, the
    solution is resampled onto N = round(T / dt) intervals and solved again.
+
+A plan longer than ``max_intervals`` x dt (a slow range plan) is a *long plan*: "dt" above
+is T / ``max_intervals`` for it (:func:`~.mesh.knot_spacing`), coarse levels hardly coarser
+than that are skipped, and its fine solve stops as the coarse ones do. Range plans start
+with a cold stage over the guess's own duration at 160 ms (:data:`RANGE_STAGES`).
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ from .guess_stage import find_guess
 from .initial_guess import Guess, GuessFailed
 from .mass_range import check_payload_mass
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
-from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
+from .mesh import MAX_INTERVALS, Mesh, SolveOutput, Trajectory, knot_spacing, screen_rows
 from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
 
@@ -82,6 +87,18 @@ COARSE_OPTIONS: dict[str, object] = {
     "acceptable_obj_change_tol": 1e-4,
     "acceptable_iter": 2,
 }
+
+# (mesh_ratio, coarse_levels) of the stages: the cold stage's mesh covers mesh_ratio x the
+# guess's duration (the guess is slow: T about halves), the levels are multiples of dt.
+NOMINAL_STAGES: tuple[float, tuple[int, ...]] = (0.5, (8, 4, 2))
+# A payload-mass range: its guess is timed by the range's slowest hoist speeds, so T shrinks
+# less (hoist_over 0.35-0.65 kg: 25.9 -> 17.2 s). On the half-duration mesh the cold stage
+# slid off towards a path around the wall's end and stopped infeasible after 400 iterations
+# (and so did its retry); a 160 ms level on the guess's own duration converged in 222.
+RANGE_STAGES: tuple[float, tuple[int, ...]] = (1.0, (16, 8, 4, 2))
+# A long plan's knots are more than dt apart (:func:`~.mesh.knot_spacing`): the warm coarse
+# levels less than this factor coarser than its knots are skipped.
+LEVEL_OVER_FINE = 1.25
 
 # Iteration limit of the cold first stage (a caller's ``max_iter`` option overrides it). From
 # the RRT* guess it took 39-134 iterations on the six shared cases. On hoist_over with 1.5x and
@@ -194,13 +211,14 @@ def path_spec(spec: PathSpec | None = None, *, force_headroom: float = 0.0,
 def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", seed: int = 0, *,
                     progress=print, solver: str = "ipopt", options: dict | None = None,
                     spec: PathSpec | None = None, v_eps: float = DEFAULT_V_EPS,
-                    mesh_ratio: float = 0.5, remesh_tolerance: float = 0.08,
+                    mesh_ratio: float | None = None, remesh_tolerance: float = 0.08,
                     max_remesh: int = 3, scales: np.ndarray | None = None,
-                    guess: Guess | None = None, coarse_levels: tuple[int, ...] = (8, 4, 2),
+                    guess: Guess | None = None, coarse_levels: tuple[int, ...] | None = None,
                     screen: bool = True, force_headroom: float = 0.0,
                     friction_uncertainty: float = 0.0, coarse_screen: bool = True,
                     coarse_options: dict | None = None,
-                    payload_mass: tuple[float, float] | None = None) -> PlanResult:
+                    payload_mass: tuple[float, float] | None = None,
+                    max_intervals: int = MAX_INTERVALS) -> PlanResult:
     """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
 
     ``force_headroom`` [N] tightens every actuator-force limit by that much (on top of the
@@ -221,6 +239,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     both ends (forces are affine in m_p along a fixed flat path, :mod:`.mass_range`), together
     with the friction band when both are given; the re-check verifies both ends.
 
+    ``max_intervals`` bounds the knot intervals of the plan: one longer than ``max_intervals``
+    x ``planner.dt`` (a slow range plan) is planned, and re-checked, on knots ``T /
+    max_intervals`` apart (:func:`~.mesh.knot_spacing`); such a *long* plan skips the warm
+    coarse levels less than :data:`LEVEL_OVER_FINE` x coarser, and its fine stage stops as the coarse ones do
+    (:data:`COARSE_OPTIONS`; see docs/PLANNING.md, "Long plans").
+
+    ``mesh_ratio`` (the cold stage's mesh covers ``mesh_ratio`` x the guess's duration) and
+    ``coarse_levels`` (multiples of dt) default to 0.5 and (8, 4, 2), and for a payload-mass
+    range to 1.0 and (16, 8, 4, 2) (:data:`RANGE_STAGES`).
+
     ``coarse_screen`` keeps only the near-active path rows in the warm coarse stages (as
     ``screen`` does in the fine one); ``coarse_options`` are IPOPT options for those stages
     on top of :data:`COARSE_OPTIONS` and ``options``.
@@ -234,11 +262,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     a failed optimization or re-check is reported through ``PlanResult.success``.
     """
     say = progress or (lambda *_: None)
+    if not (isinstance(max_intervals, (int, np.integer)) and max_intervals >= 8):
+        raise ValueError(f"max_intervals must be an integer >= 8, got {max_intervals!r}")
     model = FrictionModel.parse(model)
     laws = friction_laws(scenario, model)
     spec = path_spec(spec, force_headroom=force_headroom, friction_uncertainty=friction_uncertainty,
                      payload_mass=payload_mass, scenario=scenario)
     scales = DEFAULT_SCALES if scales is None else np.asarray(scales, float)
+    stages = RANGE_STAGES if spec.payload_mass is not None else NOMINAL_STAGES
+    mesh_ratio = stages[0] if mesh_ratio is None else float(mesh_ratio)
+    coarse_levels = stages[1] if coarse_levels is None else tuple(coarse_levels)
     t_start = time.perf_counter()
     # Infeasible on the way (the friction band eats the force range) or at the fixed start and
     # goal knots (e.g. no force room for the dry friction): fail now, not after minutes.
@@ -248,8 +281,22 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         # fails, the retries (docs/PLANNING.md, "The guess stage").
         guess = find_guess(scenario, laws, seed, v_eps=v_eps, progress=say, masses=spec.payload_mass)
     dt = scenario.planner.dt
+
+    def spacing(T: float) -> float:
+        # The knot spacing of a plan of duration T [s]: dt, or T / max_intervals if longer.
+        return knot_spacing(dt, T, max_intervals)
+
     solves: list[dict] = []
     logs: list[str] = []
+    long_plan = False
+
+    def warm_options() -> dict:
+        # IPOPT options of a solve from a previous solution. A long plan's T is set by slow
+        # moves (e.g. hoisting the heavy end of a mass range) over many intervals at a force
+        # limit, where the quasi-Newton fine solve only creeps (hoist_over 0.35-0.65 kg: T
+        # 17.16 -> 17.12 s in 135 iterations): it stops as the coarse stages do, still
+        # feasible to 1e-7, and is re-checked.
+        return {**(COARSE_OPTIONS if long_plan else {}), **WARM_START_OPTIONS, **(options or {})}
 
     evaluator = PathEvaluator(scenario, laws, v_eps, spec)
 
@@ -272,15 +319,18 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             f"{res.iterations} iterations, {res.solve_time:.2f} s, {res.status}")
         return res
 
-    N = max(4, int(round(mesh_ratio * guess.T / dt)))
+    h = spacing(mesh_ratio * guess.T)
+    N = max(4, int(round(mesh_ratio * guess.T / h)))
     current = guess_on_mesh(guess, N)
     fine_options = options
     previous: Trajectory | None = None
     for level, factor in enumerate(coarse_levels):
         # Coarse stages: cheap iterations do the long way from the slow guess; each stage
         # starts from the previous one's solution, resampled exactly.
-        hc = factor * dt
         cold = previous is None
+        hc = factor * dt
+        if not cold and hc < LEVEL_OVER_FINE * spacing(previous.T):
+            continue  # a long plan: this level is hardly coarser than its own knots
         if cold:
             Nc = max(8, int(round(mesh_ratio * guess.T / hc)))
             start, opts = guess_on_mesh(guess, Nc), {"max_iter": COLD_MAX_ITER, **(options or {})}
@@ -299,50 +349,63 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             # of the cold fine solve below.
             say(f"{label}: {coarse.status}; again with N = {retry} (spacing {hc * 1000:.0f} ms on the guess)")
             coarse = run(retry, hc, guess_on_mesh(guess, retry), opts, label)
+        elif (cold and spec.payload_mass is not None and not coarse.converged and not _usable_start(coarse)
+              and (mesh_ratio, factor) != (NOMINAL_STAGES[0], NOMINAL_STAGES[1][0])):
+            # A range plan's cold stage over the guess's own duration failed: once more as a
+            # nominal plan's (hoist_over 0.35-0.65 kg, SM: locally infeasible after 384
+            # iterations on 160 ms over 25.9 s; converged in 316 on 80 ms over 12.95 s).
+            ratio, hn = NOMINAL_STAGES[0], NOMINAL_STAGES[1][0] * dt
+            Nn = max(8, int(round(ratio * guess.T / hn)))
+            say(f"{label}: {coarse.status}; again with N = {Nn} (spacing {hn * 1000:.0f} ms over "
+                f"{ratio:g} x the guess's duration)")
+            coarse = run(Nn, hn, guess_on_mesh(guess, Nn), opts, label)
         if not coarse.converged:
             if not (cold and _usable_start(coarse)):
                 break
             say(f"coarse solve {level + 1} stopped at its iteration limit at a feasible point; "
                 "the next stages start from there")
         previous = coarse.trajectory
-        fine_options = dict(WARM_START_OPTIONS)
-        fine_options.update(options or {})
+        fine_options = warm_options()
     if previous is not None:
-        N = max(4, int(round(previous.T / dt)))
+        h = spacing(previous.T)
+        N = max(4, int(round(previous.T / h)))
         current = resample(previous, N)
+        if h > dt:
+            long_plan = True
+            fine_options = warm_options()
+            say(f"long plan (T ~ {previous.T:.1f} s > {max_intervals} x dt): knots {h * 1000:.1f} ms apart, "
+                "the fine solve stops as the coarse ones do")
     else:
         fine_options = options
     warm = fine_options is not options
     out: SolveOutput | None = None
     for attempt in range(max_remesh + 1):
-        out = run(N, dt, current, fine_options, f"solve {attempt + 1}", screened=screen and warm)
+        out = run(N, h, current, fine_options, f"solve {attempt + 1}", screened=screen and warm)
         T = out.trajectory.T
-        spacing = T / N
+        actual, h = T / N, spacing(T)
         if not out.converged:
             break
-        if abs(spacing - dt) <= remesh_tolerance * dt or attempt == max_remesh:
+        if abs(actual - h) <= remesh_tolerance * h or attempt == max_remesh:
             break
-        N = max(4, int(round(T / dt)))
+        N = max(4, int(round(T / h)))
         current = resample(out.trajectory, N)
-        fine_options = dict(WARM_START_OPTIONS)
-        fine_options.update(options or {})
+        fine_options = warm_options()
         warm = True
-        say(f"re-mesh: knot spacing {spacing * 1000:.2f} ms is more than "
-            f"{remesh_tolerance:.0%} from dt = {dt * 1000:.1f} ms; N -> {N}")
+        say(f"re-mesh: knot spacing {actual * 1000:.2f} ms is more than "
+            f"{remesh_tolerance:.0%} from {h * 1000:.1f} ms; N -> {N}")
     assert out is not None
     traj = out.trajectory
     report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
                      q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
-                     payload_mass=spec.payload_mass)
+                     payload_mass=spec.payload_mass, max_intervals=max_intervals)
     if out.converged and not report.passed and out.details.get("screened"):
         say("re-check failed on the screened problem; solving again with every path row")
-        opts = dict(WARM_START_OPTIONS)
-        opts.update(options or {})
-        out = run(len(traj.snap), dt, traj, opts, "full solve")
+        opts = warm_options()
+        out = run(len(traj.snap), spacing(traj.T), traj, opts, "full solve")
         traj = out.trajectory
         report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
                          q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
-                     payload_mass=spec.payload_mass)
+                         payload_mass=spec.payload_mass, max_intervals=max_intervals)
     success = bool(out.converged and report.passed)
     states, forces = knot_forces(scenario, model, traj, v_eps)
     iterations = int(sum(max(0, s["iterations"]) for s in solves))
@@ -363,6 +426,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         "force_headroom": np.array(float(force_headroom)),
         "friction_uncertainty": np.array(float(spec.friction_uncertainty)),
         "solves": np.array(json.dumps(solves, sort_keys=True)),
+        "max_intervals": np.array(int(max_intervals)),
     }
     if spec.payload_mass is not None:
         extras["payload_mass"] = np.array(spec.payload_mass, float)

@@ -24,7 +24,9 @@ every constraint is checked:
   payload mass (:func:`drake_crane.flatness.crane_with_payload`); the rope tension at both
   ends too (it is m_p times a factor of the motion);
 * rest at start and goal, zero final snap, knot-to-knot consistency of the piecewise
-  quartic (the discrete dynamics), and knot spacing within 10 % of ``planner.dt``.
+  quartic (the discrete dynamics), and knot spacing within 10 % of ``planner.dt`` (for a
+  plan longer than ``max_intervals`` x dt: of anything from dt to T / ``max_intervals``,
+  :func:`~drake_crane.planning.mesh.knot_spacing`).
 
 The report keeps, per constraint, the worst value, where (interval, sub-sample) and when.
 """
@@ -40,6 +42,7 @@ from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
 from ..geometry import box_bounds, segment_box_distance
 from ..scenario import Scenario
+from .mesh import MAX_INTERVALS, knot_spacing
 
 
 @dataclass
@@ -166,7 +169,8 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
             sub: int = 10, rel_tol: float = 1e-3, clearance_tol: float = 1e-3,
             q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
             friction_uncertainty: float = 0.0,
-            payload_mass: tuple[float, float] | None = None) -> RecheckReport:
+            payload_mass: tuple[float, float] | None = None,
+            max_intervals: int = MAX_INTERVALS) -> RecheckReport:
     """Check every constraint of the plan (t, flat, snap) densely; see the module docstring.
 
     ``friction_uncertainty`` P adds the robust force rows (``band_force_*``) of the band
@@ -261,9 +265,10 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     checks.append(CheckResult("knot_continuity", cont_max <= 1e-6, cont_max, 1e-6, cont_max, 0.0,
                               float(t[i + 1]), i, "relative"))
     h = np.diff(t)
-    dt = scenario.planner.dt
-    dev = float(np.max(np.abs(h - dt)) / dt)
-    checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), dt, 0.0, 0, "s",
+    # Within 10 % of [dt, knot_spacing(T)] (one value, dt, unless the plan is long).
+    lo, hi = scenario.planner.dt, knot_spacing(scenario.planner.dt, float(t[-1] - t[0]), max_intervals)
+    dev = float(max(np.max((lo - h) / lo), np.max((h - hi) / hi)))
+    checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), hi, 0.0, 0, "s",
                               "relative"))
     return RecheckReport(passed=all(c.ok for c in checks), checks=checks, samples=int(times.size),
                          model=laws.model.value, friction_uncertainty=float(friction_uncertainty),
