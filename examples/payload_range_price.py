@@ -3,7 +3,7 @@
 Usage::
 
     python examples/payload_range_price.py OUT_DIR [--scenarios three_obstacles hoist_over]
-        [--widths 0,0.1,0.2,0.3] [--uncertainty 0,0.3] [--runs 20] [--jobs 2] [--replot]
+        [--widths 0,0.1,0.2,0.3] [--uncertainty 0,0.3] [--runs 20] [--jobs 2] [--plot-only]
 
 Per scenario, width w and friction band P: the CM plan for ``--payload-mass`` 0.5 (1 -+ w) kg
 (w = 0: the nominal plan) with ``--friction-uncertainty P``; a range the hoist cannot carry
@@ -14,7 +14,8 @@ drawn uniformly in 2 %..30 % (seeded by i), with the lift feedforward (recompute
 run's mass) and with the plan's. Writes ``price.csv`` (one row per plan), ``runs.csv`` and
 ``price.png``/``.svg`` (T against the range width, one line per P, the collision rates
 written beside the points) and prints a Markdown table. Plans are cached in OUT_DIR;
-``--replot`` only redraws the figure and the table from OUT_DIR/price.csv.
+``--plot-only`` (as in examples/robust_tradeoff.py) only redraws the figure and the table
+from OUT_DIR/price.csv.
 """
 
 from __future__ import annotations
@@ -77,10 +78,10 @@ def main(argv=None) -> int:
     ap.add_argument("--uncertainty", default="0,0.3")
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--replot", action="store_true", help="redraw figure and table from OUT/price.csv")
+    ap.add_argument("--plot-only", action="store_true", help="redraw figure and table from OUT/price.csv")
     a = ap.parse_args(argv)
     out = Path(a.out)
-    if a.replot:
+    if a.plot_only:
         rows = _read_csv(out / "price.csv")
         _figure(rows, out / "price", a.runs)
         print(_table(rows, a.runs))

@@ -341,24 +341,27 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             opts = {**COARSE_OPTIONS, **(fine_options or {}), **(coarse_options or {})}
         label = f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)"
         coarse = run(Nc, hc, start, opts, label, screened=coarse_screen and not cold)
-        retry = max(8, int(round(guess.T / hc)))
-        if cold and not coarse.converged and not _usable_start(coarse) and retry > Nc:
-            # The cold mesh assumed that T halves; when it does not (strong actuators: the
-            # guess is already near the optimum), its spacing is up to 2x hc and the stage can
-            # fail (locally infeasible). Once more at hc on the guess's own duration, instead
-            # of the cold fine solve below.
-            say(f"{label}: {coarse.status}; again with N = {retry} (spacing {hc * 1000:.0f} ms on the guess)")
-            coarse = run(retry, hc, guess_on_mesh(guess, retry), opts, label)
-        elif (cold and spec.payload_mass is not None and not coarse.converged and not _usable_start(coarse)
-              and (mesh_ratio, factor) != (NOMINAL_STAGES[0], NOMINAL_STAGES[1][0])):
-            # A range plan's cold stage over the guess's own duration failed: once more as a
-            # nominal plan's (hoist_over 0.35-0.65 kg, SM: locally infeasible after 384
-            # iterations on 160 ms over 25.9 s; converged in 316 on 80 ms over 12.95 s).
-            ratio, hn = NOMINAL_STAGES[0], NOMINAL_STAGES[1][0] * dt
-            Nn = max(8, int(round(ratio * guess.T / hn)))
-            say(f"{label}: {coarse.status}; again with N = {Nn} (spacing {hn * 1000:.0f} ms over "
-                f"{ratio:g} x the guess's duration)")
-            coarse = run(Nn, hn, guess_on_mesh(guess, Nn), opts, label)
+        if cold and not coarse.converged and not _usable_start(coarse):
+            again = None
+            retry = max(8, int(round(guess.T / hc)))
+            if retry > Nc:
+                # The cold mesh assumed that T halves; when it does not (strong actuators: the
+                # guess is already near the optimum), its spacing is up to 2x hc and the stage
+                # can fail (locally infeasible). Once more at hc on the guess's own duration,
+                # instead of the cold fine solve below.
+                again = (retry, hc, f"spacing {hc * 1000:.0f} ms on the guess")
+            elif (spec.payload_mass is not None
+                  and (mesh_ratio, factor) != (NOMINAL_STAGES[0], NOMINAL_STAGES[1][0])):
+                # A range plan's cold stage over the guess's own duration failed: once more as
+                # a nominal plan's (hoist_over 0.35-0.65 kg, SM: locally infeasible after 384
+                # iterations on 160 ms over 25.9 s; converged in 316 on 80 ms over 12.95 s).
+                ratio, hn = NOMINAL_STAGES[0], NOMINAL_STAGES[1][0] * dt
+                again = (max(8, int(round(ratio * guess.T / hn))), hn,
+                         f"spacing {hn * 1000:.0f} ms over {ratio:g} x the guess's duration")
+            if again is not None:
+                n, h_again, where = again
+                say(f"{label}: {coarse.status}; again with N = {n} ({where})")
+                coarse = run(n, h_again, guess_on_mesh(guess, n), opts, label)
         if not coarse.converged:
             if not (cold and _usable_start(coarse)):
                 break
