@@ -11,8 +11,8 @@ from drake_crane.friction import friction_laws
 from drake_crane.geometry import box_bounds, point_box_distance, segment_box_distance
 from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weights, \
     sample_derivatives, segment_box_closest
-from drake_crane.planning.initial_guess import Guess, hanging_clearance, make_initial_guess, \
-    point_clearance, rrt_star_path
+from drake_crane.planning.initial_guess import Guess, _clearance_kernel, box_corners, hanging_clearance, \
+    make_initial_guess, point_clearance, rrt_star_path
 from drake_crane.planning.planner import guess_on_mesh, resample
 from drake_crane.planning.problem import Mesh, TrajectoryProblem
 from drake_crane.planning.recheck import dense_samples, recheck
@@ -155,6 +155,10 @@ def test_rrt_validity_clearance_is_the_hanging_rope_distance(x, y, z):
     assert point_clearance(tuples, x, y, z) == pytest.approx(float(hanging_clearance(scenario, p)), abs=1e-12)
     assert point_clearance(tuples, x, y, z) == pytest.approx(rope, abs=1e-7)
     assert point_clearance(tuples, x, y, z, payload_only=True) == pytest.approx(payload, abs=1e-12)
+    # The compiled check RRT* calls gives the same floats, so the same tree and guess.
+    lo, hi = box_corners(scenario)
+    for payload_only in (False, True):
+        assert _clearance_kernel(lo, hi, x, y, z, payload_only) == point_clearance(tuples, x, y, z, payload_only)
 
 
 def test_rrt_star_is_seeded_and_clear(hoist):

@@ -9,7 +9,7 @@ from ..files import check_output_path, save_plan
 from ..scenario import load_scenario
 from ..planning.initial_guess import GuessFailed
 from ..planning.mass_range import describe_range
-from ..planning.planner import plan_trajectory
+from ..planning.planner import DEFAULT_SOLVER, plan_trajectory
 from .options import check_force_headroom, check_friction_uncertainty, check_payload_mass_option
 
 
@@ -28,7 +28,7 @@ def run_plan(args: argparse.Namespace) -> int:
     masses = check_payload_mass_option(scenario, getattr(args, "payload_mass", None))
     try:
         result = plan_trajectory(scenario, args.model, seed=int(args.seed), progress=progress,
-                                 solver=getattr(args, "solver", "ipopt"), options=options,
+                                 solver=getattr(args, "solver", DEFAULT_SOLVER), options=options,
                                  force_headroom=headroom, friction_uncertainty=band, payload_mass=masses)
     except GuessFailed as e:
         raise PlanningFailed(f"no initial guess: {e}") from None

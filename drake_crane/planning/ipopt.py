@@ -48,6 +48,18 @@ IPOPT_OPTIONS: dict[str, object] = {
     "print_level": 0,
 }
 
+# The same options for IPOPT with MUMPS (``solver="ipopt-mumps"``, :mod:`.ipopt_c`): SPRAL's
+# dropped; MUMPS's own scaling and permutation off (fine stage of hoist_over CM from its own
+# optimum: 58 iterations, 19.3 s CPU with them; 32 iterations, 3.8 s without; Drake's SPRAL
+# path 28 iterations, 9.4 s).
+MUMPS_OPTIONS: dict[str, object] = {
+    **{k: v for k, v in IPOPT_OPTIONS.items() if not k.startswith("spral_")},
+    "linear_solver": "mumps",
+    "mumps_permuting_scaling": 0,
+    "mumps_scaling": 0,
+    "sb": "yes",  # no IPOPT banner on standard output (Drake's wrapper prints none either)
+}
+
 
 class _NoIterationLimitWarning(logging.Filter):
     """Drops Drake's warning that IPOPT stopped at its iteration limit (with a hint about

@@ -42,6 +42,7 @@ from .. import files
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
+from . import ipopt_c
 from .evaluator import PathEvaluator, PathSpec
 from .guess_stage import find_guess
 from .initial_guess import Guess, GuessFailed
@@ -49,6 +50,7 @@ from .mass_range import check_payload_mass
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
 from .mesh import MAX_INTERVALS, Mesh, SolveOutput, Trajectory, knot_spacing, screen_rows
 from .problem import TrajectoryProblem
+from .program_arrays import transfer_multipliers
 from .recheck import RecheckReport, recheck
 
 # Scales of the decision variables by derivative order (position, velocity, acceleration,
@@ -72,6 +74,20 @@ WARM_START_OPTIONS: dict[str, object] = {
     "slack_bound_frac": 1e-6,
     "bound_mult_init_method": "mu-based",
     "limited_memory_max_history": 1,
+}
+
+
+# IPOPT options of a solve started from the previous stage's multipliers too (the MUMPS
+# path; :func:`~.program_arrays.transfer_multipliers`): IPOPT takes the given duals and pushes
+# the start only 1e-6 into the interior.
+DUAL_START = True
+DUAL_START_OPTIONS: dict[str, object] = {
+    "warm_start_init_point": "yes",
+    "warm_start_bound_push": 1e-6,
+    "warm_start_bound_frac": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_slack_bound_frac": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
 }
 
 
@@ -117,6 +133,26 @@ def _usable_start(out: SolveOutput) -> bool:
     violation = out.details.get("constraint_violation")
     return (out.details.get("solution_result") == "SolutionResult.kIterationLimit"
             and violation is not None and violation <= 1e-6)
+
+
+SOLVERS = ("ipopt-mumps", "ipopt", "snopt")
+# IPOPT through its C interface with MUMPS and dual warm starts (:mod:`.ipopt_c`): 1.6-2.9x
+# less CPU than Drake's IpoptSolver on each of the six shared cases (docs/PLANNING.md, "IPOPT
+# with MUMPS"). Without its library the planner says so and uses "ipopt".
+DEFAULT_SOLVER = "ipopt-mumps"
+
+
+def _solver_available(solver: str, say) -> str:
+    """``solver`` if it can run here; for ``ipopt-mumps`` without its library, say why and
+    fall back to Drake's ``IpoptSolver``."""
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    if solver == "ipopt-mumps":
+        ok, why = ipopt_c.available()
+        if not ok:
+            say(f"{why}; solving with Drake's IpoptSolver (SPRAL) instead")
+            return "ipopt"
+    return solver
 
 
 @dataclass
@@ -209,7 +245,7 @@ def path_spec(spec: PathSpec | None = None, *, force_headroom: float = 0.0,
 
 
 def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", seed: int = 0, *,
-                    progress=print, solver: str = "ipopt", options: dict | None = None,
+                    progress=print, solver: str = DEFAULT_SOLVER, options: dict | None = None,
                     spec: PathSpec | None = None, v_eps: float = DEFAULT_V_EPS,
                     mesh_ratio: float | None = None, remesh_tolerance: float = 0.08,
                     max_remesh: int = 3, scales: np.ndarray | None = None,
@@ -262,6 +298,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     a failed optimization or re-check is reported through ``PlanResult.success``.
     """
     say = progress or (lambda *_: None)
+    solver = _solver_available(solver, say)
     if not (isinstance(max_intervals, (int, np.integer)) and max_intervals >= 8):
         raise ValueError(f"max_intervals must be an integer >= 8, got {max_intervals!r}")
     model = FrictionModel.parse(model)
@@ -301,13 +338,22 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     evaluator = PathEvaluator(scenario, laws, v_eps, spec)
 
     def run(N: int, h: float, start: Trajectory, opts: dict | None, label: str,
-            screened: bool = False) -> SolveOutput:
+            screened: bool = False, after: SolveOutput | None = None) -> SolveOutput:
+        # ``after``: the solve whose solution ``start`` resamples (its multipliers start the
+        # duals on the MUMPS path; Drake's IpoptSolver takes no dual start).
         mesh = Mesh(N, N * h)
         mask = screen_rows(evaluator, start, mesh) if screened else None
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=scales, spec=spec,
                                     row_mask=mask)
-        res = problem.solve(start, solver=solver, options=opts, progress=progress or None, label=label)
+        multipliers = None
+        if DUAL_START and after is not None and "multipliers" in after.details:
+            multipliers = transfer_multipliers(after.details["row_mask"], after.details["multipliers"],
+                                               problem.row_mask)
+            opts = {**(opts or {}), **DUAL_START_OPTIONS}
+        res = problem.solve(start, solver=solver, options=opts, progress=progress or None, label=label,
+                            multipliers=multipliers)
         res.details["screened"] = screened
+        res.details["row_mask"] = problem.row_mask
         if mask is not None:
             label += f" ({mask.mean():.0%} of path rows)"
         logs.append(res.details.get("log", ""))
@@ -324,6 +370,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     current = guess_on_mesh(guess, N)
     fine_options = options
     previous: Trajectory | None = None
+    previous_out: SolveOutput | None = None  # the solve that gave ``previous``
     for level, factor in enumerate(coarse_levels):
         # Coarse stages: cheap iterations do the long way from the slow guess; each stage
         # starts from the previous one's solution, resampled exactly.
@@ -340,7 +387,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             start = resample(previous, Nc)
             opts = {**COARSE_OPTIONS, **(fine_options or {}), **(coarse_options or {})}
         label = f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)"
-        coarse = run(Nc, hc, start, opts, label, screened=coarse_screen and not cold)
+        coarse = run(Nc, hc, start, opts, label, screened=coarse_screen and not cold, after=previous_out)
         if cold and not coarse.converged and not _usable_start(coarse):
             again = None
             retry = max(8, int(round(guess.T / hc)))
@@ -367,7 +414,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                 break
             say(f"coarse solve {level + 1} stopped at its iteration limit at a feasible point; "
                 "the next stages start from there")
-        previous = coarse.trajectory
+        previous, previous_out = coarse.trajectory, coarse
         fine_options = warm_options()
     if previous is not None:
         h = spacing(previous.T)
@@ -383,7 +430,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     warm = fine_options is not options
     out: SolveOutput | None = None
     for attempt in range(max_remesh + 1):
-        out = run(N, h, current, fine_options, f"solve {attempt + 1}", screened=screen and warm)
+        out = run(N, h, current, fine_options, f"solve {attempt + 1}", screened=screen and warm,
+                  after=previous_out)
         T = out.trajectory.T
         actual, h = T / N, spacing(T)
         if not out.converged:
@@ -391,7 +439,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         if abs(actual - h) <= remesh_tolerance * h or attempt == max_remesh:
             break
         N = max(4, int(round(T / h)))
-        current = resample(out.trajectory, N)
+        current, previous_out = resample(out.trajectory, N), out
         fine_options = warm_options()
         warm = True
         say(f"re-mesh: knot spacing {actual * 1000:.2f} ms is more than "
@@ -404,7 +452,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     if out.converged and not report.passed and out.details.get("screened"):
         say("re-check failed on the screened problem; solving again with every path row")
         opts = warm_options()
-        out = run(len(traj.snap), spacing(traj.T), traj, opts, "full solve")
+        out = run(len(traj.snap), spacing(traj.T), traj, opts, "full solve", after=out)
         traj = out.trajectory
         report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
                          q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,

@@ -44,9 +44,11 @@ from ..friction import FrictionLaws
 from ..scenario import Scenario
 from .compiled import CompiledPathEvaluator
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
-from .ipopt import IPOPT_OPTIONS, _constraint_violation, _NoIterationLimitWarning, _read_ipopt_log
-from .live import IpoptLogTail
+from . import ipopt_c
+from .ipopt import IPOPT_OPTIONS, MUMPS_OPTIONS, _constraint_violation, _NoIterationLimitWarning, _read_ipopt_log
+from .live import IpoptLogTail, LiveProgress
 from .mesh import Mesh, SolveOutput, Trajectory, _normalize
+from .program_arrays import ProgramArrays
 
 
 def _values(x: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -109,28 +111,33 @@ class TrajectoryProblem:
             for j in range(i, 4):
                 Phi[i, j] = h0 ** (j - i) / FACTORIAL[j - i]
             Gam[i] = h0 ** (4 - i) / FACTORIAL[4 - i]
-        from scipy.sparse import lil_matrix
-        nv = len(self.all_vars)
-        index = {v.get_id(): i for i, v in enumerate(self.all_vars)}
+        # Variable index of y_k's entry e: 16 k + e (e < 12); w_k's axis a: 16 k + 12 + a;
+        # c_k: 16 k + 15 (the interleaved order above). Row 12 k + 4 a + i: knot k, axis a,
+        # order i; then row 12 N + k: c_k - c_{k+1}.
+        rr, cc, vv = [], [], []
+        for a in range(3):
+            for i in range(4):
+                row = 12 * np.arange(N) + 4 * a + i
+                rr.append(row)
+                cc.append(16 * np.arange(1, N + 1) + 4 * a + i)
+                vv.append(np.full(N, sy[4 * a + i]))
+                for j in range(i, 4):
+                    rr.append(row)
+                    cc.append(16 * np.arange(N) + 4 * a + j)
+                    vv.append(np.full(N, -Phi[i, j] * sy[4 * a + j]))
+                rr.append(row)
+                cc.append(16 * np.arange(N) + 12 + a)
+                vv.append(np.full(N, -Gam[i] * self.sw))
         rows = 12 * N + (N - 1)
-        A = lil_matrix((rows, nv))
-        r = 0
-        for k in range(N):
-            iy0 = [index[v.get_id()] for v in self.vy[k]]
-            iy1 = [index[v.get_id()] for v in self.vy[k + 1]]
-            iw = [index[v.get_id()] for v in self.vw[k]]
-            for a in range(3):
-                for i in range(4):
-                    A[r, iy1[4 * a + i]] = sy[4 * a + i]
-                    for j in range(i, 4):
-                        A[r, iy0[4 * a + j]] -= Phi[i, j] * sy[4 * a + j]
-                    A[r, iw[a]] -= Gam[i] * self.sw
-                    r += 1
-        for k in range(N - 1):
-            A[r, index[self.vc[k].get_id()]] = 1.0
-            A[r, index[self.vc[k + 1].get_id()]] = -1.0
-            r += 1
-        prog.AddLinearEqualityConstraint(A.tocsr(), np.zeros(rows), self.all_vars)
+        for sign, shift in ((1.0, 0), (-1.0, 1)):
+            rr.append(12 * N + np.arange(N - 1))
+            cc.append(16 * (np.arange(N - 1) + shift) + 15)
+            vv.append(np.full(N - 1, sign))
+        from scipy.sparse import coo_matrix
+        A = coo_matrix((np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))),
+                       shape=(rows, len(self.all_vars))).tocsr()
+        A.sort_indices()
+        prog.AddLinearEqualityConstraint(A, np.zeros(rows), self.all_vars)
         # Boundary conditions: rest at start and goal, zero final snap.
         start = np.zeros(12)
         goal = np.zeros(12)
@@ -208,14 +215,19 @@ class TrajectoryProblem:
         return Trajectory(t=t, flat=flat, snap=snap)
 
     def solve(self, guess: Trajectory, *, solver: str = "ipopt", options: dict | None = None,
-              progress=None, label: str = "solve") -> SolveOutput:
+              progress=None, label: str = "solve", multipliers: tuple | None = None) -> SolveOutput:
         """Solve from ``guess`` (N + 1 knots). Returns the trajectory and solver status.
 
+        ``solver``: ``"ipopt"`` (Drake's ``IpoptSolver``, SPRAL), ``"ipopt-mumps"`` (IPOPT's C
+        interface with MUMPS, :mod:`.ipopt_c`; it also takes ``multipliers`` = (mult_g,
+        mult_x_lower, mult_x_upper) as the dual start, in :mod:`.program_arrays`' row order, and
+        returns its own in ``details["multipliers"]``) or ``"snopt"``.
         ``progress`` (IPOPT only) receives a live line about once a second while the solve
         runs (:mod:`.live`), named by ``label``."""
         x0 = self.decision_values(guess)
         opts = SolverOptions()
         own_log = None  # the IPOPT log file this call creates (and always removes)
+        mumps = solver == "ipopt-mumps"
         if solver == "snopt":
             slv = SnoptSolver()
             sid = SnoptSolver.id()
@@ -226,23 +238,26 @@ class TrajectoryProblem:
         else:
             slv = IpoptSolver()
             sid = IpoptSolver.id()
-            merged = dict(IPOPT_OPTIONS)
-            merged.update(options or {})
+            merged = dict(MUMPS_OPTIONS if mumps else IPOPT_OPTIONS)
+            merged.update({k: v for k, v in (options or {}).items() if not (mumps and k.startswith("spral_"))})
             if "output_file" not in merged:
                 with tempfile.NamedTemporaryFile(prefix="drake_crane_ipopt_", suffix=".log", delete=False) as log:
                     own_log = merged["output_file"] = log.name
             merged.setdefault("file_print_level", 5)
-            for k, v in merged.items():
-                opts.SetOption(sid, k, v)
-            if progress is not None:
-                self.prog.AddVisualizationCallback(IpoptLogTail(merged["output_file"], progress, label),
-                                                   [self.vc[0]])
+            if not mumps:
+                for k, v in merged.items():
+                    opts.SetOption(sid, k, v)
+                if progress is not None:
+                    self.prog.AddVisualizationCallback(IpoptLogTail(merged["output_file"], progress, label),
+                                                       [self.vc[0]])
         # From here on the log file is removed however the call ends (a Ctrl-C can arrive
         # inside a constraint callback or between the solve and the read of the log).
         try:
+            self.stats.update(path_calls=0, path_time=0.0)
+            if mumps:
+                return self._solve_mumps(x0, merged, progress, label, multipliers)
             if not slv.available() or not slv.enabled():
                 raise RuntimeError(f"solver {solver} is not available in this Drake build")
-            self.stats.update(path_calls=0, path_time=0.0)
             t0 = time.perf_counter()
             drake_log, quiet = logging.getLogger("drake"), _NoIterationLimitWarning()
             drake_log.addFilter(quiet)
@@ -274,3 +289,24 @@ class TrajectoryProblem:
                                     "solution_result": str(result.get_solution_result()),
                                     "constraint_violation": _constraint_violation(log_text),
                                     "log": log_text})
+
+    def _solve_mumps(self, x0: np.ndarray, options: dict, progress, label: str,
+                     multipliers: tuple | None) -> SolveOutput:
+        """One solve through IPOPT's C interface with MUMPS (:mod:`.ipopt_c`), on the arrays
+        read from this program (:mod:`.program_arrays`, checked against the bindings at x0)."""
+        arrays = ProgramArrays(self)
+        arrays.check(x0)
+        live = None if progress is None else LiveProgress(progress, label)
+        t0 = time.perf_counter()
+        sol = ipopt_c.solve(arrays.nlp, x0, options, multipliers=multipliers,
+                            intermediate=None if live is None else live.report)
+        wall = time.perf_counter() - t0
+        iterations, log_text = _read_ipopt_log(options["output_file"])
+        return SolveOutput(trajectory=self.trajectory_from(sol.x), converged=sol.success,
+                           status=sol.message, iterations=sol.iterations if iterations < 0 else iterations,
+                           solve_time=wall, cost=sol.objective,
+                           details={"path_calls": 0, "path_time": 0.0, "n_vars": arrays.n,
+                                    "solution_result": sol.solution_result,
+                                    "constraint_violation": _constraint_violation(log_text),
+                                    "log": log_text, "x": sol.x,
+                                    "multipliers": (sol.mult_g, sol.mult_x_lower, sol.mult_x_upper)})

@@ -40,6 +40,7 @@ from drake_crane.planning.ipopt import IPOPT_OPTIONS
 from drake_crane.planning.live import LiveProgress
 from drake_crane.planning.mesh import Mesh, SolveOutput, Trajectory, screen_rows
 from drake_crane.planning.problem import TrajectoryProblem
+from drake_crane.planning.program_arrays import ProgramArrays
 from drake_crane.scenario import load_scenario
 
 # Options of the Drake path that name SPRAL or the quasi-Newton method.
@@ -47,84 +48,24 @@ DRAKE_ONLY = ("spral_scaling", "spral_nemin", "hessian_approximation", "limited_
               "limited_memory_max_skipping")
 
 
-class Adapter:
-    """cyipopt's problem object for a :class:`TrajectoryProblem` (read from its bindings)."""
+class Adapter(ProgramArrays):
+    """cyipopt's problem object for a :class:`TrajectoryProblem`: the package's arrays of its
+    program (:class:`~drake_crane.planning.program_arrays.ProgramArrays`) plus the
+    block-diagonal Hessian."""
 
     def __init__(self, problem: TrajectoryProblem):
-        prog, self.problem = problem.prog, problem
-        n = self.n = prog.num_vars()
-        self.lb, self.ub = np.full(n, -np.inf), np.full(n, np.inf)
-        for b in prog.bounding_box_constraints():
-            idx = np.array(prog.FindDecisionVariableIndices(b.variables()))
-            self.lb[idx] = np.maximum(self.lb[idx], b.evaluator().lower_bound())
-            self.ub[idx] = np.minimum(self.ub[idx], b.evaluator().upper_bound())
-        blocks, lo, hi = [], [], []
-        for b in prog.linear_equality_constraints():
-            idx = np.array(prog.FindDecisionVariableIndices(b.variables()))
-            A = b.evaluator().get_sparse_A().tocoo()
-            blocks.append(sp.csr_matrix((A.data, (A.row, idx[A.col])), shape=(A.shape[0], n)))
-            lo.append(b.evaluator().lower_bound())
-            hi.append(b.evaluator().upper_bound())
-        self.A = sp.vstack(blocks).tocsr()
-        self.grad_linear, self.f0 = np.zeros(n), 0.0
-        for b in prog.linear_costs():
-            self.grad_linear[np.array(prog.FindDecisionVariableIndices(b.variables()))] += b.evaluator().a()
-            self.f0 += b.evaluator().b()
-        N = self.N = problem.mesh.N
-        lam = problem.scenario.planner.snap_weight
-        self.k_cost = lam * problem.mesh.h0 * problem.sw ** 2 if lam > 0 else 0.0
-        mask = problem.row_mask
-        ev = problem.evaluator
-        self.kk, self.rr = np.nonzero(mask)  # the kept path rows, interval-major (as the bindings)
-        self.m_eq = self.A.shape[0]
-        self.cl = np.concatenate(lo + [ev.lower[self.rr]])
-        self.cu = np.concatenate(hi + [ev.upper[self.rr]])
-        A = self.A.tocoo()
-        rows = self.m_eq + np.arange(len(self.kk))
-        self.jrow = np.concatenate([A.row, np.repeat(rows, N_LOCAL)])
-        self.jcol = np.concatenate([A.col, (N_LOCAL * self.kk[:, None] + np.arange(N_LOCAL)).ravel()])
-        self.A_data = A.data
+        super().__init__(problem)
+        self.lb, self.ub = self.lower, self.upper
+        self.cl, self.cu = self.nlp.g_lower, self.nlp.g_upper
+        self.jrow, self.jcol = self.nlp.jac_rows, self.nlp.jac_cols
         self.il, self.jl = np.tril_indices(N_LOCAL)
-        blocks = N_LOCAL * np.arange(N)[:, None]
+        blocks = N_LOCAL * np.arange(self.N)[:, None]
         self.hrow, self.hcol = (blocks + self.il).ravel(), (blocks + self.jl).ravel()
-        self.iterations, self.hessian_time, self._memo = 0, 0.0, None
+        self.iterations, self.hessian_time = 0, 0.0
         self.say: LiveProgress | None = None  # live lines from IPOPT's intermediate callback
-
-    def _locals(self, x):
-        return x[:N_LOCAL * self.N].reshape(self.N, N_LOCAL)
-
-    def _rows(self, x, jacobian):
-        if self._memo is not None and self._memo[0] == x.tobytes() and (self._memo[1] or not jacobian):
-            return self._memo[2]
-        p = self.problem
-        out = p.compiled.evaluate_locals(self._locals(x), p.col_scale, p.mesh.h0, jacobian)
-        self._memo = (x.tobytes(), jacobian, out)
-        return out
-
-    def objective(self, x):
-        V = self._locals(x)
-        return self.f0 + self.grad_linear @ x + self.k_cost * np.sum(np.sum(V[:, 12:15] ** 2, 1) * V[:, 15] ** -7)
-
-    def gradient(self, x):
-        V = self._locals(x)
-        w, c = V[:, 12:15], V[:, 15]
-        G = np.zeros((self.N, N_LOCAL))
-        G[:, 12:15] = 2 * self.k_cost * w * (c ** -7)[:, None]
-        G[:, 15] = -7 * self.k_cost * np.sum(w * w, 1) * c ** -8
-        g = self.grad_linear.copy()
-        g[:N_LOCAL * self.N] += G.ravel()
-        return g
-
-    def constraints(self, x):
-        rows, _ = self._rows(x, False)
-        return np.concatenate([self.A @ x, rows[self.kk, self.rr]])
 
     def jacobianstructure(self):
         return self.jrow, self.jcol
-
-    def jacobian(self, x):
-        _, J = self._rows(x, True)
-        return np.concatenate([self.A_data, J[self.kk, self.rr].ravel()])
 
     def hessianstructure(self):
         return self.hrow, self.hcol

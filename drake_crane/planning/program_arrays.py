@@ -1,0 +1,153 @@
+"""A :class:`~.problem.TrajectoryProblem`'s ``MathematicalProgram`` read into IPOPT's array
+form (:class:`~.ipopt_c.NLP`), for the MUMPS path.
+
+What is read from the program's bindings: the bounding boxes (variable bounds), the
+linear equalities (the exact dynamics and the c_k = c_{k+1} rows: sparse rows), the linear
+cost (c_0 T0: a constant gradient). The snap cost lambda h0 |w_k|^2 / c_k^7 (one expression
+binding per interval) and the path constraints (one binding per interval over its 16
+locals) are evaluated for all intervals in one call of the same compiled evaluator the
+bindings call, instead of 2N Python callbacks. The first evaluation is checked against
+Drake's own evaluation of every binding (:meth:`ProgramArrays.check`).
+
+Variable order: the program's (interleaved per interval ``[y_k, w_k, c_k]``, then y_N).
+Constraint rows: the linear equalities, then the kept path rows, interval-major (the
+bindings' order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .evaluator import N_LOCAL
+from .ipopt_c import NLP
+
+
+class ProgramArrays:
+    """IPOPT's arrays of a :class:`~.problem.TrajectoryProblem`'s program."""
+
+    def __init__(self, problem):
+        prog, self.problem = problem.prog, problem
+        N = self.N = problem.mesh.N
+        n = self.n = prog.num_vars()
+        lam = problem.scenario.planner.snap_weight
+        expected_costs = N if lam > 0 else 0
+        if (len(prog.generic_costs()) != expected_costs or len(prog.generic_constraints()) != N
+                or prog.quadratic_costs() or prog.linear_constraints() or prog.lorentz_cone_constraints()
+                or prog.rotated_lorentz_cone_constraints() or prog.linear_complementarity_constraints()):
+            raise RuntimeError("the program has bindings the MUMPS path does not read")
+        self.lower, self.upper = np.full(n, -np.inf), np.full(n, np.inf)
+        for b in prog.bounding_box_constraints():
+            idx = np.array(prog.FindDecisionVariableIndices(b.variables()))
+            self.lower[idx] = np.maximum(self.lower[idx], b.evaluator().lower_bound())
+            self.upper[idx] = np.minimum(self.upper[idx], b.evaluator().upper_bound())
+        blocks, lo, hi = [], [], []
+        for b in prog.linear_equality_constraints():
+            idx = np.array(prog.FindDecisionVariableIndices(b.variables()))
+            A = b.evaluator().get_sparse_A().tocoo()
+            blocks.append(sp.csr_matrix((A.data, (A.row, idx[A.col])), shape=(A.shape[0], n)))
+            lo.append(b.evaluator().lower_bound())
+            hi.append(b.evaluator().upper_bound())
+        self.A = sp.vstack(blocks).tocsr()
+        self.m_eq = self.A.shape[0]
+        self.grad_linear, self.f0 = np.zeros(n), 0.0
+        for b in prog.linear_costs():
+            self.grad_linear[np.array(prog.FindDecisionVariableIndices(b.variables()))] += b.evaluator().a()
+            self.f0 += b.evaluator().b()
+        self.k_cost = lam * problem.mesh.h0 * problem.sw ** 2 if lam > 0 else 0.0
+        ev = problem.evaluator
+        self.kk, self.rr = np.nonzero(problem.row_mask)  # kept path rows, interval-major
+        g_lower = np.concatenate(lo + [ev.lower[self.rr]])
+        g_upper = np.concatenate(hi + [ev.upper[self.rr]])
+        A = self.A.tocoo()
+        path_rows = self.m_eq + np.arange(len(self.kk))
+        jac_rows = np.concatenate([A.row, np.repeat(path_rows, N_LOCAL)])
+        jac_cols = np.concatenate([A.col, (N_LOCAL * self.kk[:, None] + np.arange(N_LOCAL)).ravel()])
+        self._A_data = A.data
+        self._memo: tuple | None = None
+        self.nlp = NLP(x_lower=self.lower, x_upper=self.upper, g_lower=g_lower, g_upper=g_upper,
+                       jac_rows=jac_rows, jac_cols=jac_cols, objective=self.objective,
+                       gradient=self.gradient, constraints=self.constraints, jacobian=self.jacobian)
+
+    # -- evaluation ----------------------------------------------------------------------
+    def _locals(self, x: np.ndarray) -> np.ndarray:
+        return x[:N_LOCAL * self.N].reshape(self.N, N_LOCAL)
+
+    def _rows(self, x: np.ndarray, jacobian: bool):
+        """Path rows (N, R) and, with ``jacobian``, their Jacobians (N, R, 16); the last call
+        is kept, so that IPOPT's g and Jacobian requests at one x evaluate once."""
+        key = x.tobytes()
+        if self._memo is not None and self._memo[0] == key and (self._memo[1] or not jacobian):
+            return self._memo[2]
+        p = self.problem
+        out = p.compiled.evaluate_locals(self._locals(x), p.col_scale, p.mesh.h0, jacobian)
+        self._memo = (key, jacobian, out)
+        return out
+
+    def objective(self, x: np.ndarray) -> float:
+        V = self._locals(x)
+        snap = np.sum(np.sum(V[:, 12:15] ** 2, 1) * V[:, 15] ** -7.0) if self.k_cost else 0.0
+        return float(self.f0 + self.grad_linear @ x + self.k_cost * snap)
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        g = self.grad_linear.copy()
+        if self.k_cost:
+            V = self._locals(x)
+            w, c = V[:, 12:15], V[:, 15]
+            G = np.zeros((self.N, N_LOCAL))
+            G[:, 12:15] = 2 * self.k_cost * w * (c ** -7.0)[:, None]
+            G[:, 15] = -7 * self.k_cost * np.sum(w * w, 1) * c ** -8.0
+            g[:N_LOCAL * self.N] += G.ravel()
+        return g
+
+    def constraints(self, x: np.ndarray) -> np.ndarray:
+        # Values only: IPOPT evaluates g at every line-search trial point but the Jacobian only
+        # at accepted ones (hoist_over NFM: 397 g, 174 Jacobian calls), and a Jacobian costs
+        # some 30 value evaluations (central differences in 15 directions).
+        rows, _ = self._rows(x, False)
+        return np.concatenate([self.A @ x, rows[self.kk, self.rr]])
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        _, J = self._rows(x, True)
+        return np.concatenate([self._A_data, J[self.kk, self.rr].ravel()])
+
+    # -- the same program as Drake evaluates it ------------------------------------------
+    def check(self, x: np.ndarray, rtol: float = 1e-9) -> None:
+        """Raise ``RuntimeError`` unless cost, gradient-free constraint values and bounds agree
+        with Drake's evaluation of the program's own bindings at ``x``."""
+        prog = self.problem.prog
+        cost = float(np.sum(prog.EvalBindings(prog.GetAllCosts(), x)))
+        ours = self.objective(x)
+        if not np.isclose(ours, cost, rtol=rtol, atol=1e-12):
+            raise RuntimeError(f"the MUMPS path's cost {ours!r} differs from the program's {cost!r}")
+        rows = np.concatenate([prog.EvalBindings(prog.linear_equality_constraints(), x),
+                               prog.EvalBindings(self.problem.path_bindings, x)])
+        g = self.constraints(x)
+        scale = 1.0 + np.abs(rows)
+        if rows.shape != g.shape or np.max(np.abs(g - rows) / scale) > 1e-8:
+            raise RuntimeError("the MUMPS path's constraint rows differ from the program's bindings")
+
+
+def transfer_multipliers(old_mask: np.ndarray, multipliers: tuple, new_mask: np.ndarray) -> tuple:
+    """A solved stage's multipliers (mult_g, mult_x_lower, mult_x_upper) moved onto the next
+    stage's mesh, for a dual warm start: each new interval takes those of the old interval
+    at the same normalized time. The dynamics and c_k = c_{k+1} rows' (costates) and the bound
+    multipliers carry over as they are; path-row multipliers, like the rows' weight in the
+    Lagrangian per unit time, scale with the spacing ratio N_old / N_new. ``old_mask`` and
+    ``new_mask`` (N, R) are the two problems' kept path rows."""
+    mult_g, z_lower, z_upper = multipliers
+    No, Nn = old_mask.shape[0], new_mask.shape[0]
+    k_old = np.minimum((np.arange(Nn) * No) // Nn, No - 1)
+    m_eq_old = 12 * No + No - 1
+    path = np.zeros(old_mask.shape)
+    path[old_mask] = mult_g[m_eq_old:]
+    dynamics = mult_g[:12 * No].reshape(No, 12)[k_old].ravel()
+    c_rows = mult_g[12 * No:m_eq_old][np.minimum(k_old[:-1], No - 2)]
+    mult = np.concatenate([dynamics, c_rows, (path[k_old] * (No / Nn))[new_mask]])
+    bounds = []
+    for z in (z_lower, z_upper):
+        per_interval = z[:N_LOCAL * No].reshape(No, N_LOCAL)
+        moved = np.concatenate([per_interval[k_old].ravel(), z[N_LOCAL * No:]])  # y_N's 12 last
+        moved[N_LOCAL * (Nn - 1) + 12:N_LOCAL * (Nn - 1) + 15] = per_interval[No - 1, 12:15]  # zero final snap
+        bounds.append(moved)
+    return mult, bounds[0], bounds[1]
