@@ -16,8 +16,10 @@ from __future__ import annotations
 import ctypes
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +30,7 @@ from drake_crane import files
 from drake_crane.friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from drake_crane.planning import ipopt_c
 from drake_crane.planning.initial_guess import make_initial_guess
+from drake_crane.planning.ipopt import MUMPS_OPTIONS
 from drake_crane.planning.mesh import Mesh
 from drake_crane.planning.planner import DEFAULT_SCALES, guess_on_mesh
 from drake_crane.planning.problem import TrajectoryProblem
@@ -122,6 +125,37 @@ def test_arrays_are_the_programs_bindings(cold_problem):
     c_index = 16 * np.arange(problem.mesh.N) + 15  # c_k in the interleaved order
     assert np.all(arrays.lower[c_index] == 0.2) and np.all(arrays.upper[c_index] == 5.0)
     assert np.count_nonzero(arrays.lower == arrays.upper) == 12 + 12 + 3
+
+
+def test_ctrl_c_while_ipopt_runs_ends_the_solve(cold_problem):
+    """A Ctrl-C while IPOPT runs (sent by another thread after iteration 2, so that Python
+    takes it at the entry of the next ctypes callback, outside any ``try`` of ours) ends the
+    solve with KeyboardInterrupt, instead of being printed by ctypes and ignored; the handler
+    is restored after it."""
+    problem, start = cold_problem
+    arrays = ProgramArrays(problem)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    running = threading.Event()
+    seen: list[int] = []
+
+    def ctrl_c():
+        if running.is_set():
+            signal.raise_signal(signal.SIGINT)
+
+    def on_iteration(iteration, objective, violation):
+        seen.append(iteration)
+        if iteration == 2:
+            threading.Timer(0.02, ctrl_c).start()
+
+    running.set()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            ipopt_c.solve(arrays.nlp, problem.decision_values(start), dict(MUMPS_OPTIONS, print_level=0),
+                          intermediate=on_iteration)
+    finally:
+        running.clear()
+    assert 2 <= seen[-1] < 30  # stopped soon after (the stage takes about 39 iterations)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def test_multipliers_move_onto_a_mesh():

@@ -14,10 +14,13 @@ are passed as +-1e20 (IPOPT's ``nlp_*_bound_inf`` default is 1e19).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes as C
 import glob
 import importlib.util
 import os
+import signal
+import threading
 from dataclasses import dataclass
 from typing import Callable
 
@@ -264,8 +267,9 @@ def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None 
             mult_g, z_L, z_U = np.zeros(m), np.zeros(n), np.zeros(n)
         else:
             mult_g, z_L, z_U = (np.ascontiguousarray(a, dtype=float).copy() for a in multipliers)
-        status = int(lib.IpoptSolve(handle, _ptr(x), _ptr(g), _ptr(obj), _ptr(mult_g), _ptr(z_L),
-                                    _ptr(z_U), None))
+        with _deferred_interrupt(failure):
+            status = int(lib.IpoptSolve(handle, _ptr(x), _ptr(g), _ptr(obj), _ptr(mult_g), _ptr(z_L),
+                                        _ptr(z_U), None))
     finally:
         lib.FreeIpoptProblem(handle)
     if failure:
@@ -274,6 +278,28 @@ def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None 
     return Solution(x=x, status=status, message=message, solution_result=f"SolutionResult.{result}",
                     success=success, objective=float(obj[0]), iterations=iterations[0], mult_g=mult_g,
                     mult_x_lower=z_L, mult_x_upper=z_U)
+
+
+@contextlib.contextmanager
+def _deferred_interrupt(failure: list):
+    """While IPOPT runs, a Ctrl-C is recorded in ``failure`` instead of raised: raised inside a
+    ctypes callback, outside its ``try``, it would only be printed and IPOPT would go on. The
+    next callback then stops IPOPT and :func:`solve` raises the KeyboardInterrupt. Only in
+    the main thread and only over Python's own handler (a caller's handler or SIG_IGN stays)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+
+    def record(signum, frame):
+        if not any(isinstance(e, KeyboardInterrupt) for e in failure):
+            failure.insert(0, KeyboardInterrupt())
+
+    signal.signal(signal.SIGINT, record)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _ptr(a: np.ndarray):

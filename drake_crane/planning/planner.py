@@ -77,9 +77,10 @@ WARM_START_OPTIONS: dict[str, object] = {
 }
 
 
-# IPOPT options of a solve started from the previous stage's multipliers too (the MUMPS
-# path; :func:`~.program_arrays.transfer_multipliers`): IPOPT takes the given duals and pushes
-# the start only 1e-6 into the interior.
+# Whether the warm stages of the MUMPS path start from the previous stage's multipliers too
+# (:func:`~.program_arrays.transfer_multipliers`; six shared cases 95.6 s CPU without, 87.1 s
+# with), with these IPOPT options: IPOPT takes the given duals and pushes the start only 1e-6
+# into the interior. Drake's IpoptSolver takes no dual start.
 DUAL_START = True
 DUAL_START_OPTIONS: dict[str, object] = {
     "warm_start_init_point": "yes",
@@ -280,6 +281,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     max_intervals`` apart (:func:`~.mesh.knot_spacing`); such a *long* plan skips the warm
     coarse levels less than :data:`LEVEL_OVER_FINE` x coarser, and its fine stage stops as the coarse ones do
     (:data:`COARSE_OPTIONS`; see docs/PLANNING.md, "Long plans").
+
+    ``solver``: ``"ipopt-mumps"`` (the default: IPOPT's C interface with MUMPS and dual warm
+    starts, :mod:`.ipopt_c`; without its library the planner says so and uses ``"ipopt"``),
+    ``"ipopt"`` (Drake's ``IpoptSolver``, SPRAL) or ``"snopt"``; the plan records which ran.
 
     ``mesh_ratio`` (the cold stage's mesh covers ``mesh_ratio`` x the guess's duration) and
     ``coarse_levels`` (multiples of dt) default to 0.5 and (8, 4, 2), and for a payload-mass

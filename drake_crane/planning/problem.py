@@ -38,6 +38,7 @@ import time
 
 import numpy as np
 from pydrake.autodiffutils import ExtractValue, InitializeAutoDiff
+from scipy.sparse import coo_matrix
 from pydrake.solvers import (IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions)
 
 from ..friction import FrictionLaws
@@ -133,7 +134,6 @@ class TrajectoryProblem:
             rr.append(12 * N + np.arange(N - 1))
             cc.append(16 * (np.arange(N - 1) + shift) + 15)
             vv.append(np.full(N - 1, sign))
-        from scipy.sparse import coo_matrix
         A = coo_matrix((np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc))),
                        shape=(rows, len(self.all_vars))).tocsr()
         A.sort_indices()
@@ -308,5 +308,5 @@ class TrajectoryProblem:
                            details={"path_calls": 0, "path_time": 0.0, "n_vars": arrays.n,
                                     "solution_result": sol.solution_result,
                                     "constraint_violation": _constraint_violation(log_text),
-                                    "log": log_text, "x": sol.x,
+                                    "log": log_text,
                                     "multipliers": (sol.mult_g, sol.mult_x_lower, sol.mult_x_upper)})
