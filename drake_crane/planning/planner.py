@@ -137,7 +137,7 @@ def _usable_start(out: SolveOutput) -> bool:
 
 
 SOLVERS = ("ipopt-mumps", "ipopt", "snopt")
-# IPOPT through its C interface with MUMPS and dual warm starts (:mod:`.ipopt_c`): 1.6-2.9x
+# IPOPT through its C interface with MUMPS and dual warm starts (:mod:`.ipopt_c`): 1.6-3.1x
 # less CPU than Drake's IpoptSolver on each of the six shared cases (docs/PLANNING.md, "IPOPT
 # with MUMPS"). Without its library the planner says so and uses "ipopt".
 DEFAULT_SOLVER = "ipopt-mumps"
