@@ -99,7 +99,8 @@ def _library() -> C.CDLL:
     if _WHY_NOT is not None:
         raise RuntimeError(_WHY_NOT)
     try:
-        lib = C.CDLL(library_path())
+        path = library_path()
+        lib = C.CDLL(path)
         lib.CreateIpoptProblem.restype = C.c_void_p
         lib.CreateIpoptProblem.argtypes = [C.c_int, _D, _D, C.c_int, _D, _D, C.c_int, C.c_int, C.c_int,
                                            _EVAL_F, _EVAL_G, _EVAL_GRAD_F, _EVAL_JAC_G, _EVAL_H]
@@ -116,7 +117,7 @@ def _library() -> C.CDLL:
     except (OSError, AttributeError, RuntimeError) as exc:
         _WHY_NOT = f"IPOPT with MUMPS is not available: {exc}"
         raise RuntimeError(_WHY_NOT) from exc
-    _one_blas_thread(os.path.dirname(library_path()))
+    _one_blas_thread(os.path.dirname(path))
     _LIBRARY = lib
     return lib
 
