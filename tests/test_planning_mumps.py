@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import os
 import shutil
 import signal
@@ -71,6 +72,26 @@ def test_c_interface_solves_a_known_nlp_with_its_multipliers():
     np.testing.assert_allclose(sol.mult_x_upper, [0.0, 0.8], atol=1e-6)
     np.testing.assert_allclose(sol.mult_x_lower, [0.0, 0.0], atol=1e-6)
     assert seen and seen == sorted(seen) and sol.iterations == seen[-1]
+
+
+def test_c_interface_passes_an_exact_hessian():
+    """The same NLP with its Hessian of the Lagrangian (2 obj_factor I, the row is linear):
+    Newton's method, the same solution and multipliers; without the callback, a clear error."""
+    calls: list[tuple[float, float]] = []
+
+    def hessian(x, obj_factor, lam):
+        calls.append((obj_factor, float(lam[0])))
+        return np.array([2.0 * obj_factor, 2.0 * obj_factor])  # lower triangle: (0, 0), (1, 1)
+
+    nlp = dataclasses.replace(quadratic_nlp(), hess_rows=np.array([0, 1]), hess_cols=np.array([0, 1]),
+                              hessian=hessian)
+    sol = ipopt_c.solve(nlp, np.array([0.0, 0.0]), {"print_level": 0, "tol": 1e-10,
+                                                    "hessian_approximation": "exact"})
+    assert sol.success and calls
+    np.testing.assert_allclose(sol.x, [0.2, 0.8], atol=1e-7)
+    np.testing.assert_allclose(sol.mult_g, [1.6], atol=1e-6)
+    with pytest.raises(ValueError, match="needs the NLP's hessian callback"):
+        ipopt_c.solve(quadratic_nlp(), np.zeros(2), {"print_level": 0, "hessian_approximation": "exact"})
 
 
 def test_c_interface_refuses_bad_options_and_raises_callback_errors():

@@ -187,9 +187,15 @@ def test_solver_not_converged_exit_1_with_status_and_worst_violations(tmp_path, 
     assert rc == 1
     assert err.startswith("drake-crane plan: error: no verified plan (solver status: Max iteration exceeded")
     assert "converged: False" in err and "no file written" in err
-    failed = [c for c in err.split("violated constraints: ")[1].split(";") if "FAIL" in c]
-    assert failed and all("at t = " in c and "interval" in c for c in failed)  # what, where, when
-    assert "dense re-check" in stdout and "FAILED" in stdout
+    # The violated constraints named are exactly the re-check's failed rows (none, when a stage
+    # stopped at its iteration limit at a point that passes every row: whether 3 iterations
+    # leave one violated is the solver's path), and every row says what, where and when.
+    assert "dense re-check" in stdout
+    rows = [line.strip() for line in stdout.splitlines() if line.strip().startswith(("ok ", "FAIL "))]
+    assert rows and all("at t = " in r and "interval" in r for r in rows)
+    named = err.split("violated constraints: ")[1].rsplit("); no file written", 1)[0]
+    failed = [r for r in rows if r.startswith("FAIL ")]
+    assert named == ("; ".join(failed) if failed else "none")
     assert files_in(tmp_path) == {"open.yaml"}
 
 

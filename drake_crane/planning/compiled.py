@@ -31,6 +31,7 @@ from .initial_guess import _clearance_kernel, box_corners
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
 _NO_JACOBIAN = np.empty((0, 0, 0))
+_FACT = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
 
 
 # -- second-order jets (value, first, second time derivative) on scalars -----------------
@@ -195,6 +196,29 @@ def _point_box(pt, lo, hi, n):
     return d
 
 
+@njit(cache=True, inline="always")
+def _derivatives_at(Zk, tau, D, dD, jacobian):
+    """D (15) = the physical payload derivatives (axis-major, orders 0..4) at tau [s] of the
+    interval with locals Zk (16) (exact quartic, powers of 1/c); with ``jacobian``, dD (15, 16)
+    their Jacobian w.r.t. Zk."""
+    c = Zk[15]
+    for ax in range(3):
+        for i in range(5):
+            # normalized order-i derivative at tau: sum_j tau^(j-i)/(j-i)! * full_j
+            acc = 0.0
+            for j in range(i, 5):
+                full = Zk[4 * ax + j] if j < 4 else Zk[12 + ax]
+                w = tau ** (j - i) / _FACT[j - i]
+                acc += w * full
+                if jacobian:
+                    col = 4 * ax + j if j < 4 else 12 + ax
+                    dD[5 * ax + i, col] = w / c ** i
+            D[5 * ax + i] = acc / c ** i
+    if jacobian:
+        for q in range(15):
+            dD[q, 15] = -(q % 5) * D[q] / c
+
+
 @njit(cache=True)
 def _evaluate(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shift, los, his, mode,
               n_points, row_sample, row_output, row_mass, jacobian, rows, J):
@@ -222,27 +246,10 @@ def _evaluate(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, sh
     b = np.empty(3)
     pt = np.empty(3)
     n = np.empty(3)
-    fact = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
     floor = np.array([0.1, 0.1, 1.0, 10.0, 100.0])
     for k in range(K):
-        c = Z[k, 15]
         for si in range(S):
-            tau = sigmas[si] * h0
-            for ax in range(3):
-                for i in range(5):
-                    # normalized order-i derivative at tau: sum_j tau^(j-i)/(j-i)! * full_j
-                    acc = 0.0
-                    for j in range(i, 5):
-                        full = Z[k, 4 * ax + j] if j < 4 else Z[k, 12 + ax]
-                        w = tau ** (j - i) / fact[j - i]
-                        acc += w * full
-                        if jacobian:
-                            col = 4 * ax + j if j < 4 else 12 + ax
-                            dD[si, 5 * ax + i, col] = w / c ** i
-                    D[5 * ax + i] = acc / c ** i
-            if jacobian:
-                for q in range(15):
-                    dD[si, q, 15] = -(q % 5) * D[q] / c
+            _derivatives_at(Z[k], sigmas[si] * h0, D, dD[si], jacobian)
             _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, base)
             for i in range(n_m):
                 for o in range(10):

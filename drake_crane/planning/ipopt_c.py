@@ -151,7 +151,10 @@ class NLP:
     """An NLP in IPOPT's form: min f(x) s.t. x_L <= x <= x_U, g_L <= g(x) <= g_U.
 
     ``jac_rows``/``jac_cols`` give the Jacobian's triplet structure and ``jacobian(x)`` its
-    values in that order. No Hessian: the solve uses IPOPT's limited-memory quasi-Newton.
+    values in that order. ``hessian(x, obj_factor, lambda)`` (optional) gives the values of
+    the Hessian of the Lagrangian obj_factor f + lambda^T g at ``hess_rows``/``hess_cols``
+    (lower triangle); without it (or with ``hessian_approximation = limited-memory``) IPOPT
+    uses its limited-memory quasi-Newton method.
     """
 
     x_lower: np.ndarray
@@ -164,6 +167,9 @@ class NLP:
     gradient: Callable[[np.ndarray], np.ndarray]
     constraints: Callable[[np.ndarray], np.ndarray]
     jacobian: Callable[[np.ndarray], np.ndarray]
+    hess_rows: np.ndarray | None = None
+    hess_cols: np.ndarray | None = None
+    hessian: Callable[[np.ndarray, float, np.ndarray], np.ndarray] | None = None
 
 
 @dataclass
@@ -200,6 +206,12 @@ def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None 
     nnz = len(nlp.jac_rows)
     rows = np.ascontiguousarray(nlp.jac_rows, dtype=np.intc)
     cols = np.ascontiguousarray(nlp.jac_cols, dtype=np.intc)
+    options = {"hessian_approximation": "limited-memory", **options}
+    exact = options["hessian_approximation"] == "exact"
+    if exact and nlp.hessian is None:
+        raise ValueError("hessian_approximation = exact needs the NLP's hessian callback")
+    h_rows = np.ascontiguousarray(nlp.hess_rows if exact else [], dtype=np.intc)
+    h_cols = np.ascontiguousarray(nlp.hess_cols if exact else [], dtype=np.intc)
     failure: list[BaseException] = []
     iterations = [0]
 
@@ -241,8 +253,16 @@ def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None 
             view(values, nele)[:] = nlp.jacobian(view(x, n_).copy())
         return True
 
-    def eval_h(*_args):
-        return False  # limited-memory quasi-Newton: IPOPT never asks
+    @guarded
+    def eval_h(n_, x, new_x, obj_factor, m_, lam, new_lam, nele, i_row, j_col, values, _user):
+        if not exact:
+            return False  # limited-memory quasi-Newton: IPOPT never asks
+        if not values:
+            view(i_row, nele)[:] = h_rows
+            view(j_col, nele)[:] = h_cols
+        else:
+            view(values, nele)[:] = nlp.hessian(view(x, n_).copy(), float(obj_factor), view(lam, m_).copy())
+        return True
 
     @guarded
     def on_iteration(alg_mod, iter_count, obj, inf_pr, inf_du, mu, d_norm, reg, a_du, a_pr, ls, _user):
@@ -254,11 +274,12 @@ def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None 
     callbacks = (_EVAL_F(eval_f), _EVAL_G(eval_g), _EVAL_GRAD_F(eval_grad_f), _EVAL_JAC_G(eval_jac_g),
                  _EVAL_H(eval_h))
     step = _INTERMEDIATE(on_iteration)
-    handle = lib.CreateIpoptProblem(n, _ptr(x_L), _ptr(x_U), m, _ptr(g_L), _ptr(g_U), nnz, 0, 0, *callbacks)
+    handle = lib.CreateIpoptProblem(n, _ptr(x_L), _ptr(x_U), m, _ptr(g_L), _ptr(g_U), nnz, len(h_rows), 0,
+                                    *callbacks)
     if not handle:
         raise RuntimeError("IPOPT refused the problem (CreateIpoptProblem returned NULL)")
     try:
-        for key, value in {"hessian_approximation": "limited-memory", **options}.items():
+        for key, value in options.items():
             _set_option(lib, handle, key, value)
         lib.SetIntermediateCallback(handle, step)
         x = np.ascontiguousarray(x0, dtype=float).copy()

@@ -82,6 +82,21 @@ WARM_START_OPTIONS: dict[str, object] = {
 # with), with these IPOPT options: IPOPT takes the given duals and pushes the start only 1e-6
 # into the interior. Drake's IpoptSolver takes no dual start.
 DUAL_START = True
+# Whether the fine stages ("solve 1", after a re-mesh "solve 2", and the "full solve") of a
+# nominal plan (no friction band, no payload-mass range) on the MUMPS path use IPOPT's
+# exact-Hessian Newton method (:mod:`.path_hessian`) instead of L-BFGS, when they start from
+# the previous stage's multipliers. Fine-stage iterations on the six shared cases
+# (hoist_over, three_obstacles x CM, SM, NFM), L-BFGS -> exact with the adaptive barrier
+# update: 34 -> 19, 26 -> 15, 54 -> 9, 44 -> 27, 33 -> 24, 76 -> 30 (with the monotone one of
+# the other stages: 20, 20, 14, 31, 48, 31: from the resampled start, infeasible by up to
+# 1.4e-2 N, Newton's regularized steps crawled). Not for the coarse stages: there the exact
+# Hessian was no better (hoist_over SM 40 ms: 29 -> 48 iterations; three_obstacles CM 20 ms:
+# 23 -> 41). Not for band and range plans: mixed (hoist_over P = 0.3: 25 -> 89 iterations,
+# 0.35-0.65 kg: 39 -> 67; three_obstacles P = 0.3: 35 -> 14, 0.4-0.6 kg with P = 0.2:
+# 59 -> 16), the regularized Newton steps crawling where force rows of the band or the
+# second mass are active. See docs/PLANNING.md, "The exact Hessian on the fine stages".
+EXACT_HESSIAN = True
+EXACT_HESSIAN_OPTIONS: dict[str, object] = {"hessian_approximation": "exact", "mu_strategy": "adaptive"}
 DUAL_START_OPTIONS: dict[str, object] = {
     "warm_start_init_point": "yes",
     "warm_start_bound_push": 1e-6,
@@ -343,9 +358,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     evaluator = PathEvaluator(scenario, laws, v_eps, spec)
 
     def run(N: int, h: float, start: Trajectory, opts: dict | None, label: str,
-            screened: bool = False, after: SolveOutput | None = None) -> SolveOutput:
+            screened: bool = False, after: SolveOutput | None = None, fine: bool = False) -> SolveOutput:
         # ``after``: the solve whose solution ``start`` resamples (its multipliers start the
-        # duals on the MUMPS path; Drake's IpoptSolver takes no dual start).
+        # duals on the MUMPS path; Drake's IpoptSolver takes no dual start). ``fine``: a fine
+        # stage (the exact Hessian when dual-started on a nominal plan, EXACT_HESSIAN).
         mesh = Mesh(N, N * h)
         mask = screen_rows(evaluator, start, mesh) if screened else None
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=scales, spec=spec,
@@ -354,7 +370,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         if DUAL_START and after is not None and "multipliers" in after.details:
             multipliers = transfer_multipliers(after.details["row_mask"], after.details["multipliers"],
                                                problem.row_mask)
-            opts = {**(opts or {}), **DUAL_START_OPTIONS}
+            exact = fine and EXACT_HESSIAN and not spec.friction_uncertainty and spec.payload_mass is None
+            opts = {**(opts or {}), **DUAL_START_OPTIONS, **(EXACT_HESSIAN_OPTIONS if exact else {})}
         res = problem.solve(start, solver=solver, options=opts, progress=progress or None, label=label,
                             multipliers=multipliers)
         res.details["screened"] = screened
@@ -364,6 +381,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         logs.append(res.details.get("log", ""))
         T = res.trajectory.T
         solves.append({"stage": label, "N": N, "T": T, "iterations": res.iterations,
+                       "hessian": (opts or {}).get("hessian_approximation", "limited-memory"),
                        "solve_time": res.solve_time, "status": res.status, "converged": res.converged,
                        "path_time": res.details.get("path_time")})
         say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "
@@ -436,7 +454,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     out: SolveOutput | None = None
     for attempt in range(max_remesh + 1):
         out = run(N, h, current, fine_options, f"solve {attempt + 1}", screened=screen and warm,
-                  after=previous_out)
+                  after=previous_out, fine=True)
         T = out.trajectory.T
         actual, h = T / N, spacing(T)
         if not out.converged:
@@ -457,7 +475,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     if out.converged and not report.passed and out.details.get("screened"):
         say("re-check failed on the screened problem; solving again with every path row")
         opts = warm_options()
-        out = run(len(traj.snap), spacing(traj.T), traj, opts, "full solve", after=out)
+        out = run(len(traj.snap), spacing(traj.T), traj, opts, "full solve", after=out, fine=True)
         traj = out.trajectory
         report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
                          q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,

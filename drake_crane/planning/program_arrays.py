@@ -21,6 +21,7 @@ import scipy.sparse as sp
 
 from .evaluator import N_LOCAL
 from .ipopt_c import NLP
+from .path_hessian import PathHessian
 
 
 class ProgramArrays:
@@ -65,9 +66,16 @@ class ProgramArrays:
         jac_cols = np.concatenate([A.col, (N_LOCAL * self.kk[:, None] + np.arange(N_LOCAL)).ravel()])
         self._A_data = A.data
         self._memo: tuple | None = None
+        # The Hessian of the Lagrangian: one 16 x 16 block per interval (the linear rows have
+        # none), its lower triangle.
+        self._il, self._jl = np.tril_indices(N_LOCAL)
+        blocks = N_LOCAL * np.arange(N)[:, None]
+        self._path_hessian: PathHessian | None = None
         self.nlp = NLP(x_lower=self.lower, x_upper=self.upper, g_lower=g_lower, g_upper=g_upper,
                        jac_rows=jac_rows, jac_cols=jac_cols, objective=self.objective,
-                       gradient=self.gradient, constraints=self.constraints, jacobian=self.jacobian)
+                       gradient=self.gradient, constraints=self.constraints, jacobian=self.jacobian,
+                       hess_rows=(blocks + self._il).ravel(), hess_cols=(blocks + self._jl).ravel(),
+                       hessian=self.hessian)
 
     # -- evaluation ----------------------------------------------------------------------
     def _locals(self, x: np.ndarray) -> np.ndarray:
@@ -110,6 +118,30 @@ class ProgramArrays:
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         _, J = self._rows(x, True)
         return np.concatenate([self._A_data, J[self.kk, self.rr].ravel()])
+
+    def hessian_blocks(self, x: np.ndarray, obj_factor: float, mult_g: np.ndarray) -> np.ndarray:
+        """(N, 16, 16): the Hessian of obj_factor * cost + mult_g . g per interval, exact (the
+        snap cost's by hand, the path rows' by :class:`~.path_hessian.PathHessian`)."""
+        p, N = self.problem, self.N
+        if self._path_hessian is None:
+            self._path_hessian = PathHessian(p.compiled)
+        V = self._locals(x)
+        lam = np.zeros(p.row_mask.shape)
+        lam[self.kk, self.rr] = mult_g[self.m_eq:]
+        H = self._path_hessian.hessian(V, p.col_scale, p.mesh.h0, lam)
+        k = self.k_cost * obj_factor
+        if k:  # k |w|^2 / c^7
+            w, c = V[:, 12:15], V[:, 15]
+            for a in range(3):
+                H[:, 12 + a, 12 + a] += 2 * k * c ** -7.0
+                H[:, 15, 12 + a] += -14 * k * w[:, a] * c ** -8.0
+                H[:, 12 + a, 15] += -14 * k * w[:, a] * c ** -8.0
+            H[:, 15, 15] += 56 * k * np.sum(w * w, 1) * c ** -9.0
+        return H
+
+    def hessian(self, x: np.ndarray, obj_factor: float, mult_g: np.ndarray) -> np.ndarray:
+        """IPOPT's Hessian values (lower triangles of the blocks, in ``nlp.hess_rows`` order)."""
+        return self.hessian_blocks(x, obj_factor, mult_g)[:, self._il, self._jl].ravel()
 
     # -- the same program as Drake evaluates it ------------------------------------------
     def check(self, x: np.ndarray, rtol: float = 1e-9) -> None:

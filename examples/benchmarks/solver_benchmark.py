@@ -37,7 +37,10 @@ GROUPS = {
 CHILD = r"""
 import json, sys, time
 from drake_crane.planning import plan_trajectory
-from drake_crane.planning.compiled import compile_ahead
+try:
+    from drake_crane.planning.warm import compile_ahead  # every kernel (the exact Hessian's too)
+except ImportError:  # a tree from before the exact Hessian
+    from drake_crane.planning.compiled import compile_ahead
 from drake_crane.scenario import load_scenario
 name, model, kw, solver = json.loads(sys.argv[1])
 kw = {k: tuple(v) if isinstance(v, list) else v for k, v in kw.items()}
