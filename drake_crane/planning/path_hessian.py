@@ -247,7 +247,6 @@ def _weights(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shi
     """Per sample (column k * S + si of X): D, w_A, w_B into X's first 31 rows; the
     clearance rows' curvature in u, multiplier-weighted, into Hc (K, S, 5, 5)."""
     K, S = V.shape[0], sigmas.shape[0]
-    n_box = los.shape[0]
     npts = n_points if mode == 1 else 1
     Zk = np.empty(N_LOCAL)
     D = np.empty(15)

@@ -122,21 +122,25 @@ class ProgramArrays:
     def hessian_blocks(self, x: np.ndarray, obj_factor: float, mult_g: np.ndarray) -> np.ndarray:
         """(N, 16, 16): the Hessian of obj_factor * cost + mult_g . g per interval, exact (the
         snap cost's by hand, the path rows' by :class:`~.path_hessian.PathHessian`)."""
-        p, N = self.problem, self.N
+        p = self.problem
         if self._path_hessian is None:
             self._path_hessian = PathHessian(p.compiled)
         V = self._locals(x)
         lam = np.zeros(p.row_mask.shape)
         lam[self.kk, self.rr] = mult_g[self.m_eq:]
-        H = self._path_hessian.hessian(V, p.col_scale, p.mesh.h0, lam)
+        return self._path_hessian.hessian(V, p.col_scale, p.mesh.h0, lam) + self.snap_hessian(V, obj_factor)
+
+    def snap_hessian(self, V: np.ndarray, obj_factor: float = 1.0) -> np.ndarray:
+        """(N, 16, 16): obj_factor x the Hessian of the snap cost k |w_k|^2 / c_k^7 per interval
+        (locals ``V``); zero without a snap weight."""
+        H = np.zeros((self.N, N_LOCAL, N_LOCAL))
         k = self.k_cost * obj_factor
-        if k:  # k |w|^2 / c^7
+        if k:
             w, c = V[:, 12:15], V[:, 15]
             for a in range(3):
-                H[:, 12 + a, 12 + a] += 2 * k * c ** -7.0
-                H[:, 15, 12 + a] += -14 * k * w[:, a] * c ** -8.0
-                H[:, 12 + a, 15] += -14 * k * w[:, a] * c ** -8.0
-            H[:, 15, 15] += 56 * k * np.sum(w * w, 1) * c ** -9.0
+                H[:, 12 + a, 12 + a] = 2 * k * c ** -7.0
+                H[:, 15, 12 + a] = H[:, 12 + a, 15] = -14 * k * w[:, a] * c ** -8.0
+            H[:, 15, 15] = 56 * k * np.sum(w * w, 1) * c ** -9.0
         return H
 
     def hessian(self, x: np.ndarray, obj_factor: float, mult_g: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from drake_crane.planning.ipopt import IPOPT_OPTIONS
 from drake_crane.planning.live import LiveProgress
 from drake_crane.planning.mesh import Mesh, SolveOutput, Trajectory, screen_rows
 from drake_crane.planning.problem import TrajectoryProblem
-from drake_crane.planning.program_arrays import ProgramArrays
+from drake_crane.planning.program_arrays import ProgramArrays, transfer_multipliers
 from drake_crane.scenario import load_scenario
 
 # Options of the Drake path that name SPRAL or the quasi-Newton method.
@@ -76,12 +76,7 @@ class Adapter(ProgramArrays):
         V = self._locals(x)
         lam = np.zeros((N, p.row_mask.shape[1]))
         lam[self.kk, self.rr] = lagrange[self.m_eq:]
-        H = np.zeros((N, N_LOCAL, N_LOCAL))
-        w, c, k = V[:, 12:15], V[:, 15], self.k_cost * obj_factor
-        for a in range(3):
-            H[:, 12 + a, 12 + a] = 2 * k * c ** -7
-            H[:, 15, 12 + a] = H[:, 12 + a, 15] = -14 * k * w[:, a] * c ** -8
-        H[:, 15, 15] = 56 * k * np.sum(w * w, 1) * c ** -9
+        H = self.snap_hessian(V, obj_factor)
         _, J0 = p.compiled.evaluate_locals(V, p.col_scale, p.mesh.h0, True)
         g0 = np.einsum("kr,krm->km", lam, J0)
         step = 1e-6
@@ -126,29 +121,6 @@ def ipopt_problem(adapter: Adapter, options: dict, hessian: str):
 
 
 STAGES: list = []  # (problem, start, adapter, x, info) of every stage adapter_solve ran
-
-
-def transfer_multipliers(old: Adapter, info: dict, new: Adapter):
-    """The multipliers of a solved stage moved onto the next stage's mesh (same T): each new
-    interval takes its time's old interval; path-row multipliers scale with the spacing
-    (N_old / N_new), the dynamics and c-equality rows' (costates) and the bound multipliers
-    do not."""
-    No, Nn = old.N, new.N
-    k_old = np.minimum((np.arange(Nn) * No) // Nn, No - 1)
-    R = new.problem.row_mask.shape[1]
-    path = np.zeros((No, R))
-    path[old.kk, old.rr] = info["mult_g"][old.m_eq:]
-    dyn_old = info["mult_g"][:12 * No].reshape(No, 12)
-    c_old = info["mult_g"][12 * No:old.m_eq]
-    lam = np.concatenate([dyn_old[k_old].ravel(), c_old[np.minimum(k_old[:-1], No - 2)],
-                          (path[k_old] * (No / Nn))[new.kk, new.rr]])
-    zs = []
-    for z in (info["mult_x_L"], info["mult_x_U"]):
-        zo = z[:N_LOCAL * No].reshape(No, N_LOCAL)
-        zn = np.concatenate([zo[k_old].ravel(), z[N_LOCAL * No:]])  # the last knot's 12
-        zn[N_LOCAL * (Nn - 1) + 12:N_LOCAL * (Nn - 1) + 15] = zo[No - 1, 12:15]  # zero final snap
-        zs.append(zn)
-    return lam, zs[0], zs[1]
 
 
 def adapter_solve(hessian: str):
@@ -219,7 +191,8 @@ def main() -> None:
             nlp = ipopt_problem(adapter, options, "lbfgs")
             c0 = time.process_time()
             if with_duals:
-                lam, zl, zu = transfer_multipliers(a3, i3, adapter)
+                lam, zl, zu = transfer_multipliers(a3.problem.row_mask, (i3["mult_g"], i3["mult_x_L"], i3["mult_x_U"]),
+                                                   adapter.problem.row_mask)
                 x, info = nlp.solve(pf.decision_values(start), lagrange=lam, zl=zl, zu=zu)
             else:
                 x, info = nlp.solve(pf.decision_values(start))
