@@ -84,9 +84,10 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("-o", "--output", required=True, help="plan file to write (.npz)")
     plan.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
     plan.add_argument("--solver", default="ipopt-mumps", choices=("ipopt-mumps", "ipopt", "snopt"),
-                      help="NLP solver: ipopt-mumps (the default: IPOPT's C interface with MUMPS and dual "
-                           "warm starts, 1.6-3.1x less CPU than ipopt on the six shared cases; docs/PLANNING.md), "
-                           "ipopt (Drake's IpoptSolver, SPRAL) or snopt")
+                      help="NLP solver: ipopt-mumps (the default: IPOPT's C interface with MUMPS, dual "
+                           "warm starts and the exact Hessian in the fine stages of nominal plans; "
+                           "2.8-3.9x less CPU than main before it, which used ipopt, on the six shared "
+                           "cases; docs/PLANNING.md), ipopt (Drake's IpoptSolver, SPRAL) or snopt")
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
