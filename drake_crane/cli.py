@@ -2,14 +2,19 @@
 
 Each sub-command is a module of :mod:`drake_crane.commands` (a ``run_*`` function taking the
 parsed arguments and returning an exit status); this module only declares the arguments and
-maps errors to exit codes: user mistakes -> 2, planning failures -> 1, Ctrl-C -> 130.
+maps errors to exit codes: user mistakes -> 2, planning failures -> 1, Ctrl-C -> 130 (also when
+a binding turned the KeyboardInterrupt into another error, see :func:`_sigint_watch`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import threading
+from collections.abc import Callable, Iterator
 from importlib import import_module
 
 from .errors import DrakeCraneError
@@ -210,6 +215,44 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def _sigint_watch() -> Iterator[Callable[[], bool]]:
+    """Yields ``seen()``: whether a SIGINT reached the process inside the block, whoever handled it.
+
+    Needed because a Ctrl-C can be lost as a KeyboardInterrupt: raised while pybind11 converts
+    the arguments of a Drake call (e.g. ``AddBoundingBoxConstraint`` as the planner builds the
+    next stage's program), it is cleared and the call fails with a TypeError "incompatible
+    function arguments" instead. Python's C-level handler also writes the signal's number to
+    the wakeup fd (``signal.set_wakeup_fd``), which this reads; the handlers stay as they are
+    (``planning.ipopt_c`` defers Ctrl-C inside IPOPT over Python's default handler)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    read_end, write_end = os.pipe()
+    os.set_blocking(read_end, False)
+    os.set_blocking(write_end, False)  # required by set_wakeup_fd
+    previous = signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+    received: set[int] = set()
+
+    def seen() -> bool:
+        with contextlib.suppress(BlockingIOError):
+            while chunk := os.read(read_end, 512):
+                received.update(chunk)
+        return signal.SIGINT in received
+
+    try:
+        yield seen
+    finally:
+        signal.set_wakeup_fd(previous)
+        os.close(read_end)
+        os.close(write_end)
+
+
+def _interrupted(command: str) -> int:
+    print(f"drake-crane {command}: interrupted; finished results are kept", file=sys.stderr)
+    return 130
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -217,23 +260,26 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     module_name, func_name = args.handler.split(":")
-    try:
-        handler = getattr(import_module(module_name), func_name)
-        return int(handler(args) or 0)
-    except DrakeCraneError as e:
-        print(f"drake-crane {args.command}: error: {e}", file=sys.stderr)
-        return e.exit_code
-    except KeyboardInterrupt:
-        print(f"drake-crane {args.command}: interrupted; finished results are kept", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # stdout closed early (e.g. `| head`): stop quietly, like SIGPIPE
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
-    except OSError as e:  # a file or folder the user named cannot be read or written
-        where = f"{e.filename}: " if e.filename else ""
-        print(f"drake-crane {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
-        return 2
-
+    with _sigint_watch() as interrupted:
+        try:
+            handler = getattr(import_module(module_name), func_name)
+            return int(handler(args) or 0)
+        except KeyboardInterrupt:
+            return _interrupted(args.command)
+        except Exception as e:
+            if interrupted():  # Ctrl-C came first: whatever failed after it failed because of it
+                return _interrupted(args.command)
+            if isinstance(e, DrakeCraneError):
+                print(f"drake-crane {args.command}: error: {e}", file=sys.stderr)
+                return e.exit_code
+            if isinstance(e, BrokenPipeError):  # stdout closed early (e.g. `| head`): stop quietly, like SIGPIPE
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+                return 141
+            if isinstance(e, OSError):  # a file or folder the user named cannot be read or written
+                where = f"{e.filename}: " if e.filename else ""
+                print(f"drake-crane {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+                return 2
+            raise
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -22,6 +22,9 @@ from pathlib import Path
 
 import pytest
 
+from pydrake.solvers import MathematicalProgram
+
+from drake_crane.cli import _sigint_watch
 from drake_crane.files import save_plan
 from drake_crane.scenario import scenario_from_text
 
@@ -82,6 +85,32 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path, tmp_path_factor
     assert "wrote" not in stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["three.yaml", "tmp"]  # no plan, no .tmp
     assert list(private_tmp.iterdir()) == []  # the solver's log file was removed too
+
+
+
+class _PressesCtrlC:
+    """A number whose conversion receives a Ctrl-C (as a SIGINT arriving mid-call would)."""
+
+    def __float__(self) -> float:
+        signal.raise_signal(signal.SIGINT)
+        return 1.0
+
+
+def test_a_ctrl_c_that_a_drake_binding_swallows_is_still_seen():
+    """The way the interrupted plan above once exited 1 on a fresh machine: a SIGINT while
+    pybind11 converts a Drake call's arguments (the planner building its next stage) becomes a
+    TypeError. The command line's watch still sees it, so ``main`` reports 130."""
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(2, "x")
+    with _sigint_watch() as seen:
+        assert not seen()
+        with pytest.raises((TypeError, KeyboardInterrupt)):  # TypeError with the pybind11 of drake 1.x
+            prog.AddBoundingBoxConstraint(_PressesCtrlC(), 2.0, x)
+        assert seen()
+        assert seen()  # asking again does not forget it
+    prog.AddBoundingBoxConstraint(0.0, 2.0, x)  # no interrupt left pending
+    with _sigint_watch() as seen:
+        assert not seen()  # a new watch starts clean
 
 
 SWEEP_DRIVER = textwrap.dedent("""
