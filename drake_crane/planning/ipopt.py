@@ -57,6 +57,15 @@ MUMPS_OPTIONS: dict[str, object] = {
     "linear_solver": "mumps",
     "mumps_permuting_scaling": 0,
     "mumps_scaling": 0,
+    # The fill-reducing ordering: approximate minimum fill (AMF, ICNTL(7) = 2) instead of
+    # MUMPS's automatic choice, which takes METIS here (the same times as 5). Our KKT matrix
+    # is block-banded (one interval's 16 variables and its rows, chained by the dynamics);
+    # at the same iterates AMF's factorizations and back-solves take 1.5-1.75x less time:
+    # search direction of 30 L-BFGS iterations on 342 intervals 6.4 -> 3.7 s, of 15 exact
+    # ones 3.3 -> 2.0 s, of 30 on a 271-interval mass range 6.9 -> 4.6 s (AMD, 0: in
+    # between; no difference on 71 intervals). Whole plans, same iterations and T:
+    # hoist_over CM 6.2 -> 5.0 s CPU, three_obstacles CM 17.8 -> 13.4 s (docs/PLANNING.md).
+    "mumps_pivot_order": 2,
     "sb": "yes",  # no IPOPT banner on standard output (Drake's wrapper prints none either)
 }
 
