@@ -91,8 +91,8 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--solver", default="ipopt-mumps", choices=("ipopt-mumps", "ipopt", "snopt"),
                       help="NLP solver: ipopt-mumps (the default: IPOPT's C interface with MUMPS, dual "
                            "warm starts and the exact Hessian in the fine stages of nominal plans; "
-                           "2.8-3.9x less CPU than main before it, which used ipopt, on the six shared "
-                           "cases; docs/PLANNING.md), ipopt (Drake's IpoptSolver, SPRAL) or snopt")
+                           "3.3-4.4x less CPU than main before it, which used ipopt, on the six shared "
+                           "cases in the last side-by-side run; docs/PLANNING.md), ipopt (Drake's IpoptSolver, SPRAL) or snopt")
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
@@ -280,6 +280,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"drake-crane {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
                 return 2
             raise
+
 
 if __name__ == "__main__":
     sys.exit(main())

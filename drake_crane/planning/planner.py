@@ -152,9 +152,10 @@ def _usable_start(out: SolveOutput) -> bool:
 
 
 SOLVERS = ("ipopt-mumps", "ipopt", "snopt")
-# IPOPT through its C interface with MUMPS and dual warm starts (:mod:`.ipopt_c`): 1.6-3.1x
-# less CPU than Drake's IpoptSolver on each of the six shared cases (docs/PLANNING.md, "IPOPT
-# with MUMPS"). Without its library the planner says so and uses "ipopt".
+# IPOPT through its C interface with MUMPS, dual warm starts and the exact Hessian in the
+# fine stages (:mod:`.ipopt_c`): 3.3-4.4x less CPU than main before issue 24 (Drake's
+# IpoptSolver) on each of the six shared cases in the last side-by-side run (docs/PLANNING.md,
+# "The exact Hessian on the fine stages"). Without its library the planner says so and uses "ipopt".
 DEFAULT_SOLVER = "ipopt-mumps"
 
 
