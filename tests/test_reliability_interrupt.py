@@ -87,7 +87,6 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path, tmp_path_factor
     assert list(private_tmp.iterdir()) == []  # the solver's log file was removed too
 
 
-
 class _PressesCtrlC:
     """A number whose conversion receives a Ctrl-C (as a SIGINT arriving mid-call would)."""
 
