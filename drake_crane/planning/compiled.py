@@ -31,7 +31,6 @@ from .initial_guess import _clearance_kernel, box_corners
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
 _NO_JACOBIAN = np.empty((0, 0, 0))
-_FACT = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
 
 
 # -- second-order jets (value, first, second time derivative) on scalars -----------------
@@ -208,7 +207,7 @@ def _derivatives_at(Zk, tau, D, dD, jacobian):
             acc = 0.0
             for j in range(i, 5):
                 full = Zk[4 * ax + j] if j < 4 else Zk[12 + ax]
-                w = tau ** (j - i) / _FACT[j - i]
+                w = tau ** (j - i) / FACTORIAL[j - i]
                 acc += w * full
                 if jacobian:
                     col = 4 * ax + j if j < 4 else 12 + ax

@@ -33,7 +33,7 @@ from numba import njit
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import load_scenario
 from .compiled import CompiledPathEvaluator, _derivatives_at, _flat_outputs, _point_box, _segment_box
-from .evaluator import N_LOCAL, PathEvaluator, PathSpec
+from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
 
 # CasADi's operation codes (casadi.OP_*) that :func:`_run` runs. The flat map's Hessian uses 16
 # of them (not ASSIGN, EXP, LOG, POW, CONSTPOW, TAN: those are there so that a small change of
@@ -44,7 +44,6 @@ OP_INV, OP_TANH, OP_ATAN2, OP_CONST, OP_INPUT, OP_OUTPUT = 36, 39, 43, 44, 45, 4
 _OPS = ("ASSIGN", "ADD", "SUB", "MUL", "DIV", "NEG", "EXP", "LOG", "POW", "CONSTPOW", "SQRT", "SQ", "TWICE",
         "SIN", "COS", "TAN", "INV", "TANH", "ATAN2", "CONST", "INPUT", "OUTPUT")
 N_PARAMS = 46  # m_x, m_y, J_l, g, v_eps, shift, viscous (3 x 2), dry (3 x 2 x 5), dry factors (2 x 2)
-_FACTORIAL = (1.0, 1.0, 2.0, 6.0, 24.0)
 
 
 def flat_map_sx(D, prm):
@@ -56,7 +55,7 @@ def flat_map_sx(D, prm):
 
     m_x, m_y, J_l, g, v_eps, shift = (prm[i] for i in range(6))
     t = ca.SX.sym("t")
-    xp, yp, zp = (sum(D[5 * a + j] * t ** j / _FACTORIAL[j] for j in range(5)) for a in range(3))
+    xp, yp, zp = (sum(D[5 * a + j] * t ** j / float(FACTORIAL[j]) for j in range(5)) for a in range(3))
     qx, qy = ca.jacobian(ca.jacobian(xp, t), t), ca.jacobian(ca.jacobian(yp, t), t)
     qz = ca.jacobian(ca.jacobian(zp, t), t) + g
 
