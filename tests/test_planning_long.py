@@ -49,7 +49,7 @@ def test_a_long_plan_spreads_its_knots_and_passes_the_recheck(plans):
     assert spread.recheck.passed and spread.recheck.worst("knot_spacing").ok
     assert int(spread.plan.extras["max_intervals"]) == limit
     # About the same optimum on knots twice as far apart (a coarser piecewise-constant snap
-    # has less freedom, and the fine solve stops earlier, as the coarse stages do).
+    # has less freedom).
     assert 0.995 * normal.T <= spread.T <= 1.05 * normal.T, (spread.T, normal.T)
     # Re-checked against the default limit the spread plan's knots are too far apart.
     assert not recheck(SCENARIO, "CM", spread.plan.t, spread.plan.flat, spread.plan.snap).worst("knot_spacing").ok

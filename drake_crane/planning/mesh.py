@@ -69,6 +69,19 @@ def _normalize(traj: Trajectory, mesh: Mesh):
     return Y, W, c
 
 
+def start_scales(traj: Trajectory, mesh: Mesh, scales: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Variable scales by derivative order (position, velocity, ..., snap; m, m/s, ...) for a
+    solve that starts from ``traj`` on ``mesh``: order 0 as in ``scales``; orders 1-4 such
+    that the start's largest normalized value of that order (all knots and axes) is
+    ``targets`` (4,) in scaled units (as in ``scales`` where the start has none of it)."""
+    Y, W, _ = _normalize(traj, mesh)
+    largest = np.concatenate([np.abs(Y[..., 1:]).max(axis=(0, 1)), [np.abs(W).max()]])
+    out = np.array(scales, dtype=float)
+    moving = largest > 0.0
+    out[1:][moving] = largest[moving] / np.asarray(targets, dtype=float)[moving]
+    return out
+
+
 def screen_rows(evaluator: PathEvaluator, traj: Trajectory, mesh: Mesh, *, window: int = 6,
                 force_fraction: float = 0.5, limit_fraction: float = 0.25,
                 clearance_distance: float = 0.06) -> np.ndarray:

@@ -25,8 +25,9 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
 
 A plan longer than ``max_intervals`` x dt (a slow range plan) is a *long plan*: "dt" above
 is T / ``max_intervals`` for it (:func:`~.mesh.knot_spacing`), coarse levels hardly coarser
-than that are skipped, and its fine solve stops as the coarse ones do. Range plans start
-with a cold stage over the guess's own duration at 160 ms (:data:`RANGE_STAGES`).
+than that are skipped. Range plans start with a cold stage over the guess's own duration at
+160 ms (:data:`RANGE_STAGES`), its variables scaled by that start and stopped at its first
+acceptable point (:data:`RANGE_COLD_TARGETS`).
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ from .guess_stage import find_guess
 from .initial_guess import Guess, GuessFailed
 from .mass_range import check_payload_mass
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
-from .mesh import MAX_INTERVALS, Mesh, SolveOutput, Trajectory, knot_spacing, screen_rows
+from .mesh import MAX_INTERVALS, Mesh, SolveOutput, Trajectory, knot_spacing, screen_rows, start_scales
 from .problem import TrajectoryProblem
 from .program_arrays import transfer_multipliers
 from .recheck import RecheckReport, recheck
@@ -128,6 +129,19 @@ NOMINAL_STAGES: tuple[float, tuple[int, ...]] = (0.5, (8, 4, 2))
 # slid off towards a path around the wall's end and stopped infeasible after 400 iterations
 # (and so did its retry); a 160 ms level on the guess's own duration converged in 222.
 RANGE_STAGES: tuple[float, tuple[int, ...]] = (1.0, (16, 8, 4, 2))
+# A payload-mass range's cold stage: its start, the slow guess over its own duration, has far
+# smaller derivatives in the mesh's normalized time than the nominal optima that
+# DEFAULT_SCALES was measured on (largest scaled snap: hoist_over 0.35-0.65 kg 0.09,
+# three_obstacles 0.08, against 3.7 and 3.0 on the nominal CM cold starts), and the L-BFGS
+# iterations crawled (400 at the limit). The range's cold stage scales velocity, acceleration,
+# jerk and snap so that the guess's largest value of each is these, a nominal CM cold start's
+# (mean of the two shared scenarios: 1.43 / 1.07, 1.79 / 1.29, 4.52 / 4.17, 3.67 / 2.97;
+# :func:`~.mesh.start_scales`), and it stops at its first acceptable point (COARSE_OPTIONS):
+# cold iterations 400 -> 90 (hoist_over 0.35-0.65 kg), 400 -> 114 (three_obstacles), 182 -> 63
+# and 236 -> 164 (0.4-0.6 kg with P = 0.2). Scaled without that stop, hoist_over 0.35-0.65 kg's
+# barrier parameter fell from 10^-4.5 to 10^-9 in one iteration and the stage ended locally
+# infeasible (the plan then took 323 s). See docs/PLANNING.md, "The range plans' cold stage".
+RANGE_COLD_TARGETS = np.array([1.25, 1.5, 4.3, 3.3])
 # A long plan's knots are more than dt apart (:func:`~.mesh.knot_spacing`): the warm coarse
 # levels less than this factor coarser than its knots are skipped.
 LEVEL_OVER_FINE = 1.25
@@ -295,8 +309,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     ``max_intervals`` bounds the knot intervals of the plan: one longer than ``max_intervals``
     x ``planner.dt`` (a slow range plan) is planned, and re-checked, on knots ``T /
     max_intervals`` apart (:func:`~.mesh.knot_spacing`); such a *long* plan skips the warm
-    coarse levels less than :data:`LEVEL_OVER_FINE` x coarser, and its fine stage stops as the coarse ones do
-    (:data:`COARSE_OPTIONS`; see docs/PLANNING.md, "Long plans").
+    coarse levels less than :data:`LEVEL_OVER_FINE` x coarser (see docs/PLANNING.md, "Long plans").
 
     ``solver``: ``"ipopt-mumps"`` (the default: IPOPT's C interface with MUMPS and dual warm
     starts, :mod:`.ipopt_c`; without its library the planner says so and uses ``"ipopt"``),
@@ -346,15 +359,12 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
 
     solves: list[dict] = []
     logs: list[str] = []
-    long_plan = False
 
     def warm_options() -> dict:
-        # IPOPT options of a solve from a previous solution. A long plan's T is set by slow
-        # moves (e.g. hoisting the heavy end of a mass range) over many intervals at a force
-        # limit, where the quasi-Newton fine solve only creeps (hoist_over 0.35-0.65 kg: T
-        # 17.16 -> 17.12 s in 135 iterations): it stops as the coarse stages do, still
-        # feasible to 1e-7, and is re-checked.
-        return {**(COARSE_OPTIONS if long_plan else {}), **WARM_START_OPTIONS, **(options or {})}
+        # IPOPT options of a solve from a previous solution. (A long plan's fine solve used to
+        # stop as the coarse stages do; its T then depended on the path there by up to 0.6 %:
+        # three_obstacles 0.4-0.6 kg with P = 0.2 6.200 s instead of 6.164 s.)
+        return {**WARM_START_OPTIONS, **(options or {})}
 
     evaluator = PathEvaluator(scenario, laws, v_eps, spec)
 
@@ -362,10 +372,13 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             screened: bool = False, after: SolveOutput | None = None, fine: bool = False) -> SolveOutput:
         # ``after``: the solve whose solution ``start`` resamples (its multipliers start the
         # duals on the MUMPS path; Drake's IpoptSolver takes no dual start). ``fine``: a fine
-        # stage (the exact Hessian when dual-started on a nominal plan, EXACT_HESSIAN).
+        # stage (the exact Hessian when dual-started on a nominal plan, EXACT_HESSIAN). A
+        # range plan's cold stage (no ``after``) is scaled by its start (RANGE_COLD_TARGETS).
         mesh = Mesh(N, N * h)
         mask = screen_rows(evaluator, start, mesh) if screened else None
-        problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=scales, spec=spec,
+        own = (start_scales(start, mesh, scales, RANGE_COLD_TARGETS)
+               if spec.payload_mass is not None and after is None and not fine else scales)
+        problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=own, spec=spec,
                                     row_mask=mask)
         multipliers = None
         if DUAL_START and after is not None and "multipliers" in after.details:
@@ -404,7 +417,9 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             continue  # a long plan: this level is hardly coarser than its own knots
         if cold:
             Nc = max(8, int(round(mesh_ratio * guess.T / hc)))
-            start, opts = guess_on_mesh(guess, Nc), {"max_iter": COLD_MAX_ITER, **(options or {})}
+            # A range plan's cold stage stops at its first acceptable point (RANGE_COLD_TARGETS).
+            early = COARSE_OPTIONS if spec.payload_mass is not None else {}
+            start, opts = guess_on_mesh(guess, Nc), {"max_iter": COLD_MAX_ITER, **early, **(options or {})}
         else:
             # Warm: only feeds the next stage, so it may stop earlier, on the near-active rows.
             Nc = max(8, int(round(previous.T / hc)))
@@ -445,10 +460,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         N = max(4, int(round(previous.T / h)))
         current = resample(previous, N)
         if h > dt:
-            long_plan = True
-            fine_options = warm_options()
-            say(f"long plan (T ~ {previous.T:.1f} s > {max_intervals} x dt): knots {h * 1000:.1f} ms apart, "
-                "the fine solve stops as the coarse ones do")
+            say(f"long plan (T ~ {previous.T:.1f} s > {max_intervals} x dt): knots {h * 1000:.1f} ms apart")
     else:
         fine_options = options
     warm = fine_options is not options
