@@ -21,6 +21,7 @@ from drake_crane.flatness import crane_with_payload, flat_map
 from drake_crane.friction import friction_laws
 from drake_crane.files import load_plan
 from drake_crane.planning import plan_trajectory
+from drake_crane.planning.planner import DEFAULT_SCALES
 from drake_crane.planning.evaluator import PathEvaluator, PathSpec
 from drake_crane.planning.precheck import boundary_violations
 from drake_crane.planning.recheck import dense_samples
@@ -158,6 +159,19 @@ def test_range_plan_holds_at_both_ends_and_inside_and_costs_time(open_floor_plan
     rows = {c.name: c for c in ranged.recheck.checks}
     assert all(rows[f"range_{n}"].ok for n in LIMITS)
     assert "worst force slack over the payload mass 0.35-0.65 kg" in ranged.recheck.summary()
+
+
+def test_range_plan_scales_only_its_cold_stage_by_the_guess(open_floor_plans):
+    """The range plan's cold stage is scaled by its start, the slow guess (velocity and up
+    below the nominal DEFAULT_SCALES, position as they are); every later stage, and every stage
+    of the nominal plan, uses DEFAULT_SCALES (the plan file's ``solves`` record them)."""
+    nominal, ranged = open_floor_plans[None], open_floor_plans[RANGE]
+    cold, *warm = ranged.solves
+    assert cold["stage"].startswith("coarse solve 1")
+    assert cold["scales"][0] == DEFAULT_SCALES[0]
+    assert all(0 < s < d for s, d in zip(cold["scales"][1:], DEFAULT_SCALES[1:])), cold["scales"]
+    assert warm and all(s["scales"] == list(DEFAULT_SCALES) for s in warm)
+    assert all(s["scales"] == list(DEFAULT_SCALES) for s in nominal.solves)
 
 
 def test_payload_mass_round_trips_through_the_plan_file(tmp_path, capsys):

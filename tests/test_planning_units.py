@@ -14,6 +14,7 @@ from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weig
 from drake_crane.planning.initial_guess import Guess, _clearance_kernel, box_corners, hanging_clearance, \
     make_initial_guess, point_clearance, rrt_star_path
 from drake_crane.planning.planner import guess_on_mesh, resample
+from drake_crane.planning.mesh import Trajectory, start_scales
 from drake_crane.planning.problem import Mesh, TrajectoryProblem
 from drake_crane.planning.recheck import dense_samples, recheck
 from drake_crane.scenario import load_scenario
@@ -226,3 +227,34 @@ def test_recheck_rows_name_units_and_say_slack_or_within_tolerance(hoist, hoist_
     for check in report.checks:
         assert check.unit, f"{check.name} has no unit"
         assert "  vs" not in check.line() and "violation" not in check.line(), check.line()
+
+
+def test_start_scales_put_the_starts_largest_derivatives_at_the_targets():
+    """A range plan's cold stage is scaled by its start (``mesh.start_scales``). Analytic start:
+    p(t) = a t^4 / 24 per axis (constant snap a), on a mesh whose duration is not the start's,
+    so that the normalized derivatives carry c^i; read back through the problem's own scaled
+    decision vector."""
+    scenario = load_scenario("hoist_over")
+    laws = friction_laws(scenario, "CM")
+    N, T, T0 = 12, 3.0, 4.0
+    a = np.array([0.02, -0.01, 0.005])
+    t = np.linspace(0.0, T, N + 1)
+    powers = np.stack([t ** 4 / 24, t ** 3 / 6, t ** 2 / 2, t], axis=-1)  # (N+1, 4): orders 0..3 over a
+    flat = (a[None, :, None] * powers[:, None, :]).reshape(N + 1, 12)
+    start = Trajectory(t=t, flat=flat, snap=np.tile(a, (N, 1)))
+    mesh = Mesh(N, T0)
+    targets = np.array([1.25, 1.5, 4.3, 3.3])
+    defaults = np.array([0.3, 0.3, 1.0, 2.0, 30.0])
+    scales = start_scales(start, mesh, defaults, targets)
+    c, amax = T / T0, np.max(np.abs(a))
+    expected = [amax * T ** 3 / 6 * c, amax * T ** 2 / 2 * c ** 2, amax * T * c ** 3, amax * c ** 4] / targets
+    np.testing.assert_allclose(scales, np.concatenate([[0.3], expected]), rtol=1e-12)
+    problem = TrajectoryProblem(scenario, laws, mesh, v_eps=1e-3, scales=scales)
+    V = problem.decision_values(start)
+    head = V[:16 * N].reshape(N, 16)
+    Y = np.concatenate([head[:, :12], V[16 * N:][None, :]]).reshape(N + 1, 3, 4)
+    largest = np.concatenate([np.abs(Y[..., 1:]).max(axis=(0, 1)), [np.abs(head[:, 12:15]).max()]])
+    np.testing.assert_allclose(largest, targets, rtol=1e-12)
+    # A start at rest keeps the given scales (nothing to measure).
+    rest = Trajectory(t=t, flat=np.zeros_like(flat), snap=np.zeros((N, 3)))
+    np.testing.assert_array_equal(start_scales(rest, mesh, defaults, targets), defaults)

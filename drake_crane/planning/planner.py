@@ -397,7 +397,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         solves.append({"stage": label, "N": N, "T": T, "iterations": res.iterations,
                        "hessian": (opts or {}).get("hessian_approximation", "limited-memory"),
                        "solve_time": res.solve_time, "status": res.status, "converged": res.converged,
-                       "path_time": res.details.get("path_time")})
+                       "path_time": res.details.get("path_time"), "scales": [float(v) for v in own]})
         say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "
             f"{res.iterations} iterations, {res.solve_time:.2f} s, {res.status}")
         return res
