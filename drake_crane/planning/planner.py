@@ -26,8 +26,9 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
 A plan longer than ``max_intervals`` x dt (a slow range plan) is a *long plan*: "dt" above
 is T / ``max_intervals`` for it (:func:`~.mesh.knot_spacing`), coarse levels hardly coarser
 than that are skipped. Range plans start with a cold stage over the guess's own duration at
-160 ms (:data:`RANGE_STAGES`), its variables scaled by that start and stopped at its first
-acceptable point (:data:`RANGE_COLD_TARGETS`).
+160 ms (:data:`RANGE_STAGES`), first with its variables scaled by that start and stopped at
+its first acceptable point (:data:`RANGE_COLD_TARGETS`), and if that does not converge
+within :data:`RANGE_COLD_MAX_ITER` iterations, as a nominal plan's cold stage.
 """
 
 from __future__ import annotations
@@ -142,6 +143,12 @@ RANGE_STAGES: tuple[float, tuple[int, ...]] = (1.0, (16, 8, 4, 2))
 # barrier parameter fell from 10^-4.5 to 10^-9 in one iteration and the stage ended locally
 # infeasible (the plan then took 323 s). See docs/PLANNING.md, "The range plans' cold stage".
 RANGE_COLD_TARGETS = np.array([1.25, 1.5, 4.3, 3.3])
+# The iteration limit of that scaled attempt. It converged in 63-209 iterations (CM, seed 0 on
+# both scenarios and ranges; seed 1 on hoist_over and three_obstacles 0.35-0.65 kg: 173, 209),
+# but on hoist_over 0.35-0.65 kg with seed 2 it wandered infeasible (violation 1-12 after 230
+# iterations). A scaled attempt that does not converge is dropped and the cold stage runs as
+# before (default scales, COLD_MAX_ITER and its retries; that seed: 218 iterations).
+RANGE_COLD_MAX_ITER = 250
 # A long plan's knots are more than dt apart (:func:`~.mesh.knot_spacing`): the warm coarse
 # levels less than this factor coarser than its knots are skipped.
 LEVEL_OVER_FINE = 1.25
@@ -369,15 +376,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     evaluator = PathEvaluator(scenario, laws, v_eps, spec)
 
     def run(N: int, h: float, start: Trajectory, opts: dict | None, label: str,
-            screened: bool = False, after: SolveOutput | None = None, fine: bool = False) -> SolveOutput:
+            screened: bool = False, after: SolveOutput | None = None, fine: bool = False,
+            scaled_start: bool = False) -> SolveOutput:
         # ``after``: the solve whose solution ``start`` resamples (its multipliers start the
         # duals on the MUMPS path; Drake's IpoptSolver takes no dual start). ``fine``: a fine
-        # stage (the exact Hessian when dual-started on a nominal plan, EXACT_HESSIAN). A
-        # range plan's cold stage (no ``after``) is scaled by its start (RANGE_COLD_TARGETS).
+        # stage (the exact Hessian when dual-started on a nominal plan, EXACT_HESSIAN).
+        # ``scaled_start``: variables scaled by ``start`` (a range plan's first cold attempt,
+        # RANGE_COLD_TARGETS).
         mesh = Mesh(N, N * h)
         mask = screen_rows(evaluator, start, mesh) if screened else None
-        own = (start_scales(start, mesh, scales, RANGE_COLD_TARGETS)
-               if spec.payload_mass is not None and after is None and not fine else scales)
+        own = start_scales(start, mesh, scales, RANGE_COLD_TARGETS) if scaled_start else scales
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=own, spec=spec,
                                     row_mask=mask)
         multipliers = None
@@ -417,16 +425,23 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             continue  # a long plan: this level is hardly coarser than its own knots
         if cold:
             Nc = max(8, int(round(mesh_ratio * guess.T / hc)))
-            # A range plan's cold stage stops at its first acceptable point (RANGE_COLD_TARGETS).
-            early = COARSE_OPTIONS if spec.payload_mass is not None else {}
-            start, opts = guess_on_mesh(guess, Nc), {"max_iter": COLD_MAX_ITER, **early, **(options or {})}
+            start, opts = guess_on_mesh(guess, Nc), {"max_iter": COLD_MAX_ITER, **(options or {})}
         else:
             # Warm: only feeds the next stage, so it may stop earlier, on the near-active rows.
             Nc = max(8, int(round(previous.T / hc)))
             start = resample(previous, Nc)
             opts = {**COARSE_OPTIONS, **(fine_options or {}), **(coarse_options or {})}
         label = f"coarse solve {level + 1} (h = {hc * 1000:.0f} ms)"
-        coarse = run(Nc, hc, start, opts, label, screened=coarse_screen and not cold, after=previous_out)
+        if cold and spec.payload_mass is not None:
+            # A range plan: first scaled by the guess and stopped at the first acceptable point,
+            # within RANGE_COLD_MAX_ITER; if that fails, the cold stage as before.
+            scaled = {**opts, **COARSE_OPTIONS, "max_iter": RANGE_COLD_MAX_ITER, **(options or {})}
+            coarse = run(Nc, hc, start, scaled, label, scaled_start=True)
+            if not coarse.converged:
+                say(f"{label}: {coarse.status} scaled by the guess; again with the default scales")
+                coarse = run(Nc, hc, start, opts, label)
+        else:
+            coarse = run(Nc, hc, start, opts, label, screened=coarse_screen and not cold, after=previous_out)
         if cold and not coarse.converged and not _usable_start(coarse):
             again = None
             retry = max(8, int(round(guess.T / hc)))
