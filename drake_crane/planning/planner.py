@@ -367,11 +367,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
     solves: list[dict] = []
     logs: list[str] = []
 
-    def warm_options() -> dict:
-        # IPOPT options of a solve from a previous solution. (A long plan's fine solve used to
-        # stop as the coarse stages do; its T then depended on the path there by up to 0.6 %:
-        # three_obstacles 0.4-0.6 kg with P = 0.2 6.200 s instead of 6.164 s.)
-        return {**WARM_START_OPTIONS, **(options or {})}
+    # IPOPT options of a solve from a previous solution, long plans included. (A long plan's
+    # fine solve used to stop as the coarse stages do; its T then depended on the path there by
+    # up to 0.6 %: three_obstacles 0.4-0.6 kg with P = 0.2 6.200 s instead of 6.164 s.)
+    warm_options = {**WARM_START_OPTIONS, **(options or {})}
 
     evaluator = PathEvaluator(scenario, laws, v_eps, spec)
 
@@ -435,7 +434,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         if cold and spec.payload_mass is not None:
             # A range plan: first scaled by the guess and stopped at the first acceptable point,
             # within RANGE_COLD_MAX_ITER; if that fails, the cold stage as before.
-            scaled = {**opts, **COARSE_OPTIONS, "max_iter": RANGE_COLD_MAX_ITER, **(options or {})}
+            scaled = {**COARSE_OPTIONS, "max_iter": RANGE_COLD_MAX_ITER, **(options or {})}
             coarse = run(Nc, hc, start, scaled, label, scaled_start=True)
             if not coarse.converged:
                 say(f"{label}: {coarse.status} scaled by the guess; again with the default scales")
@@ -469,7 +468,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             say(f"coarse solve {level + 1} stopped at its iteration limit at a feasible point; "
                 "the next stages start from there")
         previous, previous_out = coarse.trajectory, coarse
-        fine_options = warm_options()
+        fine_options = warm_options
     if previous is not None:
         h = spacing(previous.T)
         N = max(4, int(round(previous.T / h)))
@@ -491,7 +490,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             break
         N = max(4, int(round(T / h)))
         current, previous_out = resample(out.trajectory, N), out
-        fine_options = warm_options()
+        fine_options = warm_options
         warm = True
         say(f"re-mesh: knot spacing {actual * 1000:.2f} ms is more than "
             f"{remesh_tolerance:.0%} from {h * 1000:.1f} ms; N -> {N}")
@@ -502,7 +501,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                      payload_mass=spec.payload_mass, max_intervals=max_intervals)
     if out.converged and not report.passed and out.details.get("screened"):
         say("re-check failed on the screened problem; solving again with every path row")
-        opts = warm_options()
+        opts = warm_options
         out = run(len(traj.snap), spacing(traj.T), traj, opts, "full solve", after=out, fine=True)
         traj = out.trajectory
         report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
