@@ -99,6 +99,14 @@ DUAL_START = True
 # second mass are active. See docs/PLANNING.md, "The exact Hessian on the fine stages".
 EXACT_HESSIAN = True
 EXACT_HESSIAN_OPTIONS: dict[str, object] = {"hessian_approximation": "exact", "mu_strategy": "adaptive"}
+# Extra IPOPT options for the fine stages that stay quasi-Newton (band and range plans): stop
+# once the objective changed by less than 1e-5 (relative) over 2 iterations instead of 1e-6
+# over 5; feasibility (1e-7) and complementarity (1e-6) stay as tight. Their L-BFGS tail
+# creeps at the last barrier parameter (hoist_over 0.4-0.6 kg with P = 0.2: 7.0023 -> 6.99545
+# in 70 iterations). Fine iterations, same starts: hoist_over 0.35-0.65 kg 81 -> 78, 0.4-0.6
+# kg with P = 0.2 98 -> 61, P = 0.3 25 -> 18; three_obstacles 0.35-0.65 kg 80 -> 73, 0.4-0.6
+# kg with P = 0.2 52 -> 50, P = 0.3 52 -> 31; T within 0.03 % of the converged ones.
+QUASI_NEWTON_FINE_OPTIONS: dict[str, object] = {"acceptable_obj_change_tol": 1e-5, "acceptable_iter": 2}
 DUAL_START_OPTIONS: dict[str, object] = {
     "warm_start_init_point": "yes",
     "warm_start_bound_push": 1e-6,
@@ -388,10 +396,13 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=own, spec=spec,
                                     row_mask=mask)
         multipliers = None
+        nominal = not spec.friction_uncertainty and spec.payload_mass is None
+        if fine and not nominal:
+            opts = {**QUASI_NEWTON_FINE_OPTIONS, **(opts or {})}  # the caller's options win
         if DUAL_START and after is not None and "multipliers" in after.details:
             multipliers = transfer_multipliers(after.details["row_mask"], after.details["multipliers"],
                                                problem.row_mask)
-            exact = fine and EXACT_HESSIAN and not spec.friction_uncertainty and spec.payload_mass is None
+            exact = fine and EXACT_HESSIAN and nominal
             opts = {**(opts or {}), **DUAL_START_OPTIONS, **(EXACT_HESSIAN_OPTIONS if exact else {})}
         res = problem.solve(start, solver=solver, options=opts, progress=progress or None, label=label,
                             multipliers=multipliers)
