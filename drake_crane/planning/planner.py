@@ -19,7 +19,8 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    started from the previous solution resampled exactly (a piecewise quartic is also one on
    the finer mesh), with warm-start IPOPT options and, by default, only the path rows that
    are near active within a few intervals (``screen``); if the dense re-check then fails,
-   the fine problem is solved again with every row;
+   the fine problem is solved again with every row. Band and range plans' fine stages stay
+   L-BFGS and may stop once the objective hardly changes (:data:`QUASI_NEWTON_FINE_OPTIONS`);
 3. re-mesh: if the optimum's spacing T / N is more than ``remesh_tolerance`` from dt, the
    solution is resampled onto N = round(T / dt) intervals and solved again.
 
@@ -47,6 +48,7 @@ from ..scenario import Scenario, scenario_to_text
 from . import ipopt_c
 from .evaluator import PathEvaluator, PathSpec
 from .guess_stage import find_guess
+from .ipopt import IPOPT_OPTIONS
 from .initial_guess import Guess, GuessFailed
 from .mass_range import check_payload_mass
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
@@ -414,6 +416,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         T = res.trajectory.T
         solves.append({"stage": label, "N": N, "T": T, "iterations": res.iterations,
                        "hessian": (opts or {}).get("hessian_approximation", "limited-memory"),
+                       "acceptable_obj_change_tol": float((opts or {}).get(
+                           "acceptable_obj_change_tol", IPOPT_OPTIONS["acceptable_obj_change_tol"])),
                        "solve_time": res.solve_time, "status": res.status, "converged": res.converged,
                        "path_time": res.details.get("path_time"), "scales": [float(v) for v in own]})
         say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "
