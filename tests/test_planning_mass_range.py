@@ -175,25 +175,6 @@ def test_range_plan_scales_only_its_cold_stage_by_the_guess(open_floor_plans):
     assert all(s["scales"] == list(DEFAULT_SCALES) for s in nominal.solves)
 
 
-def test_range_plans_quasi_newton_fine_stage_stops_at_the_converged_optimum(open_floor_plans, monkeypatch):
-    """The range plan's fine stage (L-BFGS) stops once the objective changes by less than 1e-5
-    over 2 iterations (QUASI_NEWTON_FINE_OPTIONS; the plan file's ``solves`` record the rule),
-    the nominal plan's as every other stage. Planned again with the stricter rule, the range plan
-    reaches the same T (to 0.05 %) and both pass the re-check."""
-    nominal, ranged = open_floor_plans[None], open_floor_plans[RANGE]
-
-    def fine_rules(result):
-        return [s["acceptable_obj_change_tol"] for s in result.solves if s["stage"].startswith(("solve", "full"))]
-
-    assert fine_rules(ranged) and set(fine_rules(ranged)) == {1e-5}
-    assert set(fine_rules(nominal)) == {1e-6}
-    monkeypatch.setattr(planner, "QUASI_NEWTON_FINE_OPTIONS", {})
-    strict = plan_trajectory(SCENARIO, "CM", seed=0, progress=None, payload_mass=RANGE)
-    assert strict.success, strict.summary()
-    assert set(fine_rules(strict)) == {1e-6}
-    assert ranged.T == pytest.approx(strict.T, rel=5e-4)
-
-
 def test_a_scaled_cold_stage_that_does_not_converge_gives_way_to_the_default_one(monkeypatch):
     """With 3 iterations for the scaled attempt (RANGE_COLD_MAX_ITER) it cannot converge: the
     planner says so, solves the cold stage again with the default scales and still delivers a

@@ -19,8 +19,7 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    started from the previous solution resampled exactly (a piecewise quartic is also one on
    the finer mesh), with warm-start IPOPT options and, by default, only the path rows that
    are near active within a few intervals (``screen``); if the dense re-check then fails,
-   the fine problem is solved again with every row. Band and range plans' fine stages stay
-   L-BFGS and may stop once the objective hardly changes (:data:`QUASI_NEWTON_FINE_OPTIONS`);
+   the fine problem is solved again with every row;
 3. re-mesh: if the optimum's spacing T / N is more than ``remesh_tolerance`` from dt, the
    solution is resampled onto N = round(T / dt) intervals and solved again.
 
@@ -48,7 +47,6 @@ from ..scenario import Scenario, scenario_to_text
 from . import ipopt_c
 from .evaluator import PathEvaluator, PathSpec
 from .guess_stage import find_guess
-from .ipopt import IPOPT_OPTIONS
 from .initial_guess import Guess, GuessFailed
 from .mass_range import check_payload_mass
 from .precheck import MAX_FRICTION_UNCERTAINTY, check_feasibility
@@ -101,14 +99,6 @@ DUAL_START = True
 # second mass are active. See docs/PLANNING.md, "The exact Hessian on the fine stages".
 EXACT_HESSIAN = True
 EXACT_HESSIAN_OPTIONS: dict[str, object] = {"hessian_approximation": "exact", "mu_strategy": "adaptive"}
-# Extra IPOPT options for the fine stages that stay quasi-Newton (band and range plans): stop
-# once the objective changed by less than 1e-5 (relative) over 2 iterations instead of 1e-6
-# over 5; feasibility (1e-7) and complementarity (1e-6) stay as tight. Their L-BFGS tail
-# creeps at the last barrier parameter (hoist_over 0.4-0.6 kg with P = 0.2: 7.0023 -> 6.99545
-# in 70 iterations). Fine iterations, same starts: hoist_over 0.35-0.65 kg 81 -> 78, 0.4-0.6
-# kg with P = 0.2 98 -> 61, P = 0.3 25 -> 18; three_obstacles 0.35-0.65 kg 80 -> 73, 0.4-0.6
-# kg with P = 0.2 52 -> 50, P = 0.3 52 -> 31; T within 0.03 % of the converged ones.
-QUASI_NEWTON_FINE_OPTIONS: dict[str, object] = {"acceptable_obj_change_tol": 1e-5, "acceptable_iter": 2}
 DUAL_START_OPTIONS: dict[str, object] = {
     "warm_start_init_point": "yes",
     "warm_start_bound_push": 1e-6,
@@ -398,13 +388,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=own, spec=spec,
                                     row_mask=mask)
         multipliers = None
-        nominal = not spec.friction_uncertainty and spec.payload_mass is None
-        if fine and not nominal:
-            opts = {**QUASI_NEWTON_FINE_OPTIONS, **(opts or {})}  # the caller's options win
         if DUAL_START and after is not None and "multipliers" in after.details:
             multipliers = transfer_multipliers(after.details["row_mask"], after.details["multipliers"],
                                                problem.row_mask)
-            exact = fine and EXACT_HESSIAN and nominal
+            exact = fine and EXACT_HESSIAN and not spec.friction_uncertainty and spec.payload_mass is None
             opts = {**(opts or {}), **DUAL_START_OPTIONS, **(EXACT_HESSIAN_OPTIONS if exact else {})}
         res = problem.solve(start, solver=solver, options=opts, progress=progress or None, label=label,
                             multipliers=multipliers)
@@ -416,8 +403,6 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         T = res.trajectory.T
         solves.append({"stage": label, "N": N, "T": T, "iterations": res.iterations,
                        "hessian": (opts or {}).get("hessian_approximation", "limited-memory"),
-                       "acceptable_obj_change_tol": float((opts or {}).get(
-                           "acceptable_obj_change_tol", IPOPT_OPTIONS["acceptable_obj_change_tol"])),
                        "solve_time": res.solve_time, "status": res.status, "converged": res.converged,
                        "path_time": res.details.get("path_time"), "scales": [float(v) for v in own]})
         say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "
