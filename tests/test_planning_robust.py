@@ -134,8 +134,8 @@ def test_bad_friction_uncertainty_exits_2_and_writes_nothing(tmp_path, capsys, v
 @pytest.mark.parametrize("uncertainty", [0.0, P])
 def test_hoist_over_plans_keep_the_payload_in_its_plane(planned, uncertainty):
     """hoist_over's start and goal share y and its wall spans the trolley's whole y range: the
-    optimum moves the payload in the plane y = const, and sideways motion is what an unfinished
-    solve leaves (a looser stop of the band plan's fine stage left 1.57 mm, which the stick-slip
+    plan over the wall moves the payload in the plane y = const, and sideways motion is what an
+    unfinished solve leaves (a looser stop of the band plan's fine stage left 1.57 mm, which the stick-slip
     closed loop turned into creep and a moving end; docs/PLANNING.md, "The quasi-Newton fine
     stages' tail"). Measured: 0.008 mm (CM), 0.25 mm (P = 0.3), on the dense grid."""
     scenario = load_scenario("hoist_over")
