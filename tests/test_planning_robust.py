@@ -135,11 +135,11 @@ def test_bad_friction_uncertainty_exits_2_and_writes_nothing(tmp_path, capsys, v
 def test_hoist_over_plans_keep_the_payload_in_its_plane(planned, uncertainty):
     """hoist_over's start and goal share y and its wall spans the trolley's whole y range: the
     plan over the wall moves the payload in the plane y = const, and sideways motion is what an
-    unfinished solve leaves (a looser stop of the band plan's fine stage left 1.57 mm, which the stick-slip
-    closed loop turned into creep and a moving end; docs/PLANNING.md, "The quasi-Newton fine
-    stages' tail"). Measured: 0.008 mm (CM), 0.25 mm (P = 0.3), on the dense grid."""
+    unfinished solve leaves (a looser stop of the band plan's fine stage left 1.57 mm, which
+    the stick-slip closed loop turned into creep and a moving end; docs/PLANNING.md, "The
+    quasi-Newton fine stages' tail"). Measured: 0.008 mm (CM), 0.25 mm (P = 0.3), dense grid."""
     scenario = load_scenario("hoist_over")
     assert scenario.start[1] == scenario.goal[1]
-    plan = planned("hoist_over", "CM", uncertainty) if uncertainty else planned("hoist_over", "CM")
+    plan = planned("hoist_over", "CM", uncertainty)
     _, _, d = dense_samples(plan.t, plan.flat, plan.snap, 10)
     assert np.max(np.abs(d[..., 1, 0] - scenario.start[1])) < 1e-3
