@@ -179,6 +179,28 @@ def test_cold_stage_stopped_at_an_infeasible_iterate_is_not_a_start(monkeypatch,
     _verified_near(result, reference)
 
 
+def test_a_screened_fine_solve_failing_the_recheck_is_solved_again_from_its_start(monkeypatch, planned):
+    """A screened fine solve whose solution violates a dropped row (the dense re-check fails)
+    is solved again from the same start with the rows near its solution kept too (not from
+    that solution: on hoist_over 0.35-0.65 kg such a solve slid towards the path around the
+    wall's end and never settled); the plan is verified and the same optimum. Forced on any
+    machine: the screening keeps no force row unless violated, and the fine stage follows the
+    80 ms cold stage directly, so the fine solve moves onto force rows it does not see."""
+    from drake_crane.planning import planner
+
+    reference = planned("hoist_over", "CM")
+    monkeypatch.setattr(planner, "SCREENING", {"force_fraction": 0.0, "limit_fraction": 1.0, "window": 1})
+    messages: list[str] = []
+    result = plan_trajectory(load_scenario("hoist_over"), "CM", seed=0, progress=messages.append,
+                             coarse_levels=(8,))
+    stages = [s for s in result.solves if s["stage"].startswith("solve 1")]
+    assert [s["stage"].split(" (")[0] for s in stages] == ["solve 1", "solve 1, re-screened"], result.solves
+    first, again = stages
+    assert again["N"] == first["N"] and _row_share(again["stage"]) > _row_share(first["stage"]), stages
+    assert any(re.search(r"re-check failed on the screened problem \(.*force", m) for m in messages), messages
+    _verified_near(result, reference)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("scale, model", [(2.0, "SM"), (1.25, "NFM")])
 def test_strong_crane_plans_reach_the_optimum(scale, model):

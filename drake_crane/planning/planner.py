@@ -122,6 +122,10 @@ COARSE_OPTIONS: dict[str, object] = {
     "acceptable_iter": 2,
 }
 
+# Keyword arguments of :func:`~.mesh.screen_rows` for the screened stages (empty: its
+# defaults). A test narrows the screening to force the fallback after a failed re-check.
+SCREENING: dict[str, float] = {}
+
 # (mesh_ratio, coarse_levels) of the stages: the cold stage's mesh covers mesh_ratio x the
 # guess's duration (the guess is slow: T about halves), the levels are multiples of dt.
 NOMINAL_STAGES: tuple[float, tuple[int, ...]] = (0.5, (8, 4, 2))
@@ -376,14 +380,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
 
     def run(N: int, h: float, start: Trajectory, opts: dict | None, label: str,
             screened: bool = False, after: SolveOutput | None = None, fine: bool = False,
-            scaled_start: bool = False) -> SolveOutput:
+            scaled_start: bool = False, keep: np.ndarray | None = None) -> SolveOutput:
         # ``after``: the solve whose solution ``start`` resamples (its multipliers start the
         # duals on the MUMPS path; Drake's IpoptSolver takes no dual start). ``fine``: a fine
         # stage (the exact Hessian when dual-started on a nominal plan, EXACT_HESSIAN).
         # ``scaled_start``: variables scaled by ``start`` (a range plan's first cold attempt,
-        # RANGE_COLD_TARGETS).
+        # RANGE_COLD_TARGETS). ``keep``: rows kept besides the screened ones (same mesh).
         mesh = Mesh(N, N * h)
-        mask = screen_rows(evaluator, start, mesh) if screened else None
+        mask = screen_rows(evaluator, start, mesh, **SCREENING) if screened else None
+        if mask is not None and keep is not None:
+            mask |= keep
         own = start_scales(start, mesh, scales, RANGE_COLD_TARGETS) if scaled_start else scales
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=own, spec=spec,
                                     row_mask=mask)
@@ -479,8 +485,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         fine_options = options
     warm = fine_options is not options
     out: SolveOutput | None = None
+    fine_run: tuple = ()  # the last fine solve's (N, h, start, options, after, label)
     for attempt in range(max_remesh + 1):
-        out = run(N, h, current, fine_options, f"solve {attempt + 1}", screened=screen and warm,
+        fine_run = (N, h, current, fine_options, previous_out, f"solve {attempt + 1}")
+        out = run(N, h, current, fine_options, fine_run[-1], screened=screen and warm,
                   after=previous_out, fine=True)
         T = out.trajectory.T
         actual, h = T / N, spacing(T)
@@ -500,13 +508,31 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
                      q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
                      payload_mass=spec.payload_mass, max_intervals=max_intervals)
     if out.converged and not report.passed and out.details.get("screened"):
-        say("re-check failed on the screened problem; solving again with every path row")
-        opts = warm_options
-        out = run(len(traj.snap), spacing(traj.T), traj, opts, "full solve", after=out, fine=True)
+        # A dropped row is violated: the fine solve moved away from the start it was screened
+        # around. Solve it again from the same start, keeping also the rows near its solution.
+        # (A solve from that solution itself, with more rows, did not settle: hoist_over
+        # 0.35-0.65 kg, 3000 iterations with every row, >570 re-screened, sliding towards the
+        # path around the wall's end; docs/PLANNING.md, "Screening".)
+        Nf, hf, start_f, options_f, after_f, label_f = fine_run
+        keep = out.details["row_mask"] | screen_rows(evaluator, traj, Mesh(Nf, Nf * hf), **SCREENING)
+        say(f"re-check failed on the screened problem ({', '.join(c.name for c in report.failures)}); "
+            f"{label_f} again with the rows near its solution too")
+        last = out
+        out = run(Nf, hf, start_f, options_f, f"{label_f}, re-screened", screened=True, after=after_f,
+                  fine=True, keep=keep)
         traj = out.trajectory
         report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
                          q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
                          payload_mass=spec.payload_mass, max_intervals=max_intervals)
+        if not (out.converged and report.passed):
+            last = out if out.converged else last
+            say("re-check failed again; solving again with every path row")
+            out = run(len(last.trajectory.snap), spacing(last.trajectory.T), last.trajectory, warm_options,
+                      "full solve", after=last, fine=True)
+            traj = out.trajectory
+            report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
+                             q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
+                             payload_mass=spec.payload_mass, max_intervals=max_intervals)
     success = bool(out.converged and report.passed)
     states, forces = knot_forces(scenario, model, traj, v_eps)
     iterations = int(sum(max(0, s["iterations"]) for s in solves))
