@@ -14,7 +14,7 @@ from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weig
 from drake_crane.planning.initial_guess import Guess, _clearance_kernel, box_corners, hanging_clearance, \
     make_initial_guess, point_clearance, rrt_star_path
 from drake_crane.planning.planner import DEFAULT_SCALES, RANGE_COLD_TARGETS, guess_on_mesh, resample
-from drake_crane.planning.mesh import Trajectory, start_scales
+from drake_crane.planning.mesh import Trajectory, screen_rows, start_scales
 from drake_crane.planning.problem import Mesh, TrajectoryProblem
 from drake_crane.planning.recheck import dense_samples, recheck
 from drake_crane.scenario import load_scenario
@@ -227,6 +227,24 @@ def test_recheck_rows_name_units_and_say_slack_or_within_tolerance(hoist, hoist_
     for check in report.checks:
         assert check.unit, f"{check.name} has no unit"
         assert "  vs" not in check.line() and "violation" not in check.line(), check.line()
+
+
+def test_screening_keeps_a_row_in_every_interval_so_the_mumps_path_reads_the_program(hoist, hoist_guess):
+    """However narrow the screening, each interval keeps its path row nearest the threshold
+    (a program needs one path binding per interval; with none kept the MUMPS path refused
+    it), and only the first interval keeps them all."""
+    from drake_crane.planning.program_arrays import ProgramArrays
+
+    laws = friction_laws(hoist, "CM")
+    traj = guess_on_mesh(hoist_guess, 60)
+    mesh = Mesh(60, traj.T)
+    ev = PathEvaluator(hoist, laws, 1e-3)
+    mask = screen_rows(ev, traj, mesh, window=0, force_fraction=0.0, limit_fraction=0.0,
+                       clearance_distance=-1.0)
+    assert mask.any(axis=1).all() and mask[0].all()
+    assert (mask[1:].sum(axis=1) == 1).all()  # nothing is near such thresholds: one row each
+    problem = TrajectoryProblem(hoist, laws, mesh, v_eps=1e-3, scales=DEFAULT_SCALES, row_mask=mask)
+    assert ProgramArrays(problem).N == 60
 
 
 def test_start_scales_put_the_starts_largest_derivatives_at_the_targets():

@@ -90,7 +90,8 @@ def screen_rows(evaluator: PathEvaluator, traj: Trajectory, mesh: Mesh, *, windo
     A row is kept if, within ``window`` intervals, its slack is below ``force_fraction`` (force
     rows) or ``limit_fraction`` (trolley/rope/tension rows) of the limit range, or the
     clearance is below margin + ``clearance_distance`` (obstacle rows). The caller re-checks
-    the result densely and re-solves with every row if a dropped row is violated.
+    the result densely; if a dropped row is violated, the fine stage is solved again with the
+    rows near its solution kept too (planner).
     """
     Y, W, c = _normalize(traj, mesh)
     rows, _ = evaluator.evaluate(Y[:-1], W, np.full(mesh.N, c), mesh.h0, jacobian=False)
@@ -117,4 +118,10 @@ def screen_rows(evaluator: PathEvaluator, traj: Trajectory, mesh: Mesh, *, windo
         keep[s:] |= near[:-s]
         keep[:-s] |= near[s:]
     keep[0] = True  # the first interval keeps everything (its snap is free and forces jump)
+    # Every interval keeps at least the row nearest its threshold: the program has one path
+    # binding per interval (Drake adds none for zero rows, and the MUMPS path reads N).
+    empty = ~keep.any(axis=1)
+    if empty.any():
+        excess = np.nan_to_num(slack / scale - thresh, nan=np.inf)
+        keep[np.flatnonzero(empty), np.argmin(excess[empty], axis=1)] = True
     return keep

@@ -19,7 +19,8 @@ Stages (all solve the same NLP of :mod:`.problem`, on meshes of decreasing spaci
    started from the previous solution resampled exactly (a piecewise quartic is also one on
    the finer mesh), with warm-start IPOPT options and, by default, only the path rows that
    are near active within a few intervals (``screen``); if the dense re-check then fails,
-   the fine problem is solved again with every row;
+   the fine solve runs again from the same start with the rows near its solution kept too,
+   and only if that fails as well, with every row from the last converged solution;
 3. re-mesh: if the optimum's spacing T / N is more than ``remesh_tolerance`` from dt, the
    solution is resampled onto N = round(T / dt) intervals and solved again.
 
@@ -512,7 +513,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         # around. Solve it again from the same start, keeping also the rows near its solution.
         # (A solve from that solution itself, with more rows, did not settle: hoist_over
         # 0.35-0.65 kg, 3000 iterations with every row, >570 re-screened, sliding towards the
-        # path around the wall's end; docs/PLANNING.md, "Screening".)
+        # path around the wall's end; docs/PLANNING.md, "A screened fine solve that fails the
+        # dense re-check".)
         Nf, hf, start_f, options_f, after_f, label_f = fine_run
         keep = out.details["row_mask"] | screen_rows(evaluator, traj, Mesh(Nf, Nf * hf), **SCREENING)
         say(f"re-check failed on the screened problem ({', '.join(c.name for c in report.failures)}); "
