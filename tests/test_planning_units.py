@@ -171,6 +171,25 @@ def test_rrt_star_is_seeded_and_clear(hoist):
     assert np.all(hanging_clearance(hoist, a) >= hoist.planner.safety_margin + 0.02 - 1e-12)
 
 
+@pytest.mark.parametrize("name, seed, iterations, payload_only", [
+    ("hoist_over", 5, 1500, False), ("three_obstacles", 0, 4000, False), ("three_obstacles", 3, 1500, True)])
+def test_compiled_motion_check_gives_ompls_own_rrt_star_path(name, seed, iterations, payload_only):
+    """RRT* with the compiled motion check (one call per motion) finds exactly the path that it
+    finds with OMPL's own discrete motion validator calling the state check per state: the
+    same verdict on every motion, so the same tree. And after the install step's
+    ``compile_ahead`` the planner's calls compile nothing new."""
+    from drake_crane.planning import compiled, initial_guess
+
+    scenario = load_scenario(name)
+    compiled.compile_ahead()
+    signatures = list(initial_guess._motion_kernel.signatures)
+    ours = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only)
+    theirs = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only,
+                           compiled_motions=False)
+    assert np.array_equal(ours, theirs), (ours.shape, theirs.shape)
+    assert list(initial_guess._motion_kernel.signatures) == signatures
+
+
 def test_guess_is_rest_to_rest_and_clear(hoist, hoist_guess):
     g: Guess = hoist_guess
     d0, d1 = g.derivatives(np.array([0.0, g.T]))

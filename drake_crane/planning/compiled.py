@@ -27,7 +27,7 @@ from numba import njit
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import load_scenario
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
-from .initial_guess import _clearance_kernel, box_corners
+from .initial_guess import _clearance_kernel, _motion_kernel, box_corners
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
 _NO_JACOBIAN = np.empty((0, 0, 0))
@@ -364,9 +364,10 @@ def compile_ahead() -> float:
     locals_ = np.tile(np.linspace(0.1, 1.0, N_LOCAL), (2, 1))  # any values: only the types count
     for jacobian in (True, False):
         CompiledPathEvaluator(reference).evaluate_locals(locals_, np.ones(N_LOCAL), 0.01, jacobian)
-    lo, hi = box_corners(scenario)  # RRT*'s validity check
+    lo, hi = box_corners(scenario)  # RRT*'s validity and motion checks
     for payload_only in (False, True):
         _clearance_kernel(lo, hi, 0.1, 0.2, -0.3, payload_only)
+        _motion_kernel(lo, hi, 0.1, 0.2, -0.3, 0.2, 0.2, -0.3, payload_only, 0.05, 0.002)
     return time.perf_counter() - t0
 
 

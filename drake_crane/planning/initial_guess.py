@@ -21,6 +21,7 @@ Units: m, s.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -119,6 +120,26 @@ def _clearance_kernel(lo: np.ndarray, hi: np.ndarray, x: float, y: float, z: flo
     return best
 
 
+@njit(cache=True)
+def _motion_kernel(lo: np.ndarray, hi: np.ndarray, a0: float, a1: float, a2: float, b0: float, b1: float,
+                   b2: float, payload_only: bool, clearance: float, segment: float) -> bool:
+    """OMPL's ``DiscreteMotionValidator::checkMotion(s1, s2)`` on a 3-D real vector space,
+    compiled: the end state, then the states j / nd of the way from a to b for j = 1..nd-1,
+    nd = ceil(|b - a| / segment) (``segment``: the space's longest valid segment [m]), each
+    valid when :func:`_clearance_kernel` >= ``clearance`` [m]. The same states from the same
+    floating-point operations (OMPL's distance and interpolation), so the same verdict; one
+    call from OMPL per motion instead of one per state."""
+    if _clearance_kernel(lo, hi, b0, b1, b2, payload_only) < clearance:
+        return False
+    d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
+    nd = int(math.ceil(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / segment))
+    for j in range(1, nd):
+        t = j / nd
+        if _clearance_kernel(lo, hi, a0 + d0 * t, a1 + d1 * t, a2 + d2 * t, payload_only) < clearance:
+            return False
+    return True
+
+
 def box_corners(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """The obstacles' lower and upper corners (B, 3) [m], as :func:`_clearance_kernel` takes them."""
     corners = [box_bounds(box) for box in scenario.obstacles]
@@ -146,11 +167,15 @@ def planner_name(algorithm: str) -> str:
 
 
 def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, iterations: int = 4000,
-                  step: float = 0.05, payload_only: bool = False, algorithm: str = "RRTstar") -> np.ndarray:
+                  step: float = 0.05, payload_only: bool = False, algorithm: str = "RRTstar",
+                  compiled_motions: bool = True) -> np.ndarray:
     """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded).
 
     ``algorithm`` names another OMPL geometric planner (the guess stage's retries use
-    ``"RRTConnect"``, which stops at its first path: narrow passages)."""
+    ``"RRTConnect"``, which stops at its first path: narrow passages). ``compiled_motions``:
+    each motion is checked by :func:`_motion_kernel` in one call instead of OMPL's discrete
+    motion validator calling the state check per state (the same verdicts; False: OMPL's own,
+    the reference of the tests)."""
     import ompl.base as ob
     import ompl.geometric as og
     import ompl.util as ou
@@ -182,13 +207,17 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
         return _clearance_kernel(lo, hi, state[0], state[1], state[2], payload_only) >= clearance
 
     ss.setStateValidityChecker(valid)
+    si = ss.getSpaceInformation()
+    validator = None
+    if compiled_motions:
+        validator = _compiled_motion_validator_class()(si, space, lo, hi, clearance, payload_only)
+        si.setMotionValidator(validator)
     s0 = space.allocState()
     s1 = space.allocState()
     for i in range(3):
         s0[i] = float(start[i])
         s1[i] = float(goal[i])
     ss.setStartAndGoalStates(s0, s1)
-    si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(0.002)
     planner = getattr(og, algorithm)(si)
     planner.setRange(step)
@@ -201,7 +230,11 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
         count[0] += 1
         return count[0] > iterations
 
-    ss.solve(ob.PlannerTerminationCondition(done))
+    try:
+        ss.solve(ob.PlannerTerminationCondition(done))
+    finally:
+        if validator is not None:
+            validator.release()
     if not ss.haveExactSolutionPath():
         raise GuessFailed(f"{planner_name(algorithm)} found no collision-free payload path in {iterations} iterations "
                           f"(clearance {clearance * 1000:.0f} mm)")
@@ -209,6 +242,36 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     pts = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
     pts[0], pts[-1] = start, goal
     return pts
+
+
+@functools.cache
+def _compiled_motion_validator_class() -> type:
+    """An OMPL ``MotionValidator`` whose ``checkMotion(s1, s2)`` is :func:`_motion_kernel` (the
+    class is made on first use so that importing this module does not import OMPL)."""
+    import ompl.base as ob
+
+    class CompiledMotionValidator(ob.MotionValidator):
+        def __init__(self, si, space, lo: np.ndarray, hi: np.ndarray, clearance: float, payload_only: bool):
+            super().__init__(si)
+            self.space, self.lo, self.hi = space, lo, hi
+            self.clearance, self.payload_only = clearance, payload_only
+            self.segment = 0.0  # the space's longest valid segment [m], known once it is set up
+
+        def checkMotion(self, s1, s2, *last_valid) -> bool:
+            if last_valid:
+                raise NotImplementedError("checkMotion with a last valid state")
+            if not self.segment:
+                if self.space.getValidSegmentCountFactor() != 1:
+                    raise RuntimeError("the state space counts valid segments with a factor")
+                self.segment = self.space.getLongestValidSegmentLength()
+            return _motion_kernel(self.lo, self.hi, s1[0], s1[1], s1[2], s2[0], s2[1], s2[2],
+                                  self.payload_only, self.clearance, self.segment)
+
+        def release(self) -> None:
+            """Drop the reference to the state space (OMPL's objects own this validator)."""
+            self.space = None
+
+    return CompiledMotionValidator
 
 
 def shortcut(scenario: Scenario, path: np.ndarray, clearance: float,
