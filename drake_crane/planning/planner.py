@@ -504,10 +504,14 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         say(f"re-mesh: knot spacing {actual * 1000:.2f} ms is more than "
             f"{remesh_tolerance:.0%} from {h * 1000:.1f} ms; N -> {N}")
     assert out is not None
+
+    def check(candidate: Trajectory) -> RecheckReport:
+        return recheck(scenario, model.value, candidate.t, candidate.flat, candidate.snap,
+                       q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
+                       payload_mass=spec.payload_mass, max_intervals=max_intervals)
+
     traj = out.trajectory
-    report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
-                     q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
-                     payload_mass=spec.payload_mass, max_intervals=max_intervals)
+    report = check(traj)
     if out.converged and not report.passed and out.details.get("screened"):
         # A dropped row is violated: the fine solve moved away from the start it was screened
         # around. Solve it again from the same start, keeping also the rows near its solution.
@@ -523,18 +527,14 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         out = run(Nf, hf, start_f, options_f, f"{label_f}, re-screened", screened=True, after=after_f,
                   fine=True, keep=keep)
         traj = out.trajectory
-        report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
-                         q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
-                         payload_mass=spec.payload_mass, max_intervals=max_intervals)
+        report = check(traj)
         if not (out.converged and report.passed):
             last = out if out.converged else last
             say("re-check failed again; solving again with every path row")
             out = run(len(last.trajectory.snap), spacing(last.trajectory.T), last.trajectory, warm_options,
                       "full solve", after=last, fine=True)
             traj = out.trajectory
-            report = recheck(scenario, model.value, traj.t, traj.flat, traj.snap,
-                             q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
-                             payload_mass=spec.payload_mass, max_intervals=max_intervals)
+            report = check(traj)
     success = bool(out.converged and report.passed)
     states, forces = knot_forces(scenario, model, traj, v_eps)
     iterations = int(sum(max(0, s["iterations"]) for s in solves))
