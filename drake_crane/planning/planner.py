@@ -519,8 +519,9 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         # 0.35-0.65 kg, 3000 iterations with every row, >570 re-screened, sliding towards the
         # path around the wall's end; docs/PLANNING.md, "A screened fine solve that fails the
         # dense re-check".)
+        # (run screens around the start again: the failed solve's own rows, plus ``keep``.)
         Nf, hf, start_f, options_f, after_f, label_f = fine_run
-        keep = out.details["row_mask"] | screen_rows(evaluator, traj, Mesh(Nf, Nf * hf), **SCREENING)
+        keep = screen_rows(evaluator, traj, Mesh(Nf, Nf * hf), **SCREENING)
         say(f"re-check failed on the screened problem ({', '.join(c.name for c in report.failures)}); "
             f"{label_f} again with the rows near its solution too")
         last = out
