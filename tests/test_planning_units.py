@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, strategies as st
+from layouts import LAYOUTS
 
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
@@ -188,6 +189,27 @@ def test_compiled_motion_check_gives_ompls_own_rrt_star_path(name, seed, iterati
                            compiled_motions=False)
     assert np.array_equal(ours, theirs), (ours.shape, theirs.shape)
     assert list(initial_guess._motion_kernel.signatures) == signatures
+
+
+@pytest.mark.parametrize("name, seed, iterations, payload_only, extra", [
+    ("hoist_over", 5, 1500, False, 0.02), ("three_obstacles", 0, 4000, False, 0.02),
+    ("three_obstacles", 3, 1500, True, 0.02), ("slot 6 cm", 1, 4000, False, 0.004),
+    ("corridors 8 cm (hoist_over)", 1, 4000, False, 0.004)])
+def test_rrt_star_radius_neighbourhoods_give_the_k_nearest_path(name, seed, iterations, payload_only, extra):
+    """RRT* over the nodes within its 5 cm range finds exactly the path of OMPL's default
+    k-nearest neighbourhoods (530 nodes, of which those beyond the range are dropped): the
+    same neighbours. With a range wider than the radius bound the two differ, so the switch
+    is in effect."""
+
+    scenario = LAYOUTS[name]() if name in LAYOUTS else load_scenario(name)
+    ours = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only, extra=extra)
+    theirs = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only, extra=extra,
+                           k_nearest=True)
+    assert np.array_equal(ours, theirs), (ours.shape, theirs.shape)
+    if name == "hoist_over":
+        wide = rrt_star_path(scenario, seed, iterations=iterations, step=0.3)
+        wide_k = rrt_star_path(scenario, seed, iterations=iterations, step=0.3, k_nearest=True)
+        assert not (wide.shape == wide_k.shape and np.array_equal(wide, wide_k))
 
 
 def test_guess_is_rest_to_rest_and_clear(hoist, hoist_guess):

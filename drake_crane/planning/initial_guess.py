@@ -168,14 +168,15 @@ def planner_name(algorithm: str) -> str:
 
 def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, iterations: int = 4000,
                   step: float = 0.05, payload_only: bool = False, algorithm: str = "RRTstar",
-                  compiled_motions: bool = True) -> np.ndarray:
+                  compiled_motions: bool = True, k_nearest: bool = False) -> np.ndarray:
     """Collision-free payload path (M, 3) from start to goal with OMPL's RRT* (seeded).
 
     ``algorithm`` names another OMPL geometric planner (the guess stage's retries use
     ``"RRTConnect"``, which stops at its first path: narrow passages). ``compiled_motions``:
     each motion is checked by :func:`_motion_kernel` in one call instead of OMPL's discrete
     motion validator calling the state check per state (the same verdicts; False: OMPL's own,
-    the reference of the tests)."""
+    the reference of the tests). ``k_nearest``: RRT* rewires over OMPL's default k-nearest
+    neighbourhoods instead of the nodes within ``step`` (the same paths here, slower)."""
     import ompl.base as ob
     import ompl.geometric as og
     import ompl.util as ou
@@ -221,6 +222,19 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     si.setStateValidityCheckingResolution(0.002)
     planner = getattr(og, algorithm)(si)
     planner.setRange(step)
+    # RRT* looks for a new node's parent and rewires among its neighbours. OMPL's default takes
+    # the k nearest (k = ceil(k_rrt log n): 530 at 4000 nodes) and then drops every one farther
+    # than the range (``step``); with ``setKNearest(False)`` it takes the nodes within
+    # r = min(range, r_rrt (log n / n)^(1/3)). On the shared scenarios' workspace (0.165 m^3)
+    # r_rrt's term stays above the 5 cm range up to about 10,000 nodes, and far fewer than k
+    # nodes lie within 5 cm (about 13 at 4000 uniformly spread ones), so both consider the same
+    # neighbours: the same tree and path. 288 of 288 paths were identical to the bit (both
+    # shared scenarios and the ten tight layouts of tests/layouts.py, seeds 0-5, with and
+    # without the rope, margin + 20 and + 4 mm), found with a radius query instead of a
+    # 530-nearest one and 530 cost evaluations: 68.6 -> 9.2 s for those 288 searches,
+    # hoist_over seed 0 0.34 -> 0.04 s (docs/PLANNING.md, "RRT*'s neighbourhoods").
+    if hasattr(planner, "setKNearest"):
+        planner.setKNearest(k_nearest)
     if hasattr(planner, "setGoalBias"):
         planner.setGoalBias(0.05)
     ss.setPlanner(planner)

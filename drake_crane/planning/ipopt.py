@@ -66,6 +66,13 @@ MUMPS_OPTIONS: dict[str, object] = {
     # between; no difference on 71 intervals). Whole plans, same iterations and T:
     # hoist_over CM 6.2 -> 5.0 s CPU, three_obstacles CM 17.8 -> 13.4 s (docs/PLANNING.md).
     "mumps_pivot_order": 2,
+    # MUMPS's working space: its own estimate plus 50 % (IPOPT's default, 1000 %, allocates
+    # 11x the estimate at every factorization; glibc serves such a block by mmap, so each
+    # factorization page-faults fresh memory). Same factorizations, so the same iterations
+    # and T; hoist_over CM 44,700 -> 1,800 minor page faults per plan, three_obstacles
+    # 0.35-0.65 kg 908,000 -> 4,600 and 23.8 -> 18.9 s CPU (docs/PLANNING.md, "MUMPS's
+    # working space"). Should the estimate not do, IPOPT doubles it and factorizes again.
+    "mumps_mem_percent": 50,
     "sb": "yes",  # no IPOPT banner on standard output (Drake's wrapper prints none either)
 }
 
