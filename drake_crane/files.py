@@ -7,6 +7,7 @@ so a crash or Ctrl-C never leaves a half-written result. Extra keys beyond FORMA
 
 from __future__ import annotations
 
+import functools
 import io as _io
 import json
 import os
@@ -26,14 +27,21 @@ SIM_KEYS = ("t", "states", "forces", "payload", "metrics")
 
 
 def versions() -> dict[str, str]:
-    """Software versions recorded with every result."""
-    out = {"python": platform.python_version()}
+    """Software versions recorded with every result (a new dict each call)."""
+    return dict(_installed_versions())
+
+
+@functools.cache
+def _installed_versions() -> tuple[tuple[str, str], ...]:
+    # Looked up once per process: each package-metadata lookup scans the installed
+    # distributions (17 ms of a 2 s plan for the six).
+    out = [("python", platform.python_version())]
     for dist in ("drake-crane", "drake", "numpy", "scipy", "ompl", "matplotlib"):
         try:
-            out[dist] = metadata.version(dist)
+            out.append((dist, metadata.version(dist)))
         except metadata.PackageNotFoundError:
-            out[dist] = "not installed"
-    return out
+            out.append((dist, "not installed"))
+    return tuple(out)
 
 
 def check_output_path(path: str | Path, field: str = "--output", suffixes: tuple[str, ...] = ()) -> Path:

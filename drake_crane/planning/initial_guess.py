@@ -232,7 +232,8 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     # shared scenarios and the ten tight layouts of tests/layouts.py, seeds 0-5, with and
     # without the rope, margin + 20 and + 4 mm), found with a radius query instead of a
     # 530-nearest one and 530 cost evaluations: 68.6 -> 9.2 s for those 288 searches,
-    # hoist_over seed 0 0.34 -> 0.04 s (docs/PLANNING.md, "RRT*'s neighbourhoods").
+    # hoist_over seed 0 0.34 -> 0.04 s (docs/PLANNING.md, "MUMPS's working space and RRT*'s
+    # neighbourhoods").
     if hasattr(planner, "setKNearest"):
         planner.setKNearest(k_nearest)
     if hasattr(planner, "setGoalBias"):

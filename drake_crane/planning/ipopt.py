@@ -71,7 +71,8 @@ MUMPS_OPTIONS: dict[str, object] = {
     # factorization page-faults fresh memory). Same factorizations, so the same iterations
     # and T; hoist_over CM 44,700 -> 1,800 minor page faults per plan, three_obstacles
     # 0.35-0.65 kg 908,000 -> 4,600 and 23.8 -> 18.9 s CPU (docs/PLANNING.md, "MUMPS's
-    # working space"). Should the estimate not do, IPOPT doubles it and factorizes again.
+    # working space and RRT*'s neighbourhoods"). Should the estimate not do, IPOPT doubles
+    # it and factorizes again.
     "mumps_mem_percent": 50,
     "sb": "yes",  # no IPOPT banner on standard output (Drake's wrapper prints none either)
 }
