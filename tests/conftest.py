@@ -15,6 +15,7 @@ Keep this file small: it is shared by every test module.
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -27,6 +28,13 @@ settings.register_profile("dev", max_examples=3, deadline=None,
 settings.register_profile("slow", max_examples=200, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+# A shell that starts pytest in the background (``nohup pytest &``, some CI runners) hands it
+# SIGINT ignored, and every process it starts inherits that: the Ctrl-C tests (the planner's
+# own and the commands' in subprocesses) would then see no Ctrl-C. They test what a user
+# at a terminal gets, so the run puts Python's own handler back, as an interactive start has.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_SCENARIOS = REPO.parent / "shared" / "scenarios"
