@@ -200,7 +200,6 @@ def test_rrt_star_radius_neighbourhoods_give_the_k_nearest_path(name, seed, iter
     k-nearest neighbourhoods (530 nodes, of which those beyond the range are dropped): the
     same neighbours. With a range wider than the radius bound the two differ, so the switch
     is in effect."""
-
     scenario = LAYOUTS[name]() if name in LAYOUTS else load_scenario(name)
     ours = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only, extra=extra)
     theirs = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only, extra=extra,
