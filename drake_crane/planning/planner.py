@@ -486,11 +486,11 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         fine_options = options
     warm = fine_options is not options
     out: SolveOutput | None = None
-    fine_run: tuple = ()  # the last fine solve's (N, h, start, options, after, label)
+    fine_run: dict = {}  # the last fine solve's arguments of ``run``
     for attempt in range(max_remesh + 1):
-        fine_run = (N, h, current, fine_options, previous_out, f"solve {attempt + 1}")
-        out = run(N, h, current, fine_options, fine_run[-1], screened=screen and warm,
-                  after=previous_out, fine=True)
+        fine_run = dict(N=N, h=h, start=current, opts=fine_options, label=f"solve {attempt + 1}",
+                        after=previous_out)
+        out = run(**fine_run, screened=screen and warm, fine=True)
         T = out.trajectory.T
         actual, h = T / N, spacing(T)
         if not out.converged:
@@ -520,13 +520,12 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         # path around the wall's end; docs/PLANNING.md, "A screened fine solve that fails the
         # dense re-check".)
         # (run screens around the start again: the failed solve's own rows, plus ``keep``.)
-        Nf, hf, start_f, options_f, after_f, label_f = fine_run
-        keep = screen_rows(evaluator, traj, Mesh(Nf, Nf * hf), **SCREENING)
+        Nf, label = fine_run["N"], fine_run["label"]
+        keep = screen_rows(evaluator, traj, Mesh(Nf, Nf * fine_run["h"]), **SCREENING)
         say(f"re-check failed on the screened problem ({', '.join(c.name for c in report.failures)}); "
-            f"{label_f} again with the rows near its solution too")
+            f"{label} again with the rows near its solution too")
         last = out
-        out = run(Nf, hf, start_f, options_f, f"{label_f}, re-screened", screened=True, after=after_f,
-                  fine=True, keep=keep)
+        out = run(**{**fine_run, "label": f"{label}, re-screened"}, screened=True, fine=True, keep=keep)
         traj = out.trajectory
         report = check(traj)
         if not (out.converged and report.passed):

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import functools
 import json
 
 import numpy as np
@@ -19,12 +18,6 @@ from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
 from .metrics import compute_metrics
 from .runner import run_closed_loop
-
-
-@functools.lru_cache(maxsize=1)
-def _versions_json() -> str:
-    """``io.versions()`` as JSON, once per process (package metadata lookups are slow)."""
-    return json.dumps(versions(), sort_keys=True)
 
 
 def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
@@ -111,7 +104,7 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
         "plan_duration": np.array(plan.duration),
         "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
         "v_eps": np.array(plan_v_eps(plan)),
-        "versions": np.array(_versions_json()),
+        "versions": np.array(json.dumps(versions(), sort_keys=True)),
         "payload_mass": np.array(float(scenario.crane.mass_payload)),
         "feedforward": np.array(mode or "plan"),
     }
