@@ -12,7 +12,9 @@
   "or an equivalent"; IPOPT's test differentiates our finite-difference Jacobian again and
   needs one Hessian per constraint row).
 * A fine stage solved with the exact Hessian from the coarse stage's solution and
-  multipliers reaches the L-BFGS solve's T.
+  multipliers reaches the L-BFGS solve's T; so does a band plan's with the convexified one
+  (each interval's block cut to its positive semi-definite part, which Moreau's
+  decomposition characterizes as the nearest such matrix).
 """
 
 from __future__ import annotations
@@ -28,10 +30,11 @@ from drake_crane.planning.evaluator import N_LOCAL, PathEvaluator, PathSpec
 from drake_crane.planning.initial_guess import make_initial_guess
 from drake_crane.planning.mesh import Mesh
 from drake_crane.planning.path_hessian import N_PARAMS, PathHessian, _clearance_hessian, _program, _run, flat_map_sx
-from drake_crane.planning.planner import DEFAULT_SCALES, guess_on_mesh
+from drake_crane.planning.planner import DEFAULT_SCALES, guess_on_mesh, plan_trajectory
 from drake_crane.planning.problem import TrajectoryProblem
-from drake_crane.planning.program_arrays import ProgramArrays
-from drake_crane.scenario import load_scenario
+from drake_crane.planning.program_arrays import ProgramArrays, psd_part
+from drake_crane.scenario import load_scenario, scenario_from_text
+from test_reliability_cli import OPEN_FLOOR
 
 
 def random_derivatives(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -193,6 +196,44 @@ def test_fine_stages_use_the_exact_hessian_and_reach_the_quasi_newton_optimum(mo
     assert all(s["hessian"] == "limited-memory" for s in exact.solves if s not in fine)
     assert all(s["hessian"] == "limited-memory" for s in lbfgs.solves)
     assert exact.T == pytest.approx(lbfgs.T, rel=1e-3)
+
+
+def test_psd_part_is_the_projection_onto_the_psd_cone():
+    """Moreau's decomposition characterizes the Frobenius-nearest positive semi-definite P of a
+    symmetric H: P >= 0, H - P <= 0 and <P, H - P> = 0. Checked on random blocks (semi-definite
+    ones stay as they are) and on the exact blocks of a range plan's fine stage, which are
+    indefinite (so the convexified Hessian IPOPT receives differs from the exact one)."""
+    rng = np.random.default_rng(11)
+    A = rng.normal(size=(200, N_LOCAL, N_LOCAL))
+    sym = A + np.swapaxes(A, 1, 2)
+    sym[:50] = A[:50] @ np.swapaxes(A[:50], 1, 2)
+    problem, x = fine_stage("hoist_over", (0.35, 0.65))
+    mult = np.random.default_rng(7).normal(size=len(ProgramArrays(problem).nlp.g_lower))
+    exact = ProgramArrays(problem).hessian_blocks(x, 0.7, mult)
+    convex = ProgramArrays(problem, convex_hessian=True).hessian_blocks(x, 0.7, mult)
+    assert np.mean(np.linalg.eigvalsh(exact)[:, 0] < -1e-9 * np.abs(exact).max((1, 2))) > 0.5
+    for H, P in ((sym, psd_part(sym)), (exact, convex)):
+        scale = np.abs(H).max((1, 2))[:, None]
+        np.testing.assert_allclose(P, np.swapaxes(P, 1, 2), rtol=0, atol=1e-12 * scale.max())
+        assert np.all(np.linalg.eigvalsh(P) >= -1e-12 * scale)
+        assert np.all(np.linalg.eigvalsh(H - P) <= 1e-12 * scale)
+        assert np.all(np.abs(np.einsum("nij,nij->n", P, H - P)) <= 1e-12 * scale[:, 0] ** 2)
+    np.testing.assert_allclose(psd_part(sym[:50]), sym[:50], rtol=0, atol=1e-12 * np.abs(sym[:50]).max())
+
+
+def test_band_plans_fine_stages_use_the_convexified_hessian_and_reach_the_quasi_newton_optimum(monkeypatch):
+    from drake_crane.planning import planner
+
+    scenario = scenario_from_text(OPEN_FLOOR)
+    convex = plan_trajectory(scenario, "CM", progress=None, friction_uncertainty=0.3)
+    monkeypatch.setattr(planner, "EXACT_HESSIAN", False)
+    lbfgs = plan_trajectory(scenario, "CM", progress=None, friction_uncertainty=0.3)
+    assert convex.success and lbfgs.success and convex.recheck.passed
+    fine = [s for s in convex.solves if s["stage"].startswith(("solve", "full solve"))]
+    assert fine and all(s["hessian"] == "exact, convexified" for s in fine)
+    assert all(s["hessian"] == "limited-memory" for s in convex.solves if s not in fine)
+    assert all(s["hessian"] == "limited-memory" for s in lbfgs.solves)
+    assert convex.T == pytest.approx(lbfgs.T, rel=1e-3)
 
 
 def test_the_warm_step_compiles_the_hessian_kernels_the_planner_calls():

@@ -94,12 +94,18 @@ DUAL_START = True
 # the other stages: 20, 20, 14, 31, 48, 31: from the resampled start, infeasible by up to
 # 1.4e-2 N, Newton's regularized steps crawled). Not for the coarse stages: there the exact
 # Hessian was no better (hoist_over SM 40 ms: 29 -> 48 iterations; three_obstacles CM 20 ms:
-# 23 -> 41). Not for band and range plans: mixed (hoist_over P = 0.3: 25 -> 89 iterations,
-# 0.35-0.65 kg: 39 -> 67; three_obstacles P = 0.3: 35 -> 14, 0.4-0.6 kg with P = 0.2:
-# 59 -> 16), the regularized Newton steps crawling where force rows of the band or the
-# second mass are active. See docs/PLANNING.md, "The exact Hessian on the fine stages".
+# 23 -> 41). See docs/PLANNING.md, "The exact Hessian on the fine stages".
 EXACT_HESSIAN = True
 EXACT_HESSIAN_OPTIONS: dict[str, object] = {"hessian_approximation": "exact", "mu_strategy": "adaptive"}
+# The fine stages of band and range plans take a convex model instead: each interval's block
+# of the exact Hessian cut to its positive semi-definite part (program_arrays.psd_part), with
+# LOQO's rule for the barrier parameter. The plain exact Hessian was mixed there (hoist_over
+# 0.4-0.6 kg with P = 0.2: 95 -> 226 fine iterations; three_obstacles 0.4-0.6 kg with
+# P = 0.2: 66 -> 23): where the band's or the second mass's force rows are active the
+# Lagrangian is far from convex, and IPOPT's regularization of the whole KKT matrix made
+# its steps crawl. Fine iterations, L-BFGS -> this, on the six band and range cases: see
+# docs/PLANNING.md, "A convex model of the Hessian on band and range plans".
+CONVEX_HESSIAN_OPTIONS: dict[str, object] = {**EXACT_HESSIAN_OPTIONS, "mu_oracle": "loqo"}
 DUAL_START_OPTIONS: dict[str, object] = {
     "warm_start_init_point": "yes",
     "warm_start_bound_push": 1e-6,
@@ -384,7 +390,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
             scaled_start: bool = False, keep: np.ndarray | None = None) -> SolveOutput:
         # ``after``: the solve whose solution ``start`` resamples (its multipliers start the
         # duals on the MUMPS path; Drake's IpoptSolver takes no dual start). ``fine``: a fine
-        # stage (the exact Hessian when dual-started on a nominal plan, EXACT_HESSIAN).
+        # stage (the exact Hessian when dual-started, EXACT_HESSIAN; convexified on band and
+        # range plans).
         # ``scaled_start``: variables scaled by ``start`` (a range plan's first cold attempt,
         # RANGE_COLD_TARGETS). ``keep``: rows kept besides the screened ones (same mesh).
         mesh = Mesh(N, N * h)
@@ -394,14 +401,16 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         own = start_scales(start, mesh, scales, RANGE_COLD_TARGETS) if scaled_start else scales
         problem = TrajectoryProblem(scenario, laws, mesh, v_eps=v_eps, scales=own, spec=spec,
                                     row_mask=mask)
-        multipliers = None
+        multipliers, hessian, convex = None, {}, False
         if DUAL_START and after is not None and "multipliers" in after.details:
             multipliers = transfer_multipliers(after.details["row_mask"], after.details["multipliers"],
                                                problem.row_mask)
-            exact = fine and EXACT_HESSIAN and not spec.friction_uncertainty and spec.payload_mass is None
-            opts = {**(opts or {}), **DUAL_START_OPTIONS, **(EXACT_HESSIAN_OPTIONS if exact else {})}
+            if fine and EXACT_HESSIAN:
+                convex = bool(spec.friction_uncertainty) or spec.payload_mass is not None
+                hessian = CONVEX_HESSIAN_OPTIONS if convex else EXACT_HESSIAN_OPTIONS
+            opts = {**(opts or {}), **DUAL_START_OPTIONS, **hessian}
         res = problem.solve(start, solver=solver, options=opts, progress=progress or None, label=label,
-                            multipliers=multipliers)
+                            multipliers=multipliers, convex_hessian=convex)
         res.details["screened"] = screened
         res.details["row_mask"] = problem.row_mask
         if mask is not None:
@@ -409,7 +418,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM", see
         logs.append(res.details.get("log", ""))
         T = res.trajectory.T
         solves.append({"stage": label, "N": N, "T": T, "iterations": res.iterations,
-                       "hessian": (opts or {}).get("hessian_approximation", "limited-memory"),
+                       "hessian": "exact, convexified" if convex else (opts or {}).get("hessian_approximation",
+                                                                                       "limited-memory"),
                        "solve_time": res.solve_time, "status": res.status, "converged": res.converged,
                        "path_time": res.details.get("path_time"), "scales": [float(v) for v in own]})
         say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "

@@ -215,13 +215,15 @@ class TrajectoryProblem:
         return Trajectory(t=t, flat=flat, snap=snap)
 
     def solve(self, guess: Trajectory, *, solver: str = "ipopt", options: dict | None = None,
-              progress=None, label: str = "solve", multipliers: tuple | None = None) -> SolveOutput:
+              progress=None, label: str = "solve", multipliers: tuple | None = None,
+              convex_hessian: bool = False) -> SolveOutput:
         """Solve from ``guess`` (N + 1 knots). Returns the trajectory and solver status.
 
         ``solver``: ``"ipopt"`` (Drake's ``IpoptSolver``, SPRAL), ``"ipopt-mumps"`` (IPOPT's C
         interface with MUMPS, :mod:`.ipopt_c`; it also takes ``multipliers`` = (mult_g,
         mult_x_lower, mult_x_upper) as the dual start, in :mod:`.program_arrays`' row order, and
-        returns its own in ``details["multipliers"]``) or ``"snopt"``.
+        returns its own in ``details["multipliers"]``; with ``convex_hessian`` its exact Hessian,
+        if asked for, is made positive semi-definite per interval) or ``"snopt"``.
         ``progress`` (IPOPT only) receives a live line about once a second while the solve
         runs (:mod:`.live`), named by ``label``."""
         x0 = self.decision_values(guess)
@@ -255,7 +257,7 @@ class TrajectoryProblem:
         try:
             self.stats.update(path_calls=0, path_time=0.0)
             if mumps:
-                return self._solve_mumps(x0, merged, progress, label, multipliers)
+                return self._solve_mumps(x0, merged, progress, label, multipliers, convex_hessian)
             if not slv.available() or not slv.enabled():
                 raise RuntimeError(f"solver {solver} is not available in this Drake build")
             t0 = time.perf_counter()
@@ -291,10 +293,10 @@ class TrajectoryProblem:
                                     "log": log_text})
 
     def _solve_mumps(self, x0: np.ndarray, options: dict, progress, label: str,
-                     multipliers: tuple | None) -> SolveOutput:
+                     multipliers: tuple | None, convex_hessian: bool = False) -> SolveOutput:
         """One solve through IPOPT's C interface with MUMPS (:mod:`.ipopt_c`), on the arrays
         read from this program (:mod:`.program_arrays`, checked against the bindings at x0)."""
-        arrays = ProgramArrays(self)
+        arrays = ProgramArrays(self, convex_hessian=convex_hessian)
         arrays.check(x0)
         live = None if progress is None else LiveProgress(progress, label)
         t0 = time.perf_counter()

@@ -9,6 +9,10 @@ locals) are evaluated for all intervals in one call of the same compiled evaluat
 bindings call, instead of 2N Python callbacks. The first evaluation is checked against
 Drake's own evaluation of every binding (:meth:`ProgramArrays.check`).
 
+With ``convex_hessian`` the Hessian blocks are made positive semi-definite one interval at a
+time (:func:`psd_part`; band and range plans' fine stages, see docs/PLANNING.md, "A convex
+model of the Hessian on band and range plans").
+
 Variable order: the program's (interleaved per interval ``[y_k, w_k, c_k]``, then y_N).
 Constraint rows: the linear equalities, then the kept path rows, interval-major (the
 bindings' order).
@@ -24,11 +28,20 @@ from .ipopt_c import NLP
 from .path_hessian import PathHessian
 
 
-class ProgramArrays:
-    """IPOPT's arrays of a :class:`~.problem.TrajectoryProblem`'s program."""
+def psd_part(H: np.ndarray) -> np.ndarray:
+    """(..., n, n) symmetric blocks with their negative eigenvalues set to zero: each block's
+    nearest positive semi-definite matrix in the Frobenius norm (Higham, 1988)."""
+    ev, Q = np.linalg.eigh(H)
+    return (Q * np.maximum(ev, 0.0)[..., None, :]) @ np.swapaxes(Q, -1, -2)
 
-    def __init__(self, problem):
+
+class ProgramArrays:
+    """IPOPT's arrays of a :class:`~.problem.TrajectoryProblem`'s program; with
+    ``convex_hessian`` its Hessian blocks are their positive semi-definite parts."""
+
+    def __init__(self, problem, convex_hessian: bool = False):
         prog, self.problem = problem.prog, problem
+        self.convex_hessian = convex_hessian
         N = self.N = problem.mesh.N
         n = self.n = prog.num_vars()
         lam = problem.scenario.planner.snap_weight
@@ -121,14 +134,16 @@ class ProgramArrays:
 
     def hessian_blocks(self, x: np.ndarray, obj_factor: float, mult_g: np.ndarray) -> np.ndarray:
         """(N, 16, 16): the Hessian of obj_factor * cost + mult_g . g per interval, exact (the
-        snap cost's by hand, the path rows' by :class:`~.path_hessian.PathHessian`)."""
+        snap cost's by hand, the path rows' by :class:`~.path_hessian.PathHessian`); with
+        ``convex_hessian`` each block's positive semi-definite part (:func:`psd_part`)."""
         p = self.problem
         if self._path_hessian is None:
             self._path_hessian = PathHessian(p.compiled)
         V = self._locals(x)
         lam = np.zeros(p.row_mask.shape)
         lam[self.kk, self.rr] = mult_g[self.m_eq:]
-        return self._path_hessian.hessian(V, p.col_scale, p.mesh.h0, lam) + self.snap_hessian(V, obj_factor)
+        H = self._path_hessian.hessian(V, p.col_scale, p.mesh.h0, lam) + self.snap_hessian(V, obj_factor)
+        return psd_part(H) if self.convex_hessian else H
 
     def snap_hessian(self, V: np.ndarray, obj_factor: float = 1.0) -> np.ndarray:
         """(N, 16, 16): obj_factor x the Hessian of the snap cost k |w_k|^2 / c_k^7 per interval
