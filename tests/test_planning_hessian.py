@@ -183,16 +183,21 @@ def test_hessian_of_the_lagrangian_on_a_fine_stage(name, payload_mass):
     assert smooth >= 0.85 * 3 * N, (smooth, 3 * N, worst)  # the check is not vacuous
 
 
-def test_fine_stages_use_the_exact_hessian_and_reach_the_quasi_newton_optimum(monkeypatch):
+@pytest.mark.parametrize("scenario,model,kwargs,hessian", [
+    ("hoist_over", "NFM", {}, "exact"),
+    ("open floor", "CM", {"friction_uncertainty": 0.3}, "exact, convexified"),  # a band plan
+])
+def test_fine_stages_use_the_exact_hessian_and_reach_the_quasi_newton_optimum(monkeypatch, scenario, model,
+                                                                             kwargs, hessian):
     from drake_crane.planning import planner
 
-    scenario = load_scenario("hoist_over")
-    exact = planner.plan_trajectory(scenario, "NFM", progress=None)
+    scenario = scenario_from_text(OPEN_FLOOR) if scenario == "open floor" else load_scenario(scenario)
+    exact = plan_trajectory(scenario, model, progress=None, **kwargs)
     monkeypatch.setattr(planner, "EXACT_HESSIAN", False)
-    lbfgs = planner.plan_trajectory(scenario, "NFM", progress=None)
+    lbfgs = plan_trajectory(scenario, model, progress=None, **kwargs)
     assert exact.success and lbfgs.success and exact.recheck.passed
     fine = [s for s in exact.solves if s["stage"].startswith(("solve", "full solve"))]
-    assert fine and all(s["hessian"] == "exact" for s in fine)
+    assert fine and all(s["hessian"] == hessian for s in fine)
     assert all(s["hessian"] == "limited-memory" for s in exact.solves if s not in fine)
     assert all(s["hessian"] == "limited-memory" for s in lbfgs.solves)
     assert exact.T == pytest.approx(lbfgs.T, rel=1e-3)
@@ -219,21 +224,6 @@ def test_psd_part_is_the_projection_onto_the_psd_cone():
         assert np.all(np.linalg.eigvalsh(H - P) <= 1e-12 * scale)
         assert np.all(np.abs(np.einsum("nij,nij->n", P, H - P)) <= 1e-12 * scale[:, 0] ** 2)
     np.testing.assert_allclose(psd_part(sym[:50]), sym[:50], rtol=0, atol=1e-12 * np.abs(sym[:50]).max())
-
-
-def test_band_plans_fine_stages_use_the_convexified_hessian_and_reach_the_quasi_newton_optimum(monkeypatch):
-    from drake_crane.planning import planner
-
-    scenario = scenario_from_text(OPEN_FLOOR)
-    convex = plan_trajectory(scenario, "CM", progress=None, friction_uncertainty=0.3)
-    monkeypatch.setattr(planner, "EXACT_HESSIAN", False)
-    lbfgs = plan_trajectory(scenario, "CM", progress=None, friction_uncertainty=0.3)
-    assert convex.success and lbfgs.success and convex.recheck.passed
-    fine = [s for s in convex.solves if s["stage"].startswith(("solve", "full solve"))]
-    assert fine and all(s["hessian"] == "exact, convexified" for s in fine)
-    assert all(s["hessian"] == "limited-memory" for s in convex.solves if s not in fine)
-    assert all(s["hessian"] == "limited-memory" for s in lbfgs.solves)
-    assert convex.T == pytest.approx(lbfgs.T, rel=1e-3)
 
 
 def test_the_warm_step_compiles_the_hessian_kernels_the_planner_calls():

@@ -131,15 +131,16 @@ def test_bad_friction_uncertainty_exits_2_and_writes_nothing(tmp_path, capsys, v
         plan_trajectory(SCENARIO, "CM", friction_uncertainty=float(value))
 
 
-def test_hoist_over_plan_keeps_the_payload_in_its_plane(planned):
+@pytest.mark.parametrize("p", [0.0, P])
+def test_hoist_over_plan_keeps_the_payload_in_its_plane(planned, p):
     """hoist_over's start and goal share y and its wall spans the trolley's whole y range: the
-    CM plan over the wall (exact-Hessian fine stage, converged) moves the payload in the plane
-    y = const. Measured on the dense grid: 0.008 mm on one machine, 8e-7 mm on another. (The
-    band plan, P = 0.3, is not held to this: its converged L-BFGS fine stage left 0.25 mm on
-    the first machine and 1.31 mm on the second, so no bound separates it from an unfinished
-    solve on every machine; docs/PLANNING.md, "The quasi-Newton fine stages' tail".)"""
+    CM plan over the wall moves the payload in the plane y = const, and so does the band plan
+    (P = 0.3). Both fine stages are Newton solves (the exact Hessian, convexified on the band
+    plan), converged. Measured on the dense grid: 0.008 mm and 8e-7 mm for the nominal plan on two
+    machines, 1e-4 mm for the band plan. The band plan's earlier L-BFGS fine stage left 0.25 mm
+    and 1.31 mm on those machines (docs/PLANNING.md, "The quasi-Newton fine stages' tail")."""
     scenario = load_scenario("hoist_over")
     assert scenario.start[1] == scenario.goal[1]
-    plan = planned("hoist_over", "CM", 0.0)
+    plan = planned("hoist_over", "CM", p)
     _, _, d = dense_samples(plan.t, plan.flat, plan.snap, 10)
     assert np.max(np.abs(d[..., 1, 0] - scenario.start[1])) < 1e-3
