@@ -44,3 +44,12 @@ class PlanningFailed(DrakeCraneError):
     """The optimizer did not converge or the dense re-check rejected its result."""
 
     exit_code = 1
+
+
+class OptionError(UserInputError):
+    """A planner or simulation option out of range (:class:`~drake_crane.planning.options.PlannerOptions`,
+    :class:`~drake_crane.simulation.options.SimulationOptions`): ``field`` is the option's name,
+    ``problem`` what is wrong with its value. The commands report it under the flag's name."""
+
+    def __init__(self, option: str, problem: str):
+        super().__init__(problem, field=option)

@@ -187,14 +187,13 @@ def test_hessian_of_the_lagrangian_on_a_fine_stage(name, payload_mass):
     ("hoist_over", "NFM", {}, "exact"),
     ("open floor", "CM", {"friction_uncertainty": 0.3}, "exact, convexified"),  # a band plan
 ])
-def test_fine_stages_use_the_exact_hessian_and_reach_the_quasi_newton_optimum(monkeypatch, scenario, model,
-                                                                             kwargs, hessian):
-    from drake_crane.planning import planner
+def test_fine_stages_use_the_exact_hessian_and_reach_the_quasi_newton_optimum(scenario, model, kwargs, hessian):
+    from drake_crane.planning import PlannerOptions, StageTuning
 
     scenario = scenario_from_text(OPEN_FLOOR) if scenario == "open floor" else load_scenario(scenario)
-    exact = plan_trajectory(scenario, model, progress=None, **kwargs)
-    monkeypatch.setattr(planner, "EXACT_HESSIAN", False)
-    lbfgs = plan_trajectory(scenario, model, progress=None, **kwargs)
+    exact = plan_trajectory(scenario, model, PlannerOptions(**kwargs), progress=None)
+    lbfgs = plan_trajectory(scenario, model, PlannerOptions(**kwargs, tuning=StageTuning(exact_hessian=False)),
+                            progress=None)
     assert exact.success and lbfgs.success and exact.recheck.passed
     fine = [s for s in exact.solves if s["stage"].startswith(("solve", "full solve"))]
     assert fine and all(s["hessian"] == hessian for s in fine)

@@ -20,7 +20,7 @@ from drake_crane.cli import main
 from drake_crane.flatness import crane_with_payload, flat_map
 from drake_crane.friction import friction_laws
 from drake_crane.files import load_plan
-from drake_crane.planning import plan_trajectory
+from drake_crane.planning import PlannerOptions, StageTuning, plan_trajectory
 from drake_crane.planning import planner
 from drake_crane.planning.planner import DEFAULT_SCALES
 from drake_crane.planning.evaluator import PathEvaluator, PathSpec
@@ -175,13 +175,13 @@ def test_range_plan_scales_only_its_cold_stage_by_the_guess(open_floor_plans):
     assert all(s["scales"] == list(DEFAULT_SCALES) for s in nominal.solves)
 
 
-def test_a_scaled_cold_stage_that_does_not_converge_gives_way_to_the_default_one(monkeypatch):
-    """With 3 iterations for the scaled attempt (RANGE_COLD_MAX_ITER) it cannot converge: the
-    planner says so, solves the cold stage again with the default scales and still delivers a
-    verified range plan."""
-    monkeypatch.setattr(planner, "RANGE_COLD_MAX_ITER", 3)
+def test_a_scaled_cold_stage_that_does_not_converge_gives_way_to_the_default_one():
+    """With 3 iterations for the scaled attempt (tuning.range_cold_max_iter) it cannot converge:
+    the planner says so, solves the cold stage again with the default scales and still delivers
+    a verified range plan."""
+    options = PlannerOptions(payload_mass=RANGE, tuning=StageTuning(range_cold_max_iter=3))
     lines: list[str] = []
-    result = plan_trajectory(SCENARIO, "CM", seed=0, progress=lines.append, payload_mass=RANGE)
+    result = plan_trajectory(SCENARIO, "CM", options, seed=0, progress=lines.append)
     assert result.success, result.summary()
     first, second = result.solves[:2]
     assert first["stage"] == second["stage"] and first["stage"].startswith("coarse solve 1")

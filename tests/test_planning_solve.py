@@ -205,9 +205,9 @@ def test_failed_plan_raises_and_writes_nothing(tmp_path, beam):
     path = tmp_path / "impossible.yaml"
     path.write_text(text)
     out = tmp_path / "plan.npz"
+    from drake_crane.cli import _parser
     from drake_crane.commands.plan import run_plan
-    import argparse
-    args = argparse.Namespace(scenario=str(path), model="CM", output=str(out), seed=0, solver="ipopt", quiet=True)
+    args = _parser().parse_args(["plan", str(path), "-o", str(out), "--solver", "ipopt", "--quiet"])
     with pytest.raises(PlanningFailed):
         run_plan(args)
     assert not out.exists()

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from drake_crane.friction import DEFAULT_V_EPS, friction_laws
-from drake_crane.planning import plan_trajectory
+from drake_crane.planning import PlannerOptions, StageTuning, plan_trajectory
 from drake_crane.planning.initial_guess import Guess, guess_violations, make_initial_guess
 from drake_crane.planning.problem import TrajectoryProblem
 from drake_crane.scenario import load_scenario
@@ -151,8 +151,6 @@ def test_cold_stage_stopped_at_its_limit_starts_the_warm_stages(monkeypatch, pla
     """A cold stage stopped by its iteration limit at a feasible iterate (violation <= 1e-6)
     hands that iterate to the warm stages (said in the progress), with no retry and no cold
     fine solve; the plan is the same optimum. Injected, as above."""
-    from drake_crane.planning.planner import COLD_MAX_ITER
-
     reference = planned("hoist_over", "CM")
     _first_stage_reports(monkeypatch, "Maximum iterations exceeded",
                          "SolutionResult.kIterationLimit", 1e-8)
@@ -179,20 +177,18 @@ def test_cold_stage_stopped_at_an_infeasible_iterate_is_not_a_start(monkeypatch,
     _verified_near(result, reference)
 
 
-def test_a_screened_fine_solve_failing_the_recheck_is_solved_again_from_its_start(monkeypatch, planned):
+def test_a_screened_fine_solve_failing_the_recheck_is_solved_again_from_its_start(planned):
     """A screened fine solve whose solution violates a dropped row (the dense re-check fails)
     is solved again from the same start with the rows near its solution kept too (not from
     that solution: on hoist_over 0.35-0.65 kg such a solve slid towards the path around the
     wall's end and never settled); the plan is verified and the same optimum. Forced on any
     machine: the screening keeps no force row unless violated, and the fine stage follows the
     80 ms cold stage directly, so the fine solve moves onto force rows it does not see."""
-    from drake_crane.planning import planner
-
     reference = planned("hoist_over", "CM")
-    monkeypatch.setattr(planner, "SCREENING", {"force_fraction": 0.0, "limit_fraction": 1.0, "window": 1})
+    narrow = StageTuning(screening={"force_fraction": 0.0, "limit_fraction": 1.0, "window": 1})
     messages: list[str] = []
-    result = plan_trajectory(load_scenario("hoist_over"), "CM", seed=0, progress=messages.append,
-                             coarse_levels=(8,))
+    result = plan_trajectory(load_scenario("hoist_over"), "CM", PlannerOptions(coarse_levels=[8], tuning=narrow),
+                             seed=0, progress=messages.append)
     stages = [s for s in result.solves if s["stage"].startswith("solve 1")]
     assert [s["stage"].split(" (")[0] for s in stages] == ["solve 1", "solve 1, re-screened"], result.solves
     first, again = stages

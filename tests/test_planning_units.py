@@ -14,7 +14,8 @@ from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weig
     sample_derivatives, segment_box_closest
 from drake_crane.planning.initial_guess import Guess, _clearance_kernel, box_corners, hanging_clearance, \
     make_initial_guess, point_clearance, rrt_star_path
-from drake_crane.planning.planner import DEFAULT_SCALES, RANGE_COLD_TARGETS, guess_on_mesh, resample
+from drake_crane.planning.options import StageTuning
+from drake_crane.planning.planner import DEFAULT_SCALES, guess_on_mesh, resample
 from drake_crane.planning.mesh import Trajectory, screen_rows, start_scales
 from drake_crane.planning.problem import Mesh, TrajectoryProblem
 from drake_crane.planning.recheck import dense_samples, recheck
@@ -301,7 +302,7 @@ def test_start_scales_put_the_starts_largest_derivatives_at_the_targets():
     flat = (a[None, :, None] * powers[:, None, :]).reshape(N + 1, 12)
     start = Trajectory(t=t, flat=flat, snap=np.tile(a, (N, 1)))
     mesh = Mesh(N, T0)
-    targets, defaults = RANGE_COLD_TARGETS, DEFAULT_SCALES
+    targets, defaults = np.array(StageTuning().range_cold_targets), DEFAULT_SCALES
     scales = start_scales(start, mesh, defaults, targets)
     c, amax = T / T0, np.max(np.abs(a))
     expected = [amax * T ** 3 / 6 * c, amax * T ** 2 / 2 * c ** 2, amax * T * c ** 3, amax * c ** 4] / targets

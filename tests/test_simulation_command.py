@@ -119,9 +119,9 @@ def test_simulate_live_in_meshcat_paces_records_and_does_not_change_the_run(plan
     rates = []
     real_simulate = sim_command.simulate_plan
 
-    def simulate_recording_the_rate(*args, **kwargs):  # the real simulation, its rate noted
-        rates.append(kwargs.get("realtime_rate"))
-        return real_simulate(*args, **kwargs)
+    def simulate_recording_the_rate(scenario, plan, gains, options, **kwargs):  # the real simulation, its rate noted
+        rates.append(options.realtime_rate)
+        return real_simulate(scenario, plan, gains, options, **kwargs)
 
     monkeypatch.setattr(sim_command, "simulate_plan", simulate_recording_the_rate)
     monkeypatch.setattr(viz, "start_meshcat", start)

@@ -1,43 +1,36 @@
-"""Checks of the options that several commands share (``--force-headroom``,
-``--friction-uncertainty``, ``--payload-mass``, positive numbers): a bad value is a :class:`UserInputError` naming the option."""
+"""The options objects of the commands, built once from the parsed arguments:
+:func:`planner_options` (``plan``, ``run``, ``study``) and :func:`simulation_options`
+(``simulate``). The values are checked by the options themselves; a bad one is a
+:class:`UserInputError` naming the flag."""
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import math
+from collections.abc import Iterator
 
-from ..errors import UserInputError
-from ..planning.mass_range import check_payload_mass
-from ..planning.precheck import MAX_FRICTION_UNCERTAINTY
+from ..errors import OptionError, UserInputError
+from ..planning.options import PlannerOptions
 from ..scenario import Scenario
+from ..simulation.options import SimulationOptions
+
+# Option fields whose flag is not the field's name with dashes.
+_FLAGS = {"ipopt_options.max_iter": "--max-iterations"}
 
 
-def check_force_headroom(scenario: Scenario, value) -> float:
-    """``--force-headroom`` [N] as a float: finite, >= 0 and below half of the narrowest
-    actuator-force range (else no force is left to plan with)."""
-    headroom = float(value or 0.0)
-    lim = scenario.limits
-    narrowest = min(hi - lo for lo, hi in (lim.force_x, lim.force_y, lim.force_hoist))
-    if not math.isfinite(headroom) or headroom < 0.0 or headroom >= 0.5 * narrowest:
-        raise UserInputError(f"must be a number of newtons >= 0 and below half of the narrowest force "
-                             f"range ({0.5 * narrowest:g} N here), got {value}", field="--force-headroom")
-    return headroom
-
-
-def check_friction_uncertainty(value) -> float:
-    """``--friction-uncertainty`` P as a float in [0, 1.5) (the band |C~ - C| <= P C)."""
+@contextlib.contextmanager
+def flag_errors() -> Iterator[None]:
+    """An :class:`OptionError` inside the block as a :class:`UserInputError` naming the flag."""
     try:
-        P = float(value or 0.0)
-    except (TypeError, ValueError):
-        P = float("nan")
-    if not math.isfinite(P) or not 0.0 <= P < MAX_FRICTION_UNCERTAINTY:
-        raise UserInputError(f"must be a fraction of the model's dry friction in [0, {MAX_FRICTION_UNCERTAINTY:g}) "
-                             f"(e.g. 0.3 for +-30 %), got {value}", field="--friction-uncertainty")
-    return P
+        yield
+    except OptionError as e:
+        flag = _FLAGS.get(e.field, "--" + str(e.field).replace("_", "-"))
+        raise UserInputError(e.problem, field=flag) from None
 
 
-def check_payload_mass_option(scenario: Scenario, text) -> tuple[float, float] | None:
-    """``--payload-mass LO:HI`` as (lo, hi) [kg] (None if not given): 0 < LO <= HI, containing
-    the scenario's mass_payload."""
+def payload_mass_range(text: str | None) -> list[float] | None:
+    """``--payload-mass LO:HI`` as [lo, hi] [kg] (None if not given), 0 < LO <= HI."""
     if text is None:
         return None
     parts = str(text).split(":")
@@ -51,10 +44,34 @@ def check_payload_mass_option(scenario: Scenario, text) -> tuple[float, float] |
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
         raise UserInputError(f"must be a range LO:HI of payload masses with 0 < LO <= HI kg, got {text!r}",
                              field="--payload-mass")
-    try:
-        return check_payload_mass(scenario, (lo, hi))
-    except ValueError as e:
-        raise UserInputError(str(e), field="--payload-mass") from None
+    return [lo, hi]
+
+
+def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, **fields) -> PlannerOptions:
+    """The PlannerOptions of a planning command (``--force-headroom``, ``--friction-uncertainty``,
+    ``--payload-mass``, and ``fields`` a command adds), checked against ``scenario`` if given."""
+    with flag_errors():
+        options = PlannerOptions(force_headroom=args.force_headroom, friction_uncertainty=args.friction_uncertainty,
+                                 payload_mass=payload_mass_range(args.payload_mass), **fields)
+        return options if scenario is None else options.check_for(scenario)
+
+
+def simulation_options(args: argparse.Namespace) -> SimulationOptions:
+    """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
+    ``--rest-hold``, ``--payload-mass``, ``--feedforward``, ``--realtime-rate`` with
+    ``--meshcat``; without it the run is not paced)."""
+    mass, mode = args.payload_mass, args.feedforward
+    if mass is None and mode is not None:
+        raise UserInputError("needs --payload-mass M (without it the feedforward is the plan's, for the "
+                             "scenario's mass_payload)", field="--feedforward")
+    rate = float(args.realtime_rate)
+    if args.meshcat and not (math.isfinite(rate) and rate > 0.0):
+        raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
+    with flag_errors():
+        return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
+                                 rest_hold=args.rest_hold, payload_mass=mass,
+                                 feedforward=mode or ("lift" if mass is not None else None),
+                                 realtime_rate=rate if args.meshcat else 0.0)
 
 
 def positive(args, name: str, flag: str, upper: float = math.inf) -> float:

@@ -4,32 +4,31 @@ from __future__ import annotations
 
 import argparse
 
-from ..errors import PlanningFailed, UserInputError
+from ..errors import PlanningFailed
 from ..files import check_output_path, save_plan
-from ..scenario import load_scenario
+from ..scenario import Scenario, load_scenario
 from ..planning.initial_guess import GuessFailed
 from ..planning.mass_range import describe_range
-from ..planning.planner import DEFAULT_SOLVER, plan_trajectory
-from .options import check_force_headroom, check_friction_uncertainty, check_payload_mass_option
+from ..planning.options import PlannerOptions
+from ..planning.planner import plan_trajectory
+from .options import planner_options
+
+
+def plan_options(args: argparse.Namespace, scenario: Scenario) -> PlannerOptions:
+    """The PlannerOptions of ``plan``: the planning options, ``--solver`` and ``--max-iterations``."""
+    ipopt = {} if args.max_iterations is None else {"max_iter": args.max_iterations}
+    return planner_options(args, scenario, solver=args.solver, ipopt_options=ipopt)
 
 
 def run_plan(args: argparse.Namespace) -> int:
     """Plan, print the summary, write the plan only if it is a verified success."""
     scenario = load_scenario(args.scenario)
     check_output_path(args.output, suffixes=(".npz",))  # before minutes of planning, not after
-    quiet = bool(getattr(args, "quiet", False))
-    progress = None if quiet else print
-    max_iter = getattr(args, "max_iterations", None)
-    if max_iter is not None and max_iter < 1:
-        raise UserInputError(f"must be a positive integer, got {max_iter}", field="--max-iterations")
-    options = None if max_iter is None else {"max_iter": int(max_iter)}
-    headroom = check_force_headroom(scenario, getattr(args, "force_headroom", 0.0))
-    band = check_friction_uncertainty(getattr(args, "friction_uncertainty", 0.0))
-    masses = check_payload_mass_option(scenario, getattr(args, "payload_mass", None))
+    progress = None if args.quiet else print
+    options = plan_options(args, scenario)
+    band, masses = options.friction_uncertainty, options.payload_mass
     try:
-        result = plan_trajectory(scenario, args.model, seed=int(args.seed), progress=progress,
-                                 solver=getattr(args, "solver", DEFAULT_SOLVER), options=options,
-                                 force_headroom=headroom, friction_uncertainty=band, payload_mass=masses)
+        result = plan_trajectory(scenario, args.model, options, seed=int(args.seed), progress=progress)
     except GuessFailed as e:
         raise PlanningFailed(f"no initial guess: {e}") from None
     print(f"T = {result.T:.4f} s")

@@ -12,21 +12,20 @@ from ..scenario import load_scenario
 from ..study.api import study_scenario
 from ..study.runner import say
 from ..visualization import write_html_replay
-from .options import check_force_headroom, check_friction_uncertainty
+from .options import planner_options
 from .study import settings_from_args
 
 
 def run_main(args) -> int:
     """``drake-crane run``: plan CM/SM/NFM, tune, simulate, report and HTML replay (the main job)."""
     scenario = load_scenario(args.scenario)
-    headroom = check_force_headroom(scenario, getattr(args, "force_headroom", 0.0))
-    p = check_friction_uncertainty(getattr(args, "friction_uncertainty", 0.0))
-    settings = settings_from_args(args, 0, [scenario])
+    options = planner_options(args, scenario)
+    settings = settings_from_args(args, 0, options)
     out = Path(args.output)
     began = time.perf_counter()
     study = study_scenario(scenario, out, runs=0, seed=args.seed, tuning_evaluations=settings.tuning_evaluations,
-                           force_headroom=headroom, friction_uncertainty=p, jobs=getattr(args, "jobs", None),
-                           payload_mass=settings.payload_mass)
+                           force_headroom=options.force_headroom, friction_uncertainty=options.friction_uncertainty,
+                           jobs=args.jobs, payload_mass=settings.payload_mass)
     html = write_html_replay(scenario, study.plans, study.nominal, out / "replay.html")
     total = time.perf_counter() - began
     report = write_study_report(out, [study], total_wall_time=total, versions=versions(),

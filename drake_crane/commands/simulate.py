@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 import warnings
 
@@ -29,8 +28,8 @@ from ..simulation.controller import PIGains
 from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
 from ..simulation.feedforward import carry_payload
 from ..simulation.results import simulate_plan
-from ..simulation.uncertainty import MAX_VARIATION
 from ..simulation.verdict import CHECK_FAILED, passes, verdict_line
+from .options import simulation_options
 
 
 def _summary(metrics: dict) -> str:
@@ -87,7 +86,7 @@ def _check_plan_scenario(scenario, plan, args) -> None:
     """A plan made for another task (start, goal, obstacles) is an error unless ``--force``;
     one made for the same task on another crane (or other limits) is simulated with a warning
     (the feedforward uses the plan's crane, the simulated crane is SCENARIO's)."""
-    force = bool(getattr(args, "force", False))
+    force = args.force
     if not plan.scenario.strip() or plan.scenario == scenario.source_text:
         return
     try:
@@ -122,19 +121,16 @@ def run_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     plan = load_plan(args.plan)
     check_output_path(args.output, suffixes=(".npz",))
-    json_path = getattr(args, "json", None)
+    json_path = args.json
     if json_path is not None:
         json_path = check_output_path(json_path, field="--json", suffixes=(".json",))
-    if not plan.success and not getattr(args, "force", False):
+    if not plan.success and not args.force:
         raise PlanFileError("the plan is marked failed (success = false); use --force to simulate it "
                             "anyway", source=str(args.plan))
     _check_plan_scenario(scenario, plan, args)
-    p = float(args.friction_variation)
-    if not math.isfinite(p) or not (0.0 <= p <= MAX_VARIATION):
-        raise UserInputError(f"must be between 0 and {MAX_VARIATION} (a fraction of the nominal dry "
-                             f"friction), got {args.friction_variation}", field="--friction-variation")
+    options = simulation_options(args)
     base = default_gains(scenario)
-    if getattr(args, "gains", None):
+    if args.gains:
         gains = PIGains.load(args.gains, base=base)
         source = f"file {args.gains} (entries it lacks: default for this crane)"
     else:
@@ -144,28 +140,19 @@ def run_simulate(args: argparse.Namespace) -> int:
             print(f"drake-crane simulate: warning: {args.gains}: the {name} loop is unstable when linearized "
                   f"(M {model.mass:g} kg, D {model.damping:g} N s/m: needs ki < kp D / M = "
                   f"{axis.kp * model.damping / model.mass:.4g})", file=sys.stderr)
-    hold = getattr(args, "rest_hold", None)
-    if hold is not None and not (math.isfinite(hold) and hold > 0.0):
-        raise UserInputError(f"must be a positive distance in metres, got {hold}", field="--rest-hold")
-    live = bool(getattr(args, "meshcat", False))
-    rate = float(getattr(args, "realtime_rate", 1.0))
-    if live and not (math.isfinite(rate) and rate > 0.0):
-        raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
-    mass, mode = _payload_options(args)
+    p, hold, mass, mode = options.friction_variation, options.rest_hold, options.payload_mass, options.feedforward
     if mass is not None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)
             _, _, controlled, _ = carry_payload(plan, scenario, plan_scenario(plan, scenario), mass, mode)
         for w in caught:  # a mass outside the plan's range
             print(f"drake-crane simulate: warning: {args.plan}: {w.message}", file=sys.stderr)
-        if not getattr(args, "gains", None):  # the default gains follow what the feedforward knows
+        if not args.gains:  # the default gains follow what the feedforward knows
             gains = default_gains(controlled)
-    meshcat = _start_live_view(args, plan, rate) if live else None
+    meshcat = _start_live_view(args, plan, options.realtime_rate) if args.meshcat else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above
-        sim = simulate_plan(scenario, plan, gains=gains, friction_variation=p, seed=int(args.seed),
-                            meshcat=meshcat, realtime_rate=rate if live else 0.0, gains_source=source,
-                            rest_hold=hold, payload_mass=mass, feedforward=mode)
+        sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat)
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
     band = plan.friction_uncertainty
@@ -192,21 +179,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"Meshcat: {meshcat.web_url()}  (the run is now a replay with the animation controls; "
               "Ctrl-C to quit)", flush=True)
         viz.serve_until_interrupted()
-    return CHECK_FAILED if getattr(args, "check", False) and not passes(sim.metrics) else 0
-
-
-def _payload_options(args) -> tuple[float | None, str | None]:
-    """``--payload-mass M`` [kg] (None: the scenario's) and ``--feedforward`` (lift by default)."""
-    mass = getattr(args, "payload_mass", None)
-    mode = getattr(args, "feedforward", None)
-    if mass is None:
-        if mode is not None:
-            raise UserInputError("needs --payload-mass M (without it the feedforward is the plan's, for the "
-                                 "scenario's mass_payload)", field="--feedforward")
-        return None, None
-    if not (math.isfinite(mass) and mass > 0.0):
-        raise UserInputError(f"must be a positive payload mass in kg, got {mass}", field="--payload-mass")
-    return float(mass), mode or "lift"
+    return CHECK_FAILED if args.check and not passes(sim.metrics) else 0
 
 
 def _payload_line(plan, scenario, mass: float | None, mode: str | None) -> str:
@@ -224,7 +197,7 @@ def _payload_line(plan, scenario, mass: float | None, mode: str | None) -> str:
 def _start_live_view(args, plan, rate: float):
     """Start Meshcat, wait for a browser and start recording (see the module docstring)."""
     from .. import visualization as viz  # Meshcat only when asked for
-    meshcat = viz.start_meshcat(getattr(args, "port", None))
+    meshcat = viz.start_meshcat(args.port)
     print(f"Meshcat: {meshcat.web_url()}  (open it in a browser: the {plan.duration:.2f} s plan and "
           f"the settling run at {rate:g}x real time once it connects; Ctrl-C to quit)", flush=True)
     viz.wait_for_browser(meshcat)

@@ -10,13 +10,13 @@ from pathlib import Path
 from ..errors import PlanningFailed, UserInputError
 from ..files import versions
 from ..models import MODELS
+from ..planning.options import PlannerOptions
 from ..scenario import Scenario, load_scenario
 from ..study import tasks
 from ..study.axes import Variant, make_variants, parse_vary
 from ..study.outputs import write_study_outputs
 from ..study.runner import Settings, check_manifest, check_variant_folders, run_variants, say
-from ..study.tuning import TUNING_EVALUATIONS
-from .options import check_force_headroom, check_friction_uncertainty, check_payload_mass_option
+from .options import flag_errors, planner_options
 
 
 def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
@@ -31,21 +31,22 @@ def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
     return names
 
 
-def settings_from_args(args, runs: int, scenarios=()) -> Settings:
-    """The study settings of ``run`` and ``study`` from their options (``--tuning-evaluations``
-    checked; ``--payload-mass`` against every scenario's nominal mass)."""
-    evaluations = getattr(args, "tuning_evaluations", TUNING_EVALUATIONS)
+def settings_from_args(args, runs: int, options: PlannerOptions, scenarios=()) -> Settings:
+    """The study settings of ``run`` and ``study`` from their arguments (``--tuning-evaluations``
+    checked) and planner options (checked against every scenario)."""
+    evaluations = args.tuning_evaluations
     if evaluations is None or evaluations < 1:
         raise UserInputError(f"must be a positive integer, got {evaluations}", field="--tuning-evaluations")
-    masses = None
     for scenario in scenarios:
-        masses = check_payload_mass_option(scenario, getattr(args, "payload_mass", None))
-    return Settings(runs=runs, seed=args.seed, force_headroom=float(getattr(args, "force_headroom", 0.0) or 0.0),
+        with flag_errors():
+            options.check_for(scenario)
+    masses = None if options.payload_mass is None else tuple(options.payload_mass)
+    return Settings(runs=runs, seed=args.seed, force_headroom=float(options.force_headroom),
                     tuning_evaluations=int(evaluations), payload_mass=masses)
 
 
 def _engine_label(args, jobs: int | None) -> str:
-    scheduler = getattr(args, "scheduler", None)
+    scheduler = args.scheduler
     if scheduler:
         return f"Dask scheduler {scheduler}"
     return f"Dask LocalCluster of {jobs or os.cpu_count()} workers"
@@ -58,8 +59,9 @@ def run_study(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise UserInputError(f"must be a positive integer, got {args.jobs}", field="--jobs")
     scenarios = [load_scenario(s) for s in args.scenarios]
-    axes = parse_vary(getattr(args, "vary", None))
-    p = check_friction_uncertainty(getattr(args, "friction_uncertainty", 0.0))
+    axes = parse_vary(args.vary)
+    options = planner_options(args)
+    p = options.friction_uncertainty
     if p > 0 and "friction_uncertainty" in (n for n, _ in axes):
         raise UserInputError("give --friction-uncertainty or --vary friction_uncertainty=..., not both",
                              field="--friction-uncertainty")
@@ -67,9 +69,7 @@ def run_study(args) -> int:
     for scenario, key in zip(scenarios, _folder_names(scenarios, args.scenarios)):
         for v in make_variants(scenario, key, axes, p):
             variants.append(v)
-    settings = settings_from_args(args, args.runs, [v.scenario for v in variants])
-    for v in variants:
-        check_force_headroom(v.scenario, settings.force_headroom)
+    settings = settings_from_args(args, args.runs, options, [v.scenario for v in variants])
     failed: dict[str, str] = {}
     feasible = []
     for v in variants:
@@ -90,7 +90,7 @@ def run_study(args) -> int:
     check_manifest(out, settings)
     check_variant_folders(out, variants)
     began = time.perf_counter()
-    studies, later = run_variants(feasible, out, settings, jobs=args.jobs, scheduler=getattr(args, "scheduler", None))
+    studies, later = run_variants(feasible, out, settings, jobs=args.jobs, scheduler=args.scheduler)
     failed.update(later)
     if not studies:
         raise PlanningFailed("; ".join(failed.values()))

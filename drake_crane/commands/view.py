@@ -20,10 +20,8 @@ DEFAULT_WORST = 3  # worst sweep runs shown when --worst is not given
 def run_view(args) -> int:
     """``drake-crane view PLAN.npz [PLAN.npz ...] [SIM.npz ...] [--html OUT.html] [--port N]``, or
     ``drake-crane view STUDY_DIR [--worst N] [--html OUT.html] [--port N]``.
-
-    Honours ``args.side_by_side`` and ``args.worst`` if the parser declares them.
     """
-    worst = getattr(args, "worst", None)
+    worst = args.worst
     if Path(args.plan).is_dir():
         return _view_study(args, DEFAULT_WORST if worst is None else worst)
     if worst is not None:
@@ -39,7 +37,7 @@ def run_view(args) -> int:
     named = _unique((p.model, p) for _, p in plans)
     plan = first if len(plans) == 1 else named
     sims = _unique((simulation_name(sim, Path(file).stem), sim) for file, sim in loaded)
-    side_by_side = bool(getattr(args, "side_by_side", False))
+    side_by_side = args.side_by_side
     if args.html:
         start = time.perf_counter()
         out = write_html_replay(scenario, plan, sims, args.html, side_by_side=side_by_side)

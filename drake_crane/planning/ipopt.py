@@ -12,7 +12,7 @@ IPOPT_OPTIONS: dict[str, object] = {
     "hessian_approximation": "limited-memory",  # Drake passes no Hessian
     # Each L-BFGS pair costs two extra back-solves per iteration; 3 pairs were as fast to
     # converge as 6 or 12 here (44-49 iterations) and cheapest per iteration. (Stages that
-    # start from a previous solution use one pair: planner.WARM_START_OPTIONS.)
+    # start from a previous solution use one pair: stages.WARM_START_OPTIONS.)
     "limited_memory_max_history": 3,
     # IPOPT resets the L-BFGS memory after this many consecutive skipped updates (default 2).
     # On hoist_over SM the first coarse stage crawled for ~80 iterations with resets
@@ -81,7 +81,7 @@ MUMPS_OPTIONS: dict[str, object] = {
 class _NoIterationLimitWarning(logging.Filter):
     """Drops Drake's warning that IPOPT stopped at its iteration limit (with a hint about
     unbounded variables): the planner reports every solve's status itself, and a cold stage
-    stopped there may be expected (``planner.COLD_MAX_ITER``)."""
+    stopped there may be expected (``StageTuning.cold_max_iter``)."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         return "maximum iteration limit" not in record.getMessage()

@@ -9,6 +9,8 @@ re-check would follow a knot): use ``run_closed_loop`` or ``simulate_plan``.
 Choices (measured, see ``tests/test_simulation_closed_loop.py`` and
 ``examples/benchmarks/simulation_speed.py``):
 
+(The defaults below are :class:`~.options.SimulationOptions`'s.)
+
 * Settling horizon ``SETTLE = 3.0 s`` after the plan's end: about two swing periods of the
   payload at the longest rope (2 pi sqrt(0.7 / 9.81) = 1.7 s), enough to see the axes stick
   for good and to measure the residual swing (undamped in this model).
@@ -60,15 +62,11 @@ from .controller import PIController, PIGains, RestHold
 from .default_gains import default_gains
 from .feedforward import FeedforwardSource, plan_exact_rope_reaction
 from .friction_law import FrictionLawSystem, SimFrictionLaws
+from .options import SimulationOptions
 from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
 
-SETTLE = 3.0  # settling horizon after the plan's end [s]
-ACCURACY = 1e-4
-WITNESS_ISOLATION = 1e-5  # [s]
 _ISOLATION_SCALE = 0.01  # Drake: isolation window = 0.01 * context accuracy * 1 s
-MAX_STEP = 0.02  # [s]
-SAMPLE_PERIOD = 0.01  # output sampling after the plan (and at most 1.25x this during it) [s]
 INTEGRATOR = "runge_kutta3"
 FORECAST_LEAD = 0.1  # stop this fraction of the predicted time to a switch short of it
 FORECAST_STOPS = 8  # at most this many forecast stops per sample interval
@@ -119,33 +117,33 @@ def plan_scenario(plan: Plan, fallback: Scenario) -> Scenario:
     return _PARSED[text]
 
 
-def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = None, *,
-                      friction: SimFrictionLaws | None = None, friction_variation: float = 0.0,
-                      seed: int = 0, exact_rope_reaction: bool | None = None,
-                      planning_scenario: Scenario | None = None, meshcat=None,
-                      rest_hold: float | None = None) -> ClosedLoop:
+def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
+                      options: SimulationOptions | None = None, *, friction: SimFrictionLaws | None = None,
+                      planning_scenario: Scenario | None = None, meshcat=None) -> ClosedLoop:
     """Wire the closed loop for simulating ``plan`` on the crane of ``scenario``.
 
-    ``friction`` overrides the simulator's friction laws (default: the scenario's CM,
-    perturbed by ``friction_variation``/``seed``). ``planning_scenario`` provides the model
-    the feedforward is computed with (default: the plan's embedded scenario). Run it with
+    ``options`` (default :class:`SimulationOptions`): its ``friction_variation`` and ``seed``
+    perturb the simulator's friction (the scenario's CM) unless ``friction`` gives the
+    simulator's friction laws; ``exact_rope_reaction`` (None: as the plan was made);
+    ``rest_hold`` [m]: the :class:`controller.RestHold` option from the plan's end on (None:
+    the paper's PI with anti-windup). ``planning_scenario`` provides the model the feedforward
+    is computed with (default: the plan's embedded scenario). Run it with
     :func:`run_closed_loop`, which drives the feedforward knot by knot and the logger.
-    ``gains=None``: :func:`default_gains.default_gains` of ``scenario``'s crane.
-    ``rest_hold`` [m]: the :class:`controller.RestHold` option from the plan's end on
-    (None: the paper's PI with anti-windup). With a
+    ``gains=None``: :func:`default_gains.default_gains` of ``scenario``'s crane. With a
     ``pydrake.geometry.Meshcat``, a ``visualization.live.CraneVisualizer`` on the plant's
     state shows the run live (path ``/live``).
     """
+    options = options or SimulationOptions()
     gains = gains or default_gains(scenario)
-    era = plan_exact_rope_reaction(plan) if exact_rope_reaction is None else bool(exact_rope_reaction)
-    laws = friction or simulator_friction(scenario, friction_variation, seed)
+    era = plan_exact_rope_reaction(plan) if options.exact_rope_reaction is None else bool(options.exact_rope_reaction)
+    laws = friction or simulator_friction(scenario, options.friction_variation, options.seed)
     planning_scenario = planning_scenario or plan_scenario(plan, scenario)
     initial_payload = plan.flat[0].reshape(3, 4)[:, 0].copy()
     lower, upper = scenario.limits.force_bounds()
 
     builder = DiagramBuilder()
     source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
-    hold = None if rest_hold is None else RestHold(float(rest_hold), plan.duration)
+    hold = None if options.rest_hold is None else RestHold(float(options.rest_hold), plan.duration)
     controller = builder.AddNamedSystem("pi_controllers", PIController(gains, lower, upper, hold))
     saturation = builder.AddNamedSystem("saturation", Saturation(lower, upper))
     plant = builder.AddNamedSystem("crane", StickSlipCranePlant(scenario.crane, era, initial_payload))

@@ -10,28 +10,29 @@ import numpy as np
 from ..dynamics import payload_position_from_state
 from ..files import Plan, Simulation, versions
 from ..scenario import Scenario
-from .closed_loop import (ACCURACY, INTEGRATOR, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATION, build_closed_loop,
-                          plan_scenario)
+from .closed_loop import INTEGRATOR, build_closed_loop, plan_scenario
 from .controller import PIGains
 from .default_gains import RULE, default_gains
 from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
 from .metrics import compute_metrics
+from .options import SimulationOptions
 from .runner import run_closed_loop
 
 
 def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
-                  friction_variation: float = 0.0, seed: int = 0, *, settle: float = SETTLE,
-                  accuracy: float = ACCURACY, max_step: float = MAX_STEP,
-                  witness_isolation: float = WITNESS_ISOLATION, exact_rope_reaction: bool | None = None, sample_period: float = SAMPLE_PERIOD,
-                  friction: SimFrictionLaws | None = None, meshcat=None, switch_forecast: bool = True,
-                  realtime_rate: float = 0.0, gains_source: str | None = None,
-                  rest_hold: float | None = None, payload_mass: float | None = None,
-                  feedforward: str | None = None) -> Simulation:
+                  options: SimulationOptions | None = None, *, friction: SimFrictionLaws | None = None,
+                  meshcat=None, **overrides) -> Simulation:
     """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
 
+    ``options`` (default :class:`~.options.SimulationOptions`) says how; keyword ``overrides``
+    of its fields are a shorthand: ``simulate_plan(s, plan, friction_variation=0.5, seed=11)``
+    runs with ``SimulationOptions(friction_variation=0.5, seed=11)``; an unknown keyword is a
+    ``TypeError``.
+
     ``friction_variation`` p (a fraction, 0..1.5) with ``seed``: the simulated dry friction
-    differs from the scenario's by up to p of it at every position (``uncertainty.py``).
+    differs from the scenario's by up to p of it at every position (``uncertainty.py``);
+    ``friction`` replaces the simulator's friction laws altogether.
     ``settle`` [s]: simulated time after the plan's end; ``accuracy`` (relative), ``max_step``
     [s], ``witness_isolation`` [s] and ``sample_period`` [s] (of the logged samples) set the
     integrator.
@@ -57,21 +58,22 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
     payload, friction, modes, stick-slip events, settings, versions).
     """
+    if options is not None and not isinstance(options, SimulationOptions):
+        raise TypeError(f"options must be a SimulationOptions, got {type(options).__name__}")
+    options = (options or SimulationOptions()).replace(**overrides)
+    gains_source = options.gains_source
     if gains_source is None:
         gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
     planning = plan_scenario(plan, scenario)
     mode = None
-    if payload_mass is not None or feedforward is not None:
-        scenario, planning, controlled, mode = carry_payload(plan, scenario, planning, payload_mass, feedforward)
+    if options.payload_mass is not None or options.feedforward is not None:
+        scenario, planning, controlled, mode = carry_payload(plan, scenario, planning, options.payload_mass,
+                                                             options.feedforward)
         gains = gains or default_gains(controlled)
-    loop = build_closed_loop(scenario, plan, gains, friction=friction, meshcat=meshcat,
-                             friction_variation=friction_variation, seed=seed,
-                             exact_rope_reaction=exact_rope_reaction, rest_hold=rest_hold,
+    loop = build_closed_loop(scenario, plan, gains, options, friction=friction, meshcat=meshcat,
                              planning_scenario=planning)
-    end_time = plan.duration + float(settle)
-    t, data, stats, wall = run_closed_loop(loop, end_time, accuracy=accuracy, max_step=max_step,
-                                           witness_isolation=witness_isolation, sample_period=sample_period,
-                                           switch_forecast=switch_forecast, realtime_rate=realtime_rate)
+    end_time = plan.duration + float(options.settle)
+    t, data, stats, wall = run_closed_loop(loop, end_time, options)
     data["payload"] = payload_position_from_state(data["state"])
     data["command"] = data["feedforward"] + data["feedback"]
     planned = plan.derivatives_at(t)[..., 0]
@@ -79,28 +81,41 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
                               data["command"], data["error"], plan.duration, events,
                               final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
-    metrics["solver"] = {"integrator": INTEGRATOR, "accuracy": accuracy, "max_step": max_step,
-                         "witness_isolation": witness_isolation,
-                         "sample_period": sample_period, "settle": float(settle),
-                         "steps": int(stats["steps"]),
-                         "derivative_evaluations": int(stats["derivative_evaluations"]),
-                         "reinitializations": int(stats["reinitializations"]),
-                         "switch_forecast": bool(switch_forecast),
-                         "forecast_stops": int(stats["forecast_stops"]),
-                         "mode_switches": len(events), "wall_time": wall,
-                         "real_time_factor": end_time / wall if wall > 0 else float("inf")}
-    gains = loop.controller.gains
+    metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
+    extras = _extras(scenario, plan, loop, options, data, planned, events, gains_source, mode)
+    return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
+                      metrics=metrics, extras=extras)
+
+
+def _solver_statistics(options: SimulationOptions, stats: dict, mode_switches: int, wall: float,
+                       end_time: float) -> dict:
+    """The integrator's settings and counts, wall time [s] and real-time factor of a run."""
+    return {"integrator": INTEGRATOR, "accuracy": options.accuracy, "max_step": options.max_step,
+            "witness_isolation": options.witness_isolation,
+            "sample_period": options.sample_period, "settle": float(options.settle),
+            "steps": int(stats["steps"]),
+            "derivative_evaluations": int(stats["derivative_evaluations"]),
+            "reinitializations": int(stats["reinitializations"]),
+            "switch_forecast": bool(options.switch_forecast),
+            "forecast_stops": int(stats["forecast_stops"]),
+            "mode_switches": mode_switches, "wall_time": wall,
+            "real_time_factor": end_time / wall if wall > 0 else float("inf")}
+
+
+def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, data: dict, planned: np.ndarray,
+            events: list, gains_source: str, mode: str | None) -> dict:
+    """The FORMAT.md extras of a run: its signals, settings, gains and versions."""
     extras = {
         "reference": data["reference"], "u_ff": data["feedforward"], "u_fb": data["feedback"],
         "u_command": data["command"], "planned_payload": planned, "friction": data["friction"],
         "modes": data["mode"].astype(np.int8),
         "switch_events": np.array([[e[0], *e[1], *e[2]] for e in events], dtype=float).reshape(-1, 7),
         "scenario": np.array(scenario.source_text), "plan_model": np.array(plan.model),
-        "friction_variation": np.array(float(friction_variation)), "seed": np.array(int(seed)),
-        "gains": np.array(json.dumps(gains.to_dict(), sort_keys=True)),
+        "friction_variation": np.array(float(options.friction_variation)), "seed": np.array(int(options.seed)),
+        "gains": np.array(json.dumps(loop.controller.gains.to_dict(), sort_keys=True)),
         "gains_source": np.array(str(gains_source)),
-        "rest_hold": np.array(float("nan") if rest_hold is None else float(rest_hold)),
-        "sample_period": np.array(float(sample_period)), "settle": np.array(float(settle)),
+        "rest_hold": np.array(float("nan") if options.rest_hold is None else float(options.rest_hold)),
+        "sample_period": np.array(float(options.sample_period)), "settle": np.array(float(options.settle)),
         "plan_duration": np.array(plan.duration),
         "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
         "v_eps": np.array(plan_v_eps(plan)),
@@ -110,5 +125,4 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     }
     if plan.payload_mass is not None:
         extras["plan_payload_mass"] = np.array(plan.payload_mass, float)
-    return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
-                      metrics=metrics, extras=extras)
+    return extras

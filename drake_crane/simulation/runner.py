@@ -19,8 +19,8 @@ from typing import Sequence
 import numpy as np
 from pydrake.systems.analysis import InitializeParams, ResetIntegratorFromFlags, Simulator
 
-from .closed_loop import (_ISOLATION_SCALE, ACCURACY, FORECAST_LEAD, FORECAST_STOPS, INTEGRATOR, MAX_STEP,
-                          SAMPLE_PERIOD, WITNESS_ISOLATION, ClosedLoop)
+from .closed_loop import _ISOLATION_SCALE, FORECAST_LEAD, FORECAST_STOPS, INTEGRATOR, ClosedLoop
+from .options import SAMPLE_PERIOD, SimulationOptions
 from .stick_slip import StickSlipCranePlant
 
 
@@ -91,11 +91,8 @@ class _SwitchForecast:
         return stop if now < stop < target - isolation else None
 
 
-def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCURACY,
-                    max_step: float = MAX_STEP, integrator: str = INTEGRATOR,
-                    witness_isolation: float = WITNESS_ISOLATION, sample_period: float = SAMPLE_PERIOD,
-                    switch_forecast: bool = True, realtime_rate: float = 0.0
-                    ) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
+def run_closed_loop(loop: ClosedLoop, end_time: float, options: SimulationOptions | None = None, *,
+                    integrator: str = INTEGRATOR) -> tuple[np.ndarray, dict[str, np.ndarray], dict, float]:
     """Simulate from rest to ``end_time`` [s]: returns (t, signals, solver statistics, wall [s]).
 
     The simulation advances sample by sample (``sample_schedule``): at each knot the
@@ -104,12 +101,15 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
     logger is published (so a sample at a knot holds the values just after it). With
     ``switch_forecast`` it also stops just short of predicted mode switches (see the module
     docstring; no samples there). Statistics: integrator steps and derivative evaluations,
-    re-initializations after a knot check, forecast stops. ``realtime_rate`` > 0 paces the
-    run to that multiple of real time (for watching it live; 0 = as fast as possible).
+    re-initializations after a knot check, forecast stops. The integrator's settings, the
+    sample period, the forecast and the pace (``realtime_rate`` > 0: that multiple of real
+    time, for watching it live) are ``options``'s (default :class:`SimulationOptions`).
     """
+    options = options or SimulationOptions()
+    accuracy, witness_isolation = options.accuracy, options.witness_isolation
     simulator = Simulator(loop.diagram)
-    simulator.set_target_realtime_rate(float(realtime_rate))
-    ResetIntegratorFromFlags(simulator, integrator, max_step)
+    simulator.set_target_realtime_rate(float(options.realtime_rate))
+    ResetIntegratorFromFlags(simulator, integrator, options.max_step)
     integ = simulator.get_mutable_integrator()
     context = simulator.get_mutable_context()
     context.SetAccuracy(witness_isolation / _ISOLATION_SCALE)
@@ -134,10 +134,10 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, *, accuracy: float = ACCU
     simulator.Initialize()
     integ.set_target_accuracy(accuracy)  # after Initialize, which copies the context accuracy
     publish()
-    forecast = _SwitchForecast(loop.plant, plant_context) if switch_forecast else None
+    forecast = _SwitchForecast(loop.plant, plant_context) if options.switch_forecast else None
     if forecast is not None:
         forecast.observe(context.get_time())
-    for t, knot, sample in sample_schedule(loop.feedforward.knots, end_time, sample_period):
+    for t, knot, sample in sample_schedule(loop.feedforward.knots, end_time, options.sample_period):
         if forecast is not None:
             for _ in range(FORECAST_STOPS):
                 stop = forecast.stop_before(context.get_time(), t, witness_isolation)

@@ -42,12 +42,13 @@ def precheck(scenario: Scenario, model: str, force_headroom: float, friction_unc
     are infeasible for ``model`` at the fixed start/goal knots or for the friction band: the
     same pre-checks :func:`~drake_crane.planning.plan_trajectory` runs before its guess."""
     from ..friction import friction_laws
+    from ..planning.options import PlannerOptions
     from ..planning.planner import path_spec
     from ..planning.precheck import check_feasibility
 
-    check_feasibility(scenario, friction_laws(scenario, model),
-                      path_spec(force_headroom=force_headroom, friction_uncertainty=friction_uncertainty,
-                                payload_mass=payload_mass, scenario=scenario))
+    options = PlannerOptions(force_headroom=force_headroom, friction_uncertainty=friction_uncertainty,
+                             payload_mass=payload_mass)
+    check_feasibility(scenario, friction_laws(scenario, model), path_spec(options, scenario))
 
 
 def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,

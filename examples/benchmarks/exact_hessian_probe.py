@@ -167,9 +167,9 @@ def main() -> None:
             problem, start = cold_stage(args.scenario)
             c0 = time.process_time()
             if side == "drake":
-                out = problem.solve(start, options={"max_iter": planner.COLD_MAX_ITER})
+                out = problem.solve(start, options={"max_iter": planner.StageTuning().cold_max_iter})
             else:
-                out = adapter_solve(args.hessian)(problem, start, options={"max_iter": planner.COLD_MAX_ITER})
+                out = adapter_solve(args.hessian)(problem, start, options={"max_iter": planner.StageTuning().cold_max_iter})
             print(f"{side}: {out.iterations} iterations, {time.process_time() - c0:.2f} s CPU, "
                   f"T = {out.trajectory.T:.6f} s, {out.status}; Hessian {out.details.get('hessian_time', 0):.2f} s")
     elif args.mode == "plan":

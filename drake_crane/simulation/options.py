@@ -1,0 +1,115 @@
+"""The simulator's options as one object: :class:`SimulationOptions`.
+
+Built once (``drake-crane simulate`` builds it from its arguments, a script from keywords or
+YAML) and carried whole to :func:`~.results.simulate_plan`, the diagram builder
+(:func:`~.closed_loop.build_closed_loop`) and the runner. Loaded from YAML as Drake loads its
+``SimulatorConfig`` (``yaml_load_typed``; :func:`load_simulation_options`). Every value is
+checked in one place (:meth:`SimulationOptions.validate`); a bad one raises
+:class:`~drake_crane.errors.OptionError` naming the field.
+"""
+
+# No ``from __future__ import annotations``: Drake's YAML loader reads the field types.
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from ..errors import OptionError
+from .feedforward import FEEDFORWARD_MODES
+from .uncertainty import MAX_VARIATION
+
+SETTLE = 3.0  # settling horizon after the plan's end [s]
+ACCURACY = 1e-4  # the integrator's target accuracy (relative)
+WITNESS_ISOLATION = 1e-5  # mode switches isolated to this [s]
+MAX_STEP = 0.02  # [s]
+SAMPLE_PERIOD = 0.01  # output sampling after the plan (and at most 1.25x this during it) [s]
+
+
+@dataclass
+class SimulationOptions:
+    """How :func:`~.results.simulate_plan` runs a plan (see closed_loop.py for the integrator's
+    choices and docs/SIMULATION.md for the options)."""
+
+    # Simulated time after the plan's end [s].
+    settle: float = SETTLE
+    # The integrator: target accuracy (relative), largest step [s], mode-switch isolation [s].
+    accuracy: float = ACCURACY
+    max_step: float = MAX_STEP
+    witness_isolation: float = WITNESS_ISOLATION
+    # Period of the logged samples after the plan's end [s].
+    sample_period: float = SAMPLE_PERIOD
+    # Stop short of predicted mode switches (fewer integrator steps, same isolation).
+    switch_forecast: bool = True
+    # Pace the run to this multiple of real time (0: as fast as possible).
+    realtime_rate: float = 0.0
+    # The ERRATA's exact rope reaction in the plant and the feedforward (None: as the plan was made).
+    exact_rope_reaction: typing.Optional[bool] = None
+    # The simulated dry friction differs from the scenario's by up to this fraction at every
+    # position (seeded smooth random profiles, 0..1.5), with this seed.
+    friction_variation: float = 0.0
+    seed: int = 0
+    # Hold each axis's integrator within this error band [m] after the plan's end (None: the
+    # paper's PI).
+    rest_hold: typing.Optional[float] = None
+    # The simulated crane carries this payload [kg] (None: the scenario's mass_payload), with
+    # the feedforward "lift" (recomputed for it, the default) or "plan" (the plan's own).
+    payload_mass: typing.Optional[float] = None
+    feedforward: typing.Optional[str] = None
+    # Where the gains came from, recorded in the simulation file (None: said from the gains).
+    gains_source: typing.Optional[str] = None
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> "SimulationOptions":
+        """Itself, if every value is in range; else :class:`OptionError` naming the field."""
+        p = _number(self.friction_variation)
+        if not (math.isfinite(p) and 0.0 <= p <= MAX_VARIATION):
+            raise OptionError("friction_variation", f"must be between 0 and {MAX_VARIATION} (a fraction of the "
+                                                    f"nominal dry friction), got {self.friction_variation}")
+        if self.rest_hold is not None and not (_number(self.rest_hold) > 0.0 and math.isfinite(_number(self.rest_hold))):
+            raise OptionError("rest_hold", f"must be a positive distance in metres, got {self.rest_hold}")
+        if self.payload_mass is not None and not (_number(self.payload_mass) > 0.0
+                                                  and math.isfinite(_number(self.payload_mass))):
+            raise OptionError("payload_mass", f"must be a positive payload mass in kg, got {self.payload_mass}")
+        if self.feedforward not in (None, *FEEDFORWARD_MODES):
+            raise OptionError("feedforward", f"must be one of {', '.join(FEEDFORWARD_MODES)}, "
+                                             f"got {self.feedforward!r}")
+        for name in ("accuracy", "max_step", "witness_isolation", "sample_period"):
+            value = _number(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise OptionError(name, f"must be a positive number, got {getattr(self, name)}")
+        for name in ("settle", "realtime_rate"):
+            value = _number(getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise OptionError(name, f"must be a number >= 0, got {getattr(self, name)}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise OptionError("seed", f"must be a non-negative integer, got {self.seed!r}")
+        return self
+
+    def replace(self, **changes) -> "SimulationOptions":
+        """A copy with ``changes``; ``TypeError`` naming an unknown field."""
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise TypeError(f"unknown simulation option(s): {', '.join(unknown)} (fields of SimulationOptions)")
+        return dataclasses.replace(self, **changes)
+
+
+def load_simulation_options(path: "str | Path | None" = None, *, data: str | None = None) -> SimulationOptions:
+    """SimulationOptions from a YAML file (or the YAML text ``data``); absent fields keep their
+    defaults. Every value is checked (:meth:`SimulationOptions.validate`)."""
+    if data is None:
+        data = Path(path).read_text()
+    return yaml_load_typed(schema=SimulationOptions, data=data, defaults=SimulationOptions()).validate()
+
+
+def _number(value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return float("nan")
