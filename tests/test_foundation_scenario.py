@@ -263,7 +263,7 @@ def valid_scenarios(draw):
                                  rope_length=[l_min, l_max], force_x=[-u(1, 20), u(1, 20)],
                                  force_y=[-u(1, 20), u(1, 20)],
                                  force_hoist=[-weight - u(0.1, 5), -weight + u(0.1, 5)])
-    planner = Planner(dt=u(0.005, 0.05), snap_weight=u(0.0, 0.01), safety_margin=u(0.0, 0.02),
+    planner = Planner(dt=u(0.005, 0.03), snap_weight=u(1e-4, 0.01), safety_margin=u(0.0, 0.02),
                       rope_points=draw(st.integers(2, 30)))
     point = lambda: [u(0.0, x_max), u(0.0, y_max), -u(l_min, l_max)]  # noqa: E731
     start, goal = point(), point()

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from ..friction import DEFAULT_V_EPS, FrictionLaws
 from ..scenario import Scenario
 from .initial_guess import SPACINGS, Guess, GuessFailed, make_initial_guess, planner_name
-from .reachability import RESOLUTION, may_connect, require_path, top_slice, widest_way
+from .reachability import RESOLUTION, grid_resolution, may_connect, require_path, top_slice, widest_way
 
 
 @dataclass(frozen=True)
@@ -100,6 +100,7 @@ def search_failed_message(scenario: Scenario, failures: list[str], checked: bool
     if not checked:
         return f"every attempt failed: {tried}"
     wide = widest_way(scenario, resolution)
+    resolution = grid_resolution(scenario, resolution)
     return (f"a collision-free hanging-rope payload path exists at safety_margin {margin * 1000:g} mm "
             f"(complete check, {resolution * 1000:g} mm grid; its narrowest passage leaves "
             f"{wide * 1000:.1f} mm of clearance, {(wide - margin) * 1000:.1f} mm beyond the margin), but the "

@@ -208,7 +208,7 @@ def _result(stages: StageRunner, out, report: RecheckReport, guess: Guess, seed:
     states, forces = knot_forces(scenario, stages.model, traj, options.v_eps)
     iterations = int(sum(max(0, s["iterations"]) for s in solves))
     solve_time = float(sum(s["solve_time"] for s in solves))
-    gt = np.linspace(0.0, guess.T, max(2, int(round(guess.T / stages.dt)) + 1))
+    gt = np.linspace(0.0, guess.T, max(2, int(round(guess.T / stages.spacing(guess.T))) + 1))
     gd = guess.derivatives(gt)
     extras = {
         "guess_t": gt,

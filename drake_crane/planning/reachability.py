@@ -11,7 +11,8 @@ only if one exists *in that slice*: the 3-D question is a 2-D one, exactly.
 In the slice each box is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z is
 the vertical gap between the box and the rope [z_top, 0] (a box under the hoisted payload
 only counts if it is within the margin of it). The slice is covered by a grid of
-``resolution`` (default 1 mm); the clearance is 1-Lipschitz in (x, y), so a cell can hold a
+``resolution`` (default 1 mm; coarser for a workspace and boxes that would need more than
+:data:`MAX_GRID_CELLS` box-cells, :func:`grid_resolution`); the clearance is 1-Lipschitz in (x, y), so a cell can hold a
 free point only if its centre's clearance is at least margin - r (r = half the cell
 diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
 joined with 8-connectivity, which any continuous path respects: if start and goal fall in
@@ -37,7 +38,20 @@ from ..errors import PlanningFailed
 from ..scenario import Scenario
 
 RESOLUTION = 0.001  # grid cell [m] of the check (the undecided band is +-0.7 mm of clearance)
+# Most box-cells (grid cells x boxes) the check holds: 32 MB of clearances. The lab crane's
+# 0.5 x 0.6 m at 1 mm with three boxes is 0.9 million; a larger workspace or more boxes get a
+# coarser grid (still a certificate: only the undecided band widens with the cell).
+MAX_GRID_CELLS = 4_000_000
 _EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def grid_resolution(scenario: Scenario, resolution: float = RESOLUTION) -> float:
+    """The grid cell [m] of the check: ``resolution``, or coarser where the workspace and the
+    boxes would need more than :data:`MAX_GRID_CELLS` box-cells at it."""
+    lim = scenario.limits
+    sx, sy = (max(float(hi - lo), resolution) for lo, hi in (lim.trolley_x, lim.trolley_y))
+    boxes = max(1, len(scenario.obstacles))
+    return max(float(resolution), math.sqrt(sx * sy * boxes / MAX_GRID_CELLS))
 
 
 @dataclass
@@ -50,6 +64,7 @@ class Slice:
     clearance: np.ndarray  # (nboxes, nx, ny) clearance of each box at the centres [m]
     half_diagonal: float  # r [m]
     names: list[str]  # obstacle names (boxes without a name: "obstacle k")
+    resolution: float = RESOLUTION  # the grid cell [m] (grid_resolution)
 
     def free(self, margin: float, optimistic: bool = True) -> np.ndarray:
         """Cells that may hold (optimistic) or only hold (conservative) free points."""
@@ -80,8 +95,10 @@ class Reachability:
 
 
 def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
-    """Per-box clearance of the hoisted payload and its rope on the grid of the top slice."""
+    """Per-box clearance of the hoisted payload and its rope on the grid of the top slice
+    (cells of :func:`grid_resolution`)."""
     lim = scenario.limits
+    resolution = grid_resolution(scenario, resolution)
     z_top = -float(lim.rope_length[0])
     axes = []
     for lo, hi in (lim.trolley_x, lim.trolley_y):
@@ -99,7 +116,7 @@ def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
         names.append(box.name or f"obstacle {k}")
     clearance = np.array(rows) if rows else np.zeros((0, len(x), len(y)))
     return Slice(x=x, y=y, z_top=z_top, clearance=clearance, half_diagonal=0.5 * math.hypot(hx, hy),
-                 names=names)
+                 names=names, resolution=resolution)
 
 
 def _connected(sl: Slice, free: np.ndarray, a, b) -> bool:
@@ -205,7 +222,7 @@ def check_reachability(scenario: Scenario, resolution: float = RESOLUTION,
     reachable = bool(ls != 0 and ls == lg)
     closing = [] if reachable else _closing(sl, scenario, margin, labels)
     largest = 0.0 if reachable else _largest(sl, scenario, False, margin)
-    return Reachability(reachable=reachable, margin=margin, resolution=resolution, closing=closing,
+    return Reachability(reachable=reachable, margin=margin, resolution=sl.resolution, closing=closing,
                         largest_margin=largest)
 
 

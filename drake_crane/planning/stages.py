@@ -190,10 +190,15 @@ class StageRunner:
         self.say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "
                  f"{res.iterations} iterations, {res.solve_time:.2f} s, {res.status}")
 
+    def cold_spacing(self, factor: int, duration: float) -> float:
+        """A cold stage's knot spacing over ``duration`` [s]: ``factor`` x dt, or ``duration /
+        max_intervals`` if longer (no stage has more than max_intervals intervals, whatever dt)."""
+        return knot_spacing(factor * self.dt, duration, self.options.max_intervals)
+
     def cold_stage(self, guess: Guess, factor: int, label: str) -> SolveOutput:
         """The first coarse solve, from the guess, at ``factor`` x dt over mesh_ratio x its
         duration; a range plan's first scaled by the guess; retried once if it fails."""
-        hc = factor * self.dt
+        hc = self.cold_spacing(factor, self.mesh_ratio * guess.T)
         Nc = max(8, int(round(self.mesh_ratio * guess.T / hc)))
         start = guess_on_mesh(guess, Nc)
         opts = {"max_iter": self.tuning.cold_max_iter, **self.options.ipopt_options}
@@ -218,8 +223,8 @@ class StageRunner:
 
     def _cold_retry(self, guess: Guess, factor: int, Nc: int) -> tuple[int, float, str] | None:
         """(N, spacing, why) of the retry of a failed cold stage on ``Nc`` intervals, or None."""
-        hc = factor * self.dt
-        retry = max(8, int(round(guess.T / hc)))
+        hc = self.cold_spacing(factor, self.mesh_ratio * guess.T)
+        retry = min(self.options.max_intervals, max(8, int(round(guess.T / hc))))
         if retry > Nc:
             # The cold mesh assumed that T halves; when it does not (strong actuators: the guess
             # is already near the optimum), its spacing is up to 2x hc and the stage can fail.
@@ -228,7 +233,7 @@ class StageRunner:
         if self.ranged and (self.mesh_ratio, factor) != (ratio, first):
             # A range plan's cold stage over the guess's own duration failed: once more as a
             # nominal plan's.
-            hn = first * self.dt
+            hn = self.cold_spacing(first, ratio * guess.T)
             return (max(8, int(round(ratio * guess.T / hn))), hn,
                     f"spacing {hn * 1000:.0f} ms over {ratio:g} x the guess's duration")
         return None
