@@ -143,6 +143,11 @@ def _parser() -> argparse.ArgumentParser:
                         help="samples per second, from t = 0 through the plan's end T (default 1000)")
     export.add_argument("--payload-mass", type=float, default=None, metavar="M",
                         help="feedforward forces for a payload of M kg (default: the plan's)")
+    export.add_argument("--hold", type=float, default=None, metavar="S",
+                        help="continue the table on the same 1/HZ grid for S seconds after the plan's end T "
+                             "at its final values (the goal at rest, the holding forces), so every row is on "
+                             "the grid (default: no hold; the last row is at T, off the grid unless T is a "
+                             "multiple of 1/HZ)")
     export.set_defaults(handler="drake_crane.commands.export:run_export")
 
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "

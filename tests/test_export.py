@@ -18,6 +18,7 @@ from drake_crane.cli import main
 from drake_crane.flatness import Jet, payload_jets
 from drake_crane.identification.log import COLUMNS as LOG_COLUMNS
 from drake_crane.files import save_plan
+from drake_crane.scenario import scenario_from_text
 from drake_crane.simulation.export import COLUMNS, IDENTIFICATION_COLUMNS, reference_table, sample_times
 
 G = 9.81
@@ -134,6 +135,62 @@ def test_json_and_mat_carry_the_columns_and_the_metadata(plan_file, tmp_path):
     np.testing.assert_allclose(m["t"], doc["data"]["t"], rtol=0, atol=0)
     np.testing.assert_allclose(m["x_t"], doc["data"]["x_t"], rtol=0, atol=0)
     assert set(IDENTIFICATION_COLUMNS) <= set(m)
+
+
+def test_sample_times_with_a_hold_stay_on_the_grid_through_T_plus_S():
+    t = sample_times(1.2345, 1000.0, hold=0.5)
+    np.testing.assert_array_equal(t, np.arange(1735 + 1) / 1000.0)  # k / HZ only; 1.735 = T + S
+    assert t[-1] >= 1.2345 + 0.5 and t[-2] < 1.2345 + 0.5
+    t = sample_times(1.2345, 1000.0, hold=0.0)  # the first grid time at or after T
+    np.testing.assert_array_equal(t, np.arange(1235 + 1) / 1000.0)
+    t = sample_times(0.5, 100.0, hold=0.2)
+    np.testing.assert_array_equal(t, np.arange(71) / 100.0)
+
+
+def test_the_hold_rows_are_the_goal_at_rest_with_the_holding_forces(plan_file, planned, tmp_path):
+    plan = planned("hoist_over", "CM")
+    scenario = scenario_from_text(plan.scenario)
+    rate, hold = 500.0, 2.0
+    for mass, name in ((None, "held.csv"), (0.6, "held_heavy.csv")):
+        out = tmp_path / name
+        extra = [] if mass is None else ["--payload-mass", str(mass)]
+        assert main(["export", str(plan_file), "-o", str(out), "--rate", "500", "--hold", "2"] + extra) == 0
+        table = np.genfromtxt(out, delimiter=",", names=True)
+        t = table["t"]
+        k = np.rint(t * rate)
+        np.testing.assert_array_equal(k, np.arange(len(t)))  # every row on the k / HZ grid
+        np.testing.assert_allclose(t, k / rate, rtol=1e-12, atol=0)  # to the CSV's 12 digits
+        assert t[-1] >= plan.duration + hold > t[-2]
+        after = t > plan.duration
+        assert after.sum() == len(t) - int(np.floor(plan.duration * rate)) - 1
+        held = {n: table[n][after] for n in table.dtype.names}
+        x, y, z = scenario.goal
+        m = scenario.crane.mass_payload if mass is None else mass
+        expected = {"x_t": x, "y_t": y, "L": -z, "alpha": np.pi / 2, "beta": 0.0, "x_p": x, "y_p": y, "z_p": z,
+                    "F_x": 0.0, "F_y": 0.0, "F_l": -m * G}
+        for n, value in expected.items():
+            np.testing.assert_allclose(held[n], value, rtol=0, atol=1e-9 if n.startswith("F") else 1e-6,
+                                       err_msg=n)
+            assert np.all(held[n] == held[n][0]), n  # the same row throughout
+        for n in table.dtype.names:
+            if n.endswith("_dot") or n.endswith("_ddot"):
+                np.testing.assert_array_equal(held[n], 0.0, err_msg=n)
+
+
+def test_without_a_hold_the_last_row_is_at_T_off_the_grid(csv_1khz, planned):
+    plan = planned("hoist_over", "CM")
+    t = np.genfromtxt(csv_1khz, delimiter=",", names=True)["t"]
+    assert t[-1] == pytest.approx(plan.duration, rel=1e-11, abs=0)
+    assert abs(plan.duration * 1000 - round(plan.duration * 1000)) > 1e-6  # T is off the 1 ms grid here
+    assert 0.0 < t[-1] - t[-2] < 1e-3 - 1e-9
+
+
+@pytest.mark.parametrize("hold", ["-1", "nan", "inf", "1e9"])
+def test_a_bad_hold_exits_2_before_anything_is_written(plan_file, tmp_path, capsys, hold):
+    assert main(["export", str(plan_file), "-o", str(tmp_path / "r.csv"), "--hold", hold]) == 2
+    err = capsys.readouterr().err
+    assert "--hold" in err and err.count("\n") == 1, err  # 1e9 s: too many samples at the rate
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("argv, field", [

@@ -1,7 +1,10 @@
 """A plan as a reference table for a controller (``drake-crane export``, docs/FORMAT.md "Reference").
 
 The table samples the plan at exactly ``1 / rate`` from t = 0, with one more sample at the
-plan's end T when T is not a multiple of the period (the last step is then shorter). Every
+plan's end T when T is not a multiple of the period (the last step is then shorter); with a
+hold of S seconds it stays on that grid instead, through the first grid time at or after
+T + S, the rows after T at the plan's final values (the goal at rest, the static holding
+forces), so a fixed-rate consumer never meets an off-grid row. Every
 value comes from the plan's exact quartic pieces through the flat map, as the simulator's
 feedforward source computes it (:func:`~drake_crane.simulation.feedforward.plan_flat_map`:
 the plan's friction model, smooth form, the plan's ``v_eps``; at T the payload at rest, so
@@ -71,8 +74,11 @@ class Reference:
     metadata: dict
 
 
-def sample_times(duration: float, rate: float) -> np.ndarray:
-    """Times k / rate for k = 0, 1, ... up to the duration T [s], and T itself as the last sample."""
+def sample_times(duration: float, rate: float, hold: float | None = None) -> np.ndarray:
+    """Times k / rate for k = 0, 1, ... up to the duration T [s], and T itself as the last
+    sample; with ``hold`` S [s], k / rate only, through the first of them at or after T + S."""
+    if hold is not None:
+        return np.arange(int(math.ceil((duration + hold) * rate - 1e-9)) + 1) / rate
     n = int(math.floor(duration * rate + 1e-9))
     t = np.arange(n + 1) / rate
     if duration - t[-1] > 1e-9 / rate:
@@ -91,6 +97,17 @@ def check_rate(rate: float, duration: float, field: str = "--rate") -> float:
         raise UserInputError(f"{rate:g} Hz gives {duration * rate:.3g} samples for a {duration:.3g} s plan "
                              f"(more than {MAX_SAMPLES:.0e}); give a lower rate", field=field)
     return rate
+
+
+def check_hold(hold: float | None, field: str = "--hold") -> float | None:
+    """The hold after T [s] as a float (None: no hold): finite and >= 0."""
+    if hold is None:
+        return None
+    hold = float(hold)
+    if not (math.isfinite(hold) and hold >= 0.0):
+        raise UserInputError(f"must be a number of seconds >= 0 to hold the final row after T, got {hold:g}",
+                             field=field)
+    return hold
 
 
 def crane_with_payload_mass(crane: Crane, mass: float) -> Crane:
@@ -117,14 +134,20 @@ def plan_scenario(plan: Plan, source: str = "plan") -> Scenario:
 
 
 def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
-                    scenario: Scenario | None = None) -> Reference:
+                    scenario: Scenario | None = None, hold: float | None = None) -> Reference:
     """Sample ``plan`` at ``rate`` [Hz] (see the module docstring); ``payload_mass`` [kg]
-    recomputes the forces for that payload; ``scenario`` defaults to the plan's own."""
+    recomputes the forces for that payload; ``scenario`` defaults to the plan's own;
+    ``hold`` S [s] continues the grid S seconds after T at the final values."""
     scenario = plan_scenario(plan) if scenario is None else scenario
+    hold = check_hold(hold)
     rate = check_rate(rate, plan.duration)
+    if hold is not None and (plan.duration + hold) * rate > MAX_SAMPLES:
+        raise UserInputError(f"{hold:g} s after the {plan.duration:.3g} s plan at {rate:g} Hz gives "
+                             f"{(plan.duration + hold) * rate:.3g} samples (more than {MAX_SAMPLES:.0e}); "
+                             "give a shorter hold", field="--hold")
     nominal = scenario.crane.mass_payload
     crane = scenario.crane if payload_mass is None else crane_with_payload_mass(scenario.crane, payload_mass)
-    t = sample_times(plan.duration, rate)
+    t = sample_times(plan.duration, rate, hold)
     d, fm = plan_flat_map(plan, crane, scenario, t)
     s = fm.state
     columns = {"t": t}
@@ -142,7 +165,7 @@ def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
     metadata = {
         "format": "drake-crane reference (docs/FORMAT.md)",
         "scenario": scenario.name, "scenario_yaml": plan.scenario, "model": plan.model,
-        "T": plan.duration, "rate": rate, "samples": len(t),
+        "T": plan.duration, "rate": rate, "samples": len(t), "hold": hold, "t_end": float(t[-1]),
         "payload_mass": crane.mass_payload, "payload_mass_plan": nominal,
         "payload_mass_range": list(plan.payload_mass) if plan.payload_mass else None,
         "friction_uncertainty": plan.friction_uncertainty,
@@ -194,20 +217,22 @@ def write_reference(path: str | Path, reference: Reference) -> Path:
 
 
 def export(plan: Plan | str | Path, output: str | Path, rate: float = 1000.0,
-           payload_mass: float | None = None) -> Reference:
+           payload_mass: float | None = None, hold: float | None = None) -> Reference:
     """Export a plan (a :class:`~drake_crane.files.Plan` or a plan file) as a reference table at
     ``rate`` [Hz] to ``output`` (.csv, .json or .mat), for a payload of ``payload_mass`` [kg]
-    (default: the plan's); returns the table."""
+    (default: the plan's), held ``hold`` [s] after T on the same grid (default: none, the
+    last row at T); returns the table."""
     from ..files import load_plan
 
     check_export_path(output)
     if not isinstance(plan, Plan):
         plan = load_plan(plan)
-    reference = reference_table(plan, rate, payload_mass)
+    reference = reference_table(plan, rate, payload_mass, hold=hold)
     write_reference(output, reference)
     return reference
 
 
-__all__ = ["COLUMNS", "CONVENTIONS", "IDENTIFICATION_COLUMNS", "Reference", "SUFFIXES", "check_export_path", "check_rate",
+__all__ = ["COLUMNS", "CONVENTIONS", "IDENTIFICATION_COLUMNS", "Reference", "SUFFIXES", "check_export_path", "check_hold",
+           "check_rate",
            "crane_with_payload_mass", "export", "plan_scenario", "reference_table", "sample_times",
            "write_reference"]
