@@ -117,6 +117,29 @@ class PIGains:
         return PIGains.from_dict(data, source=str(path), base=base)
 
 
+ANTI_WINDUP = "back-calculation"
+CONTROL_LAW = ("per axis q in (x_t, y_t, L): e = q_ref - q [m]; u = u_ff + kp e + I [N]; applied "
+               "sat(u), clipped to [lower, upper]; dI/dt = ki e + kb (sat(u) - u), I(0) = 0")
+
+
+def controller_description(gains: PIGains, lower: Sequence[float], upper: Sequence[float],
+                           rest_hold: "RestHold | None" = None) -> dict:
+    """The PI law as data, for a user who rebuilds it (``simulate --json``, the export's
+    metadata): the gains kp [N/m], ki [N/(m s)], kb [1/s] per axis (floats, exact in JSON),
+    the anti-windup scheme and the saturation limits [N] it works against, and the rest
+    hold (None: the paper's law). ``PIGains.from_dict(d["gains"])`` gives the same gains."""
+    limits = {name: [float(lo), float(hi)] for name, lo, hi in zip(GAIN_AXES, lower, upper)}
+    return {
+        "law": CONTROL_LAW,
+        "gains": gains.to_dict(),
+        "anti_windup": {"scheme": ANTI_WINDUP, "tracking_gain": "kb of each axis [1/s]",
+                        "saturation": limits},
+        "rest_hold": None if rest_hold is None else {"tolerance": float(rest_hold.tolerance),
+                                                     "after": float(rest_hold.after)},
+        "units": {"kp": "N/m", "ki": "N/(m s)", "kb": "1/s", "saturation": "N"},
+    }
+
+
 @dataclass(frozen=True)
 class RestHold:
     """Option (not the paper's PI): from ``after`` [s] (the plan's end) on, the integrator of
@@ -219,3 +242,7 @@ class PIController(Diagram):
             builder.ExportOutput(split.get_output_port(i), name)
         builder.ExportOutput(self.integrator.get_output_port(), "integral")
         builder.BuildInto(self)
+
+    def describe(self) -> dict:
+        """This controller's law, gains, anti-windup and limits (:func:`controller_description`)."""
+        return controller_description(self.gains, self.lower, self.upper, self.rest_hold)

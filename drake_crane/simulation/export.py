@@ -25,6 +25,7 @@ mass, only on g) with the forces of the flat map for a payload of M kg
 
 from __future__ import annotations
 
+import dataclasses
 import io as _io
 import json
 import math
@@ -37,6 +38,8 @@ from ..errors import UserInputError
 from ..flatness import crane_with_payload
 from ..files import Plan, check_output_path, versions, write_bytes_atomic, write_text_atomic
 from ..scenario import Crane, Scenario, scenario_from_text
+from .controller import controller_description
+from .default_gains import RULE, default_gains
 from .feedforward import plan_flat_map
 
 SUFFIXES = (".csv", ".json", ".mat")
@@ -170,7 +173,13 @@ def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
         "payload_mass_range": list(plan.payload_mass) if plan.payload_mass else None,
         "friction_uncertainty": plan.friction_uncertainty,
         "force_headroom": float(plan.extras.get("force_headroom", 0.0)),
-        "force_limit_excess": excess, "units": dict(COLUMNS), "conventions": CONVENTIONS,
+        "force_limit_excess": excess,
+        # The controller `simulate` runs this plan with by default (for this payload, as its
+        # lift feedforward): gains, anti-windup and limits, exact.
+        "controller": controller_description(default_gains(dataclasses.replace(scenario, crane=crane)),
+                                             *lim.force_bounds()),
+        "controller_gains_source": f"default for the crane carrying {crane.mass_payload:g} kg ({RULE})",
+        "units": dict(COLUMNS), "conventions": CONVENTIONS,
         "version": versions().get("drake-crane", "unknown"), "versions": versions(),
     }
     return Reference(columns=columns, metadata=metadata)

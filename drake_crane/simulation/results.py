@@ -82,6 +82,7 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                               data["command"], data["error"], plan.duration, events,
                               final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
+    metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits
     extras = _extras(scenario, plan, loop, options, data, planned, events, gains_source, mode)
     return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
                       metrics=metrics, extras=extras)
