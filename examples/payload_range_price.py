@@ -30,6 +30,7 @@ import numpy as np
 
 from drake_crane.errors import PlanningFailed
 from drake_crane.files import load_plan, save_plan
+from drake_crane.notices import WarningSummary, recorded_warnings
 from drake_crane.planning import plan_trajectory
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
@@ -63,9 +64,10 @@ def _run(args) -> dict:
     name, path, i, mode = args
     rng = np.random.default_rng([25, i])
     mass, variation = float(rng.uniform(*LOADS)), float(rng.uniform(*VARIATIONS))
-    m = simulate_plan(load_scenario(name), load_plan(path), friction_variation=variation, seed=i,
-                      payload_mass=mass, feedforward=mode).metrics
-    return {"run": i, "feedforward": mode, "payload_mass": mass, "variation": variation,
+    with recorded_warnings() as caught:  # a load outside the plan's range: summarized in main
+        m = simulate_plan(load_scenario(name), load_plan(path), friction_variation=variation, seed=i,
+                          payload_mass=mass, feedforward=mode).metrics
+    return {"run": i, "feedforward": mode, "payload_mass": mass, "variation": variation, "warnings": caught,
             "collision": bool(m["collisions"]["any"]), "rest_state": m["rest"]["state"],
             "max_tracking_error": m["tracking"]["max"]}
 
@@ -90,6 +92,7 @@ def main(argv=None) -> int:
     widths = [float(w) for w in a.widths.split(",")]
     bands = [float(p) for p in a.uncertainty.split(",")]
     rows, runs = [], []
+    summary = WarningSummary()
     for name in a.scenarios:
         for P in bands:
             for w in widths:
@@ -104,6 +107,8 @@ def main(argv=None) -> int:
                 jobs = [(name, path, i, mode) for i in range(a.runs) for mode in ("lift", "plan")]
                 with ProcessPoolExecutor(a.jobs) as pool:
                     done = list(pool.map(_run, jobs))
+                for r in done:
+                    summary.add(r.pop("warnings"))
                 for mode in ("lift", "plan"):
                     mine = [r for r in done if r["feedforward"] == mode]
                     row[f"collisions_{mode}"] = sum(r["collision"] for r in mine)
@@ -114,6 +119,8 @@ def main(argv=None) -> int:
     _write_csv(out / "runs.csv", runs)
     _figure(rows, out / "price", a.runs)
     print(_table(rows, a.runs))
+    for line in summary.lines():
+        print(f"warning: {line}", file=sys.stderr)
     return 0
 
 

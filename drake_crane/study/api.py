@@ -4,12 +4,14 @@ and the robustness sweep alone (:func:`run_sweep`)."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Callable
 
 from ..errors import PlanningFailed
 from ..files import Plan
 from ..models import MODELS
+from ..notices import WarningSummary
 from ..scenario import Scenario
 from ..simulation.controller import PIGains
 from .tuning import TUNING_EVALUATIONS
@@ -52,6 +54,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
     """The robustness sweep alone: ``runs`` perturbed simulations per plan, on Dask; each
     finished run is appended to ``log_path`` at once."""
     rows: list[dict] = []
+    summary = WarningSummary()
     text = scenario.source_text
     labels = {"scenario": scenario.name, "variant": BASE_VARIANT}
     with dask_client(jobs, scheduler) as client:
@@ -59,6 +62,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
         gains_f = client.scatter([gains.to_dict()])[0]
 
         def done(row: dict) -> None:
+            summary.add(row.pop(tasks.WARNINGS_KEY, []))
             rows.append(row)
             if log_path:
                 with open(log_path, "a") as f:
@@ -68,5 +72,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
                                   pure=False): done
                     for i, p in enumerate(variation_levels(runs)) for m in plan_paths}
         drain(client, handlers, progress_bar(len(handlers), f"[{scenario.name}] sweep", enabled=progress))
+    for line in summary.lines():  # once per sweep, not once per run
+        warnings.warn(line, UserWarning, stacklevel=2)
     rows.sort(key=lambda r: (r["model"], r["run"]))
     return rows

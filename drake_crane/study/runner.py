@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import PlanningFailed, UserInputError
 from ..files import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
 from ..models import MODELS
+from ..notices import WarningSummary
 from ..scenario import Scenario
 from . import tasks
 from .axes import Variant
@@ -129,6 +130,7 @@ class _Session:
         self.failed: dict[str, str] = {}  # variant folder -> why its planning failed
         self.wall: dict[str, dict[str, float]] = {}
         self.log = out / RUNS_LOG
+        self.warnings = WarningSummary()  # the sweep's warnings, reported once at the end
         self.done = {run_key(r) for r in read_runs(self.log)} if resume else set()
         if not resume:
             self.log.unlink(missing_ok=True)
@@ -230,6 +232,7 @@ class _Session:
         self._spent(v, "nominal", r["elapsed"])
 
     def _sweep_done(self, v: Variant, row: dict) -> None:
+        self.warnings.add(row.pop(tasks.WARNINGS_KEY, []))
         with open(self.log, "a") as f:
             f.write(json.dumps(row) + "\n")
         self._spent(v, "sweep", row["wall_time"])
@@ -239,6 +242,8 @@ class _Session:
         if show_bar:
             self.message = lambda m: bar.write(m, file=sys.stderr)
         drain(self.client, self.handlers, bar, on_error=self._failed)
+        for line in self.warnings.lines():
+            self.message(f"warning: {line}")
 
 
 def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs: int | None = None,

@@ -13,8 +13,11 @@ import time
 
 from ..errors import PlanningFailed
 from ..files import Plan, Simulation, load_plan, load_simulation, npz_bytes
+from ..notices import recorded_warnings
 from ..scenario import Scenario, scenario_from_text
 from ..simulation.controller import PIGains
+
+WARNINGS_KEY = "warnings"  # a sweep row's caught warnings, taken off before the row is written
 
 
 @functools.lru_cache(maxsize=16)
@@ -95,10 +98,13 @@ def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, v
     from ..simulation import simulate_plan
 
     began = time.perf_counter()
-    sim = simulate_plan(_scenario(scenario_text), _plan(plan["file"]), _gains(tuning),
-                        friction_variation=variation, seed=seed, payload_mass=payload_mass,
-                        feedforward=feedforward)
+    with recorded_warnings() as caught:  # summarized once per study (runner), not per run
+        sim = simulate_plan(_scenario(scenario_text), _plan(plan["file"]), _gains(tuning),
+                            friction_variation=variation, seed=seed, payload_mass=payload_mass,
+                            feedforward=feedforward)
     row = record(labels, plan["model"], run, variation, seed, sim)
+    if caught:
+        row[WARNINGS_KEY] = caught
     if payload_mass is not None:
         row["payload_mass"] = float(sim.extras["payload_mass"])
         row["feedforward"] = str(sim.extras["feedforward"])
