@@ -9,11 +9,14 @@ import argparse
 import contextlib
 import math
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 from ..errors import OptionError, UserInputError
-from ..planning.options import PlannerOptions
 from ..scenario import Scenario
-from ..simulation.options import SimulationOptions
+
+if TYPE_CHECKING:  # imported where used: the planning and simulation packages take a second
+    from ..planning.options import PlannerOptions
+    from ..simulation.options import SimulationOptions
 
 # Option fields whose flag is not the field's name with dashes.
 _FLAGS = {"ipopt_options.max_iter": "--max-iterations"}
@@ -50,6 +53,8 @@ def payload_mass_range(text: str | None) -> list[float] | None:
 def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, **fields) -> PlannerOptions:
     """The PlannerOptions of a planning command (``--force-headroom``, ``--friction-uncertainty``,
     ``--payload-mass``, and ``fields`` a command adds), checked against ``scenario`` if given."""
+    from ..planning.options import PlannerOptions
+
     with flag_errors():
         options = PlannerOptions(force_headroom=args.force_headroom, friction_uncertainty=args.friction_uncertainty,
                                  payload_mass=payload_mass_range(args.payload_mass), **fields)
@@ -60,6 +65,8 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
     ``--rest-hold``, ``--payload-mass``, ``--feedforward``, ``--realtime-rate`` with
     ``--meshcat``; without it the run is not paced)."""
+    from ..simulation.options import SimulationOptions
+
     mass, mode = args.payload_mass, args.feedforward
     if mass is None and mode is not None:
         raise UserInputError("needs --payload-mass M (without it the feedforward is the plan's, for the "

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from ..errors import PlanningFailed
 from ..files import check_output_path, save_plan
 from ..scenario import Scenario, load_scenario
-from ..planning.initial_guess import GuessFailed
-from ..planning.mass_range import describe_range
-from ..planning.options import PlannerOptions
-from ..planning.planner import plan_trajectory
 from .options import planner_options
+
+if TYPE_CHECKING:
+    from ..planning.options import PlannerOptions
 
 
 def plan_options(args: argparse.Namespace, scenario: Scenario) -> PlannerOptions:
@@ -24,6 +24,11 @@ def run_plan(args: argparse.Namespace) -> int:
     """Plan, print the summary, write the plan only if it is a verified success."""
     scenario = load_scenario(args.scenario)
     check_output_path(args.output, suffixes=(".npz",))  # before minutes of planning, not after
+    # The planner (about a second to import) only once the scenario and the output passed.
+    from ..planning.initial_guess import GuessFailed
+    from ..planning.mass_range import describe_range
+    from ..planning.planner import plan_trajectory
+
     progress = None if args.quiet else print
     options = plan_options(args, scenario)
     band, masses = options.friction_uncertainty, options.payload_mass
