@@ -114,6 +114,11 @@ def _parser() -> argparse.ArgumentParser:
                      help="option (not the paper's PI): after the plan's end, hold each axis's integrator "
                           "while its error is within TOL metres, so that the crane stays at rest instead of "
                           "creeping its last millimetre against stiction (default: off)")
+    sim.add_argument("--settle-tol", type=float, default=0.002, metavar="TOL",
+                     help="settling in crane terms: the run settles once the payload stays within TOL metres "
+                          "of the goal, and its swing within TOL, to the end of the run; --check passes a "
+                          "collision-free run that settles (default 0.002: 2 mm, a fifth of the shared "
+                          "scenarios' safety margin; docs/SIMULATION.md, 'Settling')")
     sim.add_argument("--payload-mass", type=float, default=None, metavar="M",
                      help="simulate the crane carrying a payload of M kg (default: the scenario's mass_payload); "
                           "a mass outside the plan's payload-mass range is simulated with a warning")
@@ -124,7 +129,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--check", action="store_true",
-                     help="exit 3 when the run collides or does not come to rest (the verdict line says why)")
+                     help="exit 3 when the run collides or does not settle within --settle-tol of the goal "
+                          "(the verdict line says why)")
     sim.add_argument("--json", metavar="FILE", help="also write the run's full metrics to FILE (.json)")
     sim.add_argument("--meshcat", action="store_true",
                      help="watch the run live in Meshcat: waits for a browser, runs at --realtime-rate, "

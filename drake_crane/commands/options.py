@@ -63,7 +63,7 @@ def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, 
 
 def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
-    ``--rest-hold``, ``--payload-mass``, ``--feedforward``, ``--realtime-rate`` with
+    ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--realtime-rate`` with
     ``--meshcat``; without it the run is not paced)."""
     from ..simulation.options import SimulationOptions
 
@@ -76,7 +76,7 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
         raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
     with flag_errors():
         return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
-                                 rest_hold=args.rest_hold, payload_mass=mass,
+                                 rest_hold=args.rest_hold, settle_tol=args.settle_tol, payload_mass=mass,
                                  feedforward=mode or ("lift" if mass is not None else None),
                                  realtime_rate=rate if args.meshcat else 0.0)
 

@@ -1,8 +1,9 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
-[--gains FILE] [--rest-hold TOL] [--force] [--check] [--json FILE] [--meshcat [--port N]
+[--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--force] [--check] [--json FILE] [--meshcat [--port N]
 [--realtime-rate R]]``: closed-loop simulation of a plan, written as a FORMAT.md file (the
 metrics inside it, and with ``--json`` in a JSON file), a summary and one verdict line
-(``verdict.py``); ``--check`` exits 3 when the run collides or does not come to rest.
+(``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
+``--settle-tol`` of the goal by the end of the run.
 
 Without ``--gains`` the default gains of the scenario's crane are used (pole placement per axis,
 ``simulation/default_gains.py``); a gains file may give some axes or gains only, the rest keep those
@@ -28,7 +29,7 @@ from ..simulation.controller import PIGains
 from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
 from ..simulation.feedforward import carry_payload
 from ..simulation.results import simulate_plan
-from ..simulation.verdict import CHECK_FAILED, passes, verdict_line
+from ..simulation.verdict import CHECK_FAILED, passes, settling_text, verdict_line
 from .options import simulation_options
 
 
@@ -54,6 +55,7 @@ def _summary(metrics: dict) -> str:
         "saturation      " + ", ".join(f"{k} {v:.2f} s" for k, v in metrics["saturation_time"].items()),
         "IAE             " + ", ".join(f"{k} {v:.4g} m s" for k, v in metrics["iae"].items()),
         f"final rest      {metrics['final']['goal_error'] * 1000:.3f} mm from the goal",
+        f"settling        {settling_text(metrics) or 'not computed'}",
         f"solver          {metrics['solver']['integrator']}, accuracy {metrics['solver']['accuracy']:g}, "
         f"{metrics['solver']['steps']} steps, {metrics['solver']['mode_switches']} mode switches, "
         f"{metrics['solver']['real_time_factor']:.0f}x real time",

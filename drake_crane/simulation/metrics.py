@@ -33,6 +33,9 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
   pushing a stuck axis's last millimetre against stiction, see docs/SIMULATION.md),
   ``hunting`` (a slipping axis whose error changed sign ``HUNTING_SIGN_CHANGES`` times or
   more after T), ``moving`` otherwise.
+* ``settling``: settling in crane terms, the time from which the payload stays within
+  ``settle_tolerance`` of the goal and its swing within the same band, to the end of the run
+  (:mod:`.settling`).
 * ``travel_excess``: per coordinate (x_t, y_t, L), the largest excursion beyond the
   scenario's travel limits (0 if it stays inside) [m]. The simulated crane has no end
   stops, so a run that leaves the rails is flagged here rather than stopped.
@@ -47,6 +50,7 @@ from numba import njit
 
 from ..geometry import box_bounds
 from ..scenario import Scenario
+from .settling import DEFAULT_SETTLE_TOL, settling
 
 ROPE_SAMPLES = 50
 AXES = ("x", "y", "hoist")
@@ -212,9 +216,11 @@ def travel_excess(scenario: Scenario, states: np.ndarray) -> dict:
 def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
                     planned_payload: np.ndarray, applied: np.ndarray, command: np.ndarray,
                     axis_error: np.ndarray, plan_duration: float, events: Sequence[tuple], *,
-                    final_modes: Sequence[int] | None = None, modes: np.ndarray | None = None) -> dict:
+                    final_modes: Sequence[int] | None = None, modes: np.ndarray | None = None,
+                    settle_tolerance: float = DEFAULT_SETTLE_TOL) -> dict:
     """All metrics of one run as a JSON-ready dict; ``axis_error`` (M, 3) is q_ref - q [m],
-    ``modes`` (M, 3) the plant's stick/slip modes per sample (for ``rest``)."""
+    ``modes`` (M, 3) the plant's stick/slip modes per sample (for ``rest``),
+    ``settle_tolerance`` [m] the band of ``settling``."""
     t = np.asarray(t, float)
     end_time = float(t[-1])
     if final_modes is None:
@@ -249,6 +255,7 @@ def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, paylo
                   "payload_speed": float(velocity)},
         "rest": rest_summary(t, states, axis_error, None if modes is None else np.asarray(modes),
                              plan_duration),
+        "settling": settling(t, states, payload, goal, plan_duration, settle_tolerance),
         "travel_excess": travel_excess(scenario, states),
         "plan_duration": float(plan_duration),
         "end_time": end_time,

@@ -21,6 +21,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from ..errors import OptionError
 from .feedforward import FEEDFORWARD_MODES
+from .settling import DEFAULT_SETTLE_TOL
 from .uncertainty import MAX_VARIATION
 
 SETTLE = 3.0  # settling horizon after the plan's end [s]
@@ -60,6 +61,9 @@ class SimulationOptions:
     # the feedforward "lift" (recomputed for it, the default) or "plan" (the plan's own).
     payload_mass: typing.Optional[float] = None
     feedforward: typing.Optional[str] = None
+    # Settling in crane terms: the half-width [m] of the band around the goal the payload (and
+    # its swing) must stay in to the end of the run (metrics "settling", the verdict).
+    settle_tol: float = DEFAULT_SETTLE_TOL
     # Where the gains came from, recorded in the simulation file (None: said from the gains).
     gains_source: typing.Optional[str] = None
 
@@ -80,7 +84,7 @@ class SimulationOptions:
         if self.feedforward not in (None, *FEEDFORWARD_MODES):
             raise OptionError("feedforward", f"must be one of {', '.join(FEEDFORWARD_MODES)}, "
                                              f"got {self.feedforward!r}")
-        for name in ("accuracy", "max_step", "witness_isolation", "sample_period"):
+        for name in ("accuracy", "max_step", "witness_isolation", "sample_period", "settle_tol"):
             value = _number(getattr(self, name))
             if not (math.isfinite(value) and value > 0.0):
                 raise OptionError(name, f"must be a positive number, got {getattr(self, name)}")

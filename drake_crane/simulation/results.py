@@ -80,7 +80,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     events = loop.plant.events
     metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
                               data["command"], data["error"], plan.duration, events,
-                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
+                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"],
+                              settle_tolerance=float(options.settle_tol))
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
     metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits
     extras = _extras(scenario, plan, loop, options, data, planned, events, gains_source, mode)

@@ -1,8 +1,13 @@
 """The one-line verdict of a closed-loop run, and the ``simulate --check`` test (exit 3).
 
-A run *passes* when neither the payload nor the rope enters an obstacle and every axis is
-stuck at the end (``metrics["rest"]["state"] == "at rest"``, docs/SIMULATION.md); a run
-that ends creeping, hunting or moving fails, as does one that collides.
+A run *passes* when neither the payload nor the rope enters an obstacle and the run
+*settles* in crane terms: from some time on, to the end of the simulated window, the
+payload stays within the tolerance of the goal and its swing within the same band
+(``metrics["settling"]``, :mod:`.settling`; ``simulate --settle-tol``). How the run ends in
+the paper's terms (``at rest``, ``creeping``, ``hunting``, ``moving``: ``metrics["rest"]``)
+is said beside it: a run creeping its last half millimetre inside the band passes, one at
+rest outside it does not. Metrics without a ``settling`` block (files from before it) pass
+on the paper's rule, at rest at the end.
 """
 
 from __future__ import annotations
@@ -10,9 +15,16 @@ from __future__ import annotations
 CHECK_FAILED = 3  # exit status of ``simulate --check`` for a run that fails the check
 
 
+def settled(metrics: dict) -> bool:
+    """True when the run settles within its tolerance by the end of the window (files
+    without the ``settling`` metrics: when it is at rest at the end)."""
+    s = metrics.get("settling")
+    return metrics["rest"]["state"] == "at rest" if s is None else bool(s["settled"])
+
+
 def passes(metrics: dict) -> bool:
-    """True when the run is collision-free and comes to rest (see the module docstring)."""
-    return not metrics["collisions"]["any"] and metrics["rest"]["state"] == "at rest"
+    """True when the run is collision-free and settles (see the module docstring)."""
+    return not metrics["collisions"]["any"] and settled(metrics)
 
 
 def _collision_text(collisions: dict) -> str:
@@ -32,10 +44,31 @@ def _first(parts: dict) -> float:
     return min(times, default=float("inf"))
 
 
+def settling_text(metrics: dict) -> str:
+    """``settled within +-2 mm from 5.41 s (T + 0.23 s)`` or why not (empty for metrics
+    without the ``settling`` block)."""
+    s = metrics.get("settling")
+    if s is None:
+        return ""
+    band = f"+-{s['tolerance'] * 1000:g} mm"
+    if s["settled"]:
+        d = s["after_plan"]
+        when = f"T + {d:.2f} s" if d >= 0 else f"{-d:.2f} s before the plan's end T"
+        return f"settled within {band} from {s['time']:.2f} s ({when})"
+    parts = []
+    if s["position_time"] is None:
+        parts.append(f"{s['final_goal_distance'] * 1000:.2f} mm from the goal")
+    if s["swing_time"] is None:
+        parts.append(f"swinging {s['final_swing'] * 1000:.2f} mm")
+    return f"not settled within {band} by the end ({s['window_end']:.2f} s: {' and '.join(parts)})"
+
+
 def verdict_line(metrics: dict) -> str:
-    """``verdict: PASS|FAIL: collision-free|COLLIDES: ...; at rest|creeping|...; max tracking
-    error E mm; goal error G mm`` (lengths in mm)."""
+    """``verdict: PASS|FAIL: collision-free|COLLIDES: ...; at rest|creeping|... at the end; max
+    tracking error E mm; goal error G mm; settled within +-tol from t_s (T + d)`` (lengths
+    in mm)."""
     state = metrics["rest"]["state"]
+    settling = settling_text(metrics)
     return (f"verdict: {'PASS' if passes(metrics) else 'FAIL'}: {_collision_text(metrics['collisions'])}; "
             f"{state} at the end; max tracking error {metrics['tracking']['max'] * 1000:.2f} mm; "
-            f"goal error {metrics['final']['goal_error'] * 1000:.2f} mm")
+            f"goal error {metrics['final']['goal_error'] * 1000:.2f} mm" + (f"; {settling}" if settling else ""))
