@@ -12,9 +12,9 @@ In the slice each box is its footprint with a clearance sqrt(d_xy^2 + g_z^2), wh
 the vertical gap between the box and the rope [z_top, 0] (a box under the hoisted payload
 only counts if it is within the margin of it). The slice is covered by a grid of
 ``resolution`` (default 1 mm; coarser for a workspace and boxes that would need more than
-:data:`MAX_GRID_CELLS` box-cells, :func:`grid_resolution`); the clearance is 1-Lipschitz in (x, y), so a cell can hold a
-free point only if its centre's clearance is at least margin - r (r = half the cell
-diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
+:data:`MAX_GRID_CELLS` box-cells, :func:`grid_resolution`); the clearance is 1-Lipschitz in
+(x, y), so a cell can hold a free point only if its centre's clearance is at least margin - r
+(r = half the cell diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
 joined with 8-connectivity, which any continuous path respects: if start and goal fall in
 different components, no collision-free hanging-rope path exists at that margin (a
 certificate, no false "no path"). Passages within r of twice the margin are the grid's

@@ -18,22 +18,12 @@ Definitions (lengths in m, times in s, at the output samples):
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 # 2 mm: a fifth of the 10 mm safety margin the shared scenarios plan with (a settled payload
 # keeps most of its clearance), 0.4 % of the lab crane's 0.5 m travel, and four times the
 # residue a PI against stiction leaves while it creeps its last fraction of a millimetre.
 DEFAULT_SETTLE_TOL = 0.002  # [m]
-
-
-def check_tolerance(tolerance: float, field: str = "--settle-tol") -> float:
-    """The band's half-width [m] as a float: finite and positive (else ``ValueError``)."""
-    tolerance = float(tolerance)
-    if not (math.isfinite(tolerance) and tolerance > 0.0):
-        raise ValueError(f"{field} must be a positive distance in metres, got {tolerance:g}")
-    return tolerance
 
 
 def settle_time(t: np.ndarray, distance: np.ndarray, tolerance: float) -> float | None:
