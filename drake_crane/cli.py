@@ -90,9 +90,9 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
     plan.add_argument("--solver", default="ipopt-mumps", choices=("ipopt-mumps", "ipopt", "snopt"),
                       help="NLP solver: ipopt-mumps (the default: IPOPT's C interface with MUMPS, dual "
-                           "warm starts and the exact Hessian in the fine stages of nominal plans; "
-                           "3.3-4.4x less CPU than main before it, which used ipopt, on the six shared "
-                           "cases in the last side-by-side run; docs/PLANNING.md), ipopt (Drake's IpoptSolver, SPRAL) or snopt")
+                           "warm starts and exact or convexified Hessians in the fine stages; about 3-5x less "
+                           "CPU than ipopt on the built-in scenarios, docs/BENCHMARKS.md), ipopt (Drake's "
+                           "IpoptSolver with SPRAL and L-BFGS) or snopt")
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
@@ -201,11 +201,11 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--window", type=float, default=0.25, metavar="S",
                        help="Savitzky-Golay smoothing window for the derivatives [s] (default 0.25)")
     ident.add_argument("--v-slip", type=float, default=0.005, metavar="V",
-                       help="an axis slips where |v| > V [m/s] (default 0.005)")
+                       help="an axis slips where its speed exceeds V [m/s] (default 0.005)")
     ident.add_argument("--min-coverage", type=float, default=0.8, metavar="F",
                        help="fraction of the x and y travel each direction must cover (default 0.8)")
     ident.add_argument("--exact-rope-reaction", action="store_true",
-                       help="use the ERRATA's exact rope reaction in eqs. (1)-(2) (default: the paper's form, "
+                       help="use the exact rope reaction P - J_l L'' in eqs. (1)-(2) (docs/PAPER_NOTES.md; default: the paper's form, "
                             "as the planner and the simulator)")
     ident.set_defaults(handler="drake_crane.commands.identify:run_identify")
 
