@@ -15,7 +15,13 @@ class DrakeCraneError(Exception):
 
 
 class UserInputError(DrakeCraneError, ValueError):
-    """Bad user input: names the file (if any), the field and the problem."""
+    """Bad user input: names the file (if any), the field and the problem (CLI exit 2).
+
+    Args:
+        message: The problem.
+        field: The field or option at fault.
+        source: The file (or other source) at fault.
+    """
 
     exit_code = 2
 

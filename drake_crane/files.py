@@ -166,7 +166,27 @@ def _read_npz(path: str | Path, required: tuple[str, ...], kind: str, content: b
 
 @dataclass
 class Plan:
-    """A planned trajectory (FORMAT.md 'Plan')."""
+    """A planned trajectory: the payload's flat trajectory at the knots and what follows from it.
+
+    Written by ``drake-crane plan`` and :func:`save_plan`, read by :func:`load_plan`; the keys
+    and units are those of docs/FORMAT.md, "Plan". Between knots the flat state follows
+    exactly from the piecewise-constant snap (:meth:`derivatives_at`).
+
+    Attributes:
+        t: (N+1,) knot times [s], from 0 to the plan's duration T.
+        flat: (N+1, 12) the payload's flat state at the knots: position [m], velocity [m/s],
+            acceleration [m/s^2] and jerk [m/s^3] of x, then of y, then of z.
+        snap: (N, 3) the payload's snap on each interval [m/s^4].
+        states: (N+1, 10) plant states ``[x_t, x_t', y_t, y_t', L, L', alpha, alpha', beta,
+            beta']`` [m, m/s, rad, rad/s]; ``alpha = pi/2``, ``beta = 0`` at rest.
+        forces: (N+1, 3) planned feedforward forces ``[F_x, F_y, F_l]`` [N]; ``F_l`` along
+            increasing L (holding the payload: ``-m_p g``).
+        model: The friction model planned with: ``"CM"``, ``"SM"`` or ``"NFM"``.
+        scenario: The scenario's YAML text.
+        solve_time: Wall time of the optimization [s].
+        success: True only for a converged plan that passed the dense re-check.
+        extras: The file's further keys (``v_eps``, ``solves``, ``recheck``, ...).
+    """
 
     t: np.ndarray  # (N+1,) knot times [s]
     flat: np.ndarray  # (N+1, 12) flat state at the knots
@@ -186,13 +206,13 @@ class Plan:
 
     @property
     def friction_uncertainty(self) -> float:
-        """The dry-friction band P the plan is robust to (0 for a nominal plan; older files)."""
+        """The dry-friction band P the plan is robust to (0 for a nominal plan)."""
         return float(self.extras.get("friction_uncertainty", 0.0))
 
     @property
     def payload_mass(self) -> tuple[float, float] | None:
-        """The payload-mass range [kg] the plan holds for (None: only the scenario's
-        mass_payload; older files)."""
+        """The payload-mass range ``(lo, hi)`` [kg] the plan holds for, or None for a plan made
+        for the scenario's ``mass_payload`` alone."""
         if "payload_mass" not in self.extras:
             return None
         lo, hi = (float(m) for m in np.asarray(self.extras["payload_mass"], float).reshape(2))
@@ -236,13 +256,32 @@ class Plan:
 
 
 def save_plan(path: str | Path, plan: Plan) -> Path:
-    """Write a plan file atomically."""
+    """Write a plan file (``.npz``) atomically: a reader never sees a partial file.
+
+    Args:
+        path: The file to write.
+        plan: The plan.
+
+    Returns:
+        The path written.
+    """
     return write_npz_atomic(path, plan.to_arrays())
 
 
 def load_plan(path: str | Path, content: bytes | None = None) -> Plan:
-    """Read and check a plan file (or its bytes ``content``, named ``path`` in messages);
-    raises :class:`PlanFileError` naming the problem."""
+    """Read and check a plan file.
+
+    Args:
+        path: The plan file (``.npz``, docs/FORMAT.md "Plan").
+        content: The file's bytes, if already read; ``path`` then only names it in messages.
+
+    Returns:
+        The plan.
+
+    Raises:
+        PlanFileError: (a :class:`~drake_crane.errors.UserInputError`) the file is unreadable,
+            misses a key, or a key has the wrong shape or type; the message names the key.
+    """
     a = _read_npz(path, PLAN_KEYS, "plan", content)
     n = len(a["t"]) - 1
     expected = {"t": (n + 1,), "flat": (n + 1, 12), "snap": (n, 3), "states": (n + 1, 10),
@@ -267,7 +306,19 @@ def load_plan(path: str | Path, content: bytes | None = None) -> Plan:
 
 @dataclass
 class Simulation:
-    """A simulated closed-loop run (FORMAT.md 'Simulation')."""
+    """A simulated closed-loop run (docs/FORMAT.md, "Simulation").
+
+    Attributes:
+        t: (M,) sample times [s].
+        states: (M, 10) simulated plant states, in the order and conventions of
+            :attr:`Plan.states`.
+        forces: (M, 3) applied (saturated) actuator forces ``[F_x, F_y, F_l]`` [N].
+        payload: (M, 3) payload position [m].
+        metrics: Collisions, rest, tracking errors [m], saturation times [s], ...
+            (docs/SIMULATION.md, "Metrics").
+        extras: Further arrays: reference, feedforward and feedback forces, friction, modes,
+            gains, versions, ...
+    """
 
     t: np.ndarray  # (M,) [s]
     states: np.ndarray  # (M, 10)
@@ -284,12 +335,32 @@ class Simulation:
 
 
 def save_simulation(path: str | Path, sim: Simulation) -> Path:
-    """Write a simulation file atomically."""
+    """Write a simulation file (``.npz``) atomically.
+
+    Args:
+        path: The file to write.
+        sim: The simulation.
+
+    Returns:
+        The path written.
+    """
     return write_npz_atomic(path, sim.to_arrays())
 
 
 def load_simulation(path: str | Path, content: bytes | None = None) -> Simulation:
-    """Read and check a simulation file (or its bytes ``content``, named ``path``)."""
+    """Read and check a simulation file.
+
+    Args:
+        path: The simulation file (``.npz``, docs/FORMAT.md "Simulation").
+        content: The file's bytes, if already read; ``path`` then only names it in messages.
+
+    Returns:
+        The simulation.
+
+    Raises:
+        PlanFileError: (a :class:`~drake_crane.errors.UserInputError`) the file is unreadable,
+            misses a key, or a key has the wrong shape; the message names the key.
+    """
     a = _read_npz(path, SIM_KEYS, "simulation", content)
     m = len(a["t"])
     for key, width in (("states", 10), ("forces", 3), ("payload", 3)):

@@ -81,12 +81,12 @@ class Crane:
 
     @property
     def mass_x(self) -> float:
-        """Effective mass moved by F_x: J_x + m_t + m_r [kg]."""
+        """Effective mass moved by F_x, J_x + m_t + m_r [kg]."""
         return self.inertia_x + self.mass_trolley + self.mass_rail
 
     @property
     def mass_y(self) -> float:
-        """Effective mass moved by F_y: J_y + m_t [kg]."""
+        """Effective mass moved by F_y, J_y + m_t [kg]."""
         return self.inertia_y + self.mass_trolley
 
 
@@ -125,6 +125,24 @@ class Planner:
 
 @dataclass
 class Scenario:
+    """A crane, its limits, a start and a goal at rest, the obstacles and the planner's settings.
+
+    The fields mirror the YAML file (docs/FORMAT.md, "Scenario"); make one with
+    :func:`load_scenario` or :func:`scenario_from_text`, which validate it.
+
+    Attributes:
+        name: Free text, used in reports.
+        crane: Masses [kg], inertias [kg], gravity [m/s^2] and friction.
+        limits: Travel [m], rope length [m] and actuator forces [N], each as ``[min, max]``.
+        start: The payload's position at rest at the start, ``[x, y, z]`` [m] (z < 0: below the
+            trolley plane).
+        goal: The payload's position at rest at the goal [m].
+        obstacles: Axis-aligned boxes (``x``, ``y``, ``z`` as ``[min, max]`` [m], a ``name``).
+        planner: Knot spacing ``dt`` [s], ``snap_weight`` lambda [s^7/m^2], ``safety_margin``
+            [m] and ``rope_points``.
+        source_text: The YAML text the scenario was read from.
+    """
+
     name: str = ""
     crane: Crane = field(default_factory=Crane)
     limits: Limits = field(default_factory=Limits)
@@ -139,7 +157,12 @@ _REQUIRED_TOP = ("crane", "limits", "start", "goal", "obstacles")
 
 
 def builtin_scenarios() -> list[str]:
-    """Names of the scenarios shipped inside the package."""
+    """Names of the scenarios shipped inside the package.
+
+    Returns:
+        The names, sorted (``["hoist_over", "three_obstacles"]``); each is accepted by
+        :func:`load_scenario` and by every command that takes a scenario.
+    """
     folder = resources.files("drake_crane") / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
@@ -150,7 +173,22 @@ def builtin_path(name: str) -> Path:
 
 
 def load_scenario(path_or_name: str | Path) -> Scenario:
-    """Load and validate a scenario from a YAML path or a built-in scenario name."""
+    """Load and validate a scenario from a YAML file or a built-in scenario name.
+
+    Args:
+        path_or_name: A path to a scenario YAML file (docs/FORMAT.md, "Scenario"), or the name
+            of a built-in scenario (:func:`builtin_scenarios`). An existing file wins over a
+            built-in name.
+
+    Returns:
+        The validated scenario; SI units throughout (m, s, kg, N).
+
+    Raises:
+        ScenarioError: (a :class:`~drake_crane.errors.UserInputError`) the file does not exist
+            and is not a built-in name, cannot be read, is not valid YAML, or a field is
+            missing, unknown, of the wrong length or physically invalid. The message names the
+            file, the field and the problem.
+    """
     text_source = str(path_or_name)
     path = Path(text_source)
     if not path.exists() and text_source in builtin_scenarios():
@@ -169,7 +207,20 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 
 
 def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
-    """Parse YAML text into a validated :class:`Scenario`."""
+    """Parse YAML text into a validated :class:`Scenario`.
+
+    Args:
+        text: The scenario as YAML (docs/FORMAT.md, "Scenario").
+        source: How error messages name the text (a file name, say).
+
+    Returns:
+        The validated scenario; ``source_text`` keeps ``text``.
+
+    Raises:
+        ScenarioError: (a :class:`~drake_crane.errors.UserInputError`) malformed YAML, a
+            duplicated key, or a field that is missing, unknown or invalid, named with
+            ``source``.
+    """
     try:
         raw = pyyaml.load(text, Loader=_StrictLoader)
     except pyyaml.YAMLError as e:

@@ -56,7 +56,17 @@ class AxisGains:
 
 @dataclass(frozen=True)
 class PIGains:
-    """Gains of the three PI controllers (x_t, y_t, L)."""
+    """Gains of the three PI controllers with anti-windup (x_t, y_t, L).
+
+    ``PIGains()`` is a fixed set (kp 200 N/m and ki 200 N/(m s) on x, 100 and 100 on y and on
+    the hoist); ``simulate_plan(..., gains=None)`` derives gains from the crane instead
+    (docs/SIMULATION.md, "Default gains").
+
+    Attributes:
+        x: The x axis's :class:`AxisGains`.
+        y: The y axis's.
+        hoist: The hoist's (rope length L).
+    """
 
     x: AxisGains = field(default_factory=lambda: AxisGains(kp=200.0, ki=200.0))
     y: AxisGains = field(default_factory=lambda: AxisGains(kp=100.0, ki=100.0))

@@ -71,7 +71,12 @@ CONVENTIONS = ("state as the plant's: alpha = pi/2 and beta = 0 with the payload
 
 @dataclass
 class Reference:
-    """An exported plan: the columns (each (M,)) and the metadata."""
+    """An exported plan.
+
+    Attributes:
+        columns: Column name -> (M,) values, SI units (docs/FORMAT.md, "Reference").
+        metadata: Scenario, model, T [s], rate [Hz], payload masses [kg], units, versions, ...
+    """
 
     columns: dict[str, np.ndarray]
     metadata: dict
@@ -138,9 +143,27 @@ def plan_scenario(plan: Plan, source: str = "plan") -> Scenario:
 
 def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
                     scenario: Scenario | None = None, hold: float | None = None) -> Reference:
-    """Sample ``plan`` at ``rate`` [Hz] (see the module docstring); ``payload_mass`` [kg]
-    recomputes the forces for that payload; ``scenario`` defaults to the plan's own;
-    ``hold`` S [s] continues the grid S seconds after T at the final values."""
+    """Sample a plan for a controller, without writing it.
+
+    Args:
+        plan: The plan.
+        rate: Samples per second [Hz]: ``t = k / rate``, and the plan's end T last (unless
+            ``hold``).
+        payload_mass: Recompute the forces for this payload [kg] on the same path (default: the
+            scenario's ``mass_payload``). The forces are not re-checked against the limits: the
+            metadata's ``force_limit_excess`` [N] says by how much each axis exceeds its limit.
+        scenario: The crane to compute the forces for (default: the plan's own scenario).
+        hold: Continue the ``k / rate`` grid this many seconds [s] after T at the final values
+            (the goal at rest, the holding forces); None: the last row at T.
+
+    Returns:
+        The columns (docs/FORMAT.md, "Reference": positions [m], angles [rad], forces [N] and
+        their derivatives, SI) and the metadata.
+
+    Raises:
+        UserInputError: ``rate`` or ``hold`` is not a valid number, or they give more than
+            ``MAX_SAMPLES`` samples; ``payload_mass`` is not a positive mass.
+    """
     scenario = plan_scenario(plan) if scenario is None else scenario
     hold = check_hold(hold)
     rate = check_rate(rate, plan.duration)
@@ -227,10 +250,25 @@ def write_reference(path: str | Path, reference: Reference) -> Path:
 
 def export(plan: Plan | str | Path, output: str | Path, rate: float = 1000.0,
            payload_mass: float | None = None, hold: float | None = None) -> Reference:
-    """Export a plan (a :class:`~drake_crane.files.Plan` or a plan file) as a reference table at
-    ``rate`` [Hz] to ``output`` (.csv, .json or .mat), for a payload of ``payload_mass`` [kg]
-    (default: the plan's), held ``hold`` [s] after T on the same grid (default: none, the
-    last row at T); returns the table."""
+    """Write a plan as a reference table for a controller (``drake-crane export``).
+
+    Args:
+        plan: A :class:`~drake_crane.files.Plan`, or the path of a plan file.
+        output: The file to write; its suffix picks the format: ``.csv``, ``.json`` or ``.mat``
+            (docs/FORMAT.md, "Reference").
+        rate: Samples per second [Hz].
+        payload_mass: The payload the forces are for [kg] (default: the scenario's
+            ``mass_payload``).
+        hold: Seconds [s] after T that the table continues on the same grid at the goal at rest
+            with the holding forces (default: none, the last row at T).
+
+    Returns:
+        The table written (see :func:`reference_table`).
+
+    Raises:
+        UserInputError: ``output`` has another suffix, ``rate`` or ``hold`` is invalid, or the
+            plan file is unreadable; checked before anything is computed.
+    """
     from ..files import load_plan
 
     check_export_path(output)

@@ -27,10 +27,36 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
                    friction_uncertainty: float = 0.0, scheduler: str | None = None,
                    progress: Callable[[str], None] = say,
                    payload_mass: tuple[float, float] | None = None) -> ScenarioStudy:
-    """Plans, tuning, nominal comparison, sweep and figures of one scenario into ``out``
-    (computed afresh). ``plans`` (successful CM, SM and NFM plans) skips the planning.
-    ``payload_mass`` (lo, hi) [kg]: plans for that range, and each sweep run carries a mass
-    drawn uniformly in it (``runner.payload_draws``), simulated with both feedforward modes."""
+    """The paper's comparison on one scenario, computed afresh into ``out``.
+
+    Plans CM, SM and NFM from the same seeded guess, tunes the PI gains on the NFM plan,
+    simulates each plan nominally and in ``runs`` friction-perturbed runs, and writes the
+    files, figures and report (docs/FORMAT.md, "Study folder").
+
+    Args:
+        scenario: The scenario.
+        out: The output folder.
+        runs: Sweep runs per model; run i perturbs the dry friction by a level spread evenly
+            over 2 %..150 %, with seed ``seed + i``.
+        seed: The RRT* seed of the plans and the first sweep seed.
+        jobs: Local Dask workers (default: all cores); ignored with ``scheduler``.
+        tune: Tune the gains (False: the crane's default gains).
+        tuning_evaluations: Closed-loop runs of the tuning after its start.
+        plans: Successful CM, SM and NFM plans to use instead of planning.
+        force_headroom: Force headroom of the plans [N].
+        friction_uncertainty: The plans' dry-friction band P (0 <= P < 1.5).
+        scheduler: The address of an existing Dask scheduler (``tcp://host:8786``).
+        progress: Called with each progress line.
+        payload_mass: ``(lo, hi)`` [kg]: the plans hold for that range, and each sweep run
+            carries a mass drawn uniformly in it, simulated with both feedforward modes.
+
+    Returns:
+        The plans, tuning, nominal simulations, sweep records and figures.
+
+    Raises:
+        PlanningFailed: ``plans`` is not a set of successful CM, SM and NFM plans, or a plan
+            failed (before any sweep when the pre-check finds it).
+    """
     if plans is not None and (set(plans) != set(MODELS) or not all(p.success for p in plans.values())):
         raise PlanningFailed("the study needs successful CM, SM and NFM plans")
     variant = Variant(scenario.name, BASE_VARIANT, {}, scenario, float(friction_uncertainty), ".")
@@ -51,8 +77,23 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
 def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, runs: int, *,
               seed: int = 0, jobs: int | None = None, log_path: Path | None = None,
               progress: bool = True, scheduler: str | None = None) -> list[dict]:
-    """The robustness sweep alone: ``runs`` perturbed simulations per plan, on Dask; each
-    finished run is appended to ``log_path`` at once."""
+    """The robustness sweep alone: ``runs`` friction-perturbed simulations per plan, on Dask.
+
+    Args:
+        scenario: The scenario the plans were made for.
+        plan_paths: Model name -> plan file.
+        gains: The PI gains of every run.
+        runs: Runs per plan; run i perturbs the dry friction by a level spread evenly over
+            2 %..150 %, with seed ``seed + i``.
+        seed: The first perturbation seed.
+        jobs: Local Dask workers (default: all cores); ignored with ``scheduler``.
+        log_path: A JSON-lines file each finished run is appended to at once.
+        progress: Show a progress bar.
+        scheduler: The address of an existing Dask scheduler.
+
+    Returns:
+        One record (metrics, variation, seed, ...) per run, sorted by model and run.
+    """
     rows: list[dict] = []
     summary = WarningSummary()
     text = scenario.source_text

@@ -37,6 +37,9 @@ BOUND_TOLERANCE = 1e-3  # relative distance to a bound that counts as "at the bo
 
 @dataclass
 class TuningResult:
+    """What :func:`tune_gains` found: ``gains``, ``iae`` and ``initial_iae`` (the summed IAE
+    [m s] at the optimum and at the start), ``evaluations``, ``wall_time`` [s], ``history``."""
+
     gains: PIGains
     iae: float  # summed IAE at the optimum [m s]
     initial_iae: float  # summed IAE with the starting gains [m s]
@@ -99,7 +102,21 @@ def summed_iae(scenario: Scenario, plan: Plan, gains: PIGains) -> float:
 def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
                max_evaluations: int = TUNING_EVALUATIONS, progress: Callable[[str], None] | None = None
                ) -> TuningResult:
-    """Gains minimizing the summed IAE on ``plan`` (the NFM plan in the paper)."""
+    """PI gains that minimize the summed IAE of x_t, y_t and L on ``plan``.
+
+    SciPy's bounded Powell in log-space, kp in [10, 3000] N/m and ki in [1, 5000] N/(m s); the
+    study tunes on the NFM plan, as the paper does.
+
+    Args:
+        scenario: The scenario (its crane is simulated nominally).
+        plan: The plan to track.
+        start: The starting gains (default: ``PIGains()``).
+        max_evaluations: Closed-loop runs after the start.
+        progress: Called with a progress line every 10 runs.
+
+    Returns:
+        The gains, the summed IAE [m s] before and after, the runs made and the wall time [s].
+    """
     start = start or PIGains()
     z0 = np.log([start.x.kp, start.x.ki, start.y.kp, start.y.ki, start.hoist.kp, start.hoist.ki])
     lo = np.log([KP_BOUNDS[0], KI_BOUNDS[0]] * 3)
