@@ -1,4 +1,4 @@
-"""Crane kinematics and the Euler-Lagrange equations of motion (paper eqs. 1-5, ERRATA).
+"""Crane kinematics and the Euler-Lagrange equations of motion (paper eqs. 1-5, read as docs/PAPER_NOTES.md says).
 
 Scalar-generic: every function works on floats, numpy arrays (elementwise, vectorized
 over samples), ``AutoDiffXd`` and ``symbolic.Expression``.
@@ -52,7 +52,7 @@ def net_hoist_force(crane: Crane, L, L_ddot, x_t_ddot, y_t_ddot, alpha_dot, beta
 
 
 def rope_reaction(crane: Crane, P, L_ddot, exact_rope_reaction: bool = False):
-    """The rope reaction in eqs. (1)-(2) [N]: P (the paper's form) or P - J_l L'' (ERRATA)."""
+    """The rope reaction in eqs. (1)-(2) [N]: P (the paper's form) or P - J_l L'' (the exact form, docs/PAPER_NOTES.md)."""
     return P - crane.inertia_hoist * L_ddot if exact_rope_reaction else P
 
 
@@ -70,7 +70,7 @@ def accelerations(crane: Crane, state, actuation, friction, *, exact_rope_reacti
 
     ``actuation`` = (F_x, F_y, F_l) [N], ``friction`` = (f_x, f_y, f_l) [N].
     With ``exact_rope_reaction`` the rope reaction in eqs. (1)-(2) is
-    ``F_l - f_l - J_l L''`` (ERRATA), which makes (1)-(3) a coupled linear system in
+    ``F_l - f_l - J_l L''`` (docs/PAPER_NOTES.md, "The rope reaction"), which makes (1)-(3) a coupled linear system in
     (x_t'', y_t'', L''); solved here in closed form. The default is the paper's form.
     """
     x_t, xd, y_t, yd, L, Ld, a, ad, b, bd = (state[i] for i in range(10))

@@ -2,7 +2,7 @@
 
 From the payload position and its derivatives up to the 4th (snap) follow the whole
 plant state, the trolley and hoist accelerations, the rope tension and the actuator
-forces, friction included (eq. 16). With q = [x_p'', y_p'', z_p'' + g] (ERRATA 4):
+forces, friction included (eq. 16). With q = [x_p'', y_p'', z_p'' + g] (docs/PAPER_NOTES.md, Misprints 4):
 
     L   = -z_p |q| / q_z,   x_t = x_p - z_p q_x / q_z,   y_t = y_p - z_p q_y / q_z,
     alpha = atan2(sqrt(q_x^2 + q_z^2), -q_y),   beta = atan2(-q_x, q_z).

@@ -1,4 +1,4 @@
-"""Friction laws of the paper (eqs. 6-10) and the three models CM, SM, NFM (ERRATA).
+"""Friction laws of the paper (eqs. 6-10) and the three models CM, SM, NFM (docs/PAPER_NOTES.md).
 
 One implementation serves every scalar type Drake uses: float (and numpy float arrays),
 ``AutoDiffXd`` and ``symbolic.Expression``. Two forms:
@@ -144,7 +144,7 @@ def complete_laws(scenario: Scenario) -> FrictionLaws:
 
 
 def friction_laws(scenario: Scenario, model: "str | FrictionModel") -> FrictionLaws:
-    """The friction laws of ``model``, SM and NFM derived from the CM parameters (ERRATA)."""
+    """The friction laws of ``model``, SM and NFM derived from the CM parameters (docs/PAPER_NOTES.md, "The three friction models")."""
     model = FrictionModel.parse(model)
     cm = complete_laws(scenario)
     if model is FrictionModel.CM:

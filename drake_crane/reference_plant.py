@@ -29,7 +29,7 @@ from .scenario import Crane
 def ReferenceCranePlant_(T):
 
     class Impl(LeafSystem_[T]):
-        """Overhead crane; ``exact_rope_reaction`` selects the ERRATA form of eqs. (1)-(2)."""
+        """Overhead crane; ``exact_rope_reaction`` selects the exact form of eqs. (1)-(2) (docs/PAPER_NOTES.md)."""
 
         def _construct(self, crane: Crane, exact_rope_reaction: bool = False,
                        initial_payload=(0.0, 0.0, -0.45), converter=None):

@@ -1,4 +1,4 @@
-"""Cluttered layouts of the kind real cells have (issue 22): slots in full-height walls, a goal
+"""Cluttered layouts of the kind real cells have: slots in full-height walls, a goal
 in a pocket, staggered walls with corridors, a maze, hanging beams over a low wall.
 
 Each layout is the shared crane and limits of a built-in scenario (``three_obstacles`` or

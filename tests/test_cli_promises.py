@@ -1,4 +1,4 @@
-"""Promises of the README and the CLI help that no other test held to (issue 14, item 9).
+"""Promises of the README and the CLI help that no other test held to.
 
 * no command at all: the help and exit status 2;
 * ``simulate`` refuses a plan made for another start or other obstacles (exit 2, unless

@@ -1,4 +1,4 @@
-"""Friction laws (paper eqs. 6-10, ERRATA) and the CM/SM/NFM derivation.
+"""Friction laws (paper eqs. 6-10, docs/PAPER_NOTES.md) and the CM/SM/NFM derivation.
 
 Reference values are computed here independently: ``numpy.polynomial`` for C_pos/C_neg and
 ``scipy.integrate.quad`` for the travel-range means of the SM.

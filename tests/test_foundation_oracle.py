@@ -1,6 +1,6 @@
 """ReferenceCranePlant against an independent oracle: a Drake MultibodyPlant of the same crane.
 
-The MultibodyPlant is built here from the geometry only (ERRATA "Geometry and signs"):
+The MultibodyPlant is built here from the geometry only (docs/PAPER_NOTES.md, "Geometry and signs"):
 prismatic x (rail, m_r) -> prismatic y (trolley, m_t) -> revolute beta -> revolute alpha
 -> prismatic L -> point-mass payload m_p; J_x, J_y, J_l enter as reflected rotor inertia of
 the three actuators. Its generalized coordinates are exactly (x_t, y_t, alpha, beta, L):
@@ -132,7 +132,7 @@ def _compare(crane, laws, exact, rng, n=60):
 
 
 def test_oracle_coordinates_are_the_papers(three_obstacles):
-    """The MBP's generalized coordinates reproduce the payload formula of ERRATA."""
+    """The MBP's generalized coordinates reproduce the payload formula of docs/PAPER_NOTES.md."""
     oracle = CraneMBP(three_obstacles.crane)
     rng = np.random.default_rng(1)
     for s in random_states(rng, 50):

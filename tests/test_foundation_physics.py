@@ -2,7 +2,7 @@
 
 Expected values are analytic: small-swing period 2 pi sqrt(L/g) with the trolley and rope
 held (huge inertias), 2 pi / sqrt(g/L (1 + m_p/M)) with a free cart of mass M; the
-mechanical energy of ERRATA's Lagrangian (plus the potential of constant forces) with
+mechanical energy of the Lagrangian of docs/PAPER_NOTES.md (plus the potential of constant forces) with
 friction off; eigenvalues of the linearization at rest.
 """
 
@@ -80,7 +80,7 @@ def test_small_swing_period_with_free_cart(three_obstacles, direction):
 
 
 def mechanical_energy(crane, s, F):
-    """Kinetic + gravity energy (ERRATA's Lagrangian) minus the work potential of constant F."""
+    """Kinetic + gravity energy (docs/PAPER_NOTES.md's Lagrangian) minus the work potential of constant F."""
     x, xd, y, yd, L, Ld, a, ad, b, bd = s
     sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
     v_p = np.array([xd + Ld * sa * sb + L * ca * ad * sb + L * sa * cb * bd,
@@ -116,7 +116,7 @@ def test_energy_is_conserved_without_friction(three_obstacles, case):
 
 
 def test_paper_form_with_hoist_inertia_is_not_conservative(three_obstacles):
-    """The energy check can fail: ERRATA's 'modelling simplification' shows up as drift."""
+    """The energy check can fail: the 'modelling simplification' of docs/PAPER_NOTES.md shows up as drift."""
     assert three_obstacles.crane.inertia_hoist > 0
     assert energy_drift(three_obstacles.crane, exact=False) > 1e-4
 

@@ -1,4 +1,4 @@
-"""Friction identification (issue 15): ``drake-crane excite`` and ``drake-crane identify``.
+"""Friction identification: ``drake-crane excite`` and ``drake-crane identify``.
 
 Round trip: the excitation written by ``excite`` (2 speeds, a 130 s motion) is simulated
 once per module with the real closed loop (Drake Diagram, stick-slip plant, PI) on a crane

@@ -1,4 +1,4 @@
-"""The exact Hessian of the Lagrangian on the MUMPS path (issue 24; ``planning.path_hessian``).
+"""The exact Hessian of the Lagrangian on the MUMPS path (``planning.path_hessian``).
 
 * The CasADi twin of the flat map gives the compiled evaluator's rows (every model, a
   friction band and a payload-mass range), and the compiled run of its instruction list
@@ -8,8 +8,8 @@
 * On a fine stage of each scenario (knots dt apart, at a perturbed RRT* guess, random
   multipliers on every path row), the Hessian IPOPT receives equals second differences of
   the Lagrangian's values, interval by interval: a finite-difference check of the Hessian
-  independent of our Jacobian (issue 24 asks for IPOPT's ``derivative_test second-order``
-  "or an equivalent"; IPOPT's test differentiates our finite-difference Jacobian again and
+  independent of our Jacobian (instead of IPOPT's ``derivative_test second-order``:
+  IPOPT's test differentiates our finite-difference Jacobian again and
   needs one Hessian per constraint row).
 * A fine stage solved with the exact Hessian from the coarse stage's solution and
   multipliers reaches the L-BFGS solve's T; so does a band plan's with the convexified one

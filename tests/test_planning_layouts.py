@@ -1,4 +1,4 @@
-"""Cluttered layouts (issue 22): the complete reachability check and the adaptive guess stage.
+"""Cluttered layouts: the complete reachability check and the adaptive guess stage.
 
 Independent evidence: the "no path" certificate is compared with a 3-D voxel flood fill of
 the hanging-rope workspace that knows nothing of the top-slice argument; every plan is judged

@@ -1,4 +1,4 @@
-"""Live progress of a running solve (issue 24): the user sees iteration, objective and
+"""Live progress of a running solve: the user sees iteration, objective and
 constraint violation while IPOPT runs, and watching changes nothing.
 
 * The live lines come from the running solve: their iteration numbers grow, and the last

@@ -1,4 +1,4 @@
-"""IPOPT with MUMPS through IPOPT's C interface (issue 24; ``--solver ipopt-mumps``).
+"""IPOPT with MUMPS through IPOPT's C interface (``--solver ipopt-mumps``).
 
 * The ctypes layer is right: an NLP with a known solution, including its multipliers
   (IPOPT's sign convention), options IPOPT refuses, and a callback's exception.

@@ -1,4 +1,4 @@
-"""The coarse-to-fine stages of ``plan_trajectory`` and the guess's duration search (issue 13).
+"""The coarse-to-fine stages of ``plan_trajectory`` and the guess's duration search.
 
 * The plan records its stages: a cold first stage on every path row, then warm coarse
   stages and the fine stage on the screened (near-active) rows, knot spacings of about 40,
@@ -40,7 +40,7 @@ def test_warm_stages_run_on_screened_rows(planned):
     """The stage layout is the planner's design, not the solver's path: a cold stage on
     every row, warm stages on the screened rows, meshes of 80, 40, 20 ms and dt. Which rows
     are near-active, how many iterations a stage takes and whether a warm coarse stage stops
-    early move with the CPU and the libraries, so they are not asserted (issue 26)."""
+    early move with the CPU and the libraries, so they are not asserted."""
     plan = planned("hoist_over", "CM")
     stages = _stages(plan)
     assert len(stages) >= 4, stages
@@ -128,7 +128,7 @@ def test_cold_stage_ending_locally_infeasible_is_retried_on_the_guess_spacing(mo
     than its level's spacing is solved once more at that spacing on the guess's own duration,
     then the warm stages follow; no cold solve on the fine mesh. The failure is injected (on
     the machine this was written on, hoist_over NFM at force_scale 1.25 failed so by itself;
-    elsewhere the same stage stops at an acceptable point, issue 26)."""
+    elsewhere the same stage stops at an acceptable point)."""
     reference = planned("hoist_over", "CM")
     meshes = _first_stage_reports(monkeypatch, "Local infeasibility",
                                   "SolutionResult.kInfeasibleConstraints", 0.3)

@@ -1,4 +1,4 @@
-"""Reliability (issue 7): the CLI's single error path, end to end.
+"""Reliability: the CLI's single error path, end to end.
 
 Every class of user mistake gives exit status 2 and one message naming the file, the field
 and the problem, and writes no output file; planning that fails gives status 1 with the
@@ -205,7 +205,7 @@ def test_no_path_exits_1(tmp_path, capsys):
     path.write_text(edit("rope_length: [0.15, 0.70]", "rope_length: [0.50, 0.70]",
                          builtin_path("hoist_over").read_text()))
     rc, _, err = run_cli(["plan", path, "-o", tmp_path / "p.npz", "--quiet"], capsys)
-    # The complete check answers before any RRT* (issue 22), naming the wall and the bounds.
+    # The complete check answers before any RRT*, naming the wall and the bounds.
     assert rc == 1 and "no collision-free payload path exists at safety_margin 10 mm" in err, err
     assert "wall and the workspace bound y" in err and "no margin opens it" in err, err
     assert files_in(tmp_path) == {"no_path.yaml"}

@@ -1,4 +1,4 @@
-"""Reliability (issue 7): Ctrl-C leaves finished results readable and no partial file.
+"""Reliability: Ctrl-C leaves finished results readable and no partial file.
 
 Ctrl-C in a terminal sends SIGINT to the whole foreground process group (the command *and*
 its sweep workers), so the tests start the command in its own session and signal the group.

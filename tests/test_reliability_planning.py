@@ -1,4 +1,4 @@
-"""Reliability (issue 7): planning never hands back a bad plan as good, and is deterministic.
+"""Reliability: planning never hands back a bad plan as good, and is deterministic.
 
 * The dense re-check rejects plans that violate each kind of constraint (it is what makes
   ``success`` trustworthy); in particular the ``z_p'' + g >= q_min`` check, which could

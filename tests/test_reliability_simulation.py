@@ -1,4 +1,4 @@
-"""Reliability (issue 7): the simulator survives the whole friction-variation range, reports
+"""Reliability: the simulator survives the whole friction-variation range, reports
 collisions instead of hiding them, and is deterministic.
 
 Default run: on both shared scenarios, a straight-line rest-to-rest test plan (it runs

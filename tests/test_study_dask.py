@@ -1,4 +1,4 @@
-"""The study at scale (issue 12): ``--vary`` axes, the Dask engine, resume, the claims map.
+"""The study at scale: ``--vary`` axes, the Dask engine, resume, the claims map.
 
 Real parts throughout: real plans (IPOPT) of a small open-floor scenario, a real Dask
 ``LocalCluster`` of 2 worker processes, a real ``dask scheduler`` + ``dask worker`` on

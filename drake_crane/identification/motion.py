@@ -12,7 +12,7 @@ and the equations of motion (paper eqs. 1-5) solved for the friction forces.
 * Friction: eq. (3) gives the net hoist force P = F_l - f_l from the logged state (the rope
   reaction); then f_l = F_l - P and, from eqs. (1)-(2), f_x = F_x - M_x x_t'' - R sin(a) sin(b),
   f_y = F_y - M_y y_t'' - R cos(a), with R = P (paper form, the default of the planner
-  and the simulator) or R = P - J_l L'' (``exact_rope_reaction``, ERRATA).
+  and the simulator) or R = P - J_l L'' (``exact_rope_reaction``, docs/PAPER_NOTES.md).
 """
 
 from __future__ import annotations

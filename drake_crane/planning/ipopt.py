@@ -19,7 +19,7 @@ IPOPT_OPTIONS: dict[str, object] = {
     # (119 iterations; 56 with 5); all stages of the six benchmark cases: 1,302 -> 1,219 iterations.
     "limited_memory_max_skipping": 5,
     "linear_solver": "spral",  # the only one bundled
-    "spral_scaling": "none",  # SPRAL's default scaling dominated run time (DRAKE_NOTES)
+    "spral_scaling": "none",  # SPRAL's default scaling dominates the run time (docs/PAPER_NOTES.md)
     # Small supernodes: factorization 2x faster than the default 32 (128: 10x slower).
     "spral_nemin": 4,
     # The guess is feasible and strictly interior: the adaptive mu strategy pushed it away

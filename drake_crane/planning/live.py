@@ -5,8 +5,8 @@ With Drake's ``IpoptSolver`` the numbers are IPOPT's own iteration lines, read f
 output file as it grows (IPOPT flushes the file after each iteration); the read is
 triggered by a visualization callback on the program, which Drake calls on every objective
 evaluation and which only reads: it changes neither the problem nor the iterates.
-:meth:`LiveProgress.report` takes the same numbers from any other source (issue 24's
-cyipopt probe feeds it from IPOPT's intermediate callback).
+:meth:`LiveProgress.report` takes the same numbers from any other source (the
+cyipopt probe in examples/benchmarks feeds it from IPOPT's intermediate callback).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ r_p^(i) = y^(i) / c^i, the knot spacing is h = c h0 and the cost is
 
     T + lambda int |snap|^2 dt = c T0 + lambda h0 sum_k |w_k|^2 / c^7 .
 
-Following DRAKE_NOTES, c is duplicated per interval (c_k = c_{k+1} as linear equalities) so
+As docs/PAPER_NOTES.md (Drake facts) says, c is duplicated per interval (c_k = c_{k+1} as linear equalities) so
 that no single variable is a dense Jacobian column. Variables are scaled by derivative
 order (scales from the guess) and c ~ 1.
 

@@ -7,7 +7,7 @@ the files), ``animation`` (the replay), ``html_export`` (the offline file), ``li
 The ``view`` command is :mod:`drake_crane.commands.view`.
 Everything public is re-exported here.
 
-Everything is drawn in the paper's coordinates (ERRATA): X along the rails, trolley plane
+Everything is drawn in the paper's coordinates (docs/PAPER_NOTES.md): X along the rails, trolley plane
 z = 0, payload below (z < 0). Units are metres and seconds.
 
 Scene tree (each folder can be toggled in the Meshcat control panel)

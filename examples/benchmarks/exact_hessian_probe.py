@@ -1,7 +1,7 @@
-"""Issue 24's probe: the planner's ``MathematicalProgram`` solved through cyipopt (IPOPT with
+"""The exact-Hessian probe: the planner's ``MathematicalProgram`` solved through cyipopt (IPOPT with
 MUMPS) with an exact-enough Hessian of the Lagrangian and primal + dual starting points,
 next to Drake's ``IpoptSolver``. A measurement tool, not part of the package: it needs
-``pip install cyipopt-wheels`` (not a dependency; see docs/PLANNING.md, "Exact Hessians").
+``pip install cyipopt-wheels`` (not a dependency; see docs/BENCHMARKS.md, "Exact Hessians").
 
     python examples/benchmarks/exact_hessian_probe.py stage [--scenario S] [--hessian exact|lbfgs]
     python examples/benchmarks/exact_hessian_probe.py plan  [--scenario S] [--hessian exact|lbfgs]

@@ -1,4 +1,4 @@
-"""Range plans against the nominal plan, side by side in one run (issue 25).
+"""Range plans against the nominal plan, side by side in one run.
 
     python examples/benchmarks/range_benchmark.py [--scenarios hoist_over three_obstacles]
         [--repeat 1] [--json results.json]

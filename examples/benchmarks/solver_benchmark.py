@@ -1,12 +1,12 @@
 """Drake's ``IpoptSolver`` (SPRAL) against IPOPT with MUMPS (``--solver ipopt-mumps``), one
-interleaved run (issue 24).
+interleaved run.
 
     python examples/benchmarks/solver_benchmark.py [--baseline TREE] [--groups nominal robust range]
         [--json results.json]
 
 Every case is planned in a fresh process per side, one side after the other before the
 next case, so that both see the same machine: ``--baseline TREE`` (another checkout of
-drake-crane, e.g. main before issue 24, planning with its own default solver) or, without
+drake-crane, e.g. a version that solved with Drake's IpoptSolver by default) or, without
 it, this tree with ``--solver ipopt``; then this tree with ``--solver ipopt-mumps``. Groups:
 ``nominal`` (2 scenarios x CM/SM/NFM), ``robust`` (CM, ``--friction-uncertainty 0.3``),
 ``range`` (CM, ``--payload-mass 0.35:0.65`` and ``0.4:0.6`` with friction band 0.2), all from
