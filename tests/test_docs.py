@@ -115,11 +115,11 @@ def test_the_formats_state_the_angle_convention():
 
 # -- the HTML documentation and its API reference -------------------------------------------
 
-def _sphinx_build(out: Path, *, conf: Path = REPO / "docs") -> subprocess.CompletedProcess:
+def _sphinx_build(out: Path, *, source: Path = REPO, conf: Path = REPO / "docs") -> subprocess.CompletedProcess:
     """The README's docs build command, into ``out``, with warnings as errors."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
     return subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-                           "-d", str(out / "doctrees"), "-c", str(conf), str(REPO), str(out / "html")],
+                           "-d", str(out / "doctrees"), "-c", str(conf), str(source), str(out / "html")],
                           cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -138,21 +138,20 @@ def test_the_html_documentation_builds_without_warnings(tmp_path):
 
 
 def test_the_build_fails_on_a_broken_reference(tmp_path):
-    """The build test can fail: the same configuration with one reference to a function that
-    does not exist, in a copy of docs/api.rst, stops the build."""
-    conf = tmp_path / "conf"
-    conf.mkdir()
-    text = (REPO / "docs" / "conf.py").read_text()
-    (conf / "conf.py").write_text(text.replace('root_doc = "docs/contents"', 'root_doc = "broken"')
-                                  .replace('include_patterns = [', 'include_patterns = ["broken.rst", '))
-    (REPO / "broken.rst").write_text("Broken\n======\n\nSee :func:`drake_crane.plan_a_trajectory` "
-                                     "and `a page <docs/NO_SUCH_PAGE.md>`_.\n")
-    try:
-        proc = _sphinx_build(tmp_path / "out", conf=conf)
-    finally:
-        (REPO / "broken.rst").unlink()
+    """The build test can fail: with the same configuration, a page naming a function that does
+    not exist and a page linking to a missing one stop the build, each with its own message."""
+    source = tmp_path / "src"
+    source.mkdir()
+    conf = (REPO / "docs" / "conf.py").read_text()
+    conf = re.sub(r'root_doc = "[^"]*"', 'root_doc = "broken"', conf)
+    conf = re.sub(r"include_patterns = \[[^\]]*\]", 'include_patterns = ["broken.rst", "page.md"]', conf)
+    (source / "conf.py").write_text(conf)
+    (source / "broken.rst").write_text("Broken\n======\n\nSee :func:`drake_crane.plan_a_trajectory`.\n\n"
+                                       ".. toctree::\n\n   page\n")
+    (source / "page.md").write_text("# A page\n\nSee [the formats](NO_SUCH_PAGE.md#scenario).\n")
+    proc = _sphinx_build(tmp_path / "out", source=source, conf=source)
     assert proc.returncode != 0
-    assert "plan_a_trajectory" in proc.stderr, proc.stderr[-3000:]
+    assert "drake_crane.plan_a_trajectory" in proc.stderr and "NO_SUCH_PAGE" in proc.stderr, proc.stderr[-3000:]
 
 
 def _public_objects():
