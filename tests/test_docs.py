@@ -257,3 +257,22 @@ def test_no_history_in_the_help():
     """Every ``drake-crane ... --help`` text, as argparse formats it."""
     found = [f"{p.prog}: {m.group(0)!r}" for p in _parsers(cli._parser()) for m in HISTORY.finditer(p.format_help())]
     assert not found, found
+
+
+#: ``docs/PLANNING.md, "Long plans"``: a page and the start of one of its headings
+CITATION = re.compile(r'(?:docs/)?([A-Z_]+)\.md[,:]?\s+"([^"]+?)"')
+
+
+def test_every_cited_section_exists():
+    """A docstring, comment, test or page that cites a section of a page by name (as
+    ``docs/PLANNING.md, "Long plans"``) names the start of one of that page's headings."""
+    headings = {p.stem: [" ".join(h.split()) for h in re.findall(r"^#+\s+(.*)$", FENCE.sub("", p.read_text()), re.M)]
+                for p in (REPO / "docs").glob("*.md")}
+    sources = [*REPO.glob("drake_crane/**/*.py"), *REPO.glob("tests/*.py"), *REPO.glob("examples/**/*.py"), *DOCS]
+    stale = []
+    for path in sources:
+        text = re.sub(r"\s*\n\s*(?:#\s*)?", " ", path.read_text())  # citations wrap across comment lines
+        for page, section in CITATION.findall(text):
+            if page in headings and not any(h.lower().startswith(section.lower()) for h in headings[page]):
+                stale.append(f"{path.relative_to(REPO)}: {page}.md \"{section}\"")
+    assert not stale, "citations of sections that do not exist:\n" + "\n".join(stale)

@@ -138,7 +138,7 @@ def test_hoist_over_plan_keeps_the_payload_in_its_plane(planned, p):
     (P = 0.3). Both fine stages are Newton solves (the exact Hessian, convexified on the band
     plan), converged. Measured on the dense grid: 0.008 mm and 8e-7 mm for the nominal plan on two
     machines, 1e-4 mm for the band plan. The band plan's earlier L-BFGS fine stage left 0.25 mm
-    and 1.31 mm on those machines (docs/PLANNING.md, "The quasi-Newton fine stages' tail")."""
+    and 1.31 mm on those machines (docs/BENCHMARKS.md, "The quasi-Newton fine stages' tail")."""
     scenario = load_scenario("hoist_over")
     assert scenario.start[1] == scenario.goal[1]
     plan = planned("hoist_over", "CM", p)

@@ -228,12 +228,9 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     # r = min(range, r_rrt (log n / n)^(1/3)). On the shared scenarios' workspace (0.165 m^3)
     # r_rrt's term stays above the 5 cm range up to about 10,000 nodes, and far fewer than k
     # nodes lie within 5 cm (about 13 at 4000 uniformly spread ones), so both consider the same
-    # neighbours: the same tree and path. 288 of 288 paths were identical to the bit (both
-    # shared scenarios and the ten tight layouts of tests/layouts.py, seeds 0-5, with and
-    # without the rope, margin + 20 and + 4 mm), found with a radius query instead of a
-    # 530-nearest one and 530 cost evaluations: 68.6 -> 9.2 s for those 288 searches,
-    # hoist_over seed 0 0.34 -> 0.04 s (docs/PLANNING.md, "MUMPS's working space and RRT*'s
-    # neighbourhoods").
+    # neighbours: the same tree and path (288 of 288 searches on both built-in scenarios and
+    # the layouts of tests/layouts.py), at about a seventh of the cost (docs/PLANNING.md,
+    # "The guess stage"; measured in docs/BENCHMARKS.md).
     if hasattr(planner, "setKNearest"):
         planner.setKNearest(k_nearest)
     if hasattr(planner, "setGoalBias"):

@@ -14,9 +14,8 @@ IPOPT_OPTIONS: dict[str, object] = {
     # converge as 6 or 12 here (44-49 iterations) and cheapest per iteration. (Stages that
     # start from a previous solution use one pair: stages.WARM_START_OPTIONS.)
     "limited_memory_max_history": 3,
-    # IPOPT resets the L-BFGS memory after this many consecutive skipped updates (default 2).
-    # On hoist_over SM the first coarse stage crawled for ~80 iterations with resets
-    # (119 iterations; 56 with 5); all stages of the six benchmark cases: 1,302 -> 1,219 iterations.
+    # IPOPT resets the L-BFGS memory after this many consecutive skipped updates (default 2):
+    # with 2, hoist_over SM's first coarse stage crawled with resets (119 iterations; 56 with 5).
     "limited_memory_max_skipping": 5,
     "linear_solver": "spral",  # the only one bundled
     "spral_scaling": "none",  # SPRAL's default scaling dominates the run time (docs/PAPER_NOTES.md)
@@ -60,19 +59,14 @@ MUMPS_OPTIONS: dict[str, object] = {
     # The fill-reducing ordering: approximate minimum fill (AMF, ICNTL(7) = 2) instead of
     # MUMPS's automatic choice, which takes METIS here (the same times as 5). Our KKT matrix
     # is block-banded (one interval's 16 variables and its rows, chained by the dynamics);
-    # at the same iterates AMF's factorizations and back-solves take 1.5-1.75x less time:
-    # search direction of 30 L-BFGS iterations on 342 intervals 6.4 -> 3.7 s, of 15 exact
-    # ones 3.3 -> 2.0 s, of 30 on a 271-interval mass range 6.9 -> 4.6 s (AMD, 0: in
-    # between; no difference on 71 intervals). Whole plans, same iterations and T:
-    # hoist_over CM 6.2 -> 5.0 s CPU, three_obstacles CM 17.8 -> 13.4 s (docs/PLANNING.md).
+    # at the same iterates AMF's factorizations and back-solves take 1.5-1.75x less time
+    # (docs/BENCHMARKS.md, "IPOPT with MUMPS").
     "mumps_pivot_order": 2,
     # MUMPS's working space: its own estimate plus 50 % (IPOPT's default, 1000 %, allocates
     # 11x the estimate at every factorization; glibc serves such a block by mmap, so each
     # factorization page-faults fresh memory). Same factorizations, so the same iterations
-    # and T; hoist_over CM 44,700 -> 1,800 minor page faults per plan, three_obstacles
-    # 0.35-0.65 kg 908,000 -> 4,600 and 23.8 -> 18.9 s CPU (docs/PLANNING.md, "MUMPS's
-    # working space and RRT*'s neighbourhoods"). Should the estimate not do, IPOPT doubles
-    # it and factorizes again.
+    # and T, with a few percent of the page faults (docs/BENCHMARKS.md, "MUMPS's working
+    # space"). Should the estimate not do, IPOPT doubles it and factorizes again.
     "mumps_mem_percent": 50,
     "sb": "yes",  # no IPOPT banner on standard output (Drake's wrapper prints none either)
 }

@@ -4,8 +4,8 @@ team), called with :mod:`ctypes`, so nothing is compiled here.
 
 Unlike Drake's ``IpoptSolver`` (SPRAL only, x-only starting point) this path takes primal
 *and* dual starting points and a choice of linear solver; the planner uses it through
-``TrajectoryProblem.solve(solver="ipopt-mumps")`` (see docs/PLANNING.md, "IPOPT with
-MUMPS"). Only casadi's files are used, never its Python API: ``import casadi`` is not
+``TrajectoryProblem.solve(solver="ipopt-mumps")`` (see docs/PLANNING.md,
+"Solving"). Only casadi's files are used, never its Python API: ``import casadi`` is not
 needed.
 
 Shapes: n variables, m constraint rows, Jacobian in triplets (0-based). Infinite bounds

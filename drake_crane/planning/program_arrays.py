@@ -10,8 +10,8 @@ bindings call, instead of 2N Python callbacks. The first evaluation is checked a
 Drake's own evaluation of every binding (:meth:`ProgramArrays.check`).
 
 With ``convex_hessian`` the Hessian blocks are made positive semi-definite one interval at a
-time (:func:`psd_part`; band and range plans' fine stages, see docs/PLANNING.md, "A convex
-model of the Hessian on band and range plans").
+time (:func:`psd_part`; band and range plans' fine stages, see docs/PLANNING.md, "Solving":
+why convexified on band and range plans).
 
 Variable order: the program's (interleaved per interval ``[y_k, w_k, c_k]``, then y_N).
 Constraint rows: the linear equalities, then the kept path rows, interval-major (the
