@@ -47,7 +47,6 @@ napoleon_use_rtype = False
 autodoc_typehints = "description"
 autodoc_typehints_description_target = "documented_params"
 autodoc_member_order = "bysource"
-autodoc_preserve_defaults = True
 
 # Every reference must resolve. Our own names are checked; names of other packages (numpy,
 # Drake, the standard library's typing aliases) are not looked up: the build runs offline,

@@ -133,7 +133,7 @@ def test_the_html_documentation_builds_without_warnings(tmp_path):
                  "docs/howto/plan-a-cell.html", "README.html", "CHANGELOG.html"):
         assert (html / page).is_file(), page
     api = (html / "docs" / "api.html").read_text()
-    assert 'id="drake_crane.planning.plan_trajectory"' in api and "Raises" in api
+    assert 'id="drake_crane.planning.planner.plan_trajectory"' in api and "Raises" in api
     assert "--friction-uncertainty" in (html / "docs" / "cli.html").read_text()
 
 

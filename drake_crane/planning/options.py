@@ -73,7 +73,7 @@ class StageTuning:
     exact_hessian: bool = True
 
     def validate(self) -> "StageTuning":
-        """Itself, if every value is in range; else :class:`OptionError` naming the field."""
+        """Itself, if every value is in range; else :class:`~drake_crane.errors.OptionError` naming the field."""
         _positive_int(self.cold_max_iter, "tuning.cold_max_iter")
         _positive_int(self.range_cold_max_iter, "tuning.range_cold_max_iter")
         _positives(self.range_cold_targets, "tuning.range_cold_targets", 4)
@@ -90,39 +90,52 @@ class StageTuning:
 class PlannerOptions:
     """Everything :func:`~.planner.plan_trajectory` plans with besides the scenario and the model.
 
-    Units: ``force_headroom`` [N], ``v_eps`` [m/s], ``payload_mass`` [kg]; the others are counts,
-    fractions or IPOPT's own options.
+    Attributes:
+        solver: ``"ipopt-mumps"`` (IPOPT's C interface with MUMPS and dual warm starts; without
+            its library the planner says so and uses ``"ipopt"``), ``"ipopt"`` (Drake's
+            ``IpoptSolver`` with SPRAL) or ``"snopt"``; the plan records which ran.
+        ipopt_options: IPOPT options on top of the planner's, for every stage (for example
+            ``{"max_iter": 200}``).
+        coarse_options: IPOPT options for the warm coarse stages only, on top of the above.
+        v_eps: Smoothing velocity of the friction model's sign, ``tanh(v / v_eps)`` [m/s].
+        mesh_ratio: The cold stage's mesh covers this multiple of the guess's duration (None:
+            the tuning's nominal or payload-mass-range value).
+        coarse_levels: The coarse levels' knot spacings as multiples of dt (None: the tuning's).
+        remesh_tolerance: The fine solve is re-meshed while its knot spacing is more than this
+            fraction from dt ...
+        max_remesh: ... at most this many times.
+        scales: Scales of the decision variables by derivative order: position [m], velocity
+            [m/s], acceleration [m/s^2], jerk [m/s^3], snap [m/s^4].
+        screen: Keep only the near-active path rows in the fine solve.
+        coarse_screen: The same in the warm coarse stages.
+        max_intervals: A plan longer than ``max_intervals`` x dt is planned, and re-checked, on
+            knots T / ``max_intervals`` apart (a *long* plan).
+        force_headroom: Every actuator-force limit tightened by this much [N], leaving control
+            authority to the feedback; below half of the narrowest force range.
+        friction_uncertainty: Robust to any dry friction within +-P of the model's, pointwise,
+            per axis and direction (0 <= P < 1.5; 0: nominal).
+        payload_mass: Plan for every payload mass in ``[lo, hi]`` [kg], which must contain the
+            scenario's ``mass_payload`` (None: that mass only).
+        tuning: How the stages are run (:class:`StageTuning`).
+
+    Every value is checked on construction (:meth:`validate`); docs/PLANNING.md explains what
+    each does.
     """
 
-    # "ipopt-mumps" (IPOPT's C interface with MUMPS and dual warm starts), "ipopt" (Drake's
-    # IpoptSolver, SPRAL) or "snopt"; the plan records which ran.
     solver: str = DEFAULT_SOLVER
-    # IPOPT options on top of the planner's, for every stage (e.g. {"max_iter": 200}).
     ipopt_options: dict[str, IpoptValue] = field(default_factory=dict)
-    # IPOPT options for the warm coarse stages only, on top of the above.
     coarse_options: dict[str, IpoptValue] = field(default_factory=dict)
-    # Smoothing velocity of the friction model's sign [m/s].
     v_eps: float = DEFAULT_V_EPS
-    # The cold stage's mesh covers mesh_ratio x the guess's duration; the coarse levels are
-    # multiples of dt (None: the tuning's nominal or payload-mass-range values).
     mesh_ratio: typing.Optional[float] = None
     coarse_levels: typing.Optional[list[int]] = None
-    # The fine solve is re-meshed while its knot spacing is more than this fraction from dt,
-    # at most max_remesh times.
     remesh_tolerance: float = 0.08
     max_remesh: int = 3
-    # Scales of the decision variables by derivative order (position ... snap).
     scales: list[float] = field(default_factory=lambda: DEFAULT_SCALES.tolist())
-    # Only the near-active path rows in the fine solve (screen) and the warm coarse stages.
     screen: bool = True
     coarse_screen: bool = True
-    # A plan longer than max_intervals x dt is planned on knots T / max_intervals apart.
     max_intervals: int = MAX_INTERVALS
-    # Every actuator-force limit tightened by this much [N], leaving authority to the feedback.
     force_headroom: float = 0.0
-    # Robust to dry friction within +-P of the model's (0 <= P < 1.5).
     friction_uncertainty: float = 0.0
-    # Plan for every payload mass in [lo, hi] kg (None: the scenario's mass_payload only).
     payload_mass: typing.Optional[list[float]] = None
     tuning: StageTuning = field(default_factory=StageTuning)
 
@@ -131,7 +144,7 @@ class PlannerOptions:
 
     def validate(self) -> "PlannerOptions":
         """Itself, if every value is in range (values normalized: lists of floats, ...); else
-        :class:`OptionError` naming the field. The checks that need the scenario are in
+        :class:`~drake_crane.errors.OptionError` naming the field. The checks that need the scenario are in
         :meth:`check_for`."""
         if self.solver not in SOLVERS:
             raise OptionError("solver", f"must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
@@ -171,7 +184,7 @@ class PlannerOptions:
     def check_for(self, scenario: Scenario) -> "PlannerOptions":
         """Itself, checked against ``scenario``: the force headroom leaves force to plan with
         and the payload-mass range contains the scenario's mass_payload; else
-        :class:`OptionError`."""
+        :class:`~drake_crane.errors.OptionError`."""
         headroom = self.force_headroom
         lim = scenario.limits
         narrowest = min(hi - lo for lo, hi in (lim.force_x, lim.force_y, lim.force_hoist))

@@ -71,7 +71,22 @@ def _solver_available(solver: str, say) -> str:
 
 @dataclass
 class PlanResult:
-    """Everything a caller needs: the plan, its verdict and how it was obtained."""
+    """Everything a caller needs: the plan, its verdict and how it was obtained.
+
+    Attributes:
+        plan: The plan (also written by ``drake-crane plan``); ``plan.success`` equals
+            ``success``.
+        success: True only if the solver converged and the dense re-check passed.
+        converged: The last solve converged (the re-check may still have failed).
+        status: The last solve's status, in Drake's words (``Solve succeeded``, ...).
+        recheck: The dense re-check's rows and verdict.
+        iterations: Solver iterations over all stages.
+        solve_time: Wall time of the solver calls [s].
+        total_time: Wall time including the guess, the set-up and the re-check [s].
+        guess: The initial guess the solves started from.
+        solves: One record per stage (knots, T [s], iterations, status, Hessian, scales).
+        logs: The solver's output of each solve.
+    """
 
     plan: files.Plan
     success: bool
@@ -87,13 +102,16 @@ class PlanResult:
 
     @property
     def T(self) -> float:
+        """The plan's duration [s]."""
         return self.plan.duration
 
     @property
     def knots(self) -> int:
+        """The plan's number of knots."""
         return len(self.plan.t)
 
     def summary(self) -> str:
+        """Three lines: T, knots, iterations and times; the re-check's summary; the verdict."""
         lines = [f"model {self.plan.model}: T = {self.T:.4f} s, knots {self.knots}, "
                  f"iterations {self.iterations}, solve time {self.solve_time:.2f} s "
                  f"(total {self.total_time:.2f} s), solver status: {self.status}",
@@ -131,48 +149,45 @@ def path_spec(options: PlannerOptions, scenario: Scenario, spec: PathSpec | None
 def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
                     options: PlannerOptions | None = None, *, seed: int = 0, progress=print,
                     guess: Guess | None = None, spec: PathSpec | None = None, **overrides) -> PlanResult:
-    """Plan a time-optimal rest-to-rest trajectory for ``scenario`` with friction ``model``.
+    """Plan a time-optimal, collision-free rest-to-rest trajectory (``drake-crane plan``).
 
-    ``options`` (default :class:`~.options.PlannerOptions`) says how; keyword ``overrides`` of
-    its fields are a shorthand: ``plan_trajectory(s, "CM", friction_uncertainty=0.3)`` plans
-    with ``PlannerOptions(friction_uncertainty=0.3)``; an unknown keyword is a ``TypeError``. ``seed`` seeds the RRT* guess; ``guess`` replaces it;
-    ``spec`` (default :class:`~.evaluator.PathSpec`) is the path constraints' form.
+    Minimizes ``T + lambda * integral(|snap|^2 dt)`` over the payload's flat trajectory from the
+    scenario's start to its goal, within the travel, rope and actuator-force limits and clear of
+    every obstacle by the safety margin, through the guess stage, the coarse-to-fine solves and
+    the dense re-check (docs/PLANNING.md).
 
-    ``force_headroom`` [N] tightens every actuator-force limit by that much (on top of the
-    spec's between-sample back-off), leaving control authority to the feedback: the
-    time-optimal plan otherwise rides the limits and the PI saturates as soon as the real
-    friction is higher than planned (see docs/PLANNING.md, "Force headroom").
+    Args:
+        scenario: The crane, its limits, the start, goal and obstacles.
+        model: The friction model to plan with: ``"CM"`` (complete), ``"SM"`` (simplified) or
+            ``"NFM"`` (no dry friction).
+        options: How to plan (default: ``PlannerOptions()``): solver, force headroom [N],
+            friction band, payload-mass range [kg], ... (:class:`~.options.PlannerOptions`).
+        seed: Seed of the RRT* initial guess.
+        progress: Called with one-line status messages, and about once a second with IPOPT's
+            iteration, objective and constraint violation while a stage solves (None: silent).
+        guess: An initial guess to start from instead of the guess stage's.
+        spec: The path constraints' form (default: ``PathSpec()``: the whole rope segment
+            against every box).
+        **overrides: Fields of ``options`` to replace, as a shorthand:
+            ``plan_trajectory(s, "CM", friction_uncertainty=0.3)`` plans with
+            ``PlannerOptions(friction_uncertainty=0.3)``.
 
-    ``friction_uncertainty`` P (0 <= P < 1.5) makes the plan robust to dry friction that
-    differs from ``model``'s by up to P of it, pointwise: every force-limit row holds for the
-    worst case of the band |C~(q) - C(q)| <= P C(q) (per axis, direction and sample; both
-    directions near zero velocity), and the dense re-check verifies the same band (see
-    docs/PLANNING.md, "Robust plans"). A P the crane's force limits cannot carry raises
-    :class:`~drake_crane.errors.PlanningFailed` before any solve.
+    Returns:
+        The plan with its verdict: ``success`` is true only if the solver converged and the
+        dense re-check passed; ``T`` [s], ``recheck`` (the worst rows), ``solves`` (each
+        stage), ``iterations``, ``solve_time`` and ``total_time`` [s]. A solve that did not
+        converge or failed the re-check is returned with ``success`` false, not raised.
 
-    ``payload_mass`` (lo, hi) [kg] makes the plan hold for every payload mass in that range
-    (it must contain the scenario's ``crane.mass_payload``, the nominal mass its stored
-    feedforward is for): every force row, the rope tension and the break-away pre-check at
-    both ends (forces are affine in m_p along a fixed flat path, :mod:`.mass_range`), together
-    with the friction band when both are given; the re-check verifies both ends.
-
-    ``max_intervals`` bounds the knot intervals of the plan: one longer than ``max_intervals``
-    x ``planner.dt`` (a slow range plan) is planned, and re-checked, on knots ``T /
-    max_intervals`` apart (:func:`~.mesh.knot_spacing`); such a *long* plan skips the warm
-    coarse levels less than ``tuning.level_over_fine`` x coarser (see docs/PLANNING.md, "Long plans").
-
-    ``solver``: ``"ipopt-mumps"`` (the default: IPOPT's C interface with MUMPS and dual warm
-    starts, :mod:`.ipopt_c`; without its library the planner says so and uses ``"ipopt"``),
-    ``"ipopt"`` (Drake's ``IpoptSolver``, SPRAL) or ``"snopt"``; the plan records which ran.
-
-    ``progress`` receives one-line status messages (``None`` for silence). Raises
-    :class:`~drake_crane.errors.OptionError` (a ``ValueError``) for an option out of range,
-    :class:`~drake_crane.planning.initial_guess.GuessFailed` when a payload path exists but the
-    guess stage found no guess, and :class:`~drake_crane.errors.PlanningFailed` when no
-    hanging-rope payload path exists at the margin (:mod:`.reachability`) or the limits are
-    infeasible at the start or goal or for the friction band
-    (:func:`~drake_crane.planning.precheck.check_feasibility`);
-    a failed optimization or re-check is reported through ``PlanResult.success``.
+    Raises:
+        TypeError: ``options`` is not a ``PlannerOptions``, or an override names no field.
+        OptionError: (a :class:`~drake_crane.errors.UserInputError`) an option out of range,
+            for example a force headroom beyond half the narrowest force range or a payload-mass
+            range without the scenario's ``mass_payload``.
+        PlanningFailed: Before any solve: no collision-free hanging-rope payload path exists at
+            the safety margin (naming what closes the way), or the limits cannot hold the
+            payload at the start or the goal, or a friction band or payload-mass range leaves no
+            force to break away (naming the axis, the position and the forces).
+        GuessFailed: A payload path exists but the guess stage found no usable guess.
     """
     if options is not None and not isinstance(options, PlannerOptions):
         raise TypeError(f"options must be a PlannerOptions, got {type(options).__name__} "

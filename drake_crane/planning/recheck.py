@@ -47,7 +47,9 @@ from .mesh import MAX_INTERVALS, knot_spacing
 
 @dataclass
 class CheckResult:
-    """The worst sample of one constraint."""
+    """The worst sample of one constraint: its ``value`` against its ``bound`` (in ``unit``),
+    ``violation`` beyond the bound (<= 0: satisfied with that much slack) against the
+    ``tolerance``, at ``time`` [s] in knot ``interval``; ``ok`` when within the tolerance."""
 
     name: str
     ok: bool
@@ -83,6 +85,18 @@ class CheckResult:
 
 @dataclass
 class RecheckReport:
+    """The dense re-check of a plan, independent of the optimizer (docs/PLANNING.md).
+
+    Attributes:
+        passed: Every row holds within its tolerance.
+        checks: One result per row kind (forces, travel, rope, clearance, band and range rows,
+            knot spacing): the worst value against its bound, where and when.
+        samples: Samples per knot interval.
+        model: The friction model checked with.
+        friction_uncertainty: The band P of the ``band_force_*`` rows (0: none).
+        payload_mass: The ``(lo, hi)`` range [kg] of the ``range_force_*`` rows (None: none).
+    """
+
     passed: bool
     checks: list[CheckResult] = field(default_factory=list)
     samples: int = 0
@@ -91,6 +105,7 @@ class RecheckReport:
     payload_mass: tuple[float, float] | None = None  # [kg] range of the range rows (None: none)
 
     def worst(self, name: str) -> CheckResult:
+        """The result of the row kind ``name`` (``"force_x"``, ``"clearance"``, ...)."""
         return next(c for c in self.checks if c.name == name)
 
     @property

@@ -44,13 +44,13 @@ WARM_START_OPTIONS: dict[str, object] = {
 }
 
 # The fine stages of a nominal plan when dual-started (StageTuning.exact_hessian): Newton's
-# method on the exact Hessian with the adaptive barrier update (docs/PLANNING.md, "The exact
-# Hessian on the fine stages").
+# method on the exact Hessian with the adaptive barrier update (docs/PLANNING.md,
+# "Solving").
 EXACT_HESSIAN_OPTIONS: dict[str, object] = {"hessian_approximation": "exact", "mu_strategy": "adaptive"}
 # Band and range plans: each interval's block of the exact Hessian cut to its positive
 # semi-definite part (program_arrays.psd_part), with LOQO's barrier rule: their Lagrangian is
 # far from convex where the band's or the second mass's force rows are active (docs/PLANNING.md,
-# "A convex model of the Hessian on band and range plans").
+# "Solving": why convexified on band and range plans).
 CONVEX_HESSIAN_OPTIONS: dict[str, object] = {**EXACT_HESSIAN_OPTIONS, "mu_oracle": "loqo"}
 # A warm stage from the previous stage's multipliers (StageTuning.dual_start, MUMPS path):
 # IPOPT takes the given duals and pushes the start only 1e-6 into the interior.

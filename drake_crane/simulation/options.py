@@ -33,45 +33,58 @@ SAMPLE_PERIOD = 0.01  # output sampling after the plan (and at most 1.25x this d
 
 @dataclass
 class SimulationOptions:
-    """How :func:`~.results.simulate_plan` runs a plan (see closed_loop.py for the integrator's
-    choices and docs/SIMULATION.md for the options)."""
+    """How :func:`~.results.simulate_plan` runs a plan (docs/SIMULATION.md explains each).
 
-    # Simulated time after the plan's end [s].
+    Attributes:
+        settle: Simulated time after the plan's end [s].
+        accuracy: The integrator's target accuracy (relative).
+        max_step: The integrator's largest step [s].
+        witness_isolation: Mode switches (stick, slip) are isolated to this [s].
+        sample_period: Period of the logged samples after the plan's end [s].
+        switch_forecast: Stop short of predicted mode switches (fewer integrator steps, the
+            same isolation).
+        realtime_rate: Pace the run to this multiple of real time (0: as fast as possible).
+        exact_rope_reaction: The exact rope reaction ``P - J_l L''`` in the plant and the
+            feedforward (docs/PAPER_NOTES.md; None: as the plan was made).
+        friction_variation: The simulated dry friction differs from the scenario's by up to this
+            fraction at every position (seeded smooth random profiles, 0..1.5) ...
+        seed: ... with this seed.
+        rest_hold: Hold each axis's integrator within this error band [m] after the plan's end
+            (None: the paper's PI).
+        payload_mass: The simulated crane carries this payload [kg] (None: the scenario's
+            ``mass_payload``) ...
+        feedforward: ... with the feedforward ``"lift"`` (recomputed for that mass, the default)
+            or ``"plan"`` (the plan's own: the operator does not know the load).
+        settle_tol: Settling in crane terms: the half-width [m] of the band around the goal
+            that the payload, and its swing, must stay in to the end of the run (metrics
+            ``settling``, the verdict).
+        gains_source: Where the gains came from, recorded in the simulation file (None: said
+            from the gains).
+
+    Every value is checked on construction (:meth:`validate`).
+    """
+
     settle: float = SETTLE
-    # The integrator: target accuracy (relative), largest step [s], mode-switch isolation [s].
     accuracy: float = ACCURACY
     max_step: float = MAX_STEP
     witness_isolation: float = WITNESS_ISOLATION
-    # Period of the logged samples after the plan's end [s].
     sample_period: float = SAMPLE_PERIOD
-    # Stop short of predicted mode switches (fewer integrator steps, same isolation).
     switch_forecast: bool = True
-    # Pace the run to this multiple of real time (0: as fast as possible).
     realtime_rate: float = 0.0
-    # The ERRATA's exact rope reaction in the plant and the feedforward (None: as the plan was made).
     exact_rope_reaction: typing.Optional[bool] = None
-    # The simulated dry friction differs from the scenario's by up to this fraction at every
-    # position (seeded smooth random profiles, 0..1.5), with this seed.
     friction_variation: float = 0.0
     seed: int = 0
-    # Hold each axis's integrator within this error band [m] after the plan's end (None: the
-    # paper's PI).
     rest_hold: typing.Optional[float] = None
-    # The simulated crane carries this payload [kg] (None: the scenario's mass_payload), with
-    # the feedforward "lift" (recomputed for it, the default) or "plan" (the plan's own).
     payload_mass: typing.Optional[float] = None
     feedforward: typing.Optional[str] = None
-    # Settling in crane terms: the half-width [m] of the band around the goal the payload (and
-    # its swing) must stay in to the end of the run (metrics "settling", the verdict).
     settle_tol: float = DEFAULT_SETTLE_TOL
-    # Where the gains came from, recorded in the simulation file (None: said from the gains).
     gains_source: typing.Optional[str] = None
 
     def __post_init__(self):
         self.validate()
 
     def validate(self) -> "SimulationOptions":
-        """Itself, if every value is in range; else :class:`OptionError` naming the field."""
+        """Itself, if every value is in range; else :class:`~drake_crane.errors.OptionError` naming the field."""
         p = _number(self.friction_variation)
         if not (math.isfinite(p) and 0.0 <= p <= MAX_VARIATION):
             raise OptionError("friction_variation", f"must be between 0 and {MAX_VARIATION} (a fraction of the "

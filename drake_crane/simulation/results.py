@@ -23,40 +23,36 @@ from .runner import run_closed_loop
 def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   options: SimulationOptions | None = None, *, friction: SimFrictionLaws | None = None,
                   meshcat=None, **overrides) -> Simulation:
-    """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
+    """Run a plan in closed loop on the scenario's crane (``drake-crane simulate``).
 
-    ``options`` (default :class:`~.options.SimulationOptions`) says how; keyword ``overrides``
-    of its fields are a shorthand: ``simulate_plan(s, plan, friction_variation=0.5, seed=11)``
-    runs with ``SimulationOptions(friction_variation=0.5, seed=11)``; an unknown keyword is a
-    ``TypeError``.
+    The crane with the complete position- and direction-dependent friction and true stick-slip,
+    PI control with anti-windup on x_t, y_t and L, and the plan's feedforward, as one Drake
+    diagram, until ``settle`` seconds after the plan's end (docs/SIMULATION.md).
 
-    ``friction_variation`` p (a fraction, 0..1.5) with ``seed``: the simulated dry friction
-    differs from the scenario's by up to p of it at every position (``uncertainty.py``);
-    ``friction`` replaces the simulator's friction laws altogether.
-    ``settle`` [s]: simulated time after the plan's end; ``accuracy`` (relative), ``max_step``
-    [s], ``witness_isolation`` [s] and ``sample_period`` [s] (of the logged samples) set the
-    integrator.
+    Args:
+        scenario: The crane to simulate (its friction is the truth the plan is judged by).
+        plan: The plan to run.
+        gains: The PI gains (None: derived from the crane by a pole-placement rule;
+            ``extras["gains"]`` and ``extras["gains_source"]`` record which).
+        options: How to simulate (default: ``SimulationOptions()``): friction variation and
+            seed, settling time [s], the integrator, ``rest_hold`` [m], another payload mass
+            [kg] and what the feedforward knows of it (:class:`~.options.SimulationOptions`).
+        friction: Friction laws that replace the simulator's altogether.
+        meshcat: Watch the run live in this Meshcat (paced by ``options.realtime_rate``).
+        **overrides: Fields of ``options`` to replace, as a shorthand:
+            ``simulate_plan(s, plan, friction_variation=0.5, seed=11)``.
 
-    ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
-    pole-placement rule). ``extras["gains"]`` holds the gains used, ``extras["gains_source"]``
-    where they came from (``gains_source``, else "default rule ..." or "given by the caller").
-    ``rest_hold`` [m]: hold each axis's integrator within this error band after the plan's
-    end (:class:`controller.RestHold`, an option; None = the paper's PI).
+    Returns:
+        The simulation: samples ``t`` [s], ``states``, applied ``forces`` [N], ``payload``
+        positions [m], ``metrics`` (collisions, rest, tracking errors [m], saturation [s], ...)
+        and ``extras`` (reference, feedforward and feedback forces, friction, modes, stick-slip
+        events, settings, versions).
 
-    ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
-    ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
-    ``realtime_rate``: pace the run to this multiple of real time (0: as fast as possible).
+    Raises:
+        TypeError: ``options`` is not a ``SimulationOptions``, or an override names no field.
+        OptionError: (a :class:`~drake_crane.errors.UserInputError`) an option out of range.
 
-    ``payload_mass`` M [kg]: the simulated crane carries M instead of its ``mass_payload``;
-    ``feedforward`` then says what the feedforward knows: ``"lift"`` (default) recomputes it
-    for M from the plan's flat trajectory (:func:`feedforward.feedforward_for_mass`), ``"plan"``
-    feeds the plan's stored one (its nominal mass: the operator does not know the load). The
-    default gains follow the same knowledge (the hoist's mass M or the nominal). A mass
-    outside the plan's range is simulated with a ``UserWarning``
-    (:func:`feedforward.payload_mass_warning`).
-
-    Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
-    payload, friction, modes, stick-slip events, settings, versions).
+    A payload mass outside the plan's range is simulated with a ``UserWarning``.
     """
     if options is not None and not isinstance(options, SimulationOptions):
         raise TypeError(f"options must be a SimulationOptions, got {type(options).__name__}")
