@@ -14,6 +14,11 @@ able to break away again, so for x and y every position between the start and th
 needs (1 + P) C(q) in the direction of travel inside the force limit
 (:func:`check_band_feasibility`). The rows at the start and goal knots already use the
 band's worst case (the evaluator's ``dry_factors``).
+
+A plan from a measured crane state (:mod:`.start_state`) is checked first for a start from
+which no safe plan exists (:func:`check_start_state`): a rope that does not hang, limits
+already exceeded, an obstacle within the margin, or a speed the crane cannot stop from
+before the end of its travel.
 """
 
 from __future__ import annotations
@@ -21,9 +26,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PlanningFailed
+from ..flatness import state_to_flat
 from ..friction import DEFAULT_V_EPS, FrictionLaws
+from ..geometry import box_bounds, segment_box_distance
 from ..scenario import Scenario
 from .evaluator import PathEvaluator, PathSpec
+from .start_state import StartState
 
 MAX_FRICTION_UNCERTAINTY = 1.5  # the largest band P accepted (exclusive), as the simulator's sweep
 
@@ -134,3 +142,83 @@ def check_feasibility(scenario: Scenario, laws: FrictionLaws, spec: PathSpec,
     guess: the friction band on the way, then the fixed start and goal knots."""
     check_band_feasibility(scenario, laws, spec)
     check_boundary_feasibility(PathEvaluator(scenario, laws, v_eps, spec))
+
+
+# The stopping bound of :func:`start_state_violations` allows this many times the decelerating
+# force the momentum argument gives (it neglects the rope's swing and the viscous friction's
+# growth with a faster trolley): it only rejects states that are far out of reach.
+STOPPING_SLACK = 1.5
+
+
+def _stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray) -> list[str]:
+    """Trolley travel limits the crane cannot stop before, on a simple bound: along each
+    horizontal axis the centre of mass X of trolley (effective mass m) and payload moves as
+    (m + m_p) X'' = F - f, so with |F - f| <= F_max + C_max + D |v| it travels at least
+    V^2 / (2 a_max) before it can turn, and the trolley is within m_p L_max / (m + m_p) of it."""
+    crane, lim = scenario.crane, scenario.limits
+    payload = state_to_flat(state)
+    L_max = lim.rope_length[1]
+    out = []
+    for a, (name, mass, travel, force) in enumerate((("x", crane.mass_x, lim.trolley_x, lim.force_x),
+                                                     ("y", crane.mass_y, lim.trolley_y, lim.force_y))):
+        q, v = state[2 * a], state[2 * a + 1]
+        total = mass + crane.mass_payload
+        X = (mass * q + crane.mass_payload * payload[a, 0]) / total
+        V = (mass * v + crane.mass_payload * payload[a, 1]) / total
+        if V == 0.0:
+            continue
+        law = laws.axes[a]
+        grid = np.linspace(*travel, 201)
+        dry = float(max(np.max(law.dry_bounds(grid)[0]), np.max(law.dry_bounds(grid)[1])))
+        viscous = max(law.viscous_pos, law.viscous_neg) * max(abs(v), abs(payload[a, 1]))
+        a_max = STOPPING_SLACK * (max(abs(force[0]), abs(force[1])) + dry + viscous) / total
+        reach = X + np.sign(V) * (V * V / (2.0 * a_max) - crane.mass_payload * L_max / total)
+        end = travel[1] if V > 0 else travel[0]
+        if (reach - end) * np.sign(V) > 0:
+            out.append(f"moving at {v:+.3g} m/s (trolley {name}), the crane cannot stop before the end of its "
+                       f"travel limits.trolley_{name} = {list(travel)}: its centre of mass needs at least "
+                       f"{V * V / (2 * a_max):.3f} m to stop (deceleration at most {a_max:.2f} m/s^2 "
+                       f"from force_{name} = {list(force)} and the friction)")
+    return out
+
+
+def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray) -> list[str]:
+    """Why no safe plan exists from the crane ``state`` (10,) (empty: no certificate found):
+    the rope does not hang below the trolley, the trolley or the rope length is outside its
+    limits, the rope or payload is inside or within the safety margin of an obstacle, or the
+    crane is too fast to stop before the end of its travel (:func:`_stopping_violations`).
+
+    The forces at the first knot are no certificate: with the tension, its rate and the snap
+    free there, every force row can be met at t = 0 (the solver then finds out whether the
+    first interval can hold them)."""
+    state = np.asarray(state, float).reshape(-1)
+    try:
+        start = StartState.from_state(state, scenario.crane.gravity)
+    except ValueError as e:
+        return [str(e)]
+    lim = scenario.limits
+    out = []
+    tol = 1e-9
+    for name, value, (lo, hi), unit in (("trolley_x", state[0], lim.trolley_x, "m"),
+                                        ("trolley_y", state[2], lim.trolley_y, "m"),
+                                        ("rope_length", state[4], lim.rope_length, "m")):
+        if not lo - tol <= value <= hi + tol:
+            out.append(f"{name} = {value:.4f} {unit} is outside limits.{name} = {[lo, hi]}")
+    margin = scenario.planner.safety_margin
+    clearance_tol = 1e-3  # as the dense re-check's
+    trolley = np.array([state[0], state[2], 0.0])
+    for k, box in enumerate(scenario.obstacles):
+        dist, _ = segment_box_distance(trolley[None], start.position[None], *box_bounds(box))
+        if dist[0] < margin - clearance_tol:
+            where = "inside" if dist[0] <= 0.0 else "within the safety margin of"
+            out.append(f"the rope or payload is {where} obstacle {box.name or f'obstacles[{k}]'} "
+                       f"(clearance {dist[0] * 1000:.1f} mm, planner.safety_margin {margin * 1000:g} mm)")
+    return out + _stopping_violations(scenario, laws, state)
+
+
+def check_start_state(scenario: Scenario, laws: FrictionLaws, state: np.ndarray, source: str = "the start state") -> None:
+    """Raise :class:`PlanningFailed` if no safe plan exists from ``state`` (:func:`start_state_violations`)."""
+    problems = start_state_violations(scenario, laws, state)
+    if problems:
+        raise PlanningFailed(f"no safe plan from {source}, found before optimization (solver status: not "
+                             "started): " + "; ".join(problems))

@@ -26,7 +26,9 @@ by the compiled evaluator :mod:`.compiled`, which computes the rows of
 including both one-sided limits at each knot, with a conservative dry-friction sign (exact
 sign feasibility), trolley x/y, rope length, z_p'' + g >= q_min and rope/payload clearance
 at 2 sub-samples. Boundary conditions: rest at start and goal (all 12 flat states), zero snap
-in the last interval.
+in the last interval. From a given crane state (``initial_state``) the start knot's positions
+are bounds and its velocity, acceleration and jerk one binding of 7 rows over interval 0's
+locals (:mod:`.start_state`: the rope tension and its rate at t = 0 stay free).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from .ipopt import IPOPT_OPTIONS, MUMPS_OPTIONS, _constraint_violation, _NoItera
 from .live import IpoptLogTail, LiveProgress
 from .mesh import Mesh, SolveOutput, Trajectory, _normalize
 from .program_arrays import ProgramArrays
+from .start_state import N_START_ROWS, StartRows, StartState
 
 
 def _values(x: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -68,9 +71,10 @@ class TrajectoryProblem:
 
     def __init__(self, scenario: Scenario, laws: FrictionLaws, mesh: Mesh, *, v_eps: float,
                  scales: np.ndarray, spec: PathSpec | None = None,
-                 row_mask: np.ndarray | None = None):
+                 row_mask: np.ndarray | None = None, initial_state: StartState | None = None):
         """``row_mask`` (N, R) bool keeps only some path rows per interval (screening of rows
-        that are far from active; ``None`` keeps all)."""
+        that are far from active; ``None`` keeps all). ``initial_state``: start from that crane
+        state instead of rest at the scenario's start (:mod:`.start_state`)."""
         self.scenario = scenario
         self.mesh = mesh
         self.scales = np.asarray(scales, dtype=float)  # per derivative order 0..4
@@ -80,6 +84,12 @@ class TrajectoryProblem:
         self.row_mask = np.ones((mesh.N, R), bool) if row_mask is None else np.asarray(row_mask, bool)
         assert self.row_mask.shape == (mesh.N, R)
         self.stats = {"path_calls": 0, "path_time": 0.0}
+        # A state at rest is today's start (all 12 flat values fixed, the tension m_p g), at its
+        # own position; any other state fixes its 10 values and leaves the tension free.
+        self.start_position = np.asarray(scenario.start if initial_state is None else initial_state.position, float)
+        self.initial_state = None if initial_state is None or initial_state.at_rest else initial_state
+        self.start_rows: StartRows | None = None
+        self.start_binding = None
         self._build()
 
     # -- construction --------------------------------------------------------------------
@@ -138,12 +148,17 @@ class TrajectoryProblem:
                        shape=(rows, len(self.all_vars))).tocsr()
         A.sort_indices()
         prog.AddLinearEqualityConstraint(A, np.zeros(rows), self.all_vars)
-        # Boundary conditions: rest at start and goal, zero final snap.
+        # Boundary conditions: rest (or the given state) at the start, rest at the goal, zero
+        # final snap.
         start = np.zeros(12)
         goal = np.zeros(12)
-        start[[0, 4, 8]] = self.scenario.start
+        start[[0, 4, 8]] = self.start_position
         goal[[0, 4, 8]] = self.scenario.goal
-        prog.AddBoundingBoxConstraint(start / sy, start / sy, self.vy[0])
+        if self.initial_state is None:
+            prog.AddBoundingBoxConstraint(start / sy, start / sy, self.vy[0])
+        else:
+            p = self.start_position / sy[[0, 4, 8]]
+            prog.AddBoundingBoxConstraint(p, p, self.vy[0][[0, 4, 8]])
         prog.AddBoundingBoxConstraint(goal / sy, goal / sy, self.vy[N])
         prog.AddBoundingBoxConstraint(np.zeros(3), np.zeros(3), self.vw[N - 1])
         prog.AddBoundingBoxConstraint(0.2, 5.0, np.array(self.vc))
@@ -168,6 +183,12 @@ class TrajectoryProblem:
             b = prog.AddConstraint(self._binding(mask), ev.lower[mask], ev.upper[mask], np.array(own))
             b.evaluator().set_description(f"path[{k}]")
             self.path_bindings.append(b)
+        if self.initial_state is not None:
+            self.start_rows = StartRows(self.initial_state, self.col_scale)
+            own = list(self.vy[0]) + list(self.vw[0]) + [self.vc[0]]
+            zero = np.zeros(N_START_ROWS)
+            self.start_binding = prog.AddConstraint(self._start_binding(), zero, zero, np.array(own))
+            self.start_binding.evaluator().set_description("start_state")
 
     def _compute(self, v: np.ndarray, m: int, jacobian: bool):
         """Rows (m, R) and Jacobians (m, R, 16) w.r.t. the scaled locals of m intervals."""
@@ -184,6 +205,16 @@ class TrajectoryProblem:
             stats["path_calls"] += 1
             stats["path_time"] += time.perf_counter() - t0
             return out
+
+        return f
+
+    def _start_binding(self):
+        rows = self.start_rows
+
+        def f(x):
+            v, ad = _values(x)
+            values = rows.values(v)
+            return _output(values, rows.jacobian(v) if ad else None, np.ones(N_START_ROWS, bool))
 
         return f
 
@@ -216,7 +247,7 @@ class TrajectoryProblem:
 
     def solve(self, guess: Trajectory, *, solver: str = "ipopt", options: dict | None = None,
               progress=None, label: str = "solve", multipliers: tuple | None = None,
-              convex_hessian: bool = False) -> SolveOutput:
+              convex_hessian: bool = False, check_arrays: bool = True) -> SolveOutput:
         """Solve from ``guess`` (N + 1 knots). Returns the trajectory and solver status.
 
         ``solver``: ``"ipopt"`` (Drake's ``IpoptSolver``, SPRAL), ``"ipopt-mumps"`` (IPOPT's C
@@ -225,7 +256,9 @@ class TrajectoryProblem:
         returns its own in ``details["multipliers"]``; with ``convex_hessian`` its exact Hessian,
         if asked for, is made positive semi-definite per interval) or ``"snopt"``.
         ``progress`` (IPOPT only) receives a live line about once a second while the solve
-        runs (:mod:`.live`), named by ``label``."""
+        runs (:mod:`.live`), named by ``label``. ``check_arrays=False`` skips the MUMPS path's
+        check of its arrays against Drake's evaluation of the bindings (a replan's time budget;
+        the tests check them)."""
         x0 = self.decision_values(guess)
         opts = SolverOptions()
         own_log = None  # the IPOPT log file this call creates (and always removes)
@@ -257,7 +290,7 @@ class TrajectoryProblem:
         try:
             self.stats.update(path_calls=0, path_time=0.0)
             if mumps:
-                return self._solve_mumps(x0, merged, progress, label, multipliers, convex_hessian)
+                return self._solve_mumps(x0, merged, progress, label, multipliers, convex_hessian, check_arrays)
             if not slv.available() or not slv.enabled():
                 raise RuntimeError(f"solver {solver} is not available in this Drake build")
             t0 = time.perf_counter()
@@ -293,11 +326,17 @@ class TrajectoryProblem:
                                     "log": log_text})
 
     def _solve_mumps(self, x0: np.ndarray, options: dict, progress, label: str,
-                     multipliers: tuple | None, convex_hessian: bool = False) -> SolveOutput:
+                     multipliers: tuple | None, convex_hessian: bool = False,
+                     check_arrays: bool = True) -> SolveOutput:
         """One solve through IPOPT's C interface with MUMPS (:mod:`.ipopt_c`), on the arrays
-        read from this program (:mod:`.program_arrays`, checked against the bindings at x0)."""
+        read from this program (:mod:`.program_arrays`, checked against the bindings at x0
+        with ``check_arrays``); ``details["arrays_time"]`` is the CPU time of reading (and
+        checking) them [s]."""
+        c0 = time.process_time()
         arrays = ProgramArrays(self, convex_hessian=convex_hessian)
-        arrays.check(x0)
+        if check_arrays:
+            arrays.check(x0)
+        arrays_time = time.process_time() - c0
         live = None if progress is None else LiveProgress(progress, label)
         t0 = time.perf_counter()
         sol = ipopt_c.solve(arrays.nlp, x0, options, multipliers=multipliers,
@@ -310,5 +349,5 @@ class TrajectoryProblem:
                            details={"path_calls": 0, "path_time": 0.0, "n_vars": arrays.n,
                                     "solution_result": sol.solution_result,
                                     "constraint_violation": _constraint_violation(log_text),
-                                    "log": log_text,
+                                    "log": log_text, "arrays_time": arrays_time,
                                     "multipliers": (sol.mult_g, sol.mult_x_lower, sol.mult_x_upper)})

@@ -15,7 +15,8 @@ why convexified on band and range plans).
 
 Variable order: the program's (interleaved per interval ``[y_k, w_k, c_k]``, then y_N).
 Constraint rows: the linear equalities, then the kept path rows, interval-major (the
-bindings' order).
+bindings' order), then the start rows of a plan from a crane state (:mod:`.start_state`:
+7 rows over interval 0's locals, their Hessian added to interval 0's block).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import scipy.sparse as sp
 from .evaluator import N_LOCAL
 from .ipopt_c import NLP
 from .path_hessian import PathHessian
+from .start_state import N_START_ROWS
 
 
 def psd_part(H: np.ndarray) -> np.ndarray:
@@ -46,7 +48,9 @@ class ProgramArrays:
         n = self.n = prog.num_vars()
         lam = problem.scenario.planner.snap_weight
         expected_costs = N if lam > 0 else 0
-        if (len(prog.generic_costs()) != expected_costs or len(prog.generic_constraints()) != N
+        self.start = problem.start_rows  # None: rest at the start (bounds only)
+        n_start = 0 if self.start is None else N_START_ROWS
+        if (len(prog.generic_costs()) != expected_costs or len(prog.generic_constraints()) != N + (n_start > 0)
                 or prog.quadratic_costs() or prog.linear_constraints() or prog.lorentz_cone_constraints()
                 or prog.rotated_lorentz_cone_constraints() or prog.linear_complementarity_constraints()):
             raise RuntimeError("the program has bindings the MUMPS path does not read")
@@ -71,12 +75,15 @@ class ProgramArrays:
         self.k_cost = lam * problem.mesh.h0 * problem.sw ** 2 if lam > 0 else 0.0
         ev = problem.evaluator
         self.kk, self.rr = np.nonzero(problem.row_mask)  # kept path rows, interval-major
-        g_lower = np.concatenate(lo + [ev.lower[self.rr]])
-        g_upper = np.concatenate(hi + [ev.upper[self.rr]])
+        self.m_path = len(self.kk)
+        g_lower = np.concatenate(lo + [ev.lower[self.rr], np.zeros(n_start)])
+        g_upper = np.concatenate(hi + [ev.upper[self.rr], np.zeros(n_start)])
         A = self.A.tocoo()
-        path_rows = self.m_eq + np.arange(len(self.kk))
-        jac_rows = np.concatenate([A.row, np.repeat(path_rows, N_LOCAL)])
-        jac_cols = np.concatenate([A.col, (N_LOCAL * self.kk[:, None] + np.arange(N_LOCAL)).ravel()])
+        path_rows = self.m_eq + np.arange(self.m_path)
+        start_rows = self.m_eq + self.m_path + np.arange(n_start)
+        jac_rows = np.concatenate([A.row, np.repeat(path_rows, N_LOCAL), np.repeat(start_rows, N_LOCAL)])
+        jac_cols = np.concatenate([A.col, (N_LOCAL * self.kk[:, None] + np.arange(N_LOCAL)).ravel(),
+                                   np.tile(np.arange(N_LOCAL), n_start)])
         self._A_data = A.data
         self._memo: tuple | None = None
         # The Hessian of the Lagrangian: one 16 x 16 block per interval (the linear rows have
@@ -126,11 +133,13 @@ class ProgramArrays:
         # at accepted ones (hoist_over NFM: 397 g, 174 Jacobian calls), and a Jacobian costs
         # some 30 value evaluations (central differences in 15 directions).
         rows, _ = self._rows(x, False)
-        return np.concatenate([self.A @ x, rows[self.kk, self.rr]])
+        start = [] if self.start is None else [self.start.values(x[:N_LOCAL])]
+        return np.concatenate([self.A @ x, rows[self.kk, self.rr]] + start)
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         _, J = self._rows(x, True)
-        return np.concatenate([self._A_data, J[self.kk, self.rr].ravel()])
+        start = [] if self.start is None else [self.start.jacobian(x[:N_LOCAL]).ravel()]
+        return np.concatenate([self._A_data, J[self.kk, self.rr].ravel()] + start)
 
     def hessian_blocks(self, x: np.ndarray, obj_factor: float, mult_g: np.ndarray) -> np.ndarray:
         """(N, 16, 16): the Hessian of obj_factor * cost + mult_g . g per interval, exact (the
@@ -141,8 +150,10 @@ class ProgramArrays:
             self._path_hessian = PathHessian(p.compiled)
         V = self._locals(x)
         lam = np.zeros(p.row_mask.shape)
-        lam[self.kk, self.rr] = mult_g[self.m_eq:]
+        lam[self.kk, self.rr] = mult_g[self.m_eq:self.m_eq + self.m_path]
         H = self._path_hessian.hessian(V, p.col_scale, p.mesh.h0, lam) + self.snap_hessian(V, obj_factor)
+        if self.start is not None:
+            H[0] += self.start.hessian(V[0], mult_g[self.m_eq + self.m_path:])
         return psd_part(H) if self.convex_hessian else H
 
     def snap_hessian(self, V: np.ndarray, obj_factor: float = 1.0) -> np.ndarray:
@@ -171,30 +182,39 @@ class ProgramArrays:
         ours = self.objective(x)
         if not np.isclose(ours, cost, rtol=rtol, atol=1e-12):
             raise RuntimeError(f"the MUMPS path's cost {ours!r} differs from the program's {cost!r}")
+        start = [] if self.start is None else [prog.EvalBinding(self.problem.start_binding, x)]
         rows = np.concatenate([prog.EvalBindings(prog.linear_equality_constraints(), x),
-                               prog.EvalBindings(self.problem.path_bindings, x)])
+                               prog.EvalBindings(self.problem.path_bindings, x)] + start)
         g = self.constraints(x)
         scale = 1.0 + np.abs(rows)
         if rows.shape != g.shape or np.max(np.abs(g - rows) / scale) > 1e-8:
             raise RuntimeError("the MUMPS path's constraint rows differ from the program's bindings")
 
 
-def transfer_multipliers(old_mask: np.ndarray, multipliers: tuple, new_mask: np.ndarray) -> tuple:
+def transfer_multipliers(old_mask: np.ndarray, multipliers: tuple, new_mask: np.ndarray,
+                         k_old: np.ndarray | None = None, ratio: float | None = None) -> tuple:
     """A solved stage's multipliers (mult_g, mult_x_lower, mult_x_upper) moved onto the next
     stage's mesh, for a dual warm start: each new interval takes those of the old interval
     at the same normalized time. The dynamics and c_k = c_{k+1} rows' (costates) and the bound
     multipliers carry over as they are; path-row multipliers, like the rows' weight in the
-    Lagrangian per unit time, scale with the spacing ratio N_old / N_new. ``old_mask`` and
-    ``new_mask`` (N, R) are the two problems' kept path rows."""
+    Lagrangian per unit time, scale with the spacing ratio N_old / N_new; the start rows of a
+    plan from a crane state (after the path rows) carry over as they are. ``old_mask`` and
+    ``new_mask`` (N, R) are the two problems' kept path rows. ``k_old`` (N_new,) names the old
+    interval each new one takes them from and ``ratio`` the spacing ratio h_new / h_old (a
+    replan over the rest of a move: :mod:`.replan_guess`); by default the two meshes span the
+    same normalized time."""
     mult_g, z_lower, z_upper = multipliers
     No, Nn = old_mask.shape[0], new_mask.shape[0]
-    k_old = np.minimum((np.arange(Nn) * No) // Nn, No - 1)
+    if k_old is None:
+        k_old, ratio = np.minimum((np.arange(Nn) * No) // Nn, No - 1), No / Nn
     m_eq_old = 12 * No + No - 1
+    m_path_old = int(old_mask.sum())
     path = np.zeros(old_mask.shape)
-    path[old_mask] = mult_g[m_eq_old:]
+    path[old_mask] = mult_g[m_eq_old:m_eq_old + m_path_old]
+    start = mult_g[m_eq_old + m_path_old:]
     dynamics = mult_g[:12 * No].reshape(No, 12)[k_old].ravel()
     c_rows = mult_g[12 * No:m_eq_old][np.minimum(k_old[:-1], No - 2)]
-    mult = np.concatenate([dynamics, c_rows, (path[k_old] * (No / Nn))[new_mask]])
+    mult = np.concatenate([dynamics, c_rows, (path[k_old] * ratio)[new_mask], start])
     bounds = []
     for z in (z_lower, z_upper):
         per_interval = z[:N_LOCAL * No].reshape(No, N_LOCAL)

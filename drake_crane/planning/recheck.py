@@ -23,7 +23,8 @@ every constraint is checked:
   each end), which suffices because along the plan's flat path every force is affine in the
   payload mass (:func:`drake_crane.flatness.crane_with_payload`); the rope tension at both
   ends too (it is m_p times a factor of the motion);
-* rest at start and goal, zero final snap, knot-to-knot consistency of the piecewise
+* rest at start and goal (with an ``initial_state``: the plan's state at t = 0, through the
+  flat map, against that state instead of rest), zero final snap, knot-to-knot consistency of the piecewise
   quartic (the discrete dynamics), and knot spacing within 10 % of ``planner.dt`` (for a
   plan longer than ``max_intervals`` x dt: of anything from dt to T / ``max_intervals``,
   :func:`~drake_crane.planning.mesh.knot_spacing`).
@@ -185,12 +186,16 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
             q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
             friction_uncertainty: float = 0.0,
             payload_mass: tuple[float, float] | None = None,
-            max_intervals: int = MAX_INTERVALS) -> RecheckReport:
+            max_intervals: int = MAX_INTERVALS,
+            initial_state: np.ndarray | None = None) -> RecheckReport:
     """Check every constraint of the plan (t, flat, snap) densely; see the module docstring.
 
     ``friction_uncertainty`` P adds the robust force rows (``band_force_*``) of the band
     |C~ - C| <= P C of the plan's own ``model``; ``payload_mass`` (lo, hi) [kg] the force rows
-    at both ends of the mass range (``range_force_*``, with the band's corners if P > 0)."""
+    at both ends of the mass range (``range_force_*``, with the band's corners if P > 0).
+    ``initial_state`` (10,): the crane state the plan must start from (row ``start_state``:
+    the largest difference of the 10 values [m, m/s, rad, rad/s] at most ``rest_tol``) instead
+    of rest at the scenario's start (row ``rest_start``)."""
     laws = friction_laws(scenario, model)
     crane = scenario.crane
     lim = scenario.limits
@@ -265,8 +270,12 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     err_snap = float(np.max(np.abs(snap[-1])))
     T = float(t[-1])
     flat_error = "(SI)"  # the largest error over the flat state: m, m/s, m/s^2, m/s^3
-    checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0, 0,
-                              flat_error))
+    if initial_state is None:
+        checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0,
+                                  0, flat_error))
+    else:
+        err = float(np.max(np.abs(st[0, 0] - np.asarray(initial_state, float))))
+        checks.append(CheckResult("start_state", err <= rest_tol, err, rest_tol, err, 0.0, 0.0, 0, "(SI)"))
     checks.append(CheckResult("rest_goal", err_goal <= rest_tol, err_goal, rest_tol, err_goal, 0.0, T,
                               len(snap) - 1, flat_error))
     checks.append(CheckResult("final_snap", err_snap <= rest_tol, err_snap, rest_tol, err_snap, 0.0, T,

@@ -87,10 +87,11 @@ class StartState:
         """Whether every rate is zero and the rope hangs vertically (the state of a crane at rest)."""
         return bool(np.all(self.state[1::2] == 0.0) and self.state[6] == 0.5 * np.pi and self.state[8] == 0.0)
 
-    def flat(self, tension_rate: float = 0.0) -> np.ndarray:
-        """A flat start (3, 4) [axis, order 0..3] that meets the rows: the tension that keeps
-        z_p'' = 0 (s = g / n_z) and rate ``tension_rate`` (s' [1/s^3 m])."""
-        s = self.gravity / self.n[2]
+    def flat(self, tension: float | None = None, tension_rate: float = 0.0) -> np.ndarray:
+        """A flat start (3, 4) [axis, order 0..3] that meets the rows, with s = ``tension`` /
+        m_p [m/s^2] (default: g / n_z, which keeps z_p'' = 0) and its rate ``tension_rate``
+        [m/s^3]."""
+        s = self.gravity / self.n[2] if tension is None else float(tension)
         g_vec = np.array([0.0, 0.0, -self.gravity])
         return np.stack([self.position, self.velocity, g_vec + s * self.n,
                          tension_rate * self.n + s * self.n_dot], axis=1)

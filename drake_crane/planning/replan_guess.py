@@ -1,0 +1,109 @@
+"""Starts of a solve from a measured crane state: the primal guess (a plan's remaining part with
+its start blended into the state) and the duals of a previous solve moved along in time.
+
+Blending: with d(tau) the remaining part's derivatives (orders 0..4) and Delta (3, 4) the
+difference between the measured start (:meth:`~.start_state.StartState.flat`, the tension
+and its rate taken from the plan where it pulls, else s = g / n_z and s' = 0) and d(0) in
+orders 0..3, the guess is d(tau) + phi(tau), phi the correction of least snap energy with
+phi^(i)(0) = Delta_i and phi^(i)(tau_b) = 0 (i = 0..3; a degree-7 polynomial, zero after
+tau_b): it starts exactly at the state and is the plan's rest after ``tau_b``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import files
+from .mesh import Mesh, Trajectory
+from .program_arrays import transfer_multipliers
+from .start_state import StartState
+
+
+def correction(delta: np.ndarray, blend: float):
+    """The degree-7 polynomial phi (per axis) with phi^(i)(0) = ``delta[:, i]`` and
+    phi^(i)(blend) = 0 for i = 0..3: of all such corrections the one of least snap energy
+    (the integral of the squared 4th derivative), fading a start difference out over ``blend``
+    [s]. Returns ``phi(tau) -> (..., 3, 5)`` (orders 0..4; zero after ``blend``)."""
+    tb = float(blend)
+    # phi(tau) = sum_j a_j u^j with u = tau / tb, j = 0..7: orders 0..3 at u = 0 and u = 1.
+    A = np.zeros((8, 8))
+    for i in range(4):
+        A[i, i] = math.factorial(i)
+        for j in range(i, 8):
+            A[4 + i, j] = math.factorial(j) / math.factorial(j - i)
+    rhs = np.zeros((8, 3))
+    rhs[:4] = (np.asarray(delta, float) * tb ** np.arange(4.0)).T  # derivatives in u
+    coeffs = np.linalg.solve(A, rhs)  # (8, 3)
+
+    def phi(tau):
+        u = np.asarray(tau, float) / tb
+        inside = (u < 1.0)[..., None]
+        out = np.zeros(u.shape + (3, 5))
+        c = coeffs
+        for k in range(5):
+            v = np.polynomial.polynomial.polyval(np.clip(u, 0.0, 1.0), c)  # (3,) + u.shape
+            out[..., k] = np.where(inside, np.moveaxis(np.asarray(v), 0, -1) / tb ** k, 0.0)
+            c = np.polynomial.polynomial.polyder(c)
+        return out
+
+    return phi
+
+
+def remaining_derivatives(plan: files.Plan, t0: float, T0: float):
+    """``d(tau) -> (..., 3, 5)``: the plan from its time ``t0`` [s] on, stretched in time to last
+    ``T0`` [s] if less of it remains (at rest at its goal after its end)."""
+    remaining = max(0.0, plan.duration - t0)
+    sigma = remaining / T0 if remaining > 0 else 1.0
+    powers = sigma ** np.arange(5.0)
+
+    def d(tau):
+        return plan.derivatives_at(t0 + sigma * np.asarray(tau, float)) * powers
+
+    return d
+
+
+def start_tension(start: StartState, d0: np.ndarray) -> tuple[float, float]:
+    """(s, s') for the guess's start: the plan's own rope pull at that instant, n . (p'' - g_vec)
+    and n . p''', where it pulls at least half of g / n_z, else (g / n_z, 0)."""
+    g_vec = np.array([0.0, 0.0, -start.gravity])
+    s = float(start.n @ (d0[:, 2] - g_vec))
+    hold = start.gravity / start.n[2]
+    if s < 0.5 * hold:
+        return hold, 0.0
+    return s, float(start.n @ d0[:, 3])
+
+
+def blended_start(plan: files.Plan, t0: float, T0: float, N: int, start: StartState, blend: float) -> Trajectory:
+    """The guess on N equal intervals of [0, T0]: the rest of ``plan`` from its time ``t0`` [s]
+    (:func:`remaining_derivatives`) with its start blended over ``blend`` [s] into ``start``
+    (module docstring). The snap of each interval is its midpoint value; the last one zero."""
+    d = remaining_derivatives(plan, t0, T0)
+    d0 = d(np.array(0.0))
+    delta = start.flat(*start_tension(start, d0)) - d0[:, :4]  # (3, 4)
+    phi = correction(delta, max(float(blend), 1e-3))
+
+    def derivatives(tau):
+        return d(tau) + phi(tau)
+
+    t = np.linspace(0.0, T0, N + 1)
+    knots = derivatives(t)
+    snap = derivatives(0.5 * (t[1:] + t[:-1]))[..., 4]
+    snap[-1] = 0.0
+    return Trajectory(t=t, flat=knots[..., :4].reshape(N + 1, 12), snap=snap)
+
+
+def shift_multipliers(multipliers: tuple, old_mask: np.ndarray, old_mesh: Mesh, old_t: float, old_T: float,
+                      new_mask: np.ndarray, new_mesh: Mesh, t: float) -> tuple:
+    """A previous solve's duals (:mod:`.program_arrays` order) moved onto a new solve that
+    starts ``t - old_t`` [s] later: each new interval takes those of the old interval at the
+    same time, assuming the new plan runs for what remains of the old one (``old_T`` [s], its
+    duration), and the path rows' scale with the spacing ratio."""
+    No, Nn = old_mask.shape[0], new_mask.shape[0]
+    elapsed = max(0.0, t - old_t)
+    rest = max(old_T - elapsed, 1e-9)
+    mid = elapsed + (np.arange(Nn) + 0.5) / Nn * rest
+    k_old = np.clip((mid / old_T * No).astype(int), 0, No - 1)
+    ratio = (rest / Nn) / (old_T / No)
+    return transfer_multipliers(old_mask, multipliers, new_mask, k_old=k_old, ratio=ratio)
