@@ -289,6 +289,9 @@ def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None 
             mult_g, z_L, z_U = np.zeros(m), np.zeros(n), np.zeros(n)
         else:
             mult_g, z_L, z_U = (np.ascontiguousarray(a, dtype=float).copy() for a in multipliers)
+            if (len(mult_g), len(z_L), len(z_U)) != (m, n, n):
+                raise ValueError(f"dual start of sizes {(len(mult_g), len(z_L), len(z_U))} for an NLP of "
+                                 f"{m} rows and {n} variables")
         with _deferred_interrupt(failure):
             status = int(lib.IpoptSolve(handle, _ptr(x), _ptr(g), _ptr(obj), _ptr(mult_g), _ptr(z_L),
                                         _ptr(z_U), None))

@@ -192,13 +192,15 @@ class ProgramArrays:
 
 
 def transfer_multipliers(old_mask: np.ndarray, multipliers: tuple, new_mask: np.ndarray,
-                         k_old: np.ndarray | None = None, ratio: float | None = None) -> tuple:
+                         k_old: np.ndarray | None = None, ratio: float | None = None,
+                         start_rows: int | None = None) -> tuple:
     """A solved stage's multipliers (mult_g, mult_x_lower, mult_x_upper) moved onto the next
     stage's mesh, for a dual warm start: each new interval takes those of the old interval
     at the same normalized time. The dynamics and c_k = c_{k+1} rows' (costates) and the bound
     multipliers carry over as they are; path-row multipliers, like the rows' weight in the
     Lagrangian per unit time, scale with the spacing ratio N_old / N_new; the start rows of a
-    plan from a crane state (after the path rows) carry over as they are. ``old_mask`` and
+    plan from a crane state (after the path rows) carry over as they are (``start_rows``: the
+    new problem's count of them, zeros if the old problem had another count). ``old_mask`` and
     ``new_mask`` (N, R) are the two problems' kept path rows. ``k_old`` (N_new,) names the old
     interval each new one takes them from and ``ratio`` the spacing ratio h_new / h_old (a
     replan over the rest of a move: :mod:`.replan_guess`); by default the two meshes span the
@@ -212,6 +214,8 @@ def transfer_multipliers(old_mask: np.ndarray, multipliers: tuple, new_mask: np.
     path = np.zeros(old_mask.shape)
     path[old_mask] = mult_g[m_eq_old:m_eq_old + m_path_old]
     start = mult_g[m_eq_old + m_path_old:]
+    if start_rows is not None and len(start) != start_rows:
+        start = np.zeros(start_rows)
     dynamics = mult_g[:12 * No].reshape(No, 12)[k_old].ravel()
     c_rows = mult_g[12 * No:m_eq_old][np.minimum(k_old[:-1], No - 2)]
     mult = np.concatenate([dynamics, c_rows, (path[k_old] * ratio)[new_mask], start])

@@ -95,15 +95,16 @@ def blended_start(plan: files.Plan, t0: float, T0: float, N: int, start: StartSt
 
 
 def shift_multipliers(multipliers: tuple, old_mask: np.ndarray, old_mesh: Mesh, old_t: float, old_T: float,
-                      new_mask: np.ndarray, new_mesh: Mesh, t: float) -> tuple:
+                      new_mask: np.ndarray, new_mesh: Mesh, t: float, start_rows: int) -> tuple:
     """A previous solve's duals (:mod:`.program_arrays` order) moved onto a new solve that
     starts ``t - old_t`` [s] later: each new interval takes those of the old interval at the
     same time, assuming the new plan runs for what remains of the old one (``old_T`` [s], its
-    duration), and the path rows' scale with the spacing ratio."""
+    duration), and the path rows' scale with the spacing ratio; ``start_rows``: the new
+    problem's count of start rows (:mod:`.start_state`)."""
     No, Nn = old_mask.shape[0], new_mask.shape[0]
     elapsed = max(0.0, t - old_t)
     rest = max(old_T - elapsed, 1e-9)
     mid = elapsed + (np.arange(Nn) + 0.5) / Nn * rest
     k_old = np.clip((mid / old_T * No).astype(int), 0, No - 1)
     ratio = (rest / Nn) / (old_T / No)
-    return transfer_multipliers(old_mask, multipliers, new_mask, k_old=k_old, ratio=ratio)
+    return transfer_multipliers(old_mask, multipliers, new_mask, k_old=k_old, ratio=ratio, start_rows=start_rows)

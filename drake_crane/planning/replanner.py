@@ -28,7 +28,9 @@ from .. import files
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import Scenario
-from .evaluator import PathEvaluator, PathSpec
+from .compiled import CompiledPathEvaluator
+from .evaluator import N_LOCAL, PathEvaluator, PathSpec
+from .path_hessian import PathHessian
 from .ipopt import MUMPS_OPTIONS
 from .planner import (DUAL_START_OPTIONS, EXACT_HESSIAN_OPTIONS, WARM_START_OPTIONS, knot_forces,
                       path_spec)
@@ -36,7 +38,7 @@ from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
 from .precheck import start_state_violations
 from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
-from .start_state import StartState
+from .start_state import N_START_ROWS, StartState
 from .replan_guess import blended_start, shift_multipliers
 
 # Scales of the decision variables by derivative order (as the planner's, measured on optima).
@@ -49,7 +51,11 @@ class ReplanOptions:
 
     Attributes:
         spacing: knot spacing of a replan's mesh [s] (the remaining duration over
-            round(remaining / spacing) intervals, at least ``min_intervals``).
+            round(remaining / spacing) intervals, at least ``min_intervals``); with a
+            ``period`` the nearest spacing that divides it.
+        period: the time between replans [s], if known (None: the time since the last
+            replan, once there is one). Knots that divide it make the next replan's mesh
+            continue this one's, so that its guess, this solution's rest, is feasible on it.
         min_intervals: fewest knot intervals of a replan.
         min_duration: shortest reference duration of a replan [s] (near or after the plan's
             end the rest of the move is stretched to it: a disturbed crane may need longer).
@@ -58,23 +64,25 @@ class ReplanOptions:
         blend: duration [s] over which the guess's start is blended from the measured state
             into the current plan (at most half the remaining duration).
         max_iter: IPOPT's iteration limit per replan.
-        max_cpu_time: IPOPT's CPU-time limit per replan [s].
-        budget: the whole replan's CPU-time budget [s] (setup, solve and re-check); a replan
-            over it keeps the current plan and counts as a miss.
+        budget: the whole replan's CPU-time budget [s] (setup, solve and re-check); IPOPT
+            gets what the setup leaves of it (its ``max_cpu_time``), and a replan over it keeps
+            the current plan and counts as a miss.
         exact_hessian: IPOPT's Newton method on the exact Hessian (else L-BFGS).
         screen: keep only the path rows near active along the guess (as the fine stages).
         dual_start: start the duals from the previous replan's (shifted in time).
     """
 
     spacing: float = 0.04
+    twin: bool = True
+    period: float | None = None
     min_intervals: int = 8
     min_duration: float = 0.25
     end_tolerance: float = 1e-3
     blend: float = 0.4
     max_iter: int = 40
-    max_cpu_time: float = 0.2
     budget: float = 0.25
     exact_hessian: bool = True
+    convex_hessian: bool = False
     screen: bool = True
     dual_start: bool = True
     ipopt_options: dict = field(default_factory=dict)
@@ -88,6 +96,10 @@ class ReplanResult:
         plan: the plan to track from now on: the new plan (time 0 = the replan instant) if
             ``replanned``, else the current plan (unchanged, its own time axis).
         replanned: whether a new, verified plan replaced the current one.
+        status: ``"replanned"``; ``"settled"`` (the crane is on the plan within
+            ``min_duration`` of its end: nothing to replan); ``"miss"`` (solved, but over the
+            CPU budget); ``"failed"`` (no safe plan from the state, not solved within the
+            budget's iterations and CPU time, or the re-check failed).
         reason: ``"replanned"`` or why the current plan was kept.
         cpu_time: CPU time of the whole replan [s] (this process).
         times: CPU time per part [s]: ``setup`` (pre-check, guess, mesh, the
@@ -99,6 +111,7 @@ class ReplanResult:
 
     plan: files.Plan
     replanned: bool
+    status: str
     reason: str
     cpu_time: float
     times: dict
@@ -116,13 +129,15 @@ class Replanner:
         plan_start: the caller's time [s] at the plan's t = 0.
         spec: the path rows' :class:`~.evaluator.PathSpec` (default: the one the plan's extras
             record: friction band, payload-mass range, force headroom).
+        prepare: solve the plan's twin on a replan's mesh now (:meth:`prepare`, before the
+            move; its CPU time is ``prepare_time`` [s]).
 
     The replanner is also the plain callable ``replanner(state, t) -> Plan | None`` (a new
     plan, time 0 at ``t``, or None when the current plan is kept).
     """
 
     def __init__(self, scenario: Scenario, plan: files.Plan, options: ReplanOptions | None = None, *,
-                 plan_start: float = 0.0, spec: PathSpec | None = None):
+                 plan_start: float = 0.0, spec: PathSpec | None = None, prepare: bool = True):
         self.scenario = scenario
         self.options = options or ReplanOptions()
         self.plan = plan
@@ -133,7 +148,14 @@ class Replanner:
         self.spec = spec or plan_spec(plan, scenario)
         self.evaluator = PathEvaluator(scenario, self.laws, self.v_eps, self.spec)  # for the screening
         self.results: list[ReplanResult] = []
-        self._last: tuple | None = None  # (multipliers, row mask, mesh, start time) of the last replan
+        # The last solve's (multipliers, row mask, mesh, start time, duration) for the duals.
+        self._last: tuple | None = None
+        self._iterations = 0
+        # Where the guess comes from: (plan, its start on the caller's clock, whether it is a
+        # solution on a replan's mesh).
+        self._source: tuple[files.Plan, float, bool] = (plan, self.plan_start, False)
+        self.prepare_status = "not prepared"
+        self.prepare_time = self.prepare() if prepare else 0.0
 
     # -- counters ------------------------------------------------------------------------
     @property
@@ -143,13 +165,18 @@ class Replanner:
 
     @property
     def kept(self) -> int:
-        """Replans that kept the current plan (failed, missed the budget or the re-check)."""
+        """Replans that kept the current plan (for any reason, a settled crane included)."""
         return sum(not r.replanned for r in self.results)
 
     @property
     def misses(self) -> int:
-        """Replans over their CPU budget."""
-        return sum(r.reason.startswith("over budget") for r in self.results)
+        """Replans over their CPU budget (``status == "miss"``)."""
+        return sum(r.status == "miss" for r in self.results)
+
+    @property
+    def failures(self) -> int:
+        """Replans that failed: not solved, re-check failed or no safe plan (``status == "failed"``)."""
+        return sum(r.status == "failed" for r in self.results)
 
     def __call__(self, state: np.ndarray, t: float) -> files.Plan | None:
         """``replan(state, t).plan`` if it replanned, else None."""
@@ -157,6 +184,33 @@ class Replanner:
         return result.plan if result.replanned else None
 
     # -- one replan ----------------------------------------------------------------------
+    def prepare(self) -> float:
+        """Solve the tracked plan once on a replan's mesh from its own start (its twin): a cold
+        solve from the plan, then one more from that solve with its duals (the replans' own
+        method, which also loads their compiled Hessian), so that the first replan starts from
+        a solution of its own discretization and its duals instead of the fine plan's knots.
+        Called by the constructor unless ``prepare=False``. Returns the CPU time it took [s]; a
+        twin that fails is dropped (the first replan then starts from the plan itself)."""
+        cpu0 = time.process_time()
+        initial = self.plan.extras.get("initial_state")
+        state = (np.asarray(initial, float) if initial is not None
+                 else knot_state(self.scenario, self.laws, self.plan, 0.0))
+        for _ in range(2 if self.options.twin else 0):
+            times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
+            solved = self._solve(state, self.plan_start, times, time.process_time(), budget=np.inf,
+                                 max_iter=PREPARE_MAX_ITER)
+            if isinstance(solved, str):
+                self.prepare_status = f"twin not made: {solved}"
+                break
+            out, report, N = solved
+            self._source = (self._plan(out, report, state, N), self.plan_start, True)
+            self.prepare_status = f"twin T = {out.trajectory.T:.4f} s, N = {N}"
+        # The exact Hessian's compiled program is built once per process (~0.2 s): here, not in
+        # the first replan.
+        hessian = PathHessian(CompiledPathEvaluator(self.evaluator))
+        hessian.hessian(np.ones((1, N_LOCAL)), np.ones(N_LOCAL), 0.01, np.zeros((1, self.evaluator.n_rows)))
+        return time.process_time() - cpu0
+
     def replan(self, state: np.ndarray, t: float) -> ReplanResult:
         """Plan the rest of the move from ``state`` measured at time ``t``.
 
@@ -177,69 +231,102 @@ class Replanner:
         state = np.asarray(state, float).reshape(-1)
         if state.shape != (10,) or not np.all(np.isfinite(state)):
             raise ValueError(f"a crane state is 10 finite values, got {state!r}")
-        times = {"setup": 0.0, "arrays": 0.0, "solve": 0.0, "recheck": 0.0}
-        result = self._attempt(state, float(t), times, cpu0)
-        result.cpu_time = time.process_time() - cpu0
-        if result.replanned and result.cpu_time > self.options.budget:
-            result = dataclasses.replace(result, plan=self.plan, replanned=False,
-                                         reason=f"over budget ({result.cpu_time * 1000:.0f} ms CPU > "
-                                                f"{self.options.budget * 1000:.0f} ms)")
-        if result.replanned:
-            self.plan, self.plan_start = result.plan, float(t)
+        t = float(t)
+        times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
+        solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget)
+        cpu = time.process_time() - cpu0
+        if isinstance(solved, str):
+            status = "settled" if solved == SETTLED else "failed"
+            result = ReplanResult(self.plan, False, status, solved, cpu, times, self._iterations, t)
+        elif cpu > self.options.budget:
+            result = ReplanResult(self.plan, False, "miss", f"over budget ({cpu * 1000:.0f} ms CPU > "
+                                  f"{self.options.budget * 1000:.0f} ms)", cpu, times, self._iterations, t)
+        else:
+            out, report, N = solved
+            new = self._plan(out, report, state, N)
+            self.plan, self.plan_start, self._source = new, t, (new, t, True)
+            result = ReplanResult(new, True, "replanned", "replanned", cpu, times, out.iterations, t)
         self.results.append(result)
         return result
 
-    def _attempt(self, state: np.ndarray, t: float, times: dict, cpu0: float) -> ReplanResult:
+    def _settled(self, state: np.ndarray, t: float) -> str | None:
+        """SETTLED if ``t`` is within ``min_duration`` of the plan's end (or after it) and the
+        crane is on the plan there, else None."""
+        local = t - self.plan_start
+        if self.plan.duration - local >= self.options.min_duration:
+            return None
+        planned = knot_state(self.scenario, self.laws, self.plan, local)
+        return SETTLED if np.max(np.abs(planned - state)) <= self.options.end_tolerance else None
+
+    def _solve(self, state: np.ndarray, t: float, times: dict, cpu0: float, budget: float,
+               max_iter: int | None = None):
+        """(solve output, re-check report, N) of the rest of the move from ``state`` at ``t``,
+        or why not (a string)."""
         opt, scenario = self.options, self.scenario
-
-        def kept(reason: str, iterations: int = 0) -> ReplanResult:
-            return ReplanResult(plan=self.plan, replanned=False, reason=reason, cpu_time=0.0, times=times,
-                                iterations=iterations, t=t)
-
+        self._iterations = 0
         problems = start_state_violations(scenario, self.laws, state)
         if problems:
-            return kept("no safe plan from this state: " + "; ".join(problems))
+            return "no safe plan from this state: " + "; ".join(problems)
         start = StartState.from_state(state, scenario.crane.gravity)
-        local = t - self.plan_start
-        remaining = max(0.0, self.plan.duration - local)
-        if remaining < opt.min_duration:
-            planned = knot_state(self.scenario, self.laws, self.plan, local)
-            if np.max(np.abs(planned - state)) <= opt.end_tolerance:
-                return kept("on the plan near its end")
-        T0 = max(remaining, opt.min_duration)
-        N = max(opt.min_intervals, int(round(T0 / opt.spacing)))
+        source, source_start, coarse = self._source
+        local = t - source_start
+        remaining = source.duration - local
+        if coarse and remaining >= opt.min_duration:
+            # A solution on a replan's mesh: continue its knots (spacing h), so that its rest is
+            # feasible on the new mesh up to the time the knots drifted.
+            h = source.duration / len(source.snap)
+            N = max(opt.min_intervals, int(round(remaining / h)))
+            T0 = N * h
+        else:
+            T0 = max(remaining, opt.min_duration)
+            N = max(opt.min_intervals, int(round(T0 / self._spacing(t))))
         mesh = Mesh(N, T0)
-        guess = blended_start(self.plan, local, T0, N, start, min(opt.blend, 0.5 * T0))
+        guess = blended_start(source, local, T0, N, start, min(opt.blend, 0.5 * T0))
         mask = screen_rows(self.evaluator, guess, mesh) if opt.screen else None
         problem = TrajectoryProblem(scenario, self.laws, mesh, v_eps=self.v_eps, scales=SCALES, spec=self.spec,
                                     row_mask=mask, initial_state=start)
         multipliers = None
         if opt.dual_start and self._last is not None:
-            multipliers = shift_multipliers(*self._last, problem.row_mask, mesh, t)
-        options = {**MUMPS_OPTIONS, **WARM_START_OPTIONS, "max_iter": int(opt.max_iter),
-                   "max_cpu_time": float(opt.max_cpu_time)}
+            multipliers = shift_multipliers(*self._last, problem.row_mask, mesh, t,
+                                            0 if problem.start_rows is None else N_START_ROWS)
+        times["setup"] = time.process_time() - cpu0
+        # IPOPT gets what is left of the budget, less a re-check's worth.
+        cpu_left = budget - times["setup"] - RECHECK_RESERVE
+        if cpu_left <= 0.0:
+            return f"over budget before the solve ({times['setup'] * 1000:.0f} ms of setup)"
+        options = {**MUMPS_OPTIONS, **WARM_START_OPTIONS}
         if multipliers is not None:
             options.update(DUAL_START_OPTIONS)
             if opt.exact_hessian:
                 options.update(EXACT_HESSIAN_OPTIONS)
-        options.update(opt.ipopt_options)
-        times["setup"] = time.process_time() - cpu0
+        options.update({**REPLAN_OPTIONS, "max_iter": int(max_iter or opt.max_iter),
+                        "max_cpu_time": float(min(cpu_left, 1e6)), **opt.ipopt_options})
         c1 = time.process_time()
         out = problem.solve(guess, solver="ipopt-mumps", options=options, multipliers=multipliers,
-                            check_arrays=False)
+                            check_arrays=False, convex_hessian=opt.convex_hessian and multipliers is not None)
         times["arrays"] = out.details["arrays_time"]
         times["solve"] = time.process_time() - c1 - times["arrays"]
+        self._iterations = out.iterations
         if not out.converged:
-            return kept(f"not solved: {out.status}", out.iterations)
+            return f"not solved: {out.status}"
         c2 = time.process_time()
         report = self.check(out.trajectory, state, N)
         times["recheck"] = time.process_time() - c2
         if not report.passed:
-            return kept("re-check failed: " + ", ".join(c.name for c in report.failures), out.iterations)
+            return "re-check failed: " + "; ".join(c.line().strip() for c in report.failures)
         self._last = (out.details["multipliers"], problem.row_mask, mesh, t, out.trajectory.T)
-        plan = self._plan(out, report, state, N)
-        return ReplanResult(plan=plan, replanned=True, reason="replanned", cpu_time=0.0, times=times,
-                            iterations=out.iterations, t=t)
+        return out, report, N
+
+    def _spacing(self, t: float) -> float:
+        """The knot spacing of a replan at ``t`` [s]: ``spacing``, or the nearest one that divides
+        the replan period (given, or the time since the last replan)."""
+        opt = self.options
+        period = opt.period
+        if period is None and self.results:
+            period = t - self.results[-1].t
+        if not period or period <= 0.0:
+            return opt.spacing
+        return period / max(1, int(round(period / opt.spacing)))
 
     def check(self, traj: Trajectory, state: np.ndarray, N: int) -> RecheckReport:
         """The dense re-check of a replan (``N`` knot intervals) from ``state``."""
@@ -271,6 +358,20 @@ def plan_spec(plan: files.Plan, scenario: Scenario) -> PathSpec:
     return path_spec(force_headroom=float(plan.extras.get("force_headroom", 0.0)),
                      friction_uncertainty=plan.friction_uncertainty, payload_mass=plan.payload_mass,
                      scenario=scenario)
+
+
+SETTLED = "on the plan near its end"
+PREPARE_MAX_ITER = 500  # the twin's iteration limit (before the move, no budget)
+# CPU time [s] kept back from IPOPT's share of the budget for the dense re-check.
+RECHECK_RESERVE = 0.015
+# IPOPT options of a replan on top of the fine stages' warm-start ones (and their exact
+# Hessian): stop at the first acceptable point (feasible to 1e-7, complementarity below 1e-3,
+# objective settled to 1e-3 over one iteration), as a replan is one step of a loop that replans
+# again a period later; and the monotone barrier update from the warm start's small mu (the
+# adaptive one of the fine stages, from duals moved along in time, let mu rise again and
+# wander: 86 iterations where the monotone one took 14).
+REPLAN_OPTIONS: dict[str, object] = {"acceptable_compl_inf_tol": 1e-3, "acceptable_obj_change_tol": 1e-3,
+                                     "acceptable_iter": 1, "mu_strategy": "monotone"}
 
 
 # The plan's extras a replan keeps (what it was planned for).
