@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
+from ..dynamics import STATE_SIZE
 from ..errors import OptionError
 from ..friction import DEFAULT_V_EPS
 from ..scenario import Scenario
@@ -137,6 +138,10 @@ class PlannerOptions:
     force_headroom: float = 0.0
     friction_uncertainty: float = 0.0
     payload_mass: typing.Optional[list[float]] = None
+    # Plan from this crane state instead of rest at the scenario's start: the 10 values
+    # [x_t, x_t', y_t, y_t', L, L', alpha, alpha', beta, beta'] [m, m/s, rad, rad/s]
+    # (docs/FORMAT.md); the rope tension and its rate at t = 0 are the planner's to choose.
+    initial_state: typing.Optional[list[float]] = None
     tuning: StageTuning = field(default_factory=StageTuning)
 
     def __post_init__(self):
@@ -178,6 +183,15 @@ class PlannerOptions:
             except (TypeError, ValueError):
                 raise OptionError("payload_mass", f"must be a pair [lo, hi] of masses in kg, "
                                                   f"got {self.payload_mass!r}") from None
+        if self.initial_state is not None:
+            try:
+                state = [float(v) for v in np.asarray(self.initial_state, dtype=object).reshape(-1)]
+            except (TypeError, ValueError):
+                state = []
+            if len(state) != STATE_SIZE or not all(math.isfinite(v) for v in state):
+                raise OptionError("initial_state", f"must be {STATE_SIZE} finite numbers (the crane state), "
+                                                   f"got {self.initial_state!r}")
+            self.initial_state = state
         self.tuning.validate()
         return self
 

@@ -52,7 +52,9 @@ from .initial_guess import Guess, GuessFailed
 from .mass_range import check_payload_mass
 from .mesh import Trajectory
 from .options import DEFAULT_SCALES, DEFAULT_SOLVER, SOLVERS, PlannerOptions, StageTuning
-from .precheck import check_feasibility
+from .precheck import check_feasibility, check_start_state
+from .start_guess import guess_from_state, scenario_from_state
+from .start_state import StartState
 from .recheck import RecheckReport
 from .stages import (COARSE_OPTIONS, WARM_START_OPTIONS, FineSolve, StageRunner, guess_on_mesh, resample,
                      usable_start)
@@ -149,10 +151,15 @@ def path_spec(options: PlannerOptions, scenario: Scenario, spec: PathSpec | None
 def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
                     options: PlannerOptions | None = None, *, seed: int = 0, progress=print,
                     guess: Guess | None = None, spec: PathSpec | None = None, **overrides) -> PlanResult:
-    """Plan a time-optimal, collision-free rest-to-rest trajectory (``drake-crane plan``).
+    """Plan a time-optimal, collision-free trajectory to rest at the goal (``drake-crane plan``),
+    from rest at the scenario's start or from a crane state (``options.initial_state``).
 
     Minimizes ``T + lambda * integral(|snap|^2 dt)`` over the payload's flat trajectory from the
-    scenario's start to its goal, within the travel, rope and actuator-force limits and clear of
+    scenario's start (or the crane state ``initial_state``, moving and swinging: it fixes the
+    payload's position and velocity and the rope's direction and rate, while the rope tension
+    and its rate at t = 0 are the planner's within the force limits, :mod:`.start_state`; the
+    re-check checks the start against it and the plan records it in
+    ``extras["initial_state"]``) to its goal, within the travel, rope and actuator-force limits and clear of
     every obstacle by the safety margin, through the guess stage, the coarse-to-fine solves and
     the dense re-check (docs/PLANNING.md).
 
@@ -161,7 +168,8 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
         model: The friction model to plan with: ``"CM"`` (complete), ``"SM"`` (simplified) or
             ``"NFM"`` (no dry friction).
         options: How to plan (default: ``PlannerOptions()``): solver, force headroom [N],
-            friction band, payload-mass range [kg], ... (:class:`~.options.PlannerOptions`).
+            friction band, payload-mass range [kg], the crane state to start from (10 values
+            [m, m/s, rad, rad/s]; None: rest at the start), ... (:class:`~.options.PlannerOptions`).
         seed: Seed of the RRT* initial guess.
         progress: Called with one-line status messages, and about once a second with IPOPT's
             iteration, objective and constraint violation while a stage solves (None: silent).
@@ -186,7 +194,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
         PlanningFailed: Before any solve: no collision-free hanging-rope payload path exists at
             the safety margin (naming what closes the way), or the limits cannot hold the
             payload at the start or the goal, or a friction band or payload-mass range leaves no
-            force to break away (naming the axis, the position and the forces).
+            force to break away (naming the axis, the position and the forces), or no safe plan
+            exists from ``initial_state`` (:func:`~.precheck.check_start_state`: the rope not
+            below the trolley, limits exceeded, an obstacle within the margin, too fast to
+            stop).
         GuessFailed: A payload path exists but the guess stage found no usable guess.
     """
     if options is not None and not isinstance(options, PlannerOptions):
@@ -202,10 +213,20 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
     # Infeasible on the way (the friction band eats the force range) or at the fixed start and
     # goal knots (e.g. no force room for the dry friction): fail now, not after minutes.
     check_feasibility(scenario, laws, spec, options.v_eps)
+    start = None
+    if options.initial_state is not None:
+        # A start from which no safe plan exists (an obstacle within the margin, limits already
+        # exceeded, too fast to stop): PlanningFailed now.
+        check_start_state(scenario, laws, np.asarray(options.initial_state))
+        start = StartState.from_state(options.initial_state, scenario.crane.gravity)
     if guess is None:
         # No hanging-rope path at the margin: PlanningFailed now; else RRT* and, only if it
-        # fails, the retries (docs/PLANNING.md, "The guess stage").
-        guess = find_guess(scenario, laws, seed, v_eps=options.v_eps, progress=say, masses=spec.payload_mass)
+        # fails, the retries (docs/PLANNING.md, "The guess stage"). From a crane state: from
+        # its payload position, blended into the state.
+        task = scenario if start is None else scenario_from_state(scenario, start)
+        guess = find_guess(task, laws, seed, v_eps=options.v_eps, progress=say, masses=spec.payload_mass)
+        if start is not None:
+            guess = guess_from_state(guess, start)
     stages = StageRunner(scenario, model, laws, spec, options, solver, progress)
     fine = stages.fine_stage(guess, stages.coarse_stages(guess))
     out, report = fine.out, stages.check(fine.out.trajectory)
@@ -243,6 +264,8 @@ def _result(stages: StageRunner, out, report: RecheckReport, guess: Guess, seed:
     }
     if spec.payload_mass is not None:
         extras["payload_mass"] = np.array(spec.payload_mass, float)
+    if options.initial_state is not None:
+        extras["initial_state"] = np.array(options.initial_state, float)
     plan = files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
                       model=stages.model.value, scenario=scenario_to_text(scenario), solve_time=solve_time,
                       success=success, extras=extras)

@@ -203,7 +203,7 @@ def transfer_multipliers(old_mask: np.ndarray, multipliers: tuple, new_mask: np.
     new problem's count of them, zeros if the old problem had another count). ``old_mask`` and
     ``new_mask`` (N, R) are the two problems' kept path rows. ``k_old`` (N_new,) names the old
     interval each new one takes them from and ``ratio`` the spacing ratio h_new / h_old (a
-    replan over the rest of a move: :mod:`.replan_guess`); by default the two meshes span the
+    replan over the rest of a move: :mod:`.replanner`); by default the two meshes span the
     same normalized time."""
     mult_g, z_lower, z_upper = multipliers
     No, Nn = old_mask.shape[0], new_mask.shape[0]

@@ -32,17 +32,18 @@ from .compiled import CompiledPathEvaluator
 from .evaluator import N_LOCAL, PathEvaluator, PathSpec
 from .path_hessian import PathHessian
 from .ipopt import MUMPS_OPTIONS
-from .planner import (DUAL_START_OPTIONS, EXACT_HESSIAN_OPTIONS, WARM_START_OPTIONS, knot_forces,
-                      path_spec)
+from .options import DEFAULT_SCALES, PlannerOptions
+from .planner import knot_forces, path_spec
+from .stages import DUAL_START_OPTIONS, EXACT_HESSIAN_OPTIONS, WARM_START_OPTIONS
 from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
 from .precheck import start_state_violations
 from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
 from .start_state import N_START_ROWS, StartState
-from .replan_guess import blended_start, shift_multipliers
+from .start_guess import blended_start, shift_multipliers
 
-# Scales of the decision variables by derivative order (as the planner's, measured on optima).
-SCALES = np.array([0.3, 0.3, 1.0, 2.0, 30.0])
+# Scales of the decision variables by derivative order (the planner's).
+SCALES = DEFAULT_SCALES
 
 
 @dataclass
@@ -355,9 +356,11 @@ def knot_state(scenario: Scenario, laws, plan: files.Plan, t: float) -> np.ndarr
 def plan_spec(plan: files.Plan, scenario: Scenario) -> PathSpec:
     """The path rows' spec a plan was made with, from its extras (friction band, payload-mass
     range, force headroom)."""
-    return path_spec(force_headroom=float(plan.extras.get("force_headroom", 0.0)),
-                     friction_uncertainty=plan.friction_uncertainty, payload_mass=plan.payload_mass,
-                     scenario=scenario)
+    masses = plan.payload_mass
+    options = PlannerOptions(force_headroom=float(plan.extras.get("force_headroom", 0.0)),
+                             friction_uncertainty=plan.friction_uncertainty,
+                             payload_mass=None if masses is None else list(masses))
+    return path_spec(options, scenario)
 
 
 SETTLED = "on the plan near its end"

@@ -28,6 +28,7 @@ from .options import PlannerOptions
 from .problem import TrajectoryProblem
 from .program_arrays import transfer_multipliers
 from .recheck import RecheckReport, recheck
+from .start_state import StartState
 
 # IPOPT options for a solve that starts from a (resampled) solution: a small initial barrier
 # parameter and small pushes keep the start near its active constraints; bound multipliers
@@ -129,6 +130,9 @@ class StageRunner:
         self.progress = progress or None
         self.say = progress or (lambda *_: None)
         self.evaluator = PathEvaluator(scenario, laws, options.v_eps, spec)
+        # A plan from a crane state (None: from rest at the scenario's start).
+        self.start = (None if options.initial_state is None
+                      else StartState.from_state(options.initial_state, scenario.crane.gravity))
         self.scales = np.asarray(options.scales, float)
         self.dt = scenario.planner.dt
         self.mesh_ratio, self.levels = options.stages
@@ -161,7 +165,7 @@ class StageRunner:
         own = (start_scales(start, mesh, self.scales, np.asarray(tuning.range_cold_targets, float))
                if scaled_start else self.scales)
         problem = TrajectoryProblem(self.scenario, self.laws, mesh, v_eps=self.options.v_eps, scales=own,
-                                    spec=self.spec, row_mask=mask)
+                                    spec=self.spec, row_mask=mask, initial_state=self.start)
         multipliers, hessian, convex = None, {}, False
         if tuning.dual_start and after is not None and "multipliers" in after.details:
             multipliers = transfer_multipliers(after.details["row_mask"], after.details["multipliers"],
@@ -300,7 +304,8 @@ class StageRunner:
         spec = self.spec
         return recheck(self.scenario, self.model.value, candidate.t, candidate.flat, candidate.snap,
                        q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
-                       payload_mass=spec.payload_mass, max_intervals=self.options.max_intervals)
+                       payload_mass=spec.payload_mass, max_intervals=self.options.max_intervals,
+                       initial_state=self.options.initial_state)
 
     def rescreened(self, fine: FineSolve, report: RecheckReport) -> tuple[SolveOutput, RecheckReport]:
         """After a screened fine solve failed the dense re-check (a dropped row is violated):

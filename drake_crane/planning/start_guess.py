@@ -1,5 +1,6 @@
-"""Starts of a solve from a measured crane state: the primal guess (a plan's remaining part with
-its start blended into the state) and the duals of a previous solve moved along in time.
+"""Starts of a solve from a measured crane state: the primal guess (a plan's remaining part, or
+the rest-to-rest guess of the guess stage, with its start blended into the state) and the
+duals of a previous solve moved along in time.
 
 Blending: with d(tau) the remaining part's derivatives (orders 0..4) and Delta (3, 4) the
 difference between the measured start (:meth:`~.start_state.StartState.flat`, the tension
@@ -11,11 +12,16 @@ tau_b): it starts exactly at the state and is the plan's rest after ``tau_b``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from .. import files
+from ..scenario import Scenario
+from .initial_guess import Guess
 from .mesh import Mesh, Trajectory
 from .program_arrays import transfer_multipliers
 from .start_state import StartState
@@ -108,3 +114,37 @@ def shift_multipliers(multipliers: tuple, old_mask: np.ndarray, old_mesh: Mesh, 
     k_old = np.clip((mid / old_T * No).astype(int), 0, No - 1)
     ratio = (rest / Nn) / (old_T / No)
     return transfer_multipliers(old_mask, multipliers, new_mask, k_old=k_old, ratio=ratio, start_rows=start_rows)
+
+
+# How long [s] the guess of a plan from a crane state takes to blend from the state into the
+# rest-to-rest guess from its payload position (at most a third of the guess's duration).
+PLAN_BLEND = 0.5
+
+
+@dataclass
+class StateGuess(Guess):
+    """A rest-to-rest :class:`~.initial_guess.Guess` from the payload position of a crane state
+    with its start blended into that state (:func:`correction`)."""
+
+    correction: Callable[[np.ndarray], np.ndarray] | None = None
+
+    def derivatives(self, t: np.ndarray) -> np.ndarray:
+        """Payload derivatives (..., 3, 5) at times ``t`` [s] (orders 0..4)."""
+        out = super().derivatives(t)
+        return out if self.correction is None else out + self.correction(np.clip(np.asarray(t, float), 0.0, self.T))
+
+
+def guess_from_state(guess: Guess, start: StartState) -> StateGuess:
+    """``guess`` (rest to rest from ``start``'s payload position) blended into the crane state
+    ``start`` over :data:`PLAN_BLEND` (at most a third of its duration), with the tension of
+    :func:`start_tension`."""
+    d0 = guess.derivatives(np.array(0.0))
+    delta = start.flat(*start_tension(start, d0)) - d0[:, :4]
+    phi = correction(delta, min(PLAN_BLEND, guess.T / 3.0))
+    fields = {f.name: getattr(guess, f.name) for f in dataclasses.fields(Guess)}
+    return StateGuess(**fields, correction=phi)
+
+
+def scenario_from_state(scenario: Scenario, start: StartState) -> Scenario:
+    """``scenario`` with its start moved to ``start``'s payload position (the guess stage's task)."""
+    return dataclasses.replace(scenario, start=[float(v) for v in start.position])
