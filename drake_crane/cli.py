@@ -96,6 +96,11 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
+    plan.add_argument("--from-state", default=None, metavar="STATE.json",
+                      help="plan from this crane state instead of rest at the scenario's start: a JSON object "
+                           "with the 10 state values under the reference table's names (x_t, x_t_dot, y_t, "
+                           "y_t_dot, L, L_dot, alpha, alpha_dot, beta, beta_dot; m, m/s, rad, rad/s), e.g. a "
+                           "row of a simulation; the goal stays at rest (docs/FORMAT.md)")
     _planning_options(plan)
     plan.set_defaults(handler="drake_crane.commands.plan:run_plan")
 

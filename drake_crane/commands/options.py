@@ -19,7 +19,7 @@ if TYPE_CHECKING:  # imported where used: the planning and simulation packages t
     from ..simulation.options import SimulationOptions
 
 # Option fields whose flag is not the field's name with dashes.
-_FLAGS = {"ipopt_options.max_iter": "--max-iterations"}
+_FLAGS = {"ipopt_options.max_iter": "--max-iterations", "initial_state": "--from-state"}
 
 
 @contextlib.contextmanager

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import PlanningFailed
+from ..errors import PlanningFailed, UserInputError
 from ..files import check_output_path, save_plan
 from ..scenario import Scenario, load_scenario
 from .options import planner_options
@@ -15,9 +17,28 @@ if TYPE_CHECKING:
 
 
 def plan_options(args: argparse.Namespace, scenario: Scenario) -> PlannerOptions:
-    """The PlannerOptions of ``plan``: the planning options, ``--solver`` and ``--max-iterations``."""
+    """The PlannerOptions of ``plan``: the planning options, ``--solver``, ``--max-iterations``
+    and ``--from-state``."""
     ipopt = {} if args.max_iterations is None else {"max_iter": args.max_iterations}
-    return planner_options(args, scenario, solver=args.solver, ipopt_options=ipopt)
+    state = None if args.from_state is None else read_state(args.from_state)
+    return planner_options(args, scenario, solver=args.solver, ipopt_options=ipopt, initial_state=state)
+
+
+def read_state(path: str) -> list[float]:
+    """The crane state (10 values) of a ``--from-state`` JSON file; :class:`UserInputError`
+    naming the file (and the field) if it is unreadable, not JSON or not the 10 finite state
+    values."""
+    from ..planning.start_state import parse_state
+
+    try:
+        text = Path(path).read_text()
+    except OSError as e:
+        raise UserInputError(f"cannot read it: {e.strerror or e}", source=path, field="--from-state") from None
+    try:
+        values = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise UserInputError(f"not JSON: {e.msg} at line {e.lineno}, column {e.colno}", source=path) from None
+    return parse_state(values, path).tolist()
 
 
 def run_plan(args: argparse.Namespace) -> int:
@@ -45,6 +66,8 @@ def run_plan(args: argparse.Namespace) -> int:
     if masses is not None:
         print(f"payload mass = {describe_range(masses)} (nominal {scenario.crane.mass_payload:g} kg, "
               "the mass of the stored feedforward)")
+    if options.initial_state is not None:
+        print(f"from state = {args.from_state} (payload at {result.plan.derivatives_at(0.0)[:, 0].round(4).tolist()} m)")
     print(f"solver status = {result.status}")
     print(result.recheck.summary())
     if not result.success:

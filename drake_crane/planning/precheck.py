@@ -147,7 +147,7 @@ def check_feasibility(scenario: Scenario, laws: FrictionLaws, spec: PathSpec,
 # The stopping bound of :func:`start_state_violations` allows this many times the decelerating
 # force the momentum argument gives (it neglects the rope's swing and the viscous friction's
 # growth with a faster trolley): it only rejects states that are far out of reach.
-STOPPING_SLACK = 1.5
+STOPPING_SLACK = 1.0
 
 
 def _stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray) -> list[str]:

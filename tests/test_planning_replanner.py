@@ -1,0 +1,89 @@
+"""The Replanner (drake_crane/planning/replanner.py): replanning from a state on the current
+plan reproduces the rest of it; a replan that cannot succeed keeps the current plan and is
+counted; the callable shape the closed loop uses."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from drake_crane.files import Plan
+from drake_crane.flatness import flat_map
+from drake_crane.friction import friction_laws
+from drake_crane.planning.replanner import Replanner, ReplanOptions
+from drake_crane.scenario import load_scenario
+
+
+def plan_state(scenario, plan: Plan, t: float) -> np.ndarray:
+    laws = friction_laws(scenario, plan.model)
+    return flat_map(scenario.crane, laws, plan.derivatives_at(np.array([t]))).state[0]
+
+
+@pytest.fixture(scope="module")
+def hoist_over(planned):
+    scenario = load_scenario("hoist_over")
+    return scenario, planned("hoist_over", "CM")
+
+
+def test_a_replan_on_the_plan_reproduces_its_rest(hoist_over):
+    """From the state the plan passes at 1.5 s (no disturbance): the new plan starts there (1e-6),
+    its time axis starts at 0, it passes its re-check, and it is the plan's rest: payload within
+    a few mm of the plan at the same time, T within a few %."""
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, ReplanOptions(budget=30.0, max_iter=200))
+    t = 1.5
+    state = plan_state(scenario, plan, t)
+    result = replanner.replan(state, t)
+    assert result.replanned and result.status == "replanned", result.reason
+    new = result.plan
+    assert new.t[0] == 0.0 and replanner.plan is new and replanner.plan_start == t
+    np.testing.assert_allclose(plan_state(scenario, new, 0.0), state, atol=1e-6)
+    np.testing.assert_allclose(new.extras["initial_state"], state)
+    remaining = plan.duration - t
+    assert abs(new.duration - remaining) <= 0.03 * remaining, (new.duration, remaining)
+    # The payload along the new plan against the old one's at the same times (the new one's
+    # time stretched to the old one's rest, so that a slightly other T is not counted twice).
+    tau = np.linspace(0.0, new.duration, 200)
+    mine = new.derivatives_at(tau)[:, :, 0]
+    theirs = plan.derivatives_at(t + tau * remaining / new.duration)[:, :, 0]
+    assert np.max(np.abs(mine - theirs)) < 0.005
+    assert replanner.count == 1 and replanner.kept == 0 and replanner.failures == 0
+
+
+def test_a_replan_that_cannot_succeed_keeps_the_plan_and_is_counted(hoist_over):
+    """One IPOPT iteration from a disturbed state cannot converge: the current plan stays (the
+    same object, its time axis unchanged) and the failure is counted; a state inside the wall
+    is refused by the pre-check; the callable returns None for both."""
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, ReplanOptions(max_iter=1, budget=30.0))
+    state = plan_state(scenario, plan, 1.0)
+    state[1] += 0.1  # a push on the trolley
+    state[7] += 0.3  # and on the swing
+    result = replanner.replan(state, 1.0)
+    assert not result.replanned and result.status == "failed" and result.reason.startswith("not solved"), result
+    assert result.plan is plan and replanner.plan is plan and replanner.plan_start == 0.0
+    inside = np.array([0.23, 0.0, 0.3, 0.0, 0.4, 0.0, math.pi / 2, 0.0, 0.0, 0.0])
+    assert replanner(inside, 1.1) is None
+    assert replanner.results[-1].reason.startswith("no safe plan from this state")
+    assert replanner.count == 2 and replanner.kept == 2 and replanner.failures == 2 and replanner.misses == 0
+    assert replanner.plan is plan
+
+
+def test_a_replan_over_its_budget_keeps_the_plan(hoist_over):
+    """A CPU budget no solve can meet: the replan is a miss (or fails), never a new plan."""
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, ReplanOptions(budget=1e-4), prepare=False)
+    result = replanner.replan(plan_state(scenario, plan, 1.0), 1.0)
+    assert not result.replanned and result.status in ("miss", "failed") and replanner.plan is plan
+    assert "budget" in result.reason, result.reason
+
+
+def test_a_bad_state_is_a_value_error(hoist_over):
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, prepare=False)
+    with pytest.raises(ValueError, match="10 finite values"):
+        replanner.replan(np.full(10, np.nan), 0.5)
+    with pytest.raises(ValueError, match="10 finite values"):
+        replanner.replan(np.zeros(9), 0.5)
