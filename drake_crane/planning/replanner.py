@@ -17,8 +17,7 @@ caller's clock (the simulation's time, the time of the measurement).
 
 from __future__ import annotations
 
-import dataclasses
-import json
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -53,7 +52,7 @@ class ReplanOptions:
     Attributes:
         spacing: knot spacing of a replan's mesh [s] (the remaining duration over
             round(remaining / spacing) intervals, at least ``min_intervals``); with a
-            ``period`` the nearest spacing that divides it.
+            ``period`` the largest spacing up to it that divides the period.
         period: the time between replans [s], if known (None: the time since the last
             replan, once there is one). Knots that divide it make the next replan's mesh
             continue this one's, so that its guess, this solution's rest, is feasible on it.
@@ -327,7 +326,7 @@ class Replanner:
             period = t - self.results[-1].t
         if not period or period <= 0.0:
             return opt.spacing
-        return period / max(1, int(round(period / opt.spacing)))
+        return period / max(1, math.ceil(period / opt.spacing - 1e-9))
 
     def check(self, traj: Trajectory, state: np.ndarray, N: int) -> RecheckReport:
         """The dense re-check of a replan (``N`` knot intervals) from ``state``."""
@@ -368,13 +367,16 @@ PREPARE_MAX_ITER = 500  # the twin's iteration limit (before the move, no budget
 # CPU time [s] kept back from IPOPT's share of the budget for the dense re-check.
 RECHECK_RESERVE = 0.015
 # IPOPT options of a replan on top of the fine stages' warm-start ones (and their exact
-# Hessian): stop at the first acceptable point (feasible to 1e-7, complementarity below 1e-3,
-# objective settled to 1e-3 over one iteration), as a replan is one step of a loop that replans
-# again a period later; and the monotone barrier update from the warm start's small mu (the
-# adaptive one of the fine stages, from duals moved along in time, let mu rise again and
-# wander: 86 iterations where the monotone one took 14).
-REPLAN_OPTIONS: dict[str, object] = {"acceptable_compl_inf_tol": 1e-3, "acceptable_obj_change_tol": 1e-3,
-                                     "acceptable_iter": 1, "mu_strategy": "monotone"}
+# Hessian): stop at the first acceptable point, i.e. feasible to 1e-7 with the objective
+# settled to 1e-3 over one iteration, complementarity below 1e-2 and a loose overall
+# optimality error (10): a replan is one step of a loop that replans again a period later,
+# and its dense re-check, not its optimality, decides whether it is used; and the monotone
+# barrier update from the warm start's small mu (the adaptive one of the fine stages, from
+# duals moved along in time, let mu rise again and wander: 86 iterations where the monotone
+# one took 14).
+REPLAN_OPTIONS: dict[str, object] = {"acceptable_tol": 10.0, "acceptable_compl_inf_tol": 1e-2,
+                                     "acceptable_obj_change_tol": 1e-3, "acceptable_iter": 1,
+                                     "mu_strategy": "monotone"}
 
 
 # The plan's extras a replan keeps (what it was planned for).
