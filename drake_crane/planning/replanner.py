@@ -205,8 +205,8 @@ class Replanner:
             out, report, N = solved
             self._source = (self._plan(out, report, state, N), self.plan_start, True)
             self.prepare_status = f"twin T = {out.trajectory.T:.4f} s, N = {N}"
-        # The exact Hessian's compiled program is built once per process (~0.2 s): here, not in
-        # the first replan.
+        # The exact Hessian's compiled program is built once per process: here, not in the
+        # first replan.
         hessian = PathHessian(CompiledPathEvaluator(self.evaluator))
         hessian.hessian(np.ones((1, N_LOCAL)), np.ones(N_LOCAL), 0.01, np.zeros((1, self.evaluator.n_rows)))
         return time.process_time() - cpu0
@@ -372,8 +372,7 @@ RECHECK_RESERVE = 0.015
 # optimality error (10): a replan is one step of a loop that replans again a period later,
 # and its dense re-check, not its optimality, decides whether it is used; and the monotone
 # barrier update from the warm start's small mu (the adaptive one of the fine stages, from
-# duals moved along in time, let mu rise again and wander: 86 iterations where the monotone
-# one took 14).
+# duals moved along in time, let mu rise again and wander; docs/BENCHMARKS.md).
 REPLAN_OPTIONS: dict[str, object] = {"acceptable_tol": 10.0, "acceptable_compl_inf_tol": 1e-2,
                                      "acceptable_obj_change_tol": 1e-3, "acceptable_iter": 1,
                                      "mu_strategy": "monotone"}
