@@ -372,7 +372,8 @@ RECHECK_RESERVE = 0.015
 # optimality error (10): a replan is one step of a loop that replans again a period later,
 # and its dense re-check, not its optimality, decides whether it is used; and the monotone
 # barrier update from the warm start's small mu (the adaptive one of the fine stages, from
-# duals moved along in time, let mu rise again and wander; docs/BENCHMARKS.md).
+# duals moved along in time, let mu rise again and wander; docs/BENCHMARKS.md, "Replanning
+# (issue 36, 2026-12-24)").
 REPLAN_OPTIONS: dict[str, object] = {"acceptable_tol": 10.0, "acceptable_compl_inf_tol": 1e-2,
                                      "acceptable_obj_change_tol": 1e-3, "acceptable_iter": 1,
                                      "mu_strategy": "monotone"}
