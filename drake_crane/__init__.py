@@ -29,6 +29,7 @@ _API = {
     "Plan": "files", "Simulation": "files", "load_plan": "files", "save_plan": "files",
     "load_simulation": "files", "save_simulation": "files",
     "plan_trajectory": "planning", "PlanResult": "planning", "PlannerOptions": "planning",
+    "Replanner": "planning", "ReplanOptions": "planning", "ReplanResult": "planning",
     "simulate_plan": "simulation", "PIGains": "simulation", "SimulationOptions": "simulation",
     "export": "simulation.export", "reference_table": "simulation.export",
     "study_scenario": "study.api", "run_sweep": "study.api", "tune_gains": "study.tuning",

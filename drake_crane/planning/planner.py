@@ -157,7 +157,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
     Minimizes ``T + lambda * integral(|snap|^2 dt)`` over the payload's flat trajectory from the
     scenario's start (or the crane state ``initial_state``, moving and swinging: it fixes the
     payload's position and velocity and the rope's direction and rate, while the rope tension
-    and its rate at t = 0 are the planner's within the force limits, :mod:`.start_state`; the
+    and its rate at t = 0 are the planner's within the force limits, ``planning/start_state.py``; the
     re-check checks the start against it and the plan records it in
     ``extras["initial_state"]``) to its goal, within the travel, rope and actuator-force limits and clear of
     every obstacle by the safety margin, through the guess stage, the coarse-to-fine solves and
@@ -195,7 +195,7 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
             the safety margin (naming what closes the way), or the limits cannot hold the
             payload at the start or the goal, or a friction band or payload-mass range leaves no
             force to break away (naming the axis, the position and the forces), or no safe plan
-            exists from ``initial_state`` (:func:`~.precheck.check_start_state`: the rope not
+            exists from ``initial_state`` (``planning.precheck.check_start_state``: the rope not
             below the trolley, limits exceeded, an obstacle within the margin, too fast to
             stop).
         GuessFailed: A payload path exists but the guess stage found no usable guess.

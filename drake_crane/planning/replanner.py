@@ -175,7 +175,8 @@ class Replanner:
 
     @property
     def failures(self) -> int:
-        """Replans that failed: not solved, re-check failed or no safe plan (``status == "failed"``)."""
+        """The count of failed replans (``status == "failed"``; not solved, re-check failed or no
+        safe plan from the state)."""
         return sum(r.status == "failed" for r in self.results)
 
     def __call__(self, state: np.ndarray, t: float) -> files.Plan | None:
@@ -373,7 +374,7 @@ RECHECK_RESERVE = 0.015
 # and its dense re-check, not its optimality, decides whether it is used; and the monotone
 # barrier update from the warm start's small mu (the adaptive one of the fine stages, from
 # duals moved along in time, let mu rise again and wander; docs/BENCHMARKS.md, "Replanning
-# (issue 36, 2026-12-24)").
+# (2026-12-24)").
 REPLAN_OPTIONS: dict[str, object] = {"acceptable_tol": 10.0, "acceptable_compl_inf_tol": 1e-2,
                                      "acceptable_obj_change_tol": 1e-3, "acceptable_iter": 1,
                                      "mu_strategy": "monotone"}
