@@ -131,6 +131,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="with --payload-mass: 'lift' recomputes the feedforward for M from the plan's flat "
                           "trajectory (the default), 'plan' feeds the plan's stored feedforward (the operator "
                           "does not know the load)")
+    sim.add_argument("--push", action="append", default=None, metavar="T:VX:VY[:VZ]",
+                     help="push the payload: change its velocity by (VX, VY, VZ) m/s (VZ default 0) at T s; "
+                          "repeatable. The swing rates take the change, and the rope speed its part along "
+                          "the rope (the trolley does not jump); docs/SIMULATION.md, 'Disturbances'")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--check", action="store_true",

@@ -288,6 +288,26 @@ def test_replay_of_a_real_closed_loop_run(tmp_path):
     assert any(p.startswith("/sim/CM/collisions/wall_a") for p in sent)
 
 
+def test_replay_marks_where_new_plans_took_effect_and_the_pushes(meshcat):
+    """A real run with replanning (a new plan at 1.2 s) and a push: a dot at the payload for each."""
+    from drake_crane.simulation import Push, simulate_plan
+
+    scenario = load_scenario("hoist_over")
+    plan = make_plan(scenario, duration=3.0, lift=0.3)
+    new = make_plan(scenario, duration=2.5, lift=0.2, start=plan.derivatives_at(1.2)[:, 0])
+    sim = simulate_plan(scenario, plan, replan=lambda state, t: new if abs(t - 1.2) < 1e-9 else None,
+                        replan_hz=10.0, pushes=[Push(2.0, (0.05, 0.0, 0.0))])
+    marks = viz.event_marks(sim)
+    for kind, when in (("replans", 1.2), ("pushes", 2.0)):
+        (point,) = marks[kind]
+        np.testing.assert_allclose(point, sim.payload[np.argmin(np.abs(sim.t - when))], atol=1e-12)
+    viz.clear_scene(meshcat)
+    info = viz.replay(meshcat, scenario, plan, {"CM": sim})
+    assert "/sim/CM/replans" in info.paths and "/sim/CM/pushes" in info.paths
+    assert meshcat.HasPath("/sim/CM/replans/0") and not meshcat.HasPath("/sim/CM/replans/1")
+    assert meshcat.HasPath("/sim/CM/pushes/0")
+
+
 def test_diverged_samples_are_skipped(meshcat):
     scenario = load_scenario("hoist_over")
     plan = make_plan(scenario, lift=0.3)

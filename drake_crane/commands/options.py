@@ -19,7 +19,8 @@ if TYPE_CHECKING:  # imported where used: the planning and simulation packages t
     from ..simulation.options import SimulationOptions
 
 # Option fields whose flag is not the field's name with dashes.
-_FLAGS = {"ipopt_options.max_iter": "--max-iterations", "initial_state": "--from-state"}
+_FLAGS = {"ipopt_options.max_iter": "--max-iterations", "initial_state": "--from-state", "pushes": "--push",
+          "replan_hz": "--replan", "replan_budget": "--replan-budget"}
 
 
 @contextlib.contextmanager
@@ -63,8 +64,9 @@ def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, 
 
 def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
-    ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--realtime-rate`` with
+    ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--push``, ``--realtime-rate`` with
     ``--meshcat``; without it the run is not paced)."""
+    from ..simulation.disturbances import parse_push
     from ..simulation.options import SimulationOptions
 
     mass, mode = args.payload_mass, args.feedforward
@@ -74,11 +76,12 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     rate = float(args.realtime_rate)
     if args.meshcat and not (math.isfinite(rate) and rate > 0.0):
         raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
+    pushes = [parse_push(text) for text in args.push or []]
     with flag_errors():
         return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
                                  rest_hold=args.rest_hold, settle_tol=args.settle_tol, payload_mass=mass,
                                  feedforward=mode or ("lift" if mass is not None else None),
-                                 realtime_rate=rate if args.meshcat else 0.0)
+                                 realtime_rate=rate if args.meshcat else 0.0, pushes=pushes)
 
 
 def positive(args, name: str, flag: str, upper: float = math.inf) -> float:

@@ -1,5 +1,6 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
-[--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--force] [--check] [--json FILE] [--meshcat [--port N]
+[--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--force] [--check] [--json FILE]
+[--meshcat [--port N]
 [--realtime-rate R]]``: closed-loop simulation of a plan, written as a FORMAT.md file (the
 metrics inside it, and with ``--json`` in a JSON file), a summary and one verdict line
 (``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
@@ -27,6 +28,7 @@ from ..scenario import load_scenario, scenario_from_text
 from ..simulation.closed_loop import plan_scenario
 from ..simulation.controller import PIGains
 from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
+from ..simulation.disturbances import check_push_times
 from ..simulation.feedforward import carry_payload
 from ..simulation.results import simulate_plan
 from ..simulation.verdict import CHECK_FAILED, passes, settling_text, verdict_line
@@ -143,6 +145,7 @@ def run_simulate(args: argparse.Namespace) -> int:
                   f"(M {model.mass:g} kg, D {model.damping:g} N s/m: needs ki < kp D / M = "
                   f"{axis.kp * model.damping / model.mass:.4g})", file=sys.stderr)
     p, hold, mass, mode = options.friction_variation, options.rest_hold, options.payload_mass, options.feedforward
+    check_push_times(options.pushes, plan.duration + options.settle)
     if mass is not None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)
@@ -166,6 +169,9 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"drake-crane simulate: note: the friction variation {p:g} exceeds the plan's band "
               f"{band:g}: its force limits are not guaranteed", file=sys.stderr)
     print(_payload_line(plan, scenario, mass, mode))
+    if options.pushes:
+        print("pushes          " + "; ".join(f"at {p.time:g} s by ({', '.join(f'{v:g}' for v in p.velocity)}) m/s"
+                                             for p in options.pushes) + " (payload velocity)")
     print(f"PI gains        {describe(gains)}\n                from: {source}")
     if hold is not None:
         print(f"rest hold       integrators held within {hold * 1000:g} mm of the reference after the plan's end "

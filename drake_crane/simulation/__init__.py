@@ -10,7 +10,8 @@ Python API::
 
 Modules: ``friction_law`` (the friction law and its block), ``stick_slip`` (stick-slip plant), ``controller`` (PI +
 anti-windup, gains), ``feedforward`` (plan -> reference and u_ff), ``uncertainty``
-(seeded friction perturbation), ``closed_loop`` (the one DiagramBuilder function), ``runner``
+(seeded friction perturbation), ``disturbances`` (pushes on the payload), ``replanning``
+(replanning in the loop), ``closed_loop`` (the one DiagramBuilder function), ``runner``
 (advancing it knot by knot), ``options`` (:class:`SimulationOptions`), ``results`` (``simulate_plan``), ``metrics``, ``diagram`` (Graphviz). The ``simulate`` command is
 :mod:`drake_crane.commands.simulate`.
 """
@@ -21,6 +22,7 @@ from .options import (ACCURACY, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATI
 from .results import simulate_plan
 from .runner import run_closed_loop
 from .controller import AxisGains, PIController, PIGains
+from .disturbances import Push
 from .feedforward import FeedforwardSource
 from .metrics import compute_metrics
 from .friction_law import FrictionLawSystem, SimFrictionLaws
@@ -28,6 +30,7 @@ from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
 
 __all__ = ["ACCURACY", "MAX_STEP", "SAMPLE_PERIOD", "SETTLE", "WITNESS_ISOLATION", "AxisGains", "ClosedLoop",
-           "FeedforwardSource", "FrictionLawSystem", "PIController", "PIGains", "SimFrictionLaws", "SimulationOptions",
+           "FeedforwardSource", "FrictionLawSystem", "PIController", "PIGains", "Push", "SimFrictionLaws",
+           "SimulationOptions",
            "StickSlipCranePlant", "build_closed_loop", "compute_metrics", "run_closed_loop",
            "load_simulation_options", "simulate_plan", "simulator_friction"]

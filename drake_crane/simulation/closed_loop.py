@@ -60,9 +60,10 @@ from ..files import Plan
 from ..scenario import Scenario, scenario_from_text
 from .controller import PIController, PIGains, RestHold
 from .default_gains import default_gains
-from .feedforward import FeedforwardSource, plan_exact_rope_reaction
+from .feedforward import FeedforwardSource, ScheduledFeedforward, plan_exact_rope_reaction
 from .friction_law import FrictionLawSystem, SimFrictionLaws
 from .options import SimulationOptions
+from .replanning import Replan, Replanning, ReplanningSystem
 from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
 
@@ -84,7 +85,7 @@ class ClosedLoop:
     plant: StickSlipCranePlant
     friction: FrictionLawSystem
     controller: PIController
-    feedforward: FeedforwardSource
+    feedforward: FeedforwardSource | ScheduledFeedforward
     saturation: Saturation
     logger: object  # the VectorLogSink of all LOGGED signals
     layout: dict[str, tuple[int, int]]  # columns of each signal in the log
@@ -93,6 +94,7 @@ class ClosedLoop:
     # runner publishes each on its own context (Diagram.ForcedPublish visits every
     # subsystem and cost ~19 us per sample against ~1 us).
     publishers: tuple = ()
+    replanning: ReplanningSystem | None = None  # with replanning (the feedforward is then scheduled)
 
     def signals(self, context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(sample times (M,), {signal name: (M, k) array}) from the logger in ``context``."""
@@ -119,7 +121,8 @@ def plan_scenario(plan: Plan, fallback: Scenario) -> Scenario:
 
 def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                       options: SimulationOptions | None = None, *, friction: SimFrictionLaws | None = None,
-                      planning_scenario: Scenario | None = None, meshcat=None) -> ClosedLoop:
+                      planning_scenario: Scenario | None = None, meshcat=None,
+                      replan: Replan | None = None) -> ClosedLoop:
     """Wire the closed loop for simulating ``plan`` on the crane of ``scenario``.
 
     ``options`` (default :class:`SimulationOptions`): its ``friction_variation`` and ``seed``
@@ -131,9 +134,15 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     :func:`run_closed_loop`, which drives the feedforward knot by knot and the logger.
     ``gains=None``: :func:`default_gains.default_gains` of ``scenario``'s crane. With a
     ``pydrake.geometry.Meshcat``, a ``visualization.live.CraneVisualizer`` on the plant's
-    state shows the run live (path ``/live``).
+    state shows the run live (path ``/live``). ``options.pushes``: changes of the payload's
+    velocity that the plant applies at their times (``disturbances.py``). ``replan`` (a
+    :class:`~.replanning.Replan` callable, with ``options.replan_hz``): a
+    :class:`~.replanning.ReplanningSystem` samples the plant's state at that rate, calls it
+    and hands new plans to a :class:`~.feedforward.ScheduledFeedforward` (``replanning.py``).
     """
     options = options or SimulationOptions()
+    if (replan is None) != (options.replan_hz is None):
+        raise ValueError("replanning needs both a replan callable and the option replan_hz")
     gains = gains or default_gains(scenario)
     era = plan_exact_rope_reaction(plan) if options.exact_rope_reaction is None else bool(options.exact_rope_reaction)
     laws = friction or simulator_friction(scenario, options.friction_variation, options.seed)
@@ -142,11 +151,18 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     lower, upper = scenario.limits.force_bounds()
 
     builder = DiagramBuilder()
-    source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
+    replanner = None
+    if replan is None:
+        source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
+    else:
+        replanning = Replanning(replan, float(options.replan_hz), options.replan_budget)
+        source = builder.AddNamedSystem("feedforward", ScheduledFeedforward())
+        replanner = builder.AddNamedSystem("replanning", ReplanningSystem(plan, planning_scenario, era, replanning))
+        builder.Connect(replanner.GetOutputPort("plan"), source.GetInputPort("plan"))
     hold = None if options.rest_hold is None else RestHold(float(options.rest_hold), plan.duration)
     controller = builder.AddNamedSystem("pi_controllers", PIController(gains, lower, upper, hold))
     saturation = builder.AddNamedSystem("saturation", Saturation(lower, upper))
-    plant = builder.AddNamedSystem("crane", StickSlipCranePlant(scenario.crane, era, initial_payload))
+    plant = builder.AddNamedSystem("crane", StickSlipCranePlant(scenario.crane, era, initial_payload, options.pushes))
     law = builder.AddNamedSystem("friction_law", FrictionLawSystem(laws))
 
     builder.Connect(source.GetOutputPort("reference"), controller.GetInputPort("reference"))
@@ -155,6 +171,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     builder.Connect(controller.GetOutputPort("command"), saturation.get_input_port())
     builder.Connect(saturation.get_output_port(), plant.GetInputPort("actuation"))
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
+    if replanner is not None:
+        builder.Connect(plant.GetOutputPort("state"), replanner.GetInputPort("state"))
     visualizer = None
     if meshcat is not None:
         from ..visualization.live import add_visualizer  # Meshcat only when asked for
@@ -186,4 +204,5 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     return ClosedLoop(diagram=diagram, plant=plant, friction=law, controller=controller,
                       feedforward=source, saturation=saturation, logger=logger, layout=layout,
                       initial_payload=initial_payload,
-                      publishers=(logger,) if visualizer is None else (logger, visualizer))
+                      publishers=(logger,) if visualizer is None else (logger, visualizer),
+                      replanning=replanner)

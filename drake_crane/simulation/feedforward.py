@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
+from dataclasses import dataclass
 import math
 import warnings
 from collections import OrderedDict
@@ -26,7 +27,7 @@ from collections import OrderedDict
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.polynomial import Polynomial
-from pydrake.systems.framework import Diagram, DiagramBuilder, InputPortIndex
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPortIndex, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, PortSwitch, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -259,7 +260,7 @@ class FeedforwardSource(Diagram):
         super().__init__()
         self.plan = plan
         self._segments, self._held, trajectories = _tables(plan, scenario, exact_rope_reaction)
-        self._starts = None  # segment start times per piece, for values() (made on first use)
+        self._table = FeedforwardTable(plan.t.tolist(), self._segments, self._held)  # for values()
         self._knots = plan.t.tolist()
         builder = DiagramBuilder()
         self._switch = builder.AddNamedSystem("piece_switch", PortSwitch(6))
@@ -285,13 +286,11 @@ class FeedforwardSource(Diagram):
 
     @property
     def hold_segment(self) -> int:
-        return len(self._segments)
+        return self._table.hold_segment
 
     def segment_at(self, t: float) -> int:
         """The knot interval containing ``t`` (right-continuous; ``hold_segment`` from T on)."""
-        if t >= self._knots[-1]:
-            return self.hold_segment
-        return max(0, bisect.bisect_right(self._knots, t) - 1)
+        return self._table.segment_at(t)
 
     def SetSegment(self, context, k: int) -> None:
         """Output knot interval ``k`` (``hold_segment``: after the end) from now on; ``context``
@@ -303,15 +302,101 @@ class FeedforwardSource(Diagram):
     def values(self, t: float, k: int | None = None) -> np.ndarray:
         """[x_t, y_t, L, F_x, F_y, F_l] at time ``t`` [s] on piece ``k`` (default: the piece
         containing t, right-continuous at the knots), evaluated in Python."""
+        return self._table.values(t, k)
+
+
+class FeedforwardTable:
+    """A plan's tabulated reference and u_ff (:func:`feedforward_segments`), evaluated in
+    Python: ``values(t, k)`` = [x_t, y_t, L, F_x, F_y, F_l] at plan time ``t`` [s] on knot
+    interval ``k`` (``len(knots) - 1``: the held values after the end)."""
+
+    def __init__(self, knots: list[float], segments: list[list[tuple]], held: np.ndarray):
+        self.knots = knots
+        self._segments, self._held = segments, held
+        self._starts = [[seg[0] for seg in p] for p in segments]
+
+    @staticmethod
+    def of(plan: Plan, scenario: Scenario, exact_rope_reaction: bool | None = None) -> "FeedforwardTable":
+        """The table of ``plan`` with ``scenario``'s crane and the plan's friction model."""
+        segments, held = feedforward_segments(plan, scenario, exact_rope_reaction)
+        return FeedforwardTable(plan.t.tolist(), segments, held)
+
+    @property
+    def hold_segment(self) -> int:
+        return len(self._segments)
+
+    def segment_at(self, t: float) -> int:
+        """The knot interval containing ``t`` (right-continuous; ``hold_segment`` from T on)."""
+        if t >= self.knots[-1]:
+            return self.hold_segment
+        return max(0, bisect.bisect_right(self.knots, t) - 1)
+
+    def values(self, t: float, k: int | None = None) -> np.ndarray:
+        """[x_t, y_t, L, F_x, F_y, F_l] at ``t`` [s] on piece ``k`` (default: the piece containing t)."""
         k = self.segment_at(t) if k is None else int(k)
         if k >= len(self._segments):
             return self._held
         pieces = self._segments[k]
-        if self._starts is None:
-            self._starts = [[seg[0] for seg in p] for p in self._segments]
         a, b, c = pieces[max(0, bisect.bisect_right(self._starts[k], t) - 1)] if len(pieces) > 1 else pieces[0]
         s = (t - a) / (b - a)
         value = c[0]
         for row in c[1:]:
             value = value * s + row
         return value
+
+
+@dataclass(frozen=True)
+class ScheduledPlan:
+    """A plan in effect from simulated time ``start`` [s] on (its t = 0), with its table."""
+
+    plan: Plan
+    start: float
+    table: FeedforwardTable
+
+    def __deepcopy__(self, memo):  # immutable: Drake's copies of a context's values share it
+        return self
+
+    @property
+    def end(self) -> float:
+        """When the plan's move ends [s] (simulated time)."""
+        return self.start + self.plan.duration
+
+    @property
+    def knots(self) -> list[float]:
+        """The plan's knots in simulated time [s]."""
+        return [self.start + k for k in self.table.knots]
+
+
+class ScheduledFeedforward(LeafSystem):
+    """The feedforward source of a run with replanning: ``reference`` [x_t, y_t, L] [m] and
+    ``feedforward`` u_ff [N] of the plan in effect, read from the abstract input ``plan`` (a
+    :class:`ScheduledPlan`, from ``replanning.ReplanningSystem``), at the plan's time
+    ``t - start``: the same values as :class:`FeedforwardSource` for that plan, shifted.
+
+    The knot interval on output is this system's discrete state, set by the runner at the
+    plan's knots (:meth:`SetSegment`, as for :class:`FeedforwardSource`); the runner sets it
+    to 0 when a new plan takes effect. Evaluated in Python (the tables of a plan are made
+    when it arrives; no C++ trajectory can change inside a built diagram)."""
+
+    def __init__(self):
+        super().__init__()
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(None))
+        self._segment = self.DeclareDiscreteState(1)
+        # [reference, u_ff] once per context (Drake caches the port), sliced by the two outputs.
+        channels = self.DeclareVectorOutputPort("channels", 6, self._calc_channels)
+        self.DeclareVectorOutputPort("reference", 3, lambda c, o: o.SetFromVector(channels.Eval(c)[:3]))
+        self.DeclareVectorOutputPort("feedforward", 3, lambda c, o: o.SetFromVector(channels.Eval(c)[3:]))
+
+    def scheduled(self, context) -> ScheduledPlan:
+        """The plan in effect in this system's ``context``."""
+        return self._plan.Eval(context)
+
+    def SetSegment(self, context, k: int) -> None:
+        """Output knot interval ``k`` of the plan in effect from now on (``context``: this
+        system's)."""
+        context.SetDiscreteState(self._segment, [float(k)])
+
+    def _calc_channels(self, context, output) -> None:
+        scheduled = self._plan.Eval(context)
+        k = int(context.get_discrete_state(self._segment).value()[0])
+        output.SetFromVector(scheduled.table.values(context.get_time() - scheduled.start, k))

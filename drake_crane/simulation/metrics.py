@@ -36,6 +36,10 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
 * ``settling``: settling in crane terms, the time from which the payload stays within
   ``settle_tolerance`` of the goal and its swing within the same band, to the end of the run
   (:mod:`.settling`).
+* ``replan`` (runs with replanning only, ``replanning.py``): ``count`` of replanning calls,
+  their CPU time [s] (``solve_time_median``, ``solve_time_p99``; null without calls),
+  ``misses`` (calls over the ``budget`` [s], counted, not enforced), ``failures`` (calls that
+  kept the plan in effect), ``switches`` (new plans that took effect), ``hz``, ``budget``.
 * ``travel_excess``: per coordinate (x_t, y_t, L), the largest excursion beyond the
   scenario's travel limits (0 if it stays inside) [m]. The simulated crane has no end
   stops, so a run that leaves the rails is flagged here rather than stopped.
@@ -261,3 +265,16 @@ def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, paylo
         "end_time": end_time,
         "samples": int(len(t)),
     }
+
+
+def replan_metrics(solve_times: Sequence[float], replanned: Sequence[bool], switches: int, hz: float,
+                   budget: float) -> dict:
+    """The ``replan`` block (see the module docstring) from each call's CPU time [s] and
+    outcome, the number of new plans that took effect, the rate [1/s] and the budget [s]."""
+    times = np.asarray(solve_times, float)
+    return {"count": int(len(times)),
+            "solve_time_median": float(np.median(times)) if len(times) else None,
+            "solve_time_p99": float(np.percentile(times, 99)) if len(times) else None,
+            "misses": int(np.count_nonzero(times > budget)),
+            "failures": int(len(times) - np.count_nonzero(replanned)),
+            "switches": int(switches), "hz": float(hz), "budget": float(budget)}

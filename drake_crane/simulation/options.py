@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from ..errors import OptionError
+from .disturbances import Push
 from .feedforward import FEEDFORWARD_MODES
 from .settling import DEFAULT_SETTLE_TOL
 from .uncertainty import MAX_VARIATION
@@ -79,6 +80,13 @@ class SimulationOptions:
     feedforward: typing.Optional[str] = None
     settle_tol: float = DEFAULT_SETTLE_TOL
     gains_source: typing.Optional[str] = None
+    # Pushes on the payload: instantaneous changes of its velocity (disturbances.py).
+    pushes: typing.List[Push] = dataclasses.field(default_factory=list)
+    # Replanning in the loop at this rate [1/s] (None: off; the replanner is simulate_plan's
+    # ``replan`` callable, replanning.py), and the CPU time per replan [s] beyond which a
+    # replan counts as a miss (None: one period; counted, not enforced).
+    replan_hz: typing.Optional[float] = None
+    replan_budget: typing.Optional[float] = None
 
     def __post_init__(self):
         self.validate()
@@ -107,6 +115,14 @@ class SimulationOptions:
                 raise OptionError(name, f"must be a number >= 0, got {getattr(self, name)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise OptionError("seed", f"must be a non-negative integer, got {self.seed!r}")
+        for push in self.pushes:
+            problem = push.problem() if isinstance(push, Push) else f"must be Push entries, got {push!r}"
+            if problem:
+                raise OptionError("pushes", problem)
+        for name, what in (("replan_hz", "a positive rate in Hz"), ("replan_budget", "a positive time in s")):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(_number(value)) and _number(value) > 0.0):
+                raise OptionError(name, f"must be {what}, got {value}")
         return self
 
     def replace(self, **changes) -> "SimulationOptions":

@@ -15,14 +15,15 @@ from .controller import PIGains
 from .default_gains import RULE, default_gains
 from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
-from .metrics import compute_metrics
+from .metrics import compute_metrics, replan_metrics
 from .options import SimulationOptions
+from .replanning import Replan
 from .runner import run_closed_loop
 
 
 def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   options: SimulationOptions | None = None, *, friction: SimFrictionLaws | None = None,
-                  meshcat=None, **overrides) -> Simulation:
+                  meshcat=None, replan: Replan | None = None, **overrides) -> Simulation:
     """Run a plan in closed loop on the scenario's crane (``drake-crane simulate``).
 
     The crane with the complete position- and direction-dependent friction and true stick-slip,
@@ -39,6 +40,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
             [kg] and what the feedforward knows of it (:class:`~.options.SimulationOptions`).
         friction: Friction laws that replace the simulator's altogether.
         meshcat: Watch the run live in this Meshcat (paced by ``options.realtime_rate``).
+        replan: A :class:`~.replanning.Replan` callable, ``replan(state, t) -> Plan | None``
+            (the planner's replanner), called at ``options.replan_hz`` (both or neither).
         **overrides: Fields of ``options`` to replace, as a shorthand:
             ``simulate_plan(s, plan, friction_variation=0.5, seed=11)``.
 
@@ -50,9 +53,22 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
 
     Raises:
         TypeError: ``options`` is not a ``SimulationOptions``, or an override names no field.
+        ValueError: ``replan`` without ``options.replan_hz`` or the other way round.
         OptionError: (a :class:`~drake_crane.errors.UserInputError`) an option out of range.
 
     A payload mass outside the plan's range is simulated with a ``UserWarning``.
+
+    Pushes (``options.pushes``, :class:`~.disturbances.Push`): instantaneous changes of the
+    payload's velocity (``disturbances.py``), listed in ``extras["pushes"]`` as rows
+    (T, dv_x, dv_y, dv_z).
+
+    Replanning (``replan`` with ``options.replan_hz``, ``replanning.py``): each new plan takes
+    effect one period after the state it was planned from was measured; ``replan_budget`` [s]
+    of CPU per call (default one period) is counted, not enforced. Adds ``metrics["replan"]``,
+    ``extras["replan_calls"]`` (rows: tick, when its plan takes effect, CPU time [s], 1 if it
+    returned a plan) and ``extras["replan_switches"]`` (when each new plan took effect [s]); the
+    tracking metrics and ``planned_payload`` then follow the plan in effect, and
+    ``plan_duration`` is the end of the last plan's move.
     """
     if options is not None and not isinstance(options, SimulationOptions):
         raise TypeError(f"options must be a SimulationOptions, got {type(options).__name__}")
@@ -67,20 +83,23 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                                                              options.feedforward)
         gains = gains or default_gains(controlled)
     loop = build_closed_loop(scenario, plan, gains, options, friction=friction, meshcat=meshcat,
-                             planning_scenario=planning)
+                             planning_scenario=planning, replan=replan)
     end_time = plan.duration + float(options.settle)
     t, data, stats, wall = run_closed_loop(loop, end_time, options)
     data["payload"] = payload_position_from_state(data["state"])
     data["command"] = data["feedforward"] + data["feedback"]
-    planned = plan.derivatives_at(t)[..., 0]
+    planned, move_end = planned_payload(plan, loop, t)
     events = loop.plant.events
     metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
-                              data["command"], data["error"], plan.duration, events,
+                              data["command"], data["error"], move_end, events,
                               final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"],
                               settle_tolerance=float(options.settle_tol))
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
     metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits
-    extras = _extras(scenario, plan, loop, options, data, planned, events, gains_source, mode)
+    extras = _extras(scenario, plan, loop, options, data, planned, move_end, events, gains_source, mode)
+    if loop.replanning is not None:
+        metrics["replan"], more = replan_results(loop.replanning)
+        extras.update(more)
     return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
                       metrics=metrics, extras=extras)
 
@@ -101,7 +120,7 @@ def _solver_statistics(options: SimulationOptions, stats: dict, mode_switches: i
 
 
 def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, data: dict, planned: np.ndarray,
-            events: list, gains_source: str, mode: str | None) -> dict:
+            move_end: float, events: list, gains_source: str, mode: str | None) -> dict:
     """The FORMAT.md extras of a run: its signals, settings, gains and versions."""
     extras = {
         "reference": data["reference"], "u_ff": data["feedforward"], "u_fb": data["feedback"],
@@ -114,13 +133,41 @@ def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, da
         "gains_source": np.array(str(gains_source)),
         "rest_hold": np.array(float("nan") if options.rest_hold is None else float(options.rest_hold)),
         "sample_period": np.array(float(options.sample_period)), "settle": np.array(float(options.settle)),
-        "plan_duration": np.array(plan.duration),
+        "plan_duration": np.array(move_end),
         "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
         "v_eps": np.array(plan_v_eps(plan)),
         "versions": np.array(json.dumps(versions(), sort_keys=True)),
         "payload_mass": np.array(float(scenario.crane.mass_payload)),
         "feedforward": np.array(mode or "plan"),
     }
+    if options.pushes:
+        extras["pushes"] = np.array([[p.time, *p.velocity] for p in options.pushes], dtype=float).reshape(-1, 4)
     if plan.payload_mass is not None:
         extras["plan_payload_mass"] = np.array(plan.payload_mass, float)
     return extras
+
+
+def planned_payload(plan: Plan, loop, t: np.ndarray) -> tuple[np.ndarray, float]:
+    """The planned payload (M, 3) [m] at the sample times ``t`` [s] and the end of the move
+    [s]: the plan's, or with replanning the plan in effect at each sample's (right-continuous
+    at the switches) and the last one's end."""
+    if loop.replanning is None:
+        return plan.derivatives_at(t)[..., 0], plan.duration
+    switches = loop.replanning.switches
+    which = np.searchsorted([s.start for s in switches], t, side="right") - 1
+    planned = np.empty((len(t), 3))
+    for i, scheduled in enumerate(switches):
+        mine = which == i
+        planned[mine] = scheduled.plan.derivatives_at(t[mine] - scheduled.start)[..., 0]
+    return planned, switches[-1].end
+
+
+def replan_results(system) -> tuple[dict, dict]:
+    """``metrics["replan"]`` and the replanning extras of a run (see :func:`simulate_plan`)
+    from its :class:`~.replanning.ReplanningSystem`."""
+    records, replanning = system.records, system.replanning
+    metrics = replan_metrics([r.solve_time for r in records], [r.replanned for r in records],
+                             len(system.switches) - 1, replanning.hz, replanning.cpu_budget)
+    calls = np.array([[r.time, r.effective, r.solve_time, float(r.replanned)] for r in records], float)
+    return metrics, {"replan_calls": calls.reshape(-1, 4),
+                     "replan_switches": np.array([s.start for s in system.switches[1:]], float)}

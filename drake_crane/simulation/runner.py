@@ -23,6 +23,8 @@ from .closed_loop import _ISOLATION_SCALE, FORECAST_LEAD, FORECAST_STOPS, INTEGR
 from .options import SAMPLE_PERIOD, SimulationOptions
 from .stick_slip import StickSlipCranePlant
 
+EVENT_MERGE = 1e-9  # [s] a stop this close to an event time is moved onto it
+
 
 def sample_schedule(knots: Sequence[float], end_time: float, sample_period: float = SAMPLE_PERIOD
                     ) -> list[tuple[float, int | None, bool]]:
@@ -56,6 +58,28 @@ def sample_schedule(knots: Sequence[float], end_time: float, sample_period: floa
     return out
 
 
+def with_event_stops(schedule: list[tuple[float, int | None, bool]], times: Sequence[float]
+                     ) -> list[tuple[float, int | None, bool]]:
+    """``schedule`` with a recorded stop at each of ``times`` [s] (pushes, replanning ticks)
+    up to its end. A stop within ``EVENT_MERGE`` of an event time moves onto it (a knot a
+    rounding away from a tick: one stop, at the tick, switching the piece there)."""
+    if not times:
+        return schedule
+    stops = list(schedule)
+    known = np.array([t for t, _, _ in stops])
+    end = known[-1]
+    for e in sorted({float(e) for e in times}):
+        if e > end + EVENT_MERGE:
+            continue
+        near = int(np.argmin(np.abs(known - e)))
+        if abs(known[near] - e) <= EVENT_MERGE:
+            stops[near] = (e, stops[near][1], True)
+            known[near] = e
+        else:
+            stops.append((e, None, True))
+    return sorted(stops, key=lambda stop: stop[0])
+
+
 class _SwitchForecast:
     """Linear forecast of the next mode switch from the plant's switch conditions
     (``StickSlipCranePlant.SwitchConditions``) at the runner's stops: the time at which the
@@ -81,6 +105,10 @@ class _SwitchForecast:
         self._last = (modes, t, terms)
         self.time = best
 
+    def forget(self) -> None:
+        """Drop the last stop's terms (the state jumped: no secant across it)."""
+        self._last = None
+
     def stop_before(self, now: float, target: float, isolation: float) -> float | None:
         """Where to stop before advancing to ``target`` (None: go straight there): a lead
         of FORECAST_LEAD times the predicted gap (at least ``isolation``) short of the
@@ -89,6 +117,77 @@ class _SwitchForecast:
         gap = self.time - now
         stop = self.time - max(FORECAST_LEAD * gap, isolation) if gap > 2.0 * isolation else self.time + isolation
         return stop if now < stop < target - isolation else None
+
+
+class _Stepper:
+    """The Simulator of a closed loop and what the runner does at its stops: advance (with
+    the switch forecast's stops), switch the feedforward's piece and re-check the modes,
+    handle the events due now, publish the loggers. Counts the solver statistics."""
+
+    def __init__(self, loop: ClosedLoop, options: SimulationOptions, integrator: str):
+        self.loop, self.accuracy, self.isolation = loop, options.accuracy, options.witness_isolation
+        self.simulator = simulator = Simulator(loop.diagram)
+        simulator.set_target_realtime_rate(float(options.realtime_rate))
+        ResetIntegratorFromFlags(simulator, integrator, options.max_step)
+        self.integ = simulator.get_mutable_integrator()
+        self.context = context = simulator.get_mutable_context()
+        context.SetAccuracy(options.witness_isolation / _ISOLATION_SCALE)
+        self.plant_context = loop.plant.GetMyMutableContextFromRoot(context)
+        self.source_context = loop.feedforward.GetMyMutableContextFromRoot(context)
+        loop.plant.SetRestState(self.plant_context, loop.initial_payload)
+        loop.feedforward.SetSegment(self.source_context, 0)
+        loop.plant.ClearEvents()
+        if loop.replanning is not None:
+            loop.replanning.ClearRecords()
+        self.stats = {"steps": 0, "derivative_evaluations": 0, "reinitializations": 0, "forecast_stops": 0}
+        self.published = [(system, system.GetMyContextFromRoot(context)) for system in loop.publishers]
+        self.forecast = _SwitchForecast(loop.plant, self.plant_context) if options.switch_forecast else None
+
+    def collect(self) -> None:
+        self.stats["steps"] += self.integ.get_num_steps_taken()
+        self.stats["derivative_evaluations"] += self.integ.get_num_derivative_evaluations()
+
+    def publish(self) -> None:
+        for system, system_context in self.published:
+            system.ForcedPublish(system_context)
+
+    def initialize(self) -> None:
+        self.simulator.Initialize()
+        self.integ.set_target_accuracy(self.accuracy)  # after Initialize, which copies the context accuracy
+
+    def advance(self, t: float) -> None:
+        """To ``t`` [s], stopping short of predicted mode switches on the way."""
+        forecast = self.forecast
+        if forecast is not None:
+            for _ in range(FORECAST_STOPS):
+                stop = forecast.stop_before(self.context.get_time(), t, self.isolation)
+                if stop is None:
+                    break
+                self.simulator.AdvanceTo(stop)
+                self.stats["forecast_stops"] += 1
+                forecast.observe(stop)
+        self.simulator.AdvanceTo(t)
+
+    def set_segment(self, k: int) -> None:
+        """The feedforward on piece ``k`` from now on; a stuck axis its jump pushed beyond its
+        bound breaks away now (then the Simulator re-reads the witnesses)."""
+        self.loop.feedforward.SetSegment(self.source_context, k)
+        if self.loop.plant.ResolveIfInconsistent(self.plant_context):
+            # Modes changed outside an event: the Simulator must re-read the witnesses.
+            self.collect()
+            self.simulator.Initialize(InitializeParams(suppress_initialization_events=True))
+            self.integ.set_target_accuracy(self.accuracy)
+            self.stats["reinitializations"] += 1
+
+    def handle_events(self) -> None:
+        """The events due now (pushes, replanning ticks), at once: the state after them."""
+        self.simulator.AdvancePendingEvents()
+        if self.forecast is not None:
+            self.forecast.forget()
+
+    def observe(self, t: float) -> None:
+        if self.forecast is not None:
+            self.forecast.observe(t)
 
 
 def run_closed_loop(loop: ClosedLoop, end_time: float, options: SimulationOptions | None = None, *,
@@ -104,62 +203,54 @@ def run_closed_loop(loop: ClosedLoop, end_time: float, options: SimulationOption
     re-initializations after a knot check, forecast stops. The integrator's settings, the
     sample period, the forecast and the pace (``realtime_rate`` > 0: that multiple of real
     time, for watching it live) are ``options``'s (default :class:`SimulationOptions`).
+
+    Event times are stops too: the plant's pushes (``StickSlipCranePlant.push_times``) and,
+    with replanning, the ticks of ``loop.replanning``. There the runner lets the Simulator
+    handle the events at once (``AdvancePendingEvents``, after the knot's switch), so the
+    sample recorded there holds the values just after them. When a new plan takes effect at
+    a tick, the stops are made anew from its knots (shifted to its start), the feedforward
+    starts on its first piece and the run ends ``end_time - plan.duration`` (the settling
+    time) after the new plan's end.
     """
     options = options or SimulationOptions()
-    accuracy, witness_isolation = options.accuracy, options.witness_isolation
-    simulator = Simulator(loop.diagram)
-    simulator.set_target_realtime_rate(float(options.realtime_rate))
-    ResetIntegratorFromFlags(simulator, integrator, options.max_step)
-    integ = simulator.get_mutable_integrator()
-    context = simulator.get_mutable_context()
-    context.SetAccuracy(witness_isolation / _ISOLATION_SCALE)
-    plant_context = loop.plant.GetMyMutableContextFromRoot(context)
-    source_context = loop.feedforward.GetMyMutableContextFromRoot(context)
-    loop.plant.SetRestState(plant_context, loop.initial_payload)
-    loop.feedforward.SetSegment(source_context, 0)
-    loop.plant.ClearEvents()
-    stats = {"steps": 0, "derivative_evaluations": 0, "reinitializations": 0, "forecast_stops": 0}
+    sample_period = options.sample_period
+    run = _Stepper(loop, options, integrator)
+    replanning = loop.replanning
+    replan_context = None if replanning is None else replanning.GetMyContextFromRoot(run.context)
+    current = None if replanning is None else replanning.scheduled(replan_context)
+    knots = loop.feedforward.knots if current is None else current.knots
+    settle = end_time - knots[-1]
 
-    def collect() -> None:
-        stats["steps"] += integ.get_num_steps_taken()
-        stats["derivative_evaluations"] += integ.get_num_derivative_evaluations()
-
-    published = [(system, system.GetMyContextFromRoot(context)) for system in loop.publishers]
-
-    def publish() -> None:
-        for system, system_context in published:
-            system.ForcedPublish(system_context)
+    def stops(knots: list[float], end: float) -> tuple[list, set]:
+        ticks = [] if replanning is None else replanning.tick_times(end)
+        events = {e for e in (*loop.plant.push_times, *ticks) if e >= knots[0]}
+        return with_event_stops(sample_schedule(knots, end, sample_period), events - {knots[0]}), events
 
     wall = time.perf_counter()
-    simulator.Initialize()
-    integ.set_target_accuracy(accuracy)  # after Initialize, which copies the context accuracy
-    publish()
-    forecast = _SwitchForecast(loop.plant, plant_context) if options.switch_forecast else None
-    if forecast is not None:
-        forecast.observe(context.get_time())
-    for t, knot, sample in sample_schedule(loop.feedforward.knots, end_time, options.sample_period):
-        if forecast is not None:
-            for _ in range(FORECAST_STOPS):
-                stop = forecast.stop_before(context.get_time(), t, witness_isolation)
-                if stop is None:
-                    break
-                simulator.AdvanceTo(stop)
-                stats["forecast_stops"] += 1
-                forecast.observe(stop)
-        simulator.AdvanceTo(t)
+    run.initialize()
+    schedule, events = stops(knots, end_time)
+    if 0.0 in events:  # a push or the first tick at the start
+        run.handle_events()
+    run.publish()
+    run.observe(run.context.get_time())
+    i = 0
+    while i < len(schedule):
+        t, knot, sample = schedule[i]
+        i += 1
+        run.advance(t)
         if knot is not None:
-            loop.feedforward.SetSegment(source_context, knot)
-            if loop.plant.ResolveIfInconsistent(plant_context):
-                # Modes changed outside an event: the Simulator must re-read the witnesses.
-                collect()
-                simulator.Initialize(InitializeParams(suppress_initialization_events=True))
-                integ.set_target_accuracy(accuracy)
-                stats["reinitializations"] += 1
-        if forecast is not None:
-            forecast.observe(t)
+            run.set_segment(knot)
+        if t in events:
+            run.handle_events()
+            if replanning is not None and replanning.scheduled(replan_context) is not current:
+                current = replanning.scheduled(replan_context)  # a new plan in effect from t
+                schedule, events = stops(current.knots, current.end + settle)
+                i = 0
+                run.set_segment(0)
+        run.observe(t)
         if sample:
-            publish()
-    collect()
+            run.publish()
+    run.collect()
     wall = time.perf_counter() - wall
-    t, data = loop.signals(context)
-    return t, data, stats, wall
+    t, data = loop.signals(run.context)
+    return t, data, run.stats, wall

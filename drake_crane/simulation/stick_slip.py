@@ -30,6 +30,12 @@ Mode logic (per axis k with velocity v_k)
     re-solved), and an axis released at zero velocity whose acceleration points backwards
     sticks again. So a velocity reversal passes through stick (possibly for zero time).
 
+Pushes (``pushes``, ``disturbances.py``): each push is a periodic unrestricted update event
+whose offset is the push's time and whose period (``PUSH_PERIOD``) exceeds any run, i.e. an
+event at that time exactly, once (Drake has no one-shot timed event). Its handler changes
+the velocities (``disturbances.pushed_state``), gives the hoist the mode of its new
+velocity and re-resolves the modes.
+
 ``eps_v = 1e-12 m/s`` and ``eps_f = 1e-9 N`` make the witnesses strictly positive
 right after a switch (Drake triggers on positive -> non-positive) and are the tolerances of
 the switch conditions (a slipping axis may carry a velocity of the wrong sign up to eps_v
@@ -49,8 +55,11 @@ from pydrake.systems.framework import (BasicVector, EventStatus, LeafSystem, Unr
 
 from ..dynamics import rest_state
 from ..scenario import Crane
+from .disturbances import Push, merged_pushes, pushed_state
 from .stick_slip_kernels import _crane_constants, _resolved_into, compiled_entry
 from .stick_slip_modes import _MODE_NAMES, AXES, EPS_F, EPS_V, SLIP_NEG, SLIP_POS, STUCK, resolve_modes
+
+PUSH_PERIOD = 1e9  # [s] period of a push's event: longer than any run, so it fires once
 
 class StickSlipCranePlant(LeafSystem):
     """The crane of eqs. (1)-(5) with per-axis stick-slip (mode in discrete state).
@@ -67,13 +76,16 @@ class StickSlipCranePlant(LeafSystem):
       * ``friction``: the friction forces actually applied [f_x, f_y, f_l] [N].
       * ``breakaway_margin``: per axis (C_pos - f, C_neg + f) [N] (1e30 while slipping).
 
+    ``pushes``: :class:`~.disturbances.Push` es applied at their times (see the module
+    docstring; pushes at the same time add up).
+
     Within one context state, the ``resolved_dynamics`` port's cache serves the witnesses,
     knot checks and loggers; the derivatives solve anew at each integrator stage (see
     ``_evaluate``).
     """
 
     def __init__(self, crane: Crane, exact_rope_reaction: bool = False,
-                 initial_payload: Sequence[float] = (0.0, 0.0, -0.45)):
+                 initial_payload: Sequence[float] = (0.0, 0.0, -0.45), pushes: Sequence[Push] = ()):
         super().__init__()
         self.crane = crane
         self.exact_rope_reaction = bool(exact_rope_reaction)
@@ -106,6 +118,13 @@ class StickSlipCranePlant(LeafSystem):
         self._constants = _crane_constants(crane)
         self._solve = None  # _resolved_into's compiled entry, made by the first _evaluate
         self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
+        self.push_times: tuple[float, ...] = ()
+        merged = merged_pushes(pushes)
+        if merged:  # the time of the last push applied (a push's event again at that time is a no-op)
+            self._last_push = self.DeclareDiscreteState(BasicVector([-math.inf]))
+        for time, velocity in merged:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(PUSH_PERIOD, time, self._push_handler(velocity))
+            self.push_times += (time,)
         # Mode changes of the last simulation: (time [s], old modes, new modes). A record kept
         # on the system (the runner clears it before a run, see ClearEvents), not state.
         self.events: list[tuple[float, tuple[int, ...], tuple[int, ...]]] = []
@@ -207,6 +226,29 @@ class StickSlipCranePlant(LeafSystem):
     def _on_switch(self, context, event, state):
         self._apply(context, state)
         return EventStatus.Succeeded()
+
+    def _push_handler(self, velocity: np.ndarray):
+        def on_push(context, state):
+            t = float(context.get_time())
+            if t <= context.get_discrete_state(self._last_push).value()[0]:
+                return EventStatus.DidNothing()  # the event again after the runner re-initialized
+            state.get_mutable_discrete_state(self._last_push).SetFromVector([t])
+            old = self._modes(context)
+            x = pushed_state(context.get_continuous_state_vector().CopyToVector(), velocity)
+            modes = list(old)
+            v = x[5]
+            if v != context.get_continuous_state_vector()[5]:  # the hoist goes the way the push moves the rope
+                modes[2] = SLIP_POS if v > 0.0 else SLIP_NEG if v < 0.0 else STUCK
+            law = self._law.Eval(context).vector(x).tolist()
+            modes, x = resolve_modes(self.crane, x, self._actuation.Eval(context).tolist(), law, modes,
+                                     self.exact_rope_reaction)
+            state.get_mutable_continuous_state().SetFromVector(np.array(x))
+            state.get_mutable_discrete_state(self._mode_index).SetFromVector(np.array(modes, dtype=float))
+            if modes != old:
+                self.events.append((t, tuple(old), tuple(modes)))
+            return EventStatus.Succeeded()
+
+        return on_push
 
     def _on_initialize(self, context, state):
         self._apply(context, state)

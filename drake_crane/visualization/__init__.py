@@ -22,7 +22,9 @@ Scene tree (each folder can be toggled in the Meshcat control panel)
 * ``/sim/<name>`` (``CM``, ``SM``, ``NFM``, ...): simulated payload path and crane in the
   simulation's colour (CM orange, SM magenta, NFM dark yellow: ``style.MODEL_COLORS``, as
   in the study's figures); ``/sim/<name>/collisions/<box>``
-  is a red copy of the box, visible while that simulation collides with the box.
+  is a red copy of the box, visible while that simulation collides with the box;
+  ``/sim/<name>/replans/<k>`` (blue dots) mark where the payload was when each new plan of
+  a run with replanning took effect, ``/sim/<name>/pushes/<k>`` (magenta) where it was pushed.
 * ``/live``: the crane drawn by :class:`CraneVisualizer` during a running simulation.
 
 The replay is one Meshcat animation (play/pause/scrub under "Animations" in the control
@@ -54,11 +56,11 @@ from .serve import serve_until_interrupted, start_meshcat, wait_for_browser
 from .style import (BEAM_WIDTH, COLLISION_COLOR, DEFAULT_FPS, EXTRA_COLORS, FLOOR_COLOR, FRAME_COLOR,
                     GHOST_OPACITY, LIMITS_COLOR, LIVE_COLOR, MAX_LINE_POINTS, OBSTACLE_COLOR, PAYLOAD_RADIUS,
                     PLAN_COLOR, ROPE_RADIUS, SIM_COLORS, TEXT_COLOR, TEXT_HEIGHT, TROLLEY_SIZE, sim_color)
-from .tracks import (collision_intervals, plan_payload, plan_states, sampled_collision_intervals,
+from .tracks import (collision_intervals, event_marks, plan_payload, plan_states, sampled_collision_intervals,
                      simulation_states)
 
 __all__ = ["CraneVisualizer", "Panel", "ReplayInfo", "add_crane", "add_label", "add_visualizer",
-           "build_scene", "camera_for", "clear_scene", "collision_intervals", "crane_poses",
+           "build_scene", "camera_for", "clear_scene", "collision_intervals", "crane_poses", "event_marks",
            "default_camera", "label_rotation", "panel_spacing", "plan_payload", "plan_states",
            "replay", "replay_panels", "sampled_collision_intervals", "serve_until_interrupted",
            "set_crane_state", "simulation_name", "simulation_states", "start_meshcat", "text_mesh",

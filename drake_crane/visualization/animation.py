@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatAnimation, Rgba
+from pydrake.geometry import Meshcat, MeshcatAnimation, Rgba, Sphere
 from pydrake.math import RigidTransform
 
 from ..geometry import box_bounds
@@ -17,9 +17,10 @@ from ..scenario import Scenario
 from .camera import PANELS_FOV, grid_camera, label_rotation, panel_offset
 from .labels import add_label
 from .scene import _animate_crane, _line, _set_box, _set_path, add_crane, build_scene, set_crane_state
-from .style import (COLLISION_COLOR, DEFAULT_FPS, GHOST_OPACITY, MAX_LINE_POINTS, PLAN_COLOR,
-                    TEXT_COLOR, TEXT_HEIGHT, _path_name, _with_alpha, sim_color)
-from .tracks import collision_intervals, plan_payload, plan_states, sampled_collision_intervals, simulation_states
+from .style import (COLLISION_COLOR, DEFAULT_FPS, GHOST_OPACITY, MARK_RADIUS, MAX_LINE_POINTS, PLAN_COLOR,
+                    PUSH_COLOR, REPLAN_COLOR, TEXT_COLOR, TEXT_HEIGHT, _path_name, _with_alpha, sim_color)
+from .tracks import (collision_intervals, event_marks, plan_payload, plan_states, sampled_collision_intervals,
+                     simulation_states)
 
 
 @dataclass
@@ -104,6 +105,12 @@ def _draw_simulation(meshcat: Meshcat, animation: MeshcatAnimation, base: str, s
         key = _path_name(box_name)
         if key in boxes:  # the metrics say *whether* (and first when); the samples say when
             found[key] = sampled_collision_intervals(sim, boxes[key]) or reported
+    for kind, points in event_marks(sim).items():  # where new plans took effect, pushes
+        color = REPLAN_COLOR if kind == "replans" else PUSH_COLOR
+        for k, point in enumerate(points):
+            meshcat.SetObject(f"{base}/{kind}/{k}", Sphere(MARK_RADIUS), color)
+            meshcat.SetTransform(f"{base}/{kind}/{k}", RigidTransform(point))
+        paths.append(f"{base}/{kind}")
     for key, intervals in found.items():
         p = f"{base}/collisions/{key}"
         lo, hi = box_bounds(boxes[key])

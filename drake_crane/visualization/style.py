@@ -25,6 +25,9 @@ FRAME_COLOR = Rgba(0.35, 0.35, 0.4, 1.0)
 FLOOR_COLOR = Rgba(0.82, 0.82, 0.8, 1.0)
 LIMITS_COLOR = Rgba(0.2, 0.2, 0.2, 1.0)
 TEXT_COLOR = Rgba(0.1, 0.1, 0.15, 1.0)
+REPLAN_COLOR = Rgba(0.1, 0.1, 0.9, 1.0)  # where a new plan took effect (replanning)
+PUSH_COLOR = Rgba(0.9, 0.0, 0.6, 1.0)  # where the payload was pushed
+MARK_RADIUS = 0.006  # [m] the markers of those events
 
 PAYLOAD_RADIUS = 0.025  # [m] (drawing only; the planner treats the payload as a point)
 ROPE_RADIUS = 0.003  # [m]

@@ -152,3 +152,20 @@ def sampled_collision_intervals(sim: Simulation, box, rope_points_count: int = 2
     t = np.asarray(sim.t, float)
     return _merge([(float(t[a]), max(float(t[b]), float(t[a]) + min_length))
                    for a, b in zip(starts, ends)])
+
+
+def event_marks(sim: Simulation) -> dict[str, np.ndarray]:
+    """Where the simulated payload was when a new plan took effect (``"replans"``, from
+    ``extras["replan_switches"]``) and when it was pushed (``"pushes"``, from
+    ``extras["pushes"]``): per kind the positions (n, 3) [m], interpolated in the finite
+    samples. Kinds the file does not record are left out."""
+    times = {}
+    if "replan_switches" in sim.extras:
+        times["replans"] = np.asarray(sim.extras["replan_switches"], float).reshape(-1)
+    if "pushes" in sim.extras:
+        times["pushes"] = np.asarray(sim.extras["pushes"], float).reshape(-1, 4)[:, 0]
+    t, payload = np.asarray(sim.t, float), np.asarray(sim.payload, float)
+    good = np.isfinite(t) & np.all(np.isfinite(payload), axis=1)
+    t, payload = t[good], payload[good]
+    return {kind: np.stack([np.interp(when, t, payload[:, i]) for i in range(3)], axis=-1)
+            for kind, when in times.items() if when.size and t.size}

@@ -1,0 +1,199 @@
+"""Replanning in the closed loop (``simulate --replan HZ``): :class:`ReplanningSystem`, a Drake
+discrete system that samples the crane's state at HZ, asks an injected :class:`Replan`
+callable for the rest of the move and hands the new plan to the feedforward one period later.
+
+The callable (a planner's replanner; the simulator does not import the planner, the command
+wires it) is ``replan(state, t) -> Plan | None``: the rest of the move from the 10-state
+``state`` at simulated time ``t`` [s], as a plan whose time 0 is ``t``, or None to keep the
+plan in effect. (A replanner that keeps its own current plan sees every plan it returned
+take effect: the simulator never discards one.)
+
+Latency, honestly: at the tick ``t_k = k / HZ`` the system measures the state x(t_k), but the
+new plan can only take effect at ``t_k+1 = t_k + 1 / HZ`` (it takes that long to compute on
+the crane's computer), so it is planned from the state predicted for ``t_k+1``: the plan in
+effect's reference state at ``t_k+1`` plus the measured error ``e = x(t_k) - x_ref(t_k)``
+carried over the period h (:func:`predicted_state`): the trolley's and the rope's errors at
+constant rate (position += h rate; the PI pulls them back meanwhile, second order over one
+period), the swing angles' errors as the free linearized pendulum, ``e'' = -w^2 e`` with
+``w^2 = g / L`` (a payload swinging after a push keeps swinging, and turns within a period
+at 10 Hz: a constant-rate swing error would overshoot the turn). At ``t_k+1`` the new plan takes effect: the feedforward source
+(:class:`~.feedforward.ScheduledFeedforward`) follows it with its time 0 at ``t_k+1`` (the
+reference jumps by the prediction's error). Replans stop once the plan in effect ends
+within the next period; the PI then holds the goal.
+
+Reproducible on any machine: a new plan takes effect exactly one period later in simulated
+time whatever the CPU took. The CPU time of each call (``time.process_time``, this process)
+is recorded and compared with the budget (default: one period): over it counts as a miss,
+reported (``metrics["replan"]``) but not enforced here. A replanner that enforces its own
+budget returns None for a miss (a failure here too), which makes the run depend on the
+machine's speed: only when asked for.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+from ..errors import PlanningFailed
+from ..files import Plan
+from ..flatness import trolley_coordinates
+from ..scenario import Scenario
+from .feedforward import FeedforwardTable, ScheduledPlan
+
+
+class Replan(Protocol):
+    """``replan(state, t)``: the rest of the move from the 10-state ``state`` at simulated time
+    ``t`` [s] (a plan whose time 0 is ``t``), or None to keep the plan in effect."""
+
+    def __call__(self, state: np.ndarray, t: float) -> Plan | None: ...
+
+
+@dataclass(frozen=True)
+class Replanning:
+    """Replanning in a run: ``replan`` called at ``hz`` [1/s]; ``budget`` [s] of CPU per call
+    beyond which a call counts as a miss (None: one period)."""
+
+    replan: Replan
+    hz: float
+    budget: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.hz) and self.hz > 0.0):
+            raise ValueError(f"the replanning rate must be a positive number of Hz, got {self.hz}")
+        if self.budget is not None and not (self.budget > 0.0):
+            raise ValueError(f"the replanning budget must be a positive time in s, got {self.budget}")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / float(self.hz)
+
+    @property
+    def cpu_budget(self) -> float:
+        return self.period if self.budget is None else float(self.budget)
+
+
+@dataclass(frozen=True)
+class ReplanRecord:
+    """One call: the tick ``time`` [s], when its plan would take effect (``effective``), the
+    call's CPU time [s] and whether it returned a plan."""
+
+    time: float
+    effective: float
+    solve_time: float
+    replanned: bool
+
+
+@dataclass(frozen=True)
+class _Schedule:
+    """The abstract state: the plan in effect, the one waiting for its tick, the last tick done."""
+
+    active: ScheduledPlan
+    pending: ScheduledPlan | None
+    last_tick: float
+
+    def __deepcopy__(self, memo):  # immutable: Drake's state copies need not copy the plans
+        return self
+
+
+def reference_states(scheduled: ScheduledPlan, times, gravity: float) -> np.ndarray:
+    """The plan in effect's reference 10-states (..., 10) at simulated ``times`` [s] (the flat
+    map's states; at rest at the plan's ends outside it)."""
+    d = scheduled.plan.derivatives_at(np.asarray(times, float) - scheduled.start)
+    jets = trolley_coordinates(d, gravity)
+    return np.stack([v for j in jets for v in (j.v, j.d)], axis=-1)
+
+
+def predicted_state(scheduled: ScheduledPlan, measured: np.ndarray, t: float, t_next: float,
+                    gravity: float) -> np.ndarray:
+    """The state predicted for ``t_next`` [s] from the state ``measured`` at ``t``: the
+    reference at ``t_next`` plus the error at ``t`` carried over ``h = t_next - t``: x_t, y_t, L
+    at constant rate, alpha and beta as the free linearized pendulum (module docstring)."""
+    ref = reference_states(scheduled, [t, t_next], gravity)
+    x = np.asarray(measured, float)
+    error = x - ref[0]
+    h = t_next - t
+    carried = error.copy()
+    carried[0:6:2] += h * error[1:6:2]
+    w = math.sqrt(gravity / x[4])
+    c, s = math.cos(w * h), math.sin(w * h)
+    for i in (6, 8):  # alpha, beta and their rates
+        carried[i] = error[i] * c + error[i + 1] * s / w
+        carried[i + 1] = error[i + 1] * c - error[i] * w * s
+    return ref[1] + carried
+
+
+class ReplanningSystem(LeafSystem):
+    """Samples the crane's state at ``replanning.hz`` and replans (see the module docstring).
+
+    Input port ``state`` (the plant's 10-state). Output port ``plan`` (abstract): the
+    :class:`~.feedforward.ScheduledPlan` in effect. State (abstract): the plan in effect,
+    the new plan waiting for the next tick and the last tick handled. One periodic
+    unrestricted update event at ``k / hz`` (k = 0, 1, ...), declared here.
+
+    ``scenario``: the model of the feedforward (the plan's scenario); ``exact_rope_reaction``
+    as the plant. Records of the last run (kept on the system, as the plant's switch record;
+    the runner clears them): :attr:`records` (one :class:`ReplanRecord` per call) and
+    :attr:`switches` (the plans in effect, in order, the first one included).
+    """
+
+    def __init__(self, plan: Plan, scenario: Scenario, exact_rope_reaction: bool, replanning: Replanning):
+        super().__init__()
+        self.replanning = replanning
+        self._scenario, self._era = scenario, bool(exact_rope_reaction)
+        self._gravity = float(scenario.crane.gravity)
+        self._first = ScheduledPlan(plan, 0.0, FeedforwardTable.of(plan, scenario, self._era))
+        self._state = self.DeclareVectorInputPort("state", 10)
+        self._schedule = self.DeclareAbstractState(AbstractValue.Make(_Schedule(self._first, None, -math.inf)))
+        self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(self._first), self._calc_plan,
+                                       prerequisites_of_calc={self.abstract_state_ticket(self._schedule)})
+        self.DeclarePeriodicUnrestrictedUpdateEvent(replanning.period, 0.0, self._on_tick)
+        self.records: list[ReplanRecord] = []
+        self.switches: list[ScheduledPlan] = [self._first]
+
+    def ClearRecords(self) -> None:
+        """Forget the last run's records (call before a new simulation)."""
+        self.records, self.switches = [], [self._first]
+
+    def tick_times(self, end_time: float) -> list[float]:
+        """The ticks k / hz up to ``end_time`` [s], as Drake times the event (k * period)."""
+        period = self.replanning.period
+        return [k * period for k in range(int(math.floor(end_time / period + 1e-9)) + 1)]
+
+    def scheduled(self, context) -> ScheduledPlan:
+        """The plan in effect in this system's ``context``."""
+        return context.get_abstract_state(self._schedule).get_value().active
+
+    def _calc_plan(self, context, output) -> None:
+        output.set_value(self.scheduled(context))
+
+    def _on_tick(self, context, state):
+        t = float(context.get_time())
+        schedule = context.get_abstract_state(self._schedule).get_value()
+        if t <= schedule.last_tick:  # the tick again after the runner re-initialized the Simulator
+            return EventStatus.DidNothing()
+        active, pending = schedule.active, schedule.pending
+        if pending is not None and pending.start <= t:
+            active, pending = pending, None
+            self.switches.append(active)
+        period = self.replanning.period
+        t_next = (round(t / period) + 1) * period
+        if t_next < active.end:
+            measured = self._state.Eval(context)
+            predicted = predicted_state(active, measured, t, t_next, self._gravity)
+            cpu = time.process_time()
+            try:
+                plan = self.replanning.replan(predicted, t_next)
+            except PlanningFailed:
+                plan = None
+            cpu = time.process_time() - cpu
+            self.records.append(ReplanRecord(t, t_next, cpu, plan is not None))
+            if plan is not None:
+                pending = ScheduledPlan(plan, t_next, FeedforwardTable.of(plan, self._scenario, self._era))
+        state.get_mutable_abstract_state(self._schedule).set_value(_Schedule(active, pending, t))
+        return EventStatus.Succeeded()
