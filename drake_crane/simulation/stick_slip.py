@@ -61,6 +61,7 @@ from .stick_slip_modes import _MODE_NAMES, AXES, EPS_F, EPS_V, SLIP_NEG, SLIP_PO
 
 PUSH_PERIOD = 1e9  # [s] period of a push's event: longer than any run, so it fires once
 
+
 class StickSlipCranePlant(LeafSystem):
     """The crane of eqs. (1)-(5) with per-axis stick-slip (mode in discrete state).
 
