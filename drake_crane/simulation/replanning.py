@@ -57,17 +57,12 @@ class Replan(Protocol):
 @dataclass(frozen=True)
 class Replanning:
     """Replanning in a run: ``replan`` called at ``hz`` [1/s]; ``budget`` [s] of CPU per call
-    beyond which a call counts as a miss (None: one period)."""
+    beyond which a call counts as a miss (None: one period). The values are checked where they
+    come from (``SimulationOptions.replan_hz``, ``replan_budget``)."""
 
     replan: Replan
     hz: float
     budget: float | None = None
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.hz) and self.hz > 0.0):
-            raise ValueError(f"the replanning rate must be a positive number of Hz, got {self.hz}")
-        if self.budget is not None and not (self.budget > 0.0):
-            raise ValueError(f"the replanning budget must be a positive time in s, got {self.budget}")
 
     @property
     def period(self) -> float:
