@@ -39,8 +39,16 @@ from ..errors import UserInputError
 
 @dataclass
 class Push:
-    """A change ``velocity`` [m/s] (x, y, z) of the payload's velocity at ``time`` [s]
-    (in YAML: ``{time: 1.5, velocity: [0.1, 0, 0]}``)."""
+    """A push on the payload: an instantaneous change of its velocity (``simulate --push``;
+    in YAML ``{time: 1.5, velocity: [0.1, 0, 0]}``).
+
+    Attributes:
+        time: When [s] (simulated time, >= 0).
+        velocity: The change of the payload's velocity (x, y, z) [m/s].
+
+    Raises:
+        ValueError: a negative or non-finite time, or not three finite velocity components.
+    """
 
     time: float = 0.0
     velocity: typing.List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])

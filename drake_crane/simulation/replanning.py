@@ -48,10 +48,19 @@ from .feedforward import FeedforwardTable, ScheduledPlan
 
 
 class Replan(Protocol):
-    """``replan(state, t)``: the rest of the move from the 10-state ``state`` at simulated time
-    ``t`` [s] (a plan whose time 0 is ``t``), or None to keep the plan in effect."""
+    """What the simulator calls to replan (``simulate_plan(..., replan=...)``): any callable
+    ``replan(state, t) -> Plan | None``, e.g. the planner's replanner."""
 
-    def __call__(self, state: np.ndarray, t: float) -> Plan | None: ...
+    def __call__(self, state: np.ndarray, t: float) -> Plan | None:
+        """The rest of the move from a crane state.
+
+        Args:
+            state: The 10-state (docs/FORMAT.md order) predicted for ``t``.
+            t: Simulated time [s] at which the returned plan takes effect.
+
+        Returns:
+            A plan whose time 0 is ``t``, or None to keep the plan in effect.
+        """
 
 
 @dataclass(frozen=True)

@@ -106,7 +106,7 @@ class _SwitchForecast:
         self.time = best
 
     def forget(self) -> None:
-        """Drop the last stop's terms (the state jumped: no secant across it)."""
+        """Drop the terms seen at the previous stop (the state jumped: no secant across it)."""
         self._last = None
 
     def stop_before(self, now: float, target: float, isolation: float) -> float | None:
