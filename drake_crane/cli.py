@@ -135,6 +135,17 @@ def _parser() -> argparse.ArgumentParser:
                      help="push the payload: change its velocity by (VX, VY, VZ) m/s (VZ default 0) at T s; "
                           "repeatable. The swing rates take the change, and the rope speed its part along "
                           "the rope (the trolley does not jump); docs/SIMULATION.md, 'Disturbances'")
+    sim.add_argument("--replan", type=float, default=None, metavar="HZ",
+                     help="replan the rest of the move HZ times a second from the crane's state (the planner's "
+                          "replanner, warm-started from the plan in effect); each new plan takes effect one "
+                          "period after the state it starts from was measured, in simulated time, so the run "
+                          "is the same on any machine; docs/SIMULATION.md, 'Replanning in the loop'")
+    sim.add_argument("--replan-budget", type=float, default=None, metavar="S",
+                     help="with --replan: CPU seconds per replan beyond which it counts as a miss (default: one "
+                          "period); counted and reported, not enforced")
+    sim.add_argument("--replan-enforce-budget", action="store_true",
+                     help="with --replan: a replan over its budget keeps the plan in effect (the run then "
+                          "depends on this machine's speed)")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--check", action="store_true",

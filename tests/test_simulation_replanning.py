@@ -153,3 +153,50 @@ def test_replanning_needs_a_rate_and_a_callable(plan):
         simulate_plan(SCENARIO, plan, replan=Keep())
     with pytest.raises(ValueError, match="Hz"):
         simulate_plan(SCENARIO, plan, replan=Keep(), replan_hz=0.0)
+
+
+def test_simulate_command_replans_with_the_planner_and_stays_close_to_the_plan_run(planned, tmp_path, capsys):
+    """``simulate --replan HZ`` with the planner's Replanner on a real plan, no disturbance: the
+    rest of an optimal move, replanned (on the replanner's coarser mesh), is about the same
+    move, so the run keeps near the plan's own run, collision-free, to the goal; the metrics
+    carry the replan block."""
+    import json
+
+    from drake_crane.cli import main
+    from drake_crane.files import load_simulation, save_plan
+
+    plan = planned("hoist_over", "CM")
+    path, out, metrics = tmp_path / "plan.npz", tmp_path / "sim.npz", tmp_path / "m.json"
+    save_plan(path, plan)
+    assert main(["simulate", "hoist_over", str(path), "-o", str(out), "--replan", "4", "--json", str(metrics)]) == 0
+    printed = capsys.readouterr().out
+    assert "replanning      4 Hz:" in printed and "not enforced" in printed
+    block = json.loads(metrics.read_text())["replan"]
+    assert set(block) >= {"count", "solve_time_median", "solve_time_p99", "misses", "failures"}
+    assert block["count"] == sum(1 for k in range(100) if (k + 1) / 4 < plan.duration) and block["hz"] == 4.0
+    assert 0.0 < block["solve_time_median"] <= block["solve_time_p99"]
+    sim = load_simulation(out)
+    assert len(sim.extras["replan_switches"]) == block["switches"]
+    plain = simulate_plan(load_scenario("hoist_over"), plan)
+    # The path: each simulated payload position within 2 cm of the plain run's path.
+    nearest = np.linalg.norm(sim.payload[:, None, :] - plain.payload[None, ::2, :], axis=-1).min(axis=1)
+    assert nearest.max() < 0.02
+    assert abs(sim.metrics["plan_duration"] - plan.duration) < 0.1 * plan.duration
+    assert not sim.metrics["collisions"]["any"] and sim.metrics["final"]["goal_error"] < 1e-3
+
+
+@pytest.mark.parametrize("extra, flag", [
+    (["--replan", "0"], "--replan"),
+    (["--replan", "nan"], "--replan"),
+    (["--replan-budget", "0.1"], "--replan-budget"),
+    (["--replan-enforce-budget"], "--replan-enforce-budget"),
+    (["--replan", "10", "--replan-budget", "-1"], "--replan-budget"),
+])
+def test_bad_replanning_options_exit_2(plan, tmp_path, capsys, extra, flag):
+    from drake_crane.cli import main
+    from drake_crane.files import save_plan
+
+    path, out = tmp_path / "plan.npz", tmp_path / "s.npz"
+    save_plan(path, plan)
+    assert main(["simulate", "hoist_over", str(path), "-o", str(out), *extra]) == 2
+    assert flag in capsys.readouterr().err and not out.exists()

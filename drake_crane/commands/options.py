@@ -64,7 +64,8 @@ def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, 
 
 def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
-    ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--push``, ``--realtime-rate`` with
+    ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--push``, ``--replan``,
+    ``--replan-budget``, ``--realtime-rate`` with
     ``--meshcat``; without it the run is not paced)."""
     from ..simulation.disturbances import parse_push
     from ..simulation.options import SimulationOptions
@@ -77,11 +78,17 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     if args.meshcat and not (math.isfinite(rate) and rate > 0.0):
         raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
     pushes = [parse_push(text) for text in args.push or []]
+    if args.replan is None:
+        for flag, given in (("--replan-budget", args.replan_budget is not None),
+                            ("--replan-enforce-budget", args.replan_enforce_budget)):
+            if given:
+                raise UserInputError("needs --replan HZ", field=flag)
     with flag_errors():
         return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
                                  rest_hold=args.rest_hold, settle_tol=args.settle_tol, payload_mass=mass,
                                  feedforward=mode or ("lift" if mass is not None else None),
-                                 realtime_rate=rate if args.meshcat else 0.0, pushes=pushes)
+                                 realtime_rate=rate if args.meshcat else 0.0, pushes=pushes,
+                                 replan_hz=args.replan, replan_budget=args.replan_budget)
 
 
 def positive(args, name: str, flag: str, upper: float = math.inf) -> float:

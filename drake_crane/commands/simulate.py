@@ -1,5 +1,6 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
-[--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--force] [--check] [--json FILE]
+[--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--replan HZ [--replan-budget S]
+[--replan-enforce-budget]] [--force] [--check] [--json FILE]
 [--meshcat [--port N]
 [--realtime-rate R]]``: closed-loop simulation of a plan, written as a FORMAT.md file (the
 metrics inside it, and with ``--json`` in a JSON file), a summary and one verdict line
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import warnings
 
@@ -157,7 +159,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     meshcat = _start_live_view(args, plan, options.realtime_rate) if args.meshcat else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above
-        sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat)
+        sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat,
+                            replan=_replanner(args, scenario, plan, options))
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
     band = plan.friction_uncertainty
@@ -172,6 +175,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     if options.pushes:
         print("pushes          " + "; ".join(f"at {p.time:g} s by ({', '.join(f'{v:g}' for v in p.velocity)}) m/s"
                                              for p in options.pushes) + " (payload velocity)")
+    if "replan" in sim.metrics:
+        print(_replan_line(sim.metrics["replan"], args.replan_enforce_budget))
     print(f"PI gains        {describe(gains)}\n                from: {source}")
     if hold is not None:
         print(f"rest hold       integrators held within {hold * 1000:g} mm of the reference after the plan's end "
@@ -188,6 +193,31 @@ def run_simulate(args: argparse.Namespace) -> int:
               "Ctrl-C to quit)", flush=True)
         viz.serve_until_interrupted()
     return CHECK_FAILED if args.check and not passes(sim.metrics) else 0
+
+
+def _replanner(args, scenario, plan, options):
+    """``--replan HZ``: the planner's ``Replanner`` of ``plan`` as the run's replan callable
+    (None without it). Its own CPU budget is off unless ``--replan-enforce-budget`` (the run
+    then depends on this machine's speed); the simulator counts misses against the budget."""
+    if options.replan_hz is None:
+        return None
+    from ..planning.replanner import ReplanOptions, Replanner  # the planner only when asked for
+
+    period = 1.0 / options.replan_hz
+    budget = options.replan_budget if options.replan_budget is not None else period
+    return Replanner(plan_scenario(plan, scenario), plan,
+                     ReplanOptions(period=period, budget=budget if args.replan_enforce_budget else math.inf))
+
+
+def _replan_line(block: dict, enforced: bool) -> str:
+    """The summary of a run's replans (``metrics["replan"]``)."""
+    if not block["count"]:
+        return f"replanning      {block['hz']:g} Hz: no replan (the move ended within the first period)"
+    return (f"replanning      {block['hz']:g} Hz: {block['count']} replans, {block['switches']} new plans took "
+            f"effect, {block['failures']} kept the plan; CPU per replan median "
+            f"{block['solve_time_median'] * 1000:.0f} ms, p99 {block['solve_time_p99'] * 1000:.0f} ms, "
+            f"{block['misses']} over the {block['budget'] * 1000:.0f} ms budget ("
+            + ("enforced: they kept the plan)" if enforced else "counted, not enforced)"))
 
 
 def _payload_line(plan, scenario, mass: float | None, mode: str | None) -> str:
