@@ -1,9 +1,8 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
 [--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--replan HZ [--replan-budget S]
-[--replan-enforce-budget]] [--force] [--check] [--json FILE]
-[--meshcat [--port N]
-[--realtime-rate R]]``: closed-loop simulation of a plan, written as a FORMAT.md file (the
-metrics inside it, and with ``--json`` in a JSON file), a summary and one verdict line
+[--replan-enforce-budget]] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
+closed-loop simulation of a plan, written as a FORMAT.md file (the metrics inside it, and with
+``--json`` in a JSON file), a summary and one verdict line
 (``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
 ``--settle-tol`` of the goal by the end of the run.
 
