@@ -109,7 +109,8 @@ def _parser() -> argparse.ArgumentParser:
                           "docs/SIMULATION.md, 'Friction uncertainty')")
     sim.add_argument("--seed", type=_seed, default=0, help="seed of the friction perturbation")
     sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning; default: gains "
-                                     "derived from the scenario's crane (pole placement, printed)")
+                                     "derived from the scenario's crane (pole placement, printed) for the "
+                                     "payload mass the controller knows (see --feedforward)")
     sim.add_argument("--rest-hold", type=float, default=None, metavar="TOL",
                      help="option (not the paper's PI): after the plan's end, hold each axis's integrator "
                           "while its error is within TOL metres, so that the crane stays at rest instead of "
@@ -125,7 +126,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--feedforward", choices=("lift", "plan"), default=None,
                      help="with --payload-mass: 'lift' recomputes the feedforward for M from the plan's flat "
                           "trajectory (the default), 'plan' feeds the plan's stored feedforward (the operator "
-                          "does not know the load)")
+                          "does not know the load); the default gains follow: the rule for M with 'lift', for "
+                          "the plan's nominal mass with 'plan'")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--check", action="store_true",

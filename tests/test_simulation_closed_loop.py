@@ -23,7 +23,7 @@ def cm_plan():
     return make_plan(SCENARIO, duration=5.0, dt=0.01, model="CM", lift=0.3)
 
 
-# The runs of this file use the fixed PIGains() values (the tuning's start), not the crane's
+# The runs of this file use the fixed PIGains() values, not the crane's
 # default gains: their slow integrators (ki 100-200) leave the axes stuck at the goal for the
 # whole settling window, which the stop-time comparisons below need. The default gains
 # (ki 1200-2000) break a stuck axis away within it and creep: tests/test_simulation_rest.py.

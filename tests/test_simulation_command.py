@@ -189,7 +189,7 @@ def test_simulate_prints_the_gains_it_used_and_their_source(plan_file, tmp_path,
     assert main(["simulate", "hoist_over", str(plan_file), "-o", str(out)]) == 0
     printed = capsys.readouterr().out
     assert f"PI gains        {describe(rule)}" in printed
-    assert "from: default for this crane (pole placement" in printed
+    assert "from: default for this crane carrying 0.5 kg, the scenario's payload (pole placement" in printed
     sim = load_simulation(out)
     assert json.loads(str(sim.extras["gains"])) == rule.to_dict()
     assert str(sim.extras["gains_source"]).startswith("default for this crane")

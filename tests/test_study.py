@@ -150,12 +150,14 @@ def test_tuned_gains_beat_the_default_gains(reduced_study):
     """Tuning improves on the default gains: a fresh simulation with the defaults gives a
     larger summed IAE on the NFM plan than the tuned gains (the start is in the history, so
     ``iae <= initial_iae`` alone could never fail)."""
+    from drake_crane.simulation.default_gains import default_gains
     from drake_crane.study.tuning import summed_iae
 
     study, _ = reduced_study
-    default = summed_iae(study.scenario, study.plans["NFM"], PIGains())
+    rule = default_gains(study.scenario)  # the tuning's start
+    default = summed_iae(study.scenario, study.plans["NFM"], rule)
     assert study.tuning.initial_iae == pytest.approx(default, rel=1e-9)
-    assert study.gains.to_dict() != PIGains().to_dict()
+    assert study.gains.to_dict() != rule.to_dict()
     assert study.tuning.iae < 0.99 * default, (study.tuning.iae, default)
 
 

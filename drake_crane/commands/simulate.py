@@ -6,8 +6,9 @@ metrics inside it, and with ``--json`` in a JSON file), a summary and one verdic
 ``--settle-tol`` of the goal by the end of the run.
 
 Without ``--gains`` the default gains of the scenario's crane are used (pole placement per axis,
-``simulation/default_gains.py``); a gains file may give some axes or gains only, the rest keep those
-defaults. The command prints the gains it used and where they came from. With
+``simulation/default_gains.py``) for the payload mass the controller knows: the load's with
+``--feedforward lift``, the plan's nominal mass with ``--feedforward plan``; a gains file may
+give some axes or gains only, the rest keep those defaults. The command prints the gains it used and where they came from. With
 ``--meshcat`` the run is shown live: the command prints the Meshcat URL, waits for a
 browser to open it, simulates at ``R`` x real time with the crane drawn from the plant's
 state, writes the file, publishes the recording as a replay and serves it until Ctrl-C.
@@ -26,7 +27,7 @@ from ..files import check_output_path, load_plan, save_simulation, write_text_at
 from ..scenario import load_scenario, scenario_from_text
 from ..simulation.closed_loop import plan_scenario
 from ..simulation.controller import PIGains
-from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
+from ..simulation.default_gains import axis_models, closed_loop_poles, default_gains_for_run, describe
 from ..simulation.feedforward import carry_payload
 from ..simulation.results import simulate_plan
 from ..simulation.verdict import CHECK_FAILED, passes, settling_text, verdict_line
@@ -131,12 +132,13 @@ def run_simulate(args: argparse.Namespace) -> int:
                             "anyway", source=str(args.plan))
     _check_plan_scenario(scenario, plan, args)
     options = simulation_options(args)
-    base = default_gains(scenario)
+    base, source = default_gains_for_run(scenario, plan_scenario(plan, scenario).crane.mass_payload,
+                                         options.payload_mass, options.feedforward)
     if args.gains:
         gains = PIGains.load(args.gains, base=base)
-        source = f"file {args.gains} (entries it lacks: default for this crane)"
+        source = f"file {args.gains} (entries it lacks: {source})"
     else:
-        gains, source = base, f"default for this crane ({RULE})"
+        gains = base
     for (name, model), axis in zip(axis_models(scenario).items(), gains.axes):
         if max(closed_loop_poles(model, axis).real) >= 0.0:
             print(f"drake-crane simulate: warning: {args.gains}: the {name} loop is unstable when linearized "
@@ -146,11 +148,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     if mass is not None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)
-            _, _, controlled, _ = carry_payload(plan, scenario, plan_scenario(plan, scenario), mass, mode)
+            carry_payload(plan, scenario, plan_scenario(plan, scenario), mass, mode)
         for w in caught:  # a mass outside the plan's range
             print(f"drake-crane simulate: warning: {args.plan}: {w.message}", file=sys.stderr)
-        if not args.gains:  # the default gains follow what the feedforward knows
-            gains = default_gains(controlled)
     meshcat = _start_live_view(args, plan, options.realtime_rate) if args.meshcat else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above

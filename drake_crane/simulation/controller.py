@@ -16,10 +16,12 @@ settles at ``I`` such that ``ki e = kb (u - u_sat)`` instead of growing without 
 keeps the right-hand side continuous (no events needed). Default tracking gain
 ``kb = 1 / Tt`` with ``Tt = Ti / 2 = kp / (2 ki)``.
 
-``PIGains()`` holds fixed starting values (x kp 200 N/m, ki 200 N/(m s); y and hoist kp
-100, ki 100; kb = 2 ki / kp), the start of the study's IAE tuning. The simulator's default
-(``simulate_plan(gains=None)``, ``drake-crane simulate`` without ``--gains``) is instead
-derived from the scenario's crane by ``default_gains.default_gains`` (pole placement per axis).
+``PIGains()`` holds fixed values (x kp 200 N/m, ki 200 N/(m s); y and hoist kp 100, ki 100;
+kb = 2 ki / kp), the base of a gains file read without one. The default gains everywhere
+(``simulate_plan(gains=None)``, ``drake-crane simulate`` without ``--gains``, the untuned
+study and its viewer) are instead derived from the scenario's crane by
+``default_gains.default_gains_for_run`` (pole placement per axis, for the payload mass the
+controller knows).
 """
 
 from __future__ import annotations

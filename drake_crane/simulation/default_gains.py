@@ -27,16 +27,26 @@ The real pole ``-sigma`` is the slow mode of the integral action (1/sigma = 1.3 
 error decays. Against stiction a stuck axis first waits until the integrator reaches the
 break-away force, then creeps (docs/SIMULATION.md, "Coming to rest").
 
+The payload mass is the one number of the rule a run may not know: the hoist's ``M`` holds
+``m_p``. :func:`default_gains_for_run` applies the rule for the mass the controller knows,
+as its feedforward does: the load's with the ``lift`` feedforward (the load is known), the
+plan's nominal mass with ``plan`` (the load is not known). Every default in the package goes
+through it: ``simulate_plan(gains=None)``, ``drake-crane simulate`` without ``--gains``, the
+study without tuning and its viewer, the export's controller metadata; the study's tuning
+starts from it.
+
 Deterministic and cheap (no simulation): the study and the tests simulate many runs.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..flatness import crane_with_payload
 from ..scenario import Scenario
 from .controller import GAIN_AXES, AxisGains, PIGains
 
@@ -78,6 +88,34 @@ def default_gains(scenario: Scenario) -> PIGains:
     omega = design_bandwidth(scenario)
     models = axis_models(scenario)
     return PIGains(**{name: design_axis(models[name], omega) for name in GAIN_AXES})
+
+
+def known_payload_mass(scenario_mass: float, plan_mass: float, payload_mass: float | None,
+                       feedforward: str | None) -> float:
+    """The payload mass [kg] the controller of a run knows: ``payload_mass`` (the load) with the
+    ``lift`` feedforward (the default when a load is given), ``plan_mass`` (the plan's nominal)
+    with ``plan``; without a load the simulated scenario's own ``scenario_mass``."""
+    if payload_mass is None:
+        return float(scenario_mass)
+    return float(plan_mass) if feedforward == "plan" else float(payload_mass)
+
+
+def default_gains_for_run(scenario: Scenario, plan_mass: float, payload_mass: float | None = None,
+                          feedforward: str | None = None) -> tuple[PIGains, str]:
+    """(gains, where they came from) of a run of a plan made for a payload of ``plan_mass`` [kg]
+    on ``scenario``'s crane carrying ``payload_mass`` [kg] (None: the scenario's) with that
+    ``feedforward`` mode: :func:`default_gains` of the crane carrying the mass the controller
+    knows (:func:`known_payload_mass`)."""
+    mass = known_payload_mass(scenario.crane.mass_payload, plan_mass, payload_mass, feedforward)
+    if payload_mass is None:
+        whose = "the scenario's payload"
+    elif feedforward == "plan":
+        whose = "the plan's nominal payload: the controller does not know the load"
+    else:
+        whose = "the load, known to the lift feedforward"
+    crane = crane_with_payload(scenario.crane, mass)
+    gains = default_gains(dataclasses.replace(scenario, crane=crane))
+    return gains, f"default for this crane carrying {mass:g} kg, {whose} ({RULE})"
 
 
 def closed_loop_poles(model: AxisModel, gains: AxisGains) -> np.ndarray:

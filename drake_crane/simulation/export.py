@@ -25,7 +25,6 @@ mass, only on g) with the forces of the flat map for a payload of M kg
 
 from __future__ import annotations
 
-import dataclasses
 import io as _io
 import json
 import math
@@ -39,7 +38,7 @@ from ..flatness import crane_with_payload
 from ..files import Plan, check_output_path, versions, write_bytes_atomic, write_text_atomic
 from ..scenario import Crane, Scenario, scenario_from_text
 from .controller import controller_description
-from .default_gains import RULE, default_gains
+from .default_gains import default_gains_for_run
 from .feedforward import plan_flat_map
 
 SUFFIXES = (".csv", ".json", ".mat")
@@ -162,6 +161,7 @@ def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
     for order, suffix in enumerate(("", "_dot", "_ddot")):
         columns.update({name + suffix: d[:, i, order] for i, name in enumerate(_PAYLOAD_NAMES)})
     lim = scenario.limits
+    gains, gains_source = default_gains_for_run(scenario, nominal, payload_mass, "lift")
     excess = {axis: float(max(0.0, np.max(columns[col]) - hi, lo - np.min(columns[col])))
               for axis, col, (lo, hi) in (("x", "F_x", lim.force_x), ("y", "F_y", lim.force_y),
                                           ("hoist", "F_l", lim.force_hoist))}
@@ -176,9 +176,8 @@ def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
         "force_limit_excess": excess,
         # The controller `simulate` runs this plan with by default (for this payload, as its
         # lift feedforward): gains, anti-windup and limits, exact.
-        "controller": controller_description(default_gains(dataclasses.replace(scenario, crane=crane)),
-                                             *lim.force_bounds()),
-        "controller_gains_source": f"default for the crane carrying {crane.mass_payload:g} kg ({RULE})",
+        "controller": controller_description(gains, *lim.force_bounds()),
+        "controller_gains_source": gains_source,
         "units": dict(COLUMNS), "conventions": CONVENTIONS,
         "version": versions().get("drake-crane", "unknown"), "versions": versions(),
     }

@@ -12,7 +12,7 @@ from ..files import Plan, Simulation, versions
 from ..scenario import Scenario
 from .closed_loop import INTEGRATOR, build_closed_loop, plan_scenario
 from .controller import PIGains
-from .default_gains import RULE, default_gains
+from .default_gains import default_gains_for_run
 from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
 from .metrics import compute_metrics
@@ -38,8 +38,10 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     integrator.
 
     ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
-    pole-placement rule). ``extras["gains"]`` holds the gains used, ``extras["gains_source"]``
-    where they came from (``gains_source``, else "default rule ..." or "given by the caller").
+    pole-placement rule) for the payload mass the controller knows
+    (:func:`default_gains.default_gains_for_run`). ``extras["gains"]`` holds the gains used,
+    ``extras["gains_source"]`` where they came from (``gains_source``, else "default for this
+    crane carrying ... kg ..." or "given by the caller").
     ``rest_hold`` [m]: hold each axis's integrator within this error band after the plan's
     end (:class:`controller.RestHold`, an option; None = the paper's PI).
 
@@ -51,7 +53,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     ``feedforward`` then says what the feedforward knows: ``"lift"`` (default) recomputes it
     for M from the plan's flat trajectory (:func:`feedforward.feedforward_for_mass`), ``"plan"``
     feeds the plan's stored one (its nominal mass: the operator does not know the load). The
-    default gains follow the same knowledge (the hoist's mass M or the nominal). A mass
+    default gains follow the same knowledge (the rule for the load M, or for the plan's
+    nominal mass). A mass
     outside the plan's range is simulated with a ``UserWarning``
     (:func:`feedforward.payload_mass_warning`).
 
@@ -61,15 +64,16 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     if options is not None and not isinstance(options, SimulationOptions):
         raise TypeError(f"options must be a SimulationOptions, got {type(options).__name__}")
     options = (options or SimulationOptions()).replace(**overrides)
-    gains_source = options.gains_source
-    if gains_source is None:
-        gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
     planning = plan_scenario(plan, scenario)
+    source = "given by the caller"
+    if gains is None:
+        gains, source = default_gains_for_run(scenario, planning.crane.mass_payload, options.payload_mass,
+                                              options.feedforward)
+    gains_source = options.gains_source or source
     mode = None
     if options.payload_mass is not None or options.feedforward is not None:
-        scenario, planning, controlled, mode = carry_payload(plan, scenario, planning, options.payload_mass,
-                                                             options.feedforward)
-        gains = gains or default_gains(controlled)
+        scenario, planning, _, mode = carry_payload(plan, scenario, planning, options.payload_mass,
+                                                    options.feedforward)
     loop = build_closed_loop(scenario, plan, gains, options, friction=friction, meshcat=meshcat,
                              planning_scenario=planning)
     end_time = plan.duration + float(options.settle)

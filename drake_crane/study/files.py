@@ -4,8 +4,9 @@
 ``drake-crane study`` writes ``study.json`` (the settings) in the top folder and, per
 scenario (and per variant of it, with ``--vary``), one *run folder* holding
 ``plan_<MODEL>.npz`` (each carries the scenario text), ``sim_<MODEL>.npz`` (the nominal
-runs), ``gains.json`` (the tuned PI gains; absent when the study did not tune: then
-``PIGains()`` were used), ``tuning.json`` and, when written, the variant's
+runs), ``gains.json`` (the tuned PI gains; absent when the study did not tune: then each
+run used the simulator's default gains for the payload mass its controller knows,
+``default_gains.default_gains_for_run``), ``tuning.json`` and, when written, the variant's
 ``scenario.yaml`` (the simulated crane) and ``variant.json``. ``runs.jsonl`` holds one JSON
 object per finished sweep run (``model``, ``run``, ``variation``, ``seed``, ``collision``,
 ``max_tracking_error`` [m] and the other metrics); it sits in the run folder itself, or in
@@ -53,7 +54,7 @@ class StudyFiles:
     scenario: Scenario  # the simulated scenario
     plans: dict[str, Plan]  # by model
     nominal: dict[str, Simulation]  # by model
-    gains: PIGains
+    gains: PIGains | None  # None: each run's default gains (default_gains_for_run)
     gains_file: Path | None  # None: the default gains
     runs: list[dict]  # its rows of runs.jsonl, in file order
 
@@ -171,6 +172,6 @@ def read_study(path: str | Path) -> StudyFiles:
             raise UserInputError(f"the nominal run of the {model} plan is missing", source=str(path))
         nominal[model] = load_simulation(path)
     gains_file = folder / GAINS_FILE
-    gains = PIGains.load(gains_file) if gains_file.is_file() else PIGains()
+    gains = PIGains.load(gains_file) if gains_file.is_file() else None
     return StudyFiles(folder, runs_file, scenario, plans, nominal, gains,
                       gains_file if gains_file.is_file() else None, runs)

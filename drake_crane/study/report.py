@@ -14,6 +14,7 @@ from pathlib import Path
 from ..files import write_text_atomic
 from .claims import (CLAIMS, claims_rows, collision_split, evaluate_claims, feedforward_modes, nominal_rows,
                      primary_records, sweep_summary)
+from ..simulation.default_gains import RULE, default_gains
 from .tuning import describe_gains
 
 
@@ -135,7 +136,9 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
                              "): the summed IAE may fall further outside the search box "
                              "(`drake_crane.tuning.KP_BOUNDS`, `KI_BOUNDS`).")
         else:
-            lines.append(f"PI gains (defaults) [N/m, N/(m s)]: {describe_gains(study.gains)}.")
+            lines.append(f"PI gains: the simulator's defaults, derived from the crane ({RULE}) for the payload "
+                         f"mass each run's controller knows; at the scenario's {s.crane.mass_payload:g} kg "
+                         f"[N/m, N/(m s)]: {describe_gains(default_gains(s))}.")
         headroom = study.force_headroom
         lines.append("")
         lines.append(f"Plans with {headroom:g} N of force headroom: every actuator-force limit tightened by "
@@ -177,7 +180,7 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
         key = study.folder or s.name
         summary_json["scenarios"][key] = {"nominal": rows, "sweep": sweep, "claims": claims,
                                              "wall_time": study.wall_time,
-                                             "gains": study.gains.to_dict(),
+                                             "gains": (study.gains or default_gains(s)).to_dict(),
                                              "force_headroom": headroom,
                                              "friction_uncertainty": p,
                                              "sweep_by_feedforward": {m: sweep_summary(

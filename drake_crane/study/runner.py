@@ -78,7 +78,7 @@ class ScenarioStudy:
     scenario: Scenario
     plans: dict[str, Plan]
     tuning: TuningResult | None
-    gains: object
+    gains: object  # the tuned PIGains, or None: each run's default (default_gains_for_run)
     nominal: dict[str, Simulation]
     records: list[dict] = field(default_factory=list)
     figures: dict[str, list[Path]] = field(default_factory=dict)
@@ -277,9 +277,7 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
         folder = out / v.folder
         loaded = {m: load_plan(folder / plan_file(m)) for m in MODELS}
         tuning = load_tuning(folder / TUNING_FILE) if settings.tune else None
-        from ..simulation.controller import PIGains
-
-        gains = tuning.gains if tuning else PIGains()
+        gains = tuning.gains if tuning else None  # None: each run's default gains
         nominal = {m: load_simulation(folder / sim_file(m)) for m in MODELS}
         mine = sorted((r for r in rows if (r.get("scenario"), r.get("variant")) == (v.scenario_key, v.name)
                        and r.get("run", -1) < settings.runs),

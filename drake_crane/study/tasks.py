@@ -30,10 +30,11 @@ def _plan(content: bytes) -> Plan:
     return load_plan("<plan file>", content)
 
 
-def _gains(tuning) -> PIGains:
-    """The PI gains of a tuning result, a gains dict (``PIGains.to_dict``) or None (defaults)."""
+def _gains(tuning) -> PIGains | None:
+    """The PI gains of a tuning result, a gains dict (``PIGains.to_dict``), or None: the
+    simulator's default gains of each run (``default_gains.default_gains_for_run``)."""
     if tuning is None:
-        return PIGains()
+        return None
     if isinstance(tuning, dict):
         return PIGains.from_dict(tuning)
     return tuning.gains

@@ -26,6 +26,7 @@ from ..files import Plan, write_text_atomic
 from ..scenario import Scenario
 from ..simulation import simulate_plan
 from ..simulation.controller import GAIN_AXES, AxisGains, PIGains
+from ..simulation.default_gains import default_gains
 
 # Search box per axis [N/m] and [N/(m s)]: wide enough for the shared crane (M_x = 4.4 kg,
 # M_y = 1.8 kg) and narrow enough to keep every loop well inside the stable region.
@@ -99,8 +100,9 @@ def summed_iae(scenario: Scenario, plan: Plan, gains: PIGains) -> float:
 def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
                max_evaluations: int = TUNING_EVALUATIONS, progress: Callable[[str], None] | None = None
                ) -> TuningResult:
-    """Gains minimizing the summed IAE on ``plan`` (the NFM plan in the paper)."""
-    start = start or PIGains()
+    """Gains minimizing the summed IAE on ``plan`` (the NFM plan in the paper), searched from
+    ``start`` (default: the crane's default gains, ``default_gains.default_gains``)."""
+    start = start or default_gains(scenario)
     z0 = np.log([start.x.kp, start.x.ki, start.y.kp, start.y.ki, start.hoist.kp, start.hoist.ki])
     lo = np.log([KP_BOUNDS[0], KI_BOUNDS[0]] * 3)
     hi = np.log([KP_BOUNDS[1], KI_BOUNDS[1]] * 3)

@@ -3,7 +3,8 @@
 
 Ranking: runs with a collision first, then by the largest tracking error [m] (ties by
 model, then run number). Each chosen run is simulated again from the study's files
-(its model's plan, the study's gains, its friction variation and seed): the simulator is
+(its model's plan, the study's gains, its friction variation and seed, and its payload mass
+and feedforward mode when the study drew loads): the simulator is
 deterministic, so the metrics of the re-run are the ones in ``runs.jsonl``;
 :func:`differences` lists any that are not (e.g. a study made with other code).
 """
@@ -71,7 +72,8 @@ def resimulate_worst(study: StudyFiles, n: int) -> list[WorstRun]:
     worst = []
     for rank, row in enumerate(rank_worst(study.runs, n), start=1):
         sim = simulate_plan(study.scenario, study.plans[row["model"]], study.gains,
-                            friction_variation=row["variation"], seed=row["seed"])
+                            friction_variation=row["variation"], seed=row["seed"],
+                            payload_mass=row.get("payload_mass"), feedforward=row.get("feedforward"))
         worst.append(WorstRun(rank, row, sim, differences(row, rerun_row(row, sim))))
     return worst
 
@@ -91,8 +93,11 @@ def run_title(worst: WorstRun) -> str:
 
 
 def run_conditions(row: dict) -> str:
-    """A sweep run's friction variation [% of the nominal dry friction] and seed."""
-    return f"variation {100 * row['variation']:.0f} %, seed {row['seed']}"
+    """A sweep run's friction variation [% of the nominal dry friction] and seed (and its load)."""
+    text = f"variation {100 * row['variation']:.0f} %, seed {row['seed']}"
+    if row.get("payload_mass") is not None:
+        text += f", {row['payload_mass']:.3g} kg, feedforward {row.get('feedforward')}"
+    return text
 
 
 def study_panels(study: StudyFiles, worst: list[WorstRun]) -> list[Panel]:
