@@ -98,11 +98,35 @@ class Limits:
     force_x: list[float] = field(default_factory=list)  # [min, max] F_x [N]
     force_y: list[float] = field(default_factory=list)  # [min, max] F_y [N]
     force_hoist: list[float] = field(default_factory=list)  # [min, max] F_l [N]
+    # Optional: where the payload may go, e.g. a real cell's walls (None: no bound on that axis).
+    payload_x: list[float] | None = None  # [min, max] x_p [m]
+    payload_y: list[float] | None = None  # [min, max] y_p [m]
+    payload_z: list[float] | None = None  # [min, max] z_p [m]
 
     def force_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) actuator-force bounds [F_x, F_y, F_l] [N]."""
         rows = np.array([self.force_x, self.force_y, self.force_hoist], dtype=float)
         return rows[:, 0], rows[:, 1]
+
+    def payload_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) bounds of the payload position [x_p, y_p, z_p] [m] (+-inf where the
+        scenario gives none)."""
+        lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
+        for axis, name in enumerate(PAYLOAD_BOUNDS):
+            bound = getattr(self, name)
+            if bound is not None:
+                lower[axis], upper[axis] = bound
+        return lower, upper
+
+    def hanging_workspace(self) -> np.ndarray:
+        """[[x lo, hi], [y lo, hi], [z lo, hi]] [m] of a payload hanging below the trolley:
+        the trolley's travel and the rope's reach, within the payload bounds."""
+        reach = np.array([self.trolley_x, self.trolley_y, [-self.rope_length[1], -self.rope_length[0]]], float)
+        lower, upper = self.payload_bounds()
+        return np.stack([np.maximum(reach[:, 0], lower), np.minimum(reach[:, 1], upper)], axis=1)
+
+
+PAYLOAD_BOUNDS = ("payload_x", "payload_y", "payload_z")  # the optional fields of Limits
 
 
 @dataclass
@@ -205,6 +229,9 @@ def scenario_to_text(scenario: Scenario) -> str:
             pass
     data = dataclasses.asdict(scenario)
     data.pop("source_text")
+    for name in PAYLOAD_BOUNDS:  # optional: written only when given
+        if data["limits"][name] is None:
+            data["limits"].pop(name)
     return pyyaml.safe_dump(data, sort_keys=False)
 
 
@@ -250,6 +277,9 @@ def _check_type(value, kind, path: str, source: str) -> None:
     elif kind == list[float]:
         ok = isinstance(value, list) and all(_is_number(v) for v in value)
         expected = "a list of numbers"
+    elif kind == list[float] | None:  # optional: a list of numbers, or null (none)
+        ok = value is None or (isinstance(value, list) and all(_is_number(v) for v in value))
+        expected = "a list of numbers (or leave the field out)"
     elif kind == list[Box]:
         ok, expected = isinstance(value, list), "a list of boxes (use [] for none)"
     else:  # pragma: no cover - every schema field is one of the above
@@ -262,7 +292,7 @@ def _check_required(raw: dict, source: str) -> None:
     """Required fields must be present (yaml_load_typed would silently use defaults)."""
     schema = {
         "crane": {f.name: None for f in dataclasses.fields(Crane)},
-        "limits": {f.name: None for f in dataclasses.fields(Limits)},
+        "limits": {f.name: None for f in dataclasses.fields(Limits) if f.name not in PAYLOAD_BOUNDS},
     }
     for key in _REQUIRED_TOP:
         if key not in raw:

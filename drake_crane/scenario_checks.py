@@ -58,6 +58,7 @@ RANGES: dict[str, Range] = {
     "limits.force_x": Range(-1e5, 1e5, "N", _FORCE),
     "limits.force_y": Range(-1e5, 1e5, "N", _FORCE),
     "limits.force_hoist": Range(-1e5, 1e5, "N", _FORCE),
+    "limits.payload_x/y/z": Range(-LENGTH, LENGTH, "m", _LENGTH),
     "obstacles[*].x/y/z": Range(-1e3, 1e3, "m", "a box may reach beyond the workspace, up to 1 km"),
     "planner.dt": Range(1e-3, 0.1, "s", "no plan has more than 600 knot intervals (max_intervals), so a "
                                         "finer dt refines nothing, and the coarse stages grow as 1 / dt"),
@@ -113,6 +114,7 @@ def validate(s, source: str = "<scenario>") -> None:
     for name in ("trolley_x", "trolley_y", "rope_length", "force_x", "force_y", "force_hoist"):
         for v in getattr(lim, name):
             _in_range(float(v), f"limits.{name}", f"limits.{name}", source)
+    _check_payload_bounds(lim, source)
     for axis, travel in (("x", lim.trolley_x), ("y", lim.trolley_y)):
         f = getattr(c.friction, axis)
         for name in ("viscous_pos", "viscous_neg"):
@@ -170,6 +172,23 @@ def validate(s, source: str = "<scenario>") -> None:
         _check_rest_position(s, getattr(s, name), name, source)
 
 
+def _check_payload_bounds(lim, source: str) -> None:
+    """The optional payload workspace bounds: ordered, in range, and meeting the hanging
+    payload's reach (the trolley's travel, the rope's length)."""
+    reach = {"payload_x": lim.trolley_x, "payload_y": lim.trolley_y,
+             "payload_z": [-lim.rope_length[1], -lim.rope_length[0]]}
+    for name, (lo, hi) in reach.items():
+        bound = getattr(lim, name)
+        if bound is None:
+            continue
+        _check_range(bound, f"limits.{name}", source)
+        for v in bound:
+            _in_range(float(v), "limits.payload_x/y/z", f"limits.{name}", source)
+        if bound[1] < lo or bound[0] > hi:
+            _fail(f"limits.{name}", f"{list(bound)} leaves no room for the payload hanging below the trolley "
+                                    f"(its reach on that axis: [{lo:g}, {hi:g}] m)", source)
+
+
 def _check_crane_ranges(s, source: str) -> None:
     """The crane's numbers against :data:`RANGES` (the sign checks of :func:`validate` came
     first)."""
@@ -211,6 +230,10 @@ def _check_rest_position(s, position, name: str, source: str) -> None:
     if not -lim.rope_length[1] <= z <= -lim.rope_length[0]:
         _fail(name, f"z = {z} m is outside the reach of the rope: at rest z must be in "
                     f"[-{lim.rope_length[1]}, -{lim.rope_length[0]}] (limits.rope_length)", source)
+    for axis, value in zip("xyz", (x, y, z)):
+        bound = getattr(lim, f"payload_{axis}")
+        if bound is not None and not bound[0] <= value <= bound[1]:
+            _fail(name, f"{axis} = {value} m is outside the payload workspace limits.payload_{axis} {bound}", source)
     margin = s.planner.safety_margin
     payload = np.array([x, y, z])
     trolley = np.array([x, y, 0.0])

@@ -24,8 +24,9 @@ import pytest
 
 from drake_crane.files import load_simulation
 from drake_crane.scenario import load_scenario, scenario_from_text
+from drake_crane.simulation.default_gains import default_gains
 from drake_crane.study import make_variants, parse_vary, variation_levels
-from drake_crane.study.tuning import KP_BOUNDS, TuningResult, describe_gains
+from drake_crane.study.tuning import BOX_FACTOR, TuningResult, describe_gains, search_box
 
 from test_reliability_cli import OPEN_FLOOR, files_in, run_cli
 
@@ -141,13 +142,19 @@ def test_bad_friction_uncertainty_exits_2_and_writes_nothing(tmp_path, capsys, c
 def test_tuning_reports_gains_at_a_bound_with_4_digits():
     from drake_crane.simulation.controller import AxisGains, PIGains
 
-    gains = PIGains(x=AxisGains(kp=1234.5678, ki=56.789), hoist=AxisGains(kp=KP_BOUNDS[1] * (1 + 1e-12), ki=100.0))
-    result = TuningResult(gains=gains, iae=0.1, initial_iae=0.2, evaluations=121, wall_time=1.0, history=[])
-    assert describe_gains(gains).startswith("x kp 1235 ki 56.79, y kp 100 ki 100, hoist kp 3000 ki 100")
-    assert result.at_bounds == ["hoist kp at its upper bound 3000"]
-    assert "ended at a search bound: hoist kp at its upper bound 3000" in result.describe()
-    inside = TuningResult(gains=PIGains(), iae=0.1, initial_iae=0.2, evaluations=5, wall_time=1.0, history=[])
+    box = search_box(load_scenario("hoist_over"))
+    top = box["hoist"]["kp"][1]  # BOX_FACTOR x the rule's hoist kp
+    assert top == pytest.approx(BOX_FACTOR * default_gains(load_scenario("hoist_over")).hoist.kp, rel=1e-12)
+    gains = PIGains(x=AxisGains(kp=1234.5678, ki=56.789), hoist=AxisGains(kp=top * (1 + 1e-12), ki=500.0))
+    result = TuningResult(gains=gains, iae=0.1, initial_iae=0.2, evaluations=121, wall_time=1.0, history=[],
+                          bounds=box)
+    assert describe_gains(gains).startswith(f"x kp 1235 ki 56.79, y kp 100 ki 100, hoist kp {top:.4g} ki 500")
+    assert result.at_bounds == [f"hoist kp at its upper bound {top:.4g}"]
+    assert f"ended at a search bound: hoist kp at its upper bound {top:.4g}" in result.describe()
+    inside = TuningResult(gains=default_gains(load_scenario("hoist_over")), iae=0.1, initial_iae=0.2,
+                          evaluations=5, wall_time=1.0, history=[], bounds=box)
     assert inside.at_bounds == [] and "bound" not in inside.describe()
+    assert TuningResult.from_dict(result.to_dict()).at_bounds == result.at_bounds
 
 
 # ----------------------------------------------------------------------------- real studies

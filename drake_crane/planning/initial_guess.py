@@ -156,8 +156,8 @@ def _segment_valid(scenario: Scenario, a: np.ndarray, b: np.ndarray, clearance: 
 
 
 def _workspace(scenario: Scenario) -> np.ndarray:
-    lim = scenario.limits
-    return np.array([lim.trolley_x, lim.trolley_y, [-lim.rope_length[1], -lim.rope_length[0]]], float)
+    """The RRT*'s box: the hanging payload's reach within the payload bounds [m]."""
+    return scenario.limits.hanging_workspace()
 
 
 # ---------------------------------------------------------------------------- RRT*

@@ -26,7 +26,9 @@ by the compiled evaluator :mod:`.compiled`, which computes the rows of
 including both one-sided limits at each knot, with a conservative dry-friction sign (exact
 sign feasibility), trolley x/y, rope length, z_p'' + g >= q_min and rope/payload clearance
 at 2 sub-samples. Boundary conditions: rest at start and goal (all 12 flat states), zero snap
-in the last interval.
+in the last interval. The scenario's optional payload bounds (``limits.payload_x/y/z``)
+bound the payload position at the inner knots (variable bounds; the dense re-check checks
+them between the knots).
 """
 
 from __future__ import annotations
@@ -146,6 +148,12 @@ class TrajectoryProblem:
         prog.AddBoundingBoxConstraint(start / sy, start / sy, self.vy[0])
         prog.AddBoundingBoxConstraint(goal / sy, goal / sy, self.vy[N])
         prog.AddBoundingBoxConstraint(np.zeros(3), np.zeros(3), self.vw[N - 1])
+        # The payload bounds (limits.payload_x/y/z, optional) on the inner knots' positions.
+        lower, upper = self.scenario.limits.payload_bounds()
+        for a in np.flatnonzero(np.isfinite(lower) | np.isfinite(upper)):
+            positions = np.array([self.vy[k][4 * a] for k in range(1, N)])
+            prog.AddBoundingBoxConstraint(np.full(N - 1, lower[a] / sy[4 * a]), np.full(N - 1, upper[a] / sy[4 * a]),
+                                          positions)
         prog.AddBoundingBoxConstraint(0.2, 5.0, np.array(self.vc))
         # Cost: c T0 (c_0 only) + per interval lambda h0 |w|^2 / c^7.
         lam = self.scenario.planner.snap_weight

@@ -2,11 +2,14 @@
 
 The initial guess moves the payload with its rope *hanging*: a payload point p is free when p
 and the vertical rope segment above it, up to the trolley plane z = 0, clear every box by the
-margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test). That free set
-is **closed upwards**: the rope of a higher payload is a part of the rope of a lower one, so
-a free point stays free when it is hoisted. Every free point therefore reaches the top slice
-z = -L_min (the shortest rope) straight up, and a path exists between start and goal if and
-only if one exists *in that slice*: the 3-D question is a 2-D one, exactly.
+margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test), within the
+hanging payload's reach (trolley travel, rope length) cut by the scenario's optional payload
+bounds (``limits.payload_x/y/z``, :meth:`~drake_crane.scenario.Limits.hanging_workspace`).
+That free set is **closed upwards**: the rope of a higher payload is a part of the rope of a
+lower one, so a free point stays free when it is hoisted. Every free point therefore reaches
+the top slice z = -L_min (the shortest rope; lower if ``payload_z`` caps it) straight up, and
+a path exists between start and goal if and only if one exists *in that slice*: the 3-D
+question is a 2-D one, exactly.
 
 In the slice each box is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z is
 the vertical gap between the box and the rope [z_top, 0] (a box under the hoisted payload
@@ -48,8 +51,7 @@ _EIGHT = np.ones((3, 3), dtype=bool)
 def grid_resolution(scenario: Scenario, resolution: float = RESOLUTION) -> float:
     """The grid cell [m] of the check: ``resolution``, or coarser where the workspace and the
     boxes would need more than :data:`MAX_GRID_CELLS` box-cells at it."""
-    lim = scenario.limits
-    sx, sy = (max(float(hi - lo), resolution) for lo, hi in (lim.trolley_x, lim.trolley_y))
+    sx, sy = (max(float(hi - lo), resolution) for lo, hi in scenario.limits.hanging_workspace()[:2])
     boxes = max(1, len(scenario.obstacles))
     return max(float(resolution), math.sqrt(sx * sy * boxes / MAX_GRID_CELLS))
 
@@ -97,11 +99,11 @@ class Reachability:
 def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
     """Per-box clearance of the hoisted payload and its rope on the grid of the top slice
     (cells of :func:`grid_resolution`)."""
-    lim = scenario.limits
+    box = scenario.limits.hanging_workspace()  # the payload bounds cut the reach
     resolution = grid_resolution(scenario, resolution)
-    z_top = -float(lim.rope_length[0])
+    z_top = float(box[2, 1])
     axes = []
-    for lo, hi in (lim.trolley_x, lim.trolley_y):
+    for lo, hi in box[:2]:
         n = max(1, int(math.ceil((hi - lo) / resolution - 1e-9)))
         h = (hi - lo) / n
         axes.append((lo + h * (np.arange(n) + 0.5), h))
@@ -168,9 +170,11 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
         sides.append(border)
     shared = sides[0] & sides[1] or sides[0]
     boxes = scenario.obstacles
-    bound = {f"{a}_{end}": (axis, values[k], f"limits.trolley_{a}")
-             for axis, (a, values) in enumerate((("x", lim.trolley_x), ("y", lim.trolley_y)))
-             for k, end in enumerate(("min", "max"))}
+    box = lim.hanging_workspace()
+    travel = (lim.trolley_x, lim.trolley_y)
+    bound = {f"{a}_{end}": (axis, box[axis, k],
+                            f"limits.trolley_{a}" if box[axis, k] == travel[axis][k] else f"limits.payload_{a}")
+             for axis, a in enumerate("xy") for k, end in enumerate(("min", "max"))}
 
     def reach(k: int) -> float:  # horizontal clearance a box needs at the slice
         b = boxes[k]

@@ -6,8 +6,9 @@ knots with piecewise-constant snap). At each sample the flat map is evaluated wi
 plan's friction model and the **exact** sign of the velocity (not the optimizer's tanh), and
 every constraint is checked:
 
-* trolley travel x_t, y_t, rope length L, actuator forces F_x, F_y, F_l: within their
-  limits up to ``rel_tol`` times the largest bound magnitude;
+* trolley travel x_t, y_t, rope length L, actuator forces F_x, F_y, F_l, and the payload
+  position where the scenario bounds it (``limits.payload_x/y/z``): within their limits up
+  to ``rel_tol`` times the largest bound magnitude;
 * rope tension positive and z_p'' + g >= ``q_min`` (the flat map's condition);
 * obstacle clearance of the **whole rope segment** trolley -> payload (exact segment-box
   distance, :func:`drake_crane.geometry.segment_box_distance`, which contains the payload and
@@ -41,7 +42,7 @@ import numpy as np
 from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
 from ..geometry import box_bounds, segment_box_distance
-from ..scenario import Scenario
+from ..scenario import PAYLOAD_BOUNDS, Scenario
 from .mesh import MAX_INTERVALS, knot_spacing
 
 
@@ -201,6 +202,9 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     limit_check("trolley_x", st[..., 0], *lim.trolley_x, "m")
     limit_check("trolley_y", st[..., 2], *lim.trolley_y, "m")
     limit_check("rope_length", st[..., 4], *lim.rope_length, "m")
+    for a, name in enumerate(PAYLOAD_BOUNDS):  # the optional payload workspace
+        if getattr(lim, name) is not None:
+            limit_check(name, d[..., a, 0], *getattr(lim, name), "m")
     limit_check("force_x", fm.forces[..., 0], *lim.force_x, "N")
     limit_check("force_y", fm.forces[..., 1], *lim.force_y, "N")
     limit_check("force_hoist", fm.forces[..., 2], *lim.force_hoist, "N")

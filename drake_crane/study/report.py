@@ -134,7 +134,7 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
                 lines.append("")
                 lines.append("**The tuning ended at a search bound** (" + ", ".join(t.at_bounds) +
                              "): the summed IAE may fall further outside the search box "
-                             "(`drake_crane.tuning.KP_BOUNDS`, `KI_BOUNDS`).")
+                             "(`drake_crane.study.tuning.search_box`, `BOX_FACTOR`).")
         else:
             lines.append(f"PI gains: the simulator's defaults, derived from the crane ({RULE}) for the payload "
                          f"mass each run's controller knows; at the scenario's {s.crane.mass_payload:g} kg "

@@ -2,8 +2,14 @@
 
 The gains (kp, ki per axis; anti-windup tracking gain kb = 2 ki / kp) are searched in
 log-space with SciPy's bounded Powell method, tracking the **NFM** plan in the nominal
-simulator. The search is deterministic (no random start), so the same plan gives the
-same gains. A run that fails to simulate counts as an infinite cost.
+simulator. The search starts from the crane's default gains (``default_gains.py``, pole
+placement) and its box is derived from them the same way: each gain within a factor
+:data:`BOX_FACTOR` of its default either way (:func:`search_box`), so that a larger or
+smaller crane gets a box of its own scale. Gains whose linearized loop is unstable
+(``ki >= kp D / M`` on an axis, ``default_gains.closed_loop_poles``) count as an infinite
+cost, as does a run that fails to simulate: the IAE of one saturated plan does not see an
+unstable loop. The search is deterministic (no random start), so the same plan gives the
+same gains.
 
 ``drake-crane run`` and ``drake-crane study`` call the same :func:`tune_gains` with the same
 budget (:data:`TUNING_EVALUATIONS` closed-loop runs after the start), so the same plan gets
@@ -16,7 +22,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -26,12 +32,11 @@ from ..files import Plan, write_text_atomic
 from ..scenario import Scenario
 from ..simulation import simulate_plan
 from ..simulation.controller import GAIN_AXES, AxisGains, PIGains
-from ..simulation.default_gains import default_gains
+from ..simulation.default_gains import axis_models, closed_loop_poles, default_gains
 
-# Search box per axis [N/m] and [N/(m s)]: wide enough for the shared crane (M_x = 4.4 kg,
-# M_y = 1.8 kg) and narrow enough to keep every loop well inside the stable region.
-KP_BOUNDS = (10.0, 3000.0)
-KI_BOUNDS = (1.0, 5000.0)
+# The search box: each gain within this factor of the crane's default gain, either way (a
+# decade: the default's poles may move by about sqrt(10) in frequency).
+BOX_FACTOR = 10.0
 TUNING_EVALUATIONS = 120  # closed-loop runs after the starting gains (run and study alike)
 BOUND_TOLERANCE = 1e-3  # relative distance to a bound that counts as "at the bound"
 
@@ -44,16 +49,18 @@ class TuningResult:
     evaluations: int
     wall_time: float  # [s]
     history: list[tuple[list[float], float]]
+    bounds: dict = field(default_factory=dict)  # {"x": {"kp": [lo, hi], "ki": [lo, hi]}, ...}
 
     @property
     def at_bounds(self) -> list[str]:
-        """The gains that ended at a search bound, e.g. ``["hoist kp at its upper bound 3000"]``."""
+        """The gains that ended at a search bound, e.g. ``["hoist kp at its upper bound 5430"]``."""
         out = []
         for axis, g in zip(GAIN_AXES, self.gains.axes):
-            for name, value, (lo, hi) in (("kp", g.kp, KP_BOUNDS), ("ki", g.ki, KI_BOUNDS)):
+            for name, value in (("kp", g.kp), ("ki", g.ki)):
+                lo, hi = self.bounds.get(axis, {}).get(name, (0.0, math.inf))
                 for side, bound in (("lower", lo), ("upper", hi)):
                     if abs(value - bound) <= BOUND_TOLERANCE * bound:
-                        out.append(f"{axis} {name} at its {side} bound {bound:g}")
+                        out.append(f"{axis} {name} at its {side} bound {bound:.4g}")
         return out
 
     def describe(self) -> str:
@@ -68,7 +75,7 @@ class TuningResult:
         return {"gains": self.gains.to_dict(), "iae": self.iae, "initial_iae": self.initial_iae,
                 "evaluations": self.evaluations, "wall_time": self.wall_time,
                 "method": "scipy.optimize.minimize(Powell), log-space, bounded",
-                "bounds": {"kp": KP_BOUNDS, "ki": KI_BOUNDS}, "at_bounds": self.at_bounds,
+                "bounds": self.bounds, "at_bounds": self.at_bounds,
                 "history": self.history}
 
     @staticmethod
@@ -77,7 +84,8 @@ class TuningResult:
         return TuningResult(gains=PIGains.from_dict(data["gains"]), iae=float(data["iae"]),
                             initial_iae=float(data["initial_iae"]), evaluations=int(data["evaluations"]),
                             wall_time=float(data["wall_time"]),
-                            history=[(list(g), float(v)) for g, v in data.get("history", [])])
+                            history=[(list(g), float(v)) for g, v in data.get("history", [])],
+                            bounds=data.get("bounds") if isinstance(data.get("bounds", {}).get("x"), dict) else {})
 
 
 def describe_gains(gains: PIGains) -> str:
@@ -89,6 +97,20 @@ def _gains_from_vector(z: np.ndarray) -> PIGains:
     g = [float(v) for v in np.exp(z)]
     return PIGains(x=AxisGains(kp=g[0], ki=g[1]), y=AxisGains(kp=g[2], ki=g[3]),
                    hoist=AxisGains(kp=g[4], ki=g[5]))
+
+
+def search_box(scenario: Scenario) -> dict:
+    """``{axis: {"kp": [lo, hi], "ki": [lo, hi]}}`` [N/m, N/(m s)]: each of the crane's default
+    gains divided and multiplied by :data:`BOX_FACTOR`."""
+    rule = default_gains(scenario)
+    return {axis: {name: [value / BOX_FACTOR, value * BOX_FACTOR] for name, value in (("kp", g.kp), ("ki", g.ki))}
+            for axis, g in zip(GAIN_AXES, rule.axes)}
+
+
+def stable(scenario: Scenario, gains: PIGains) -> bool:
+    """Every axis's linearized loop (``default_gains.closed_loop_poles``) strictly stable."""
+    return all(max(closed_loop_poles(model, g).real) < 0.0
+               for model, g in zip(axis_models(scenario).values(), gains.axes))
 
 
 def summed_iae(scenario: Scenario, plan: Plan, gains: PIGains) -> float:
@@ -103,16 +125,18 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
     """Gains minimizing the summed IAE on ``plan`` (the NFM plan in the paper), searched from
     ``start`` (default: the crane's default gains, ``default_gains.default_gains``)."""
     start = start or default_gains(scenario)
-    z0 = np.log([start.x.kp, start.x.ki, start.y.kp, start.y.ki, start.hoist.kp, start.hoist.ki])
-    lo = np.log([KP_BOUNDS[0], KI_BOUNDS[0]] * 3)
-    hi = np.log([KP_BOUNDS[1], KI_BOUNDS[1]] * 3)
+    box = search_box(scenario)
+    lo = np.log([box[a][name][0] for a in GAIN_AXES for name in ("kp", "ki")])
+    hi = np.log([box[a][name][1] for a in GAIN_AXES for name in ("kp", "ki")])
+    z0 = np.clip(np.log([start.x.kp, start.x.ki, start.y.kp, start.y.ki, start.hoist.kp, start.hoist.ki]), lo, hi)
     history: list[tuple[list[float], float]] = []
     began = time.perf_counter()
 
     def cost(z: np.ndarray) -> float:
         z = np.clip(z, lo, hi)
+        gains = _gains_from_vector(z)
         try:
-            value = summed_iae(scenario, plan, _gains_from_vector(z))
+            value = summed_iae(scenario, plan, gains) if stable(scenario, gains) else math.inf
         except RuntimeError:  # the integrator gave up: an unstable loop
             value = math.inf
         if not math.isfinite(value):
@@ -131,7 +155,7 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
     gains = _gains_from_vector(np.log(best_gains))
     return TuningResult(gains=gains, iae=float(best_value), initial_iae=float(initial),
                         evaluations=len(history), wall_time=time.perf_counter() - began,
-                        history=history)
+                        history=history, bounds=box)
 
 
 def save_gains(path, result: TuningResult) -> None:
