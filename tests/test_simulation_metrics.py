@@ -16,6 +16,7 @@ def straight_run(z_payload: float, n: int = 101):
     t = np.linspace(0.0, 1.0, n)
     states = np.zeros((n, 10))
     states[:, 0] = np.linspace(0.05, 0.45, n)
+    states[:, 1] = 0.4  # x_t' [m/s]: consistent with the positions (the dense check uses it)
     states[:, 2] = 0.3
     states[:, 4] = -z_payload
     states[:, 6] = np.pi / 2
@@ -28,7 +29,10 @@ def test_payload_through_the_wall_is_counted():
     c = collisions(SCENARIO, t, states, payload)
     inside = (payload[:, 0] > 0.20) & (payload[:, 0] < 0.28)
     assert c["payload"]["samples"] == int(inside.sum())
-    assert c["payload"]["first_time"] == pytest.approx(t[np.argmax(inside)])
+    # between the samples: the payload (x = 0.05 + 0.4 t) enters the wall's face x = 0.20 at
+    # t = 0.375 s exactly, the first sample inside is at 0.38 s
+    assert t[np.argmax(inside)] == pytest.approx(0.38)
+    assert c["payload"]["first_time"] == pytest.approx(0.375, abs=1e-9)
     # deepest point: centre of the wall in x (0.04 from both faces), z -0.5 is 0.14 deep
     assert c["payload"]["max_depth"] == pytest.approx(0.04, abs=2e-3)
     assert c["rope"]["samples"] == int(inside.sum())  # the rope end is the payload
@@ -126,3 +130,22 @@ def test_compiled_rope_clearance_is_the_sampled_rope():
         inside += int(np.sum(expected < 0))
     assert np.isnan(expected[7]) and np.isnan(expected[9])
     assert inside > 10  # the random ropes do cross the boxes
+
+
+def test_a_contact_between_two_logged_samples_counts():
+    """The rope paid out and taken in again within one 10 ms sample interval, L(t) = c + v t
+    (1 - t / h) (a quadratic: the cubic Hermite of the samples' L and L' reproduces it): the
+    payload over the wall dips 0.5 mm into it between two samples that are both clear."""
+    h, v, c = 0.01, 0.4, 0.3595  # L peaks at c + v h / 4 = 0.3605 m; the wall's top is z = -0.36
+    t = np.array([0.0, h, 2 * h])
+    states = np.zeros((3, 10))
+    states[:, 0], states[:, 2], states[:, 6] = 0.24, 0.3, np.pi / 2
+    states[:, 4] = c
+    states[:, 5] = [v, -v, 0.0]
+    payload = np.stack([states[:, 0], states[:, 2], -states[:, 4]], axis=1)
+    col = collisions(SCENARIO, t, states, payload)
+    assert col["payload"]["samples"] == 0 and col["any"]
+    assert col["payload"]["max_depth"] == pytest.approx(0.0005, abs=1e-12)
+    # entry where c + v t (1 - t / h) = 0.36: t = h (1 - sqrt(1 - 4 (0.36 - c) / (v h))) / 2
+    entry = h * (1 - np.sqrt(1 - 4 * (0.36 - c) / (v * h))) / 2
+    assert col["payload"]["first_time"] == pytest.approx(entry, abs=2e-5)

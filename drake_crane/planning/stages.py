@@ -284,7 +284,13 @@ class StageRunner:
         warm, after = previous is not None, previous
         for attempt in range(options.max_remesh + 1):
             label = f"solve {attempt + 1}"
-            out = self.solve(N, h, current, opts, label, screened=options.screen and warm, after=after, fine=True)
+            # A long plan's fine solve keeps every path row: its knots (T / max_intervals apart)
+            # are hardly finer than the last coarse level's, so its start is no closer to the
+            # optimum than that level's, and a screened solve can slide far as T changes: a wall
+            # crossing moves into intervals whose clearance rows were dropped (docs/PLANNING.md,
+            # "Long plans").
+            screened = options.screen and warm and h <= self.dt
+            out = self.solve(N, h, current, opts, label, screened=screened, after=after, fine=True)
             fine = FineSolve(out=out, N=N, h=h, start=current, opts=opts, label=label, after=after)
             T = out.trajectory.T
             actual, h = T / N, self.spacing(T)

@@ -4,10 +4,16 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
 
 * ``collisions``: per obstacle box and in total, for the payload (a point) and for the rope
   (``ROPE_SAMPLES = 50`` equidistant points from trolley to payload, both ends included),
-  over every sample of the whole run: ``samples`` = number of samples with a point strictly
-  inside the box, ``max_depth`` = largest penetration depth (minus the signed distance),
-  ``first_time`` = first such sample (null if none), ``min_clearance`` = smallest signed
-  distance (negative inside).
+  over the whole run: ``samples`` = number of logged samples with a point strictly inside
+  the box; ``max_depth`` = largest penetration depth (minus the signed distance),
+  ``first_time`` = first time a point is inside (null if none; the zero crossing of the
+  signed distance, linear between the two dense samples around it) and ``min_clearance`` =
+  smallest signed distance (negative inside), all three also *between* the logged samples:
+  each sample interval is cut into ``DENSE_SUBSTEPS`` and the coordinates (x_t, y_t, L,
+  alpha, beta) are interpolated there by the cubic Hermite polynomial of their values and
+  velocities at its ends (:func:`dense_states`; the velocities are the simulator's own, so
+  the interpolant is as accurate as the state to O(h^4) on a smooth stretch); ``any`` is
+  true when a point is inside anywhere, so a contact shorter than a sample interval counts.
 * ``stop_time``: per axis (x, y, hoist), the time of the last switch into *stuck* after
   which the axis stays stuck to the end (from the plant's exact switch record; null if the
   axis is moving at the end). ``trolley`` = max of x and y, ``rope`` = hoist, ``crane`` =
@@ -48,11 +54,13 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
+from ..dynamics import payload_position_from_state
 from ..geometry import box_bounds
 from ..scenario import Scenario
 from .settling import DEFAULT_SETTLE_TOL, settling
 
 ROPE_SAMPLES = 50
+DENSE_SUBSTEPS = 16  # collision checks per logged sample interval (cubic Hermite in between)
 AXES = ("x", "y", "hoist")
 CREEP_SPEED = 1e-3  # [m/s] an axis slipping slower than this at the end is creeping
 HUNTING_SIGN_CHANGES = 2  # error sign changes after the plan's end that make a moving axis hunt
@@ -106,12 +114,20 @@ def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.nd
     return out
 
 
-def _collision_summary(t: np.ndarray, signed: np.ndarray) -> dict:
-    """``signed``: (M,) smallest signed distance per sample."""
+def _collision_summary(t: np.ndarray, signed: np.ndarray, logged: np.ndarray | None = None) -> dict:
+    """``signed``: (M,) smallest signed distance per (dense) sample; ``logged``: the indices of
+    the logged samples among them (``samples`` counts those; default all)."""
     inside = signed < 0.0
-    return {"samples": int(np.count_nonzero(inside)),
+    counted = inside if logged is None else inside[logged]
+    first = None
+    if np.any(inside):
+        i = int(np.argmax(inside))
+        first = float(t[i])
+        if i > 0 and signed[i - 1] >= 0.0:  # the zero crossing, linear between the two samples
+            first = float(t[i - 1] + (t[i] - t[i - 1]) * signed[i - 1] / (signed[i - 1] - signed[i]))
+    return {"samples": int(np.count_nonzero(counted)),
             "max_depth": float(max(0.0, -float(np.min(signed)))) if len(signed) else 0.0,
-            "first_time": float(t[np.argmax(inside)]) if np.any(inside) else None,
+            "first_time": first,
             "min_clearance": float(np.min(signed)) if len(signed) else None}
 
 
@@ -128,25 +144,55 @@ def box_clearances(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
                _rope_min_signed_distance(trolley, payload, w, lo, hi))
 
 
+def dense_states(t: np.ndarray, states: np.ndarray, substeps: int = DENSE_SUBSTEPS
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Times and plant states (positions and velocities) at ``substeps`` points per sample
+    interval, the samples included: per coordinate q (x_t, y_t, L, alpha, beta) the cubic
+    Hermite polynomial of (q, q') at the interval's ends, and its derivative."""
+    t = np.asarray(t, float)
+    states = np.asarray(states, float)
+    if len(t) < 2 or substeps <= 1:
+        return t, states
+    s = np.arange(substeps) / substeps
+    h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
+    h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
+    d00, d10, d01, d11 = 6 * s ** 2 - 6 * s, 3 * s ** 2 - 4 * s + 1, -6 * s ** 2 + 6 * s, 3 * s ** 2 - 2 * s
+    h = np.diff(t)[:, None, None]
+    q0, q1 = states[:-1, None, 0::2], states[1:, None, 0::2]
+    v0, v1 = states[:-1, None, 1::2], states[1:, None, 1::2]
+    out = np.empty((len(t) - 1, substeps, states.shape[1]))
+    out[..., 0::2] = (h00[:, None] * q0 + h10[:, None] * h * v0 + h01[:, None] * q1 + h11[:, None] * h * v1)
+    out[..., 1::2] = (d00[:, None] * q0 / h + d10[:, None] * v0 + d01[:, None] * q1 / h + d11[:, None] * v1)
+    times = (t[:-1, None] + np.diff(t)[:, None] * s[None, :]).ravel()
+    return np.append(times, t[-1]), np.concatenate([out.reshape(-1, states.shape[1]), states[-1:]])
+
+
 def collisions(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
-               rope_samples: int = ROPE_SAMPLES) -> dict:
-    """Payload and rope collisions with every obstacle (see the module docstring)."""
-    boxes = {}
-    payload_min = np.full(len(t), np.inf)
-    rope_min = np.full(len(t), np.inf)
-    for name, sd_payload, sd_rope in box_clearances(scenario, states, payload, rope_samples):
-        payload_min = np.minimum(payload_min, sd_payload)
-        rope_min = np.minimum(rope_min, sd_rope)
-        boxes[name] = {"payload": _collision_summary(t, sd_payload), "rope": _collision_summary(t, sd_rope)}
+               rope_samples: int = ROPE_SAMPLES, substeps: int = DENSE_SUBSTEPS) -> dict:
+    """Payload and rope collisions with every obstacle (see the module docstring): ``samples``
+    on the logged samples, the rest on :func:`dense_states` (``substeps`` per interval).
+    ``payload`` holds the logged payload positions; the dense ones come from the states by the
+    same map (``dynamics.payload_position_from_state``)."""
     if not scenario.obstacles:
         empty = {"samples": 0, "max_depth": 0.0, "first_time": None, "min_clearance": None}
         return {"payload": dict(empty), "rope": dict(empty), "any": False, "boxes": {},
-                "rope_samples": rope_samples}
-    total_payload = _collision_summary(t, payload_min)
-    total_rope = _collision_summary(t, rope_min)
+                "rope_samples": rope_samples, "substeps": substeps}
+    td, sd = dense_states(t, states, substeps)
+    logged = np.arange(0, len(td), max(1, substeps) if len(t) > 1 else 1)  # the logged samples in td
+    pd = payload_position_from_state(sd)
+    boxes = {}
+    payload_min = np.full(len(td), np.inf)
+    rope_min = np.full(len(td), np.inf)
+    for name, sd_payload, sd_rope in box_clearances(scenario, sd, pd, rope_samples):
+        payload_min = np.minimum(payload_min, sd_payload)
+        rope_min = np.minimum(rope_min, sd_rope)
+        boxes[name] = {"payload": _collision_summary(td, sd_payload, logged),
+                       "rope": _collision_summary(td, sd_rope, logged)}
+    total_payload = _collision_summary(td, payload_min, logged)
+    total_rope = _collision_summary(td, rope_min, logged)
     return {"payload": total_payload, "rope": total_rope,
-            "any": bool(total_payload["samples"] or total_rope["samples"]),
-            "boxes": boxes, "rope_samples": rope_samples}
+            "any": bool(total_payload["first_time"] is not None or total_rope["first_time"] is not None),
+            "boxes": boxes, "rope_samples": rope_samples, "substeps": substeps}
 
 
 def stop_times(events: Sequence[tuple], end_time: float, final_modes: Sequence[int]) -> dict:
