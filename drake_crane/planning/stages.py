@@ -7,8 +7,7 @@ and the reasons are in :mod:`.planner`'s docstring and docs/PLANNING.md):
 * :meth:`StageRunner.coarse_stages`: it and the warm coarse levels, each from the previous
   solution resampled exactly;
 * :meth:`StageRunner.fine_stage`: the fine solve on knots dt apart, re-meshed while its
-  spacing is off (a screened solve is re-checked before it is re-meshed,
-  :meth:`StageRunner.feasible_before_remesh`);
+  spacing is off (a long plan's keeps every path row);
 * :meth:`StageRunner.rescreened`: after a failed dense re-check of a screened fine solve,
   the re-screened solve and, if needed, the solve with every path row.
 """
@@ -296,34 +295,11 @@ class StageRunner:
             actual, h = T / N, self.spacing(T)
             if not out.converged or abs(actual - h) <= options.remesh_tolerance * h or attempt == options.max_remesh:
                 break
-            fine = self.feasible_before_remesh(fine)
-            out = fine.out
-            T = out.trajectory.T
-            actual, h = T / fine.N, self.spacing(T)
-            if not out.converged or abs(actual - h) <= options.remesh_tolerance * h:
-                break
             N = max(4, int(round(T / h)))
             current, after, opts, warm = resample(out.trajectory, N), out, self.warm_options, True
             self.say(f"re-mesh: knot spacing {actual * 1000:.2f} ms is more than "
                      f"{options.remesh_tolerance:.0%} from {h * 1000:.1f} ms; N -> {N}")
         return fine
-
-    def feasible_before_remesh(self, fine: FineSolve) -> FineSolve:
-        """A screened fine solve about to be re-meshed, made feasible first: its solution can
-        have moved where the dropped rows were far from active (the path slides in time as T
-        changes, e.g. a wall crossing into intervals whose clearance rows were dropped), and a
-        re-mesh would start from that infeasible path. If the dense re-check fails on
-        anything but the knot spacing, the fine solve runs again as after a failed re-check
-        (:meth:`rescreened`)."""
-        if not fine.out.details.get("screened"):
-            return fine
-        report = self.check(fine.out.trajectory)
-        if all(c.name == "knot_spacing" for c in report.failures):
-            return fine
-        out, _ = self.rescreened(fine, report)
-        N = len(out.trajectory.snap)
-        return FineSolve(out=out, N=N, h=out.trajectory.T / N, start=fine.start, opts=fine.opts,
-                         label=fine.label, after=fine.after)
 
     def check(self, candidate: Trajectory) -> RecheckReport:
         """The dense re-check of a solution."""
