@@ -26,7 +26,6 @@ from drake_crane.planning.recheck import dense_samples, recheck
 from drake_crane.scenario import builtin_path, load_scenario, scenario_from_text, scenario_to_text
 from crane_test_data import make_plan
 
-HOIST = builtin_path("hoist_over").read_text()
 THREE = builtin_path("three_obstacles").read_text()
 
 
@@ -38,13 +37,12 @@ def with_limits(text: str, extra: str) -> str:
 
 
 def test_bounds_load_and_are_written_only_when_given():
-    fenced = scenario_from_text(with_limits(HOIST, "  payload_y: [0.0, 0.6]\n"))
+    fenced = load_scenario("hoist_over")  # its full-width wall: the cell's side walls bound y
     assert fenced.limits.payload_y == [0.0, 0.6] and fenced.limits.payload_x is None
     lower, upper = fenced.limits.payload_bounds()
     assert list(lower) == [-np.inf, 0.0, -np.inf] and list(upper) == [np.inf, 0.6, np.inf]
-    for s in (load_scenario("hoist_over"), load_scenario("three_obstacles")):  # the shared ones: none
-        assert (s.limits.payload_x, s.limits.payload_y, s.limits.payload_z) == (None, None, None)
     three = load_scenario("three_obstacles")
+    assert (three.limits.payload_x, three.limits.payload_y, three.limits.payload_z) == (None, None, None)
     written = scenario_to_text(dataclasses.replace(three, name="copy"))  # fields written out
     assert "payload_" not in written and scenario_from_text(written).limits == three.limits
     again = scenario_to_text(dataclasses.replace(fenced, name="copy"))
@@ -106,7 +104,7 @@ def test_reachability_and_the_guess_box_respect_the_bound():
 
 
 def test_the_nlp_bounds_the_inner_knots_positions():
-    s = scenario_from_text(with_limits(HOIST, "  payload_y: [0.0, 0.6]\n"))
+    s = load_scenario("hoist_over")
     N, T = 20, 3.0
     problem = TrajectoryProblem(s, friction_laws(s, "CM"), Mesh(N, T), v_eps=1e-3,
                                 scales=np.array([0.3, 0.3, 1.0, 10.0, 100.0]))
