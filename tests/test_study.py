@@ -135,12 +135,12 @@ def test_report_verdicts_are_the_claims_of_the_records(reduced_study, tmp_path):
 
     study, _ = reduced_study
     expected = evaluate_claims(nominal_rows(study), sweep_summary(study.records))
-    assert len(expected) == 5  # nominal rows for three models and a sweep: every claim decidable
+    assert len(expected) == 5  # nominal rows for three models and a sweep: every claim evaluated
     report = write_study_report(tmp_path, [study], total_wall_time=1.0, versions=versions()).read_text()
     section = report.split("### The paper's claims", 1)[1].split("###", 1)[0]
     lines = [line for line in section.splitlines() if re.match(r"\d+\. ", line)]
     assert len(lines) == len(expected)
-    words = {True: "**reproduced**", False: "**not reproduced**"}
+    words = {True: "**reproduced**", False: "**not reproduced**", None: "n/a"}  # n/a: e.g. no model stops
     for i, (line, claim) in enumerate(zip(lines, expected), 1):
         assert line.startswith(f"{i}. {claim['claim']} {words[claim['verdict']]}. "), line
         assert claim["numbers"] in line

@@ -19,6 +19,7 @@ import meshcat_html as mh
 from drake_crane import cli
 from drake_crane.errors import UserInputError
 from drake_crane.scenario import load_scenario
+from drake_crane.simulation.options import SimulationOptions
 from drake_crane.study import MODELS, study_scenario
 from drake_crane.study import files as study_files, worst_runs
 from test_visualization_browser import CHROMIUM, blobs, colour_masks, screenshot
@@ -98,9 +99,11 @@ def test_view_study_writes_the_page(tiny_study, tmp_path, capsys):
         assert line in printed.out
         if r["collision"]:
             assert any(p.startswith(f"{root}/collisions/") for p in sent)
-    # The animation replays the re-simulated runs to the end of the longest.
-    ends = [r["stop_time"] for r in worst]
-    assert mh.animation_duration(msgs) >= max(e for e in ends if e is not None)
+    # The animation replays the re-simulated runs to the end of the longest (its plan's T and
+    # the settling window after it; a run that never comes to rest has no stop time).
+    study = study_files.read_study(tiny_study.parent)
+    ends = [study.plans[r["model"]].duration + SimulationOptions().settle for r in worst]
+    assert mh.animation_duration(msgs) >= max(ends) - 0.05
 
 
 @pytest.mark.parametrize("case, message", [
