@@ -28,7 +28,9 @@ sign feasibility), trolley x/y, rope length, z_p'' + g >= q_min and rope/payload
 at 2 sub-samples. Boundary conditions: rest at start and goal (all 12 flat states), zero snap
 in the last interval. From a given crane state (``initial_state``) the start knot's positions
 are bounds and its velocity, acceleration and jerk one binding of 7 rows over interval 0's
-locals (:mod:`.start_state`: the rope tension and its rate at t = 0 stay free).
+locals (:mod:`.start_state`: the rope tension and its rate at t = 0 stay free). The scenario's optional payload bounds (``limits.payload_x/y/z``)
+bound the payload position at the inner knots (variable bounds; the dense re-check checks
+them between the knots).
 """
 
 from __future__ import annotations
@@ -161,6 +163,12 @@ class TrajectoryProblem:
             prog.AddBoundingBoxConstraint(p, p, self.vy[0][[0, 4, 8]])
         prog.AddBoundingBoxConstraint(goal / sy, goal / sy, self.vy[N])
         prog.AddBoundingBoxConstraint(np.zeros(3), np.zeros(3), self.vw[N - 1])
+        # The payload bounds (limits.payload_x/y/z, optional) on the inner knots' positions.
+        lower, upper = self.scenario.limits.payload_bounds()
+        for a in np.flatnonzero(np.isfinite(lower) | np.isfinite(upper)):
+            positions = np.array([self.vy[k][4 * a] for k in range(1, N)])
+            prog.AddBoundingBoxConstraint(np.full(N - 1, lower[a] / sy[4 * a]), np.full(N - 1, upper[a] / sy[4 * a]),
+                                          positions)
         prog.AddBoundingBoxConstraint(0.2, 5.0, np.array(self.vc))
         # Cost: c T0 (c_0 only) + per interval lambda h0 |w|^2 / c^7.
         lam = self.scenario.planner.snap_weight

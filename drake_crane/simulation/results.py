@@ -12,7 +12,7 @@ from ..files import Plan, Simulation, versions
 from ..scenario import Scenario
 from .closed_loop import INTEGRATOR, build_closed_loop, plan_scenario
 from .controller import PIGains
-from .default_gains import RULE, default_gains
+from .default_gains import default_gains_for_run
 from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
 from .metrics import compute_metrics, replan_metrics
@@ -33,7 +33,9 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     Args:
         scenario: The crane to simulate (its friction is the truth the plan is judged by).
         plan: The plan to run.
-        gains: The PI gains (None: derived from the crane by a pole-placement rule;
+        gains: The PI gains (None: the crane's default gains for the payload mass the
+            controller knows, :func:`~.default_gains.default_gains_for_run`: the load's with
+            ``feedforward="lift"``, the plan's nominal mass with ``"plan"``;
             ``extras["gains"]`` and ``extras["gains_source"]`` record which).
         options: How to simulate (default: ``SimulationOptions()``): friction variation and
             seed, settling time [s], the integrator, ``rest_hold`` [m], another payload mass
@@ -73,15 +75,16 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     if options is not None and not isinstance(options, SimulationOptions):
         raise TypeError(f"options must be a SimulationOptions, got {type(options).__name__}")
     options = (options or SimulationOptions()).replace(**overrides)
-    gains_source = options.gains_source
-    if gains_source is None:
-        gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
     planning = plan_scenario(plan, scenario)
+    source = "given by the caller"
+    if gains is None:
+        gains, source = default_gains_for_run(scenario, planning.crane.mass_payload, options.payload_mass,
+                                              options.feedforward)
+    gains_source = options.gains_source or source
     mode = None
     if options.payload_mass is not None or options.feedforward is not None:
-        scenario, planning, controlled, mode = carry_payload(plan, scenario, planning, options.payload_mass,
-                                                             options.feedforward)
-        gains = gains or default_gains(controlled)
+        scenario, planning, _, mode = carry_payload(plan, scenario, planning, options.payload_mass,
+                                                    options.feedforward)
     loop = build_closed_loop(scenario, plan, gains, options, friction=friction, meshcat=meshcat,
                              planning_scenario=planning, replan=replan)
     end_time = plan.duration + float(options.settle)
