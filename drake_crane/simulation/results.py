@@ -34,7 +34,7 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
         scenario: The crane to simulate (its friction is the truth the plan is judged by).
         plan: The plan to run.
         gains: The PI gains (None: the crane's default gains for the payload mass the
-            controller knows, :func:`~.default_gains.default_gains_for_run`: the load's with
+            controller knows, ``default_gains.default_gains_for_run``: the load's with
             ``feedforward="lift"``, the plan's nominal mass with ``"plan"``;
             ``extras["gains"]`` and ``extras["gains_source"]`` record which).
         options: How to simulate (default: ``SimulationOptions()``): friction variation and

@@ -4,7 +4,7 @@ The gains (kp, ki per axis; anti-windup tracking gain kb = 2 ki / kp) are search
 log-space with SciPy's bounded Powell method, tracking the **NFM** plan in the nominal
 simulator. The search starts from the crane's default gains (``default_gains.py``, pole
 placement) and its box is derived from them the same way: each gain within a factor
-:data:`BOX_FACTOR` of its default either way (:func:`search_box`), so that a larger or
+``BOX_FACTOR`` of its default either way (``search_box``), so that a larger or
 smaller crane gets a box of its own scale. Gains whose linearized loop is unstable
 (``ki >= kp D / M`` on an axis, ``default_gains.closed_loop_poles``) count as an infinite
 cost, as does a run that fails to simulate: the IAE of one saturated plan does not see an
@@ -104,7 +104,7 @@ def _gains_from_vector(z: np.ndarray) -> PIGains:
 
 def search_box(scenario: Scenario) -> dict:
     """``{axis: {"kp": [lo, hi], "ki": [lo, hi]}}`` [N/m, N/(m s)]: each of the crane's default
-    gains divided and multiplied by :data:`BOX_FACTOR`."""
+    gains divided and multiplied by ``BOX_FACTOR``."""
     rule = default_gains(scenario)
     return {axis: {name: [value / BOX_FACTOR, value * BOX_FACTOR] for name, value in (("kp", g.kp), ("ki", g.ki))}
             for axis, g in zip(GAIN_AXES, rule.axes)}
@@ -127,15 +127,15 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
                ) -> TuningResult:
     """PI gains that minimize the summed IAE of x_t, y_t and L on ``plan``.
 
-    SciPy's bounded Powell in log-space over the crane's search box (:func:`search_box`,
-    :data:`BOX_FACTOR` either way of each default gain); linearized-unstable gains count as an
+    SciPy's bounded Powell in log-space over the crane's search box (``search_box``,
+    ``BOX_FACTOR`` either way of each default gain); linearized-unstable gains count as an
     infinite IAE. The study tunes on the NFM plan, as the paper does.
 
     Args:
         scenario: The scenario (its crane is simulated nominally).
         plan: The plan to track.
         start: The starting gains (default: the crane's default gains,
-            :func:`~drake_crane.simulation.default_gains.default_gains`).
+            ``simulation.default_gains.default_gains``).
         max_evaluations: Closed-loop runs after the start.
         progress: Called with a progress line every 10 runs.
 
