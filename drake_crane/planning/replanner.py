@@ -17,6 +17,7 @@ caller's clock (the simulation's time, the time of the measurement).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -59,8 +60,12 @@ class ReplanOptions:
         min_intervals: fewest knot intervals of a replan.
         min_duration: shortest reference duration of a replan [s] (near or after the plan's
             end the rest of the move is stretched to it: a disturbed crane may need longer).
-        end_tolerance: within ``min_duration`` of the plan's end, a state that differs from
-            the plan's by at most this much (each of the 10 values, SI) keeps the plan.
+        end_window: the end-of-move rule: within this time of the current plan's end [s] (or
+            after it), a state within ``end_tolerance`` of the plan keeps the plan (status
+            ``"settled"``): the rest of the move is short, the PI tracks it to rest at the goal,
+            and a replan there has little to gain and little time to converge.
+        end_tolerance: how far a state may differ from the plan's there (each of the 10
+            values, SI: m, m/s, rad, rad/s) and still keep the plan.
         blend: duration [s] over which the guess's start is blended from the measured state
             into the current plan (at most half the remaining duration).
         max_iter: IPOPT's iteration limit per replan.
@@ -70,6 +75,12 @@ class ReplanOptions:
         exact_hessian: IPOPT's Newton method on the exact Hessian (else L-BFGS).
         screen: keep only the path rows near active along the guess (as the fine stages).
         dual_start: start the duals from the previous replan's (shifted in time).
+        force_sigmas: where in each knot interval the force rows of a replan are sampled
+            (fractions of the spacing; None: the plan's). A replan's mesh is coarser than the
+            plan's, so it samples the forces more densely to pass the dense re-check.
+        obstacle_sigmas: the same for the clearance rows (None: the plan's).
+        force_backoff: the force limits of a replan tightened by this much more than the
+            plan's [N] (a margin for the force between the samples).
     """
 
     spacing: float = 0.04
@@ -77,7 +88,8 @@ class ReplanOptions:
     period: float | None = None
     min_intervals: int = 8
     min_duration: float = 0.25
-    end_tolerance: float = 1e-3
+    end_window: float = 0.5
+    end_tolerance: float = 0.05
     blend: float = 0.4
     max_iter: int = 40
     budget: float = 0.25
@@ -85,6 +97,9 @@ class ReplanOptions:
     convex_hessian: bool = False
     screen: bool = True
     dual_start: bool = True
+    force_sigmas: tuple[float, ...] | None = None
+    obstacle_sigmas: tuple[float, ...] | None = None
+    force_backoff: float = 0.0
     ipopt_options: dict = field(default_factory=dict)
 
 
@@ -96,8 +111,8 @@ class ReplanResult:
         plan: the plan to track from now on: the new plan (time 0 = the replan instant) if
             ``replanned``, else the current plan (unchanged, its own time axis).
         replanned: whether a new, verified plan replaced the current one.
-        status: ``"replanned"``; ``"settled"`` (the crane is on the plan within
-            ``min_duration`` of its end: nothing to replan); ``"miss"`` (solved, but over the
+        status: ``"replanned"``; ``"settled"`` (the crane is near the plan within
+            ``end_window`` of its end: nothing to replan); ``"miss"`` (solved, but over the
             CPU budget); ``"failed"`` (no safe plan from the state, not solved within the
             budget's iterations and CPU time, or the re-check failed).
         reason: ``"replanned"`` or why the current plan was kept.
@@ -145,7 +160,7 @@ class Replanner:
         self.model = FrictionModel.parse(plan.model)
         self.laws = friction_laws(scenario, self.model)
         self.v_eps = float(plan.extras.get("v_eps", DEFAULT_V_EPS))
-        self.spec = spec or plan_spec(plan, scenario)
+        self.spec = replan_spec(spec or plan_spec(plan, scenario), self.options)
         self.evaluator = PathEvaluator(scenario, self.laws, self.v_eps, self.spec)  # for the screening
         self.results: list[ReplanResult] = []
         # The last solve's (multipliers, row mask, mesh, start time, duration) for the duals.
@@ -190,8 +205,10 @@ class Replanner:
         solve from the plan, then one more from that solve with its duals (the replans' own
         method, which also loads their compiled Hessian), so that the first replan starts from
         a solution of its own discretization and its duals instead of the fine plan's knots.
-        Called by the constructor unless ``prepare=False``. Returns the CPU time it took [s]; a
-        twin that fails is dropped (the first replan then starts from the plan itself)."""
+        Called by the constructor unless ``prepare=False``. Returns the CPU time it took [s]. A
+        twin that IPOPT does not solve is dropped (the first replan then starts from the plan
+        itself); one that fails the dense re-check is kept as the guess (``prepare_status``
+        says so): it is never tracked, and every replan made from it is re-checked."""
         cpu0 = time.process_time()
         initial = self.plan.extras.get("initial_state")
         state = (np.asarray(initial, float) if initial is not None
@@ -199,13 +216,14 @@ class Replanner:
         for _ in range(2 if self.options.twin else 0):
             times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
             solved = self._solve(state, self.plan_start, times, time.process_time(), budget=np.inf,
-                                 max_iter=PREPARE_MAX_ITER)
+                                 max_iter=PREPARE_MAX_ITER, guess_only=True)
             if isinstance(solved, str):
                 self.prepare_status = f"twin not made: {solved}"
                 break
             out, report, N = solved
             self._source = (self._plan(out, report, state, N), self.plan_start, True)
-            self.prepare_status = f"twin T = {out.trajectory.T:.4f} s, N = {N}"
+            checked = "passes" if report.passed else "fails"
+            self.prepare_status = f"twin T = {out.trajectory.T:.4f} s, N = {N}, {checked} the re-check"
         # The exact Hessian's compiled program is built once per process: here, not in the
         # first replan.
         hessian = PathHessian(CompiledPathEvaluator(self.evaluator))
@@ -251,18 +269,19 @@ class Replanner:
         return result
 
     def _settled(self, state: np.ndarray, t: float) -> str | None:
-        """SETTLED if ``t`` is within ``min_duration`` of the plan's end (or after it) and the
-        crane is on the plan there, else None."""
+        """SETTLED if ``t`` is within ``end_window`` of the plan's end (or after it) and the
+        crane is within ``end_tolerance`` of the plan there, else None."""
         local = t - self.plan_start
-        if self.plan.duration - local >= self.options.min_duration:
+        if self.plan.duration - local >= self.options.end_window:
             return None
         planned = knot_state(self.scenario, self.laws, self.plan, local)
         return SETTLED if np.max(np.abs(planned - state)) <= self.options.end_tolerance else None
 
     def _solve(self, state: np.ndarray, t: float, times: dict, cpu0: float, budget: float,
-               max_iter: int | None = None):
+               max_iter: int | None = None, guess_only: bool = False):
         """(solve output, re-check report, N) of the rest of the move from ``state`` at ``t``,
-        or why not (a string)."""
+        or why not (a string). ``guess_only``: a solution that fails the re-check is still
+        returned (it is only ever a guess for later replans, each re-checked on its own)."""
         opt, scenario = self.options, self.scenario
         self._iterations = 0
         problems = start_state_violations(scenario, self.laws, state)
@@ -313,7 +332,7 @@ class Replanner:
         c2 = time.process_time()
         report = self.check(out.trajectory, state, N)
         times["recheck"] = time.process_time() - c2
-        if not report.passed:
+        if not (report.passed or guess_only):
             return "re-check failed: " + "; ".join(c.line().strip() for c in report.failures)
         self._last = (out.details["multipliers"], problem.row_mask, mesh, t, out.trajectory.T)
         return out, report, N
@@ -361,6 +380,16 @@ def plan_spec(plan: files.Plan, scenario: Scenario) -> PathSpec:
                              friction_uncertainty=plan.friction_uncertainty,
                              payload_mass=None if masses is None else list(masses))
     return path_spec(options, scenario)
+
+
+def replan_spec(spec: PathSpec, options: ReplanOptions) -> PathSpec:
+    """``spec`` with a replan's sampling of the force and clearance rows and its force back-off."""
+    changes: dict = {"force_backoff": spec.force_backoff + float(options.force_backoff)}
+    if options.force_sigmas is not None:
+        changes["force_sigmas"] = tuple(float(s) for s in options.force_sigmas)
+    if options.obstacle_sigmas is not None:
+        changes["obstacle_sigmas"] = tuple(float(s) for s in options.obstacle_sigmas)
+    return dataclasses.replace(spec, **changes)
 
 
 SETTLED = "on the plan near its end"
