@@ -87,3 +87,24 @@ def test_a_bad_state_is_a_value_error(hoist_over):
         replanner.replan(np.full(10, np.nan), 0.5)
     with pytest.raises(ValueError, match="10 finite values"):
         replanner.replan(np.zeros(9), 0.5)
+
+
+def test_near_the_plans_end_a_state_near_the_plan_keeps_it(hoist_over):
+    """The end-of-move rule: within ``end_window`` of the plan's end a state within
+    ``end_tolerance`` of the plan keeps the plan (settled, not a failure, no solve); farther off
+    the plan, or before the window, it replans."""
+    scenario, plan = hoist_over
+    options = ReplanOptions(end_window=0.5, end_tolerance=0.05, budget=30.0, max_iter=200)
+    replanner = Replanner(scenario, plan, options, prepare=False)
+    t = plan.duration - 0.3
+    state = plan_state(scenario, plan, t)
+    state[1] += 0.02  # trolley 20 mm/s off the plan
+    result = replanner.replan(state, t)
+    assert result.status == "settled" and not result.replanned and result.plan is plan, result.reason
+    assert result.iterations == 0 and replanner.failures == 0 and replanner.plan is plan
+    far = plan_state(scenario, plan, t)
+    far[7] += 0.2  # a swing 0.2 rad/s off the plan: beyond the tolerance
+    assert Replanner(scenario, plan, options, prepare=False).replan(far, t).status != "settled"
+    before = plan_state(scenario, plan, plan.duration - 0.8)
+    before[1] += 0.02
+    assert Replanner(scenario, plan, options, prepare=False).replan(before, plan.duration - 0.8).status != "settled"

@@ -83,7 +83,7 @@ class ReplanOptions:
             plan's [N] (a margin for the force between the samples).
     """
 
-    spacing: float = 0.04
+    spacing: float = 0.05
     twin: bool = True
     period: float | None = None
     min_intervals: int = 8
