@@ -83,7 +83,7 @@ class ReplanOptions:
             plan's [N] (a margin for the force between the samples).
     """
 
-    spacing: float = 0.05
+    spacing: float = 0.04
     twin: bool = True
     period: float | None = None
     min_intervals: int = 8
@@ -204,9 +204,7 @@ class Replanner:
         """Solve the tracked plan once on a replan's mesh from its own start (its twin): a cold
         solve from the plan, then one more from that solve with its duals (the replans' own
         method, which also loads their compiled Hessian), so that the first replan starts from
-        a solution of its own discretization and its duals instead of the fine plan's knots
-        (with a known ``period``, the last solve is from the plan's state one period in, where
-        the first replan comes).
+        a solution of its own discretization and its duals instead of the fine plan's knots.
         Called by the constructor unless ``prepare=False``. Returns the CPU time it took [s]. A
         twin that IPOPT does not solve is dropped (the first replan then starts from the plan
         itself); one that fails the dense re-check is kept as the guess (``prepare_status``
@@ -226,18 +224,6 @@ class Replanner:
             self._source = (self._plan(out, report, state, N), self.plan_start, True)
             checked = "passes" if report.passed else "fails"
             self.prepare_status = f"twin T = {out.trajectory.T:.4f} s, N = {N}, {checked} the re-check"
-        if self.options.period and self._source[2]:
-            # The first replan comes one period into the move: solve from the plan's own state
-            # there too, so that it starts from a solution that begins where the plan is then.
-            t1 = self.plan_start + float(self.options.period)
-            times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
-            ahead = knot_state(self.scenario, self.laws, self.plan, float(self.options.period))
-            solved = self._solve(ahead, t1, times, time.process_time(), budget=np.inf,
-                                 max_iter=PREPARE_MAX_ITER, guess_only=True)
-            if not isinstance(solved, str):
-                out, report, N = solved
-                self._source = (self._plan(out, report, ahead, N), t1, True)
-                self.prepare_status += "; and from the plan one period in"
         # The exact Hessian's compiled program is built once per process: here, not in the
         # first replan.
         hessian = PathHessian(CompiledPathEvaluator(self.evaluator))
