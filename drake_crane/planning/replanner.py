@@ -76,8 +76,8 @@ class ReplanOptions:
         screen: keep only the path rows near active along the guess (as the fine stages).
         dual_start: start the duals from the previous replan's (shifted in time).
         force_sigmas: where in each knot interval the force rows of a replan are sampled
-            (fractions of the spacing; None: the plan's). A replan's mesh is coarser than the
-            plan's, so it samples the forces more densely to pass the dense re-check.
+            (fractions of the spacing; None: the plan's), e.g. more points where a replan's
+            coarser mesh lets the force exceed its limit between the samples.
         obstacle_sigmas: the same for the clearance rows (None: the plan's).
         force_backoff: the force limits of a replan tightened by this much more than the
             plan's [N] (a margin for the force between the samples).
