@@ -67,10 +67,9 @@ def test_the_1khz_csv_reads_with_csv_and_numpy_uniform_steps_knot_values(csv_1kh
     # piece (knots are ~10 ms apart); the parabola through them, extrapolated back to t_k
     # (less than 1 ms), gives the plan's knot values: positions and angles within 1e-8 (m,
     # rad), their rates within 1e-7 (m/s, rad/s),
-    # forces within 1e-6 N where the axis moves faster than 20 mm/s and within 0.1 N
-    # (under 2 % of a force range) near a velocity reversal, where the smooth friction
-    # tanh(v / v_eps) turns within a millisecond and a parabola through three 1 ms samples
-    # cannot follow it (measured: 2e-9 m, 1.6e-8 m/s, 6e-8 N, 0.078 N at the hoist's reversal).
+    # forces within 1e-6 N where the axis moves faster than 20 mm/s and within 0.05 N
+    # (under 1 % of a force range) near a velocity reversal, where the smooth friction
+    # tanh(v / v_eps) turns within a millisecond (measured: 2e-9 m, 1.6e-8 m/s, 6e-8 N, 0.014 N).
     k = np.arange(1, len(plan.t) - 1)
     j = np.searchsorted(t, plan.t[k], side="left")
     assert np.all(t[j + 2] < plan.t[k + 1])
@@ -86,7 +85,7 @@ def test_the_1khz_csv_reads_with_csv_and_numpy_uniform_steps_knot_values(csv_1kh
     for i, col in enumerate(("F_x", "F_y", "F_l")):
         error = np.abs(at_knots(col) - plan.forces[k, i])
         moving = np.abs(plan.states[k, 2 * i + 1]) > 0.02
-        assert np.max(error) < 0.1 and np.all(error[moving] < 1e-6), col
+        assert np.max(error) < 0.05 and np.all(error[moving] < 1e-6), col
 
 
 def test_round_trip_against_the_plan_pieces_and_the_reverse_flat_map(planned):

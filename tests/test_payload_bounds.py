@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +30,8 @@ from crane_test_data import make_plan
 THREE = builtin_path("three_obstacles").read_text()
 
 
+WALLED = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "hoist_over_walled.yaml"
+
 def with_limits(text: str, extra: str) -> str:
     """``text`` with the lines ``extra`` added to its limits (after force_hoist)."""
     out = re.sub(r"^(  force_hoist:.*\n)", lambda m: m.group(1) + extra, text, count=1, flags=re.M)
@@ -37,7 +40,8 @@ def with_limits(text: str, extra: str) -> str:
 
 
 def test_bounds_load_and_are_written_only_when_given():
-    fenced = load_scenario("hoist_over")  # its full-width wall: the cell's side walls bound y
+    fenced = load_scenario(WALLED)  # its full-width wall: the cell's side walls bound y
+    assert load_scenario("hoist_over").limits.payload_y is None  # the shared file has none
     assert fenced.limits.payload_y == [0.0, 0.6] and fenced.limits.payload_x is None
     lower, upper = fenced.limits.payload_bounds()
     assert list(lower) == [-np.inf, 0.0, -np.inf] and list(upper) == [np.inf, 0.6, np.inf]
@@ -104,7 +108,7 @@ def test_reachability_and_the_guess_box_respect_the_bound():
 
 
 def test_the_nlp_bounds_the_inner_knots_positions():
-    s = load_scenario("hoist_over")
+    s = load_scenario(WALLED)
     N, T = 20, 3.0
     problem = TrajectoryProblem(s, friction_laws(s, "CM"), Mesh(N, T), v_eps=1e-3,
                                 scales=np.array([0.3, 0.3, 1.0, 10.0, 100.0]))

@@ -62,7 +62,7 @@ def changed(path, value) -> str:
 
 
 def test_every_numeric_field_is_covered():
-    assert len(LEAVES) == 63  # the 305 cases (61 numbers x 5 values) and payload_y's two
+    assert len(LEAVES) == 61  # the 305 cases: 61 numbers x 5 values
 
 
 @pytest.mark.parametrize("value", VALUES, ids=[repr(v) for v in VALUES])
