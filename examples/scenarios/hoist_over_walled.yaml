@@ -1,6 +1,6 @@
 # hoist_over in a walled cell: the shared hoist_over scenario with the cell's side walls
 # (limits.payload_y), so that a payload too heavy to be lifted quickly over the full-width
-# wall cannot swing out around its ends either (docs/FORMAT.md, "Payload workspace").
+# wall cannot swing out around its ends either (docs/FORMAT.md).
 # The second case: a full-width wall that the payload must be hoisted over, then lowered
 # behind. Same crane and force limits as three_obstacles.
 name: hoist_over_walled
