@@ -3,13 +3,14 @@ structure checks here (unknown, missing and mistyped fields), the physical check
 ``scenario_checks.py`` (:func:`validate`).
 
 A scenario is a crane (masses, inertias, friction), its limits, a rest-to-rest task
-(start and goal payload positions) among axis-aligned obstacle boxes, and planner
-settings. Units are SI: m, s, kg, N.
+(start and goal payload positions) among obstacles (one shape module each, registered in
+:mod:`drake_crane.shapes`: boxes, vertical cylinders), and planner settings. Units are SI: m, s, kg, N.
 """
 
 
 
 import dataclasses
+import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -21,6 +22,7 @@ from pydrake.common.yaml import yaml_load_typed
 from .errors import ScenarioError
 from .polynomial import polynomial  # noqa: F401  (re-exported: scenario.polynomial)
 from .scenario_checks import validate
+from .shapes import SHAPES, Box, from_entry  # noqa: F401  (Box re-exported: scenario.Box)
 
 NAN = float("nan")
 
@@ -106,16 +108,6 @@ class Limits:
 
 
 @dataclass
-class Box:
-    """An axis-aligned obstacle box [m]."""
-
-    name: str = ""
-    x: list[float] = field(default_factory=list)
-    y: list[float] = field(default_factory=list)
-    z: list[float] = field(default_factory=list)
-
-
-@dataclass
 class Planner:
     dt: float = 0.01  # knot spacing target [s]
     snap_weight: float = 0.001  # lambda [s^7/m^2]
@@ -130,10 +122,16 @@ class Scenario:
     limits: Limits = field(default_factory=Limits)
     start: list[float] = field(default_factory=list)  # payload at rest [m]
     goal: list[float] = field(default_factory=list)  # payload at rest [m]
-    obstacles: list[Box] = field(default_factory=list)
+    obstacles: list = field(default_factory=list)  # shape dataclasses (drake_crane.shapes)
     planner: Planner = field(default_factory=Planner)
     source_text: str = field(default="", repr=False, compare=False)  # YAML it came from
 
+
+# The scenario without its obstacles, as yaml_load_typed reads it (the obstacles' types
+# depend on their ``shape`` field, which it cannot select by).
+_ScenarioBody = dataclasses.make_dataclass(
+    "_ScenarioBody", [(f.name, f.type, field(default=f.default, default_factory=f.default_factory))
+                      for f in dataclasses.fields(Scenario) if f.name not in ("obstacles", "source_text")])
 
 _REQUIRED_TOP = ("crane", "limits", "start", "goal", "obstacles")
 
@@ -182,7 +180,7 @@ def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
     _check_unknown(raw, Scenario, "", source)
     _check_required(raw, source)
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=text)
+        scenario = _typed(text, raw)
     except (RuntimeError, ValueError, TypeError, AssertionError) as e:
         raise ScenarioError(_clean_yaml_error(str(e)), source=source) from None
     scenario.source_text = text
@@ -199,32 +197,51 @@ def scenario_to_text(scenario: Scenario) -> str:
     """
     if scenario.source_text:
         try:
-            if yaml_load_typed(schema=Scenario, data=scenario.source_text) == scenario:
+            if _typed(scenario.source_text, pyyaml.load(scenario.source_text, Loader=_StrictLoader)) == scenario:
                 return scenario.source_text
-        except (RuntimeError, ValueError, TypeError, AssertionError):
+        except (RuntimeError, ValueError, TypeError, AssertionError, pyyaml.YAMLError):
             pass
     data = dataclasses.asdict(scenario)
     data.pop("source_text")
     return pyyaml.safe_dump(data, sort_keys=False)
 
 
+def _typed(text: str, raw: dict) -> Scenario:
+    """The scenario from its checked YAML: everything but the obstacles by ``yaml_load_typed``
+    (the obstacles read as an empty list), each obstacle by its shape module's dataclass."""
+    body = yaml_load_typed(schema=_ScenarioBody, data=text, allow_yaml_with_no_schema=True)
+    return Scenario(**{f.name: getattr(body, f.name) for f in dataclasses.fields(_ScenarioBody)},
+                    obstacles=[from_entry(entry) for entry in raw["obstacles"]])
+
+
+def _obstacle_schema(entry, path: str, source: str):
+    """The shape module's dataclass an obstacle entry names (``shape``, default box)."""
+    shape = entry.get("shape", "box") if isinstance(entry, dict) else "box"
+    if shape not in SHAPES:
+        raise ScenarioError(f"unknown shape {shape!r} (known: {', '.join(SHAPES)})", field=f"{path}.shape",
+                            source=source)
+    return SHAPES[shape].SCHEMA
+
+
 def _check_unknown(raw, schema, prefix: str, source: str) -> None:
     """Unknown fields are errors that name their full path (e.g. ``crane.friction.x.foo``)."""
     if not isinstance(raw, dict):
         return
-    known = {f.name: f for f in dataclasses.fields(schema) if f.name != "source_text"}
+    known = typing.get_type_hints(schema)
+    known.pop("source_text", None)
     for key, value in raw.items():
         path = f"{prefix}{key}"
         if key not in known:
             raise ScenarioError(f"unknown field (known here: {', '.join(known)})", field=path, source=source)
-        kind = known[key].type
+        kind = known[key]
         _check_type(value, kind, path, source)
         if dataclasses.is_dataclass(kind):
             _check_unknown(value, kind, path + ".", source)
         elif key == "obstacles" and isinstance(value, list):
-            for i, box in enumerate(value):
-                _check_type(box, Box, f"obstacles[{i}]", source)
-                _check_unknown(box, Box, f"obstacles[{i}].", source)
+            for i, entry in enumerate(value):
+                shape = _obstacle_schema(entry, f"obstacles[{i}]", source)
+                _check_type(entry, shape, f"obstacles[{i}]", source)
+                _check_unknown(entry, shape, f"obstacles[{i}].", source)
 
 
 def _is_number(value) -> bool:
@@ -250,8 +267,8 @@ def _check_type(value, kind, path: str, source: str) -> None:
     elif kind == list[float]:
         ok = isinstance(value, list) and all(_is_number(v) for v in value)
         expected = "a list of numbers"
-    elif kind == list[Box]:
-        ok, expected = isinstance(value, list), "a list of boxes (use [] for none)"
+    elif kind is list:
+        ok, expected = isinstance(value, list), "a list of obstacles (use [] for none)"
     else:  # pragma: no cover - every schema field is one of the above
         return
     if not ok:
@@ -285,12 +302,13 @@ def _check_required(raw: dict, source: str) -> None:
                 raise ScenarioError("missing required field",
                                     field=f"crane.friction.{axis}.{f.name}", source=source)
     if not isinstance(raw["obstacles"], list):
-        raise ScenarioError("must be a list of boxes (use [] for none)", field="obstacles", source=source)
-    for i, box in enumerate(raw["obstacles"]):
-        if not isinstance(box, dict):
+        raise ScenarioError("must be a list of obstacles (use [] for none)", field="obstacles", source=source)
+    for i, entry in enumerate(raw["obstacles"]):
+        if not isinstance(entry, dict):
             raise ScenarioError("must be a mapping", field=f"obstacles[{i}]", source=source)
-        for key in ("x", "y", "z"):
-            if key not in box:
+        shape = SHAPES[entry.get("shape", "box")]
+        for key in shape.REQUIRED:
+            if key not in entry:
                 raise ScenarioError("missing required field", field=f"obstacles[{i}].{key}", source=source)
 
 

@@ -1,7 +1,7 @@
 """The physical checks of a loaded scenario (:func:`validate`): positive masses, ordered
 ranges, non-negative friction inside the travel, a hoist range that can hold the payload,
 planner settings, obstacle names, and rest positions inside the reach and clear of every
-box. Each failure is a :class:`ScenarioError` naming the field (the loader's messages)."""
+obstacle. Each failure is a :class:`ScenarioError` naming the field (the loader's messages)."""
 
 from __future__ import annotations
 
@@ -10,26 +10,14 @@ import math
 import numpy as np
 
 from .errors import ScenarioError
-from .geometry import box_bounds, point_box_distance, segment_box_distance
 from .polynomial import polynomial
+from .shapes import check_length as _check_length
+from .shapes import check_range as _check_range
+from .shapes import point_distance, segment_distance, shape_of
 
 
 def _fail(field_name: str, message: str, source: str) -> None:
     raise ScenarioError(message, field=field_name, source=source)
-
-
-def _check_length(value, n: int, name: str, source: str) -> None:
-    if len(value) != n:
-        _fail(name, f"must have {n} numbers, got {len(value)}", source)
-    for v in value:
-        if not math.isfinite(float(v)):
-            _fail(name, f"must be finite numbers, got {list(value)}", source)
-
-
-def _check_range(value, name: str, source: str) -> None:
-    _check_length(value, 2, name, source)
-    if value[0] > value[1]:
-        _fail(name, f"min {value[0]} is greater than max {value[1]}", source)
 
 
 def validate(s, source: str = "<scenario>") -> None:
@@ -83,20 +71,19 @@ def validate(s, source: str = "<scenario>") -> None:
     if p.rope_points < 2:
         _fail("planner.rope_points", f"needs at least 2 points (trolley and payload), got {p.rope_points}", source)
     names = set()
-    for i, box in enumerate(s.obstacles):
-        label = f"obstacles[{i}]" + (f" ({box.name})" if box.name else "")
-        for axis in ("x", "y", "z"):
-            _check_range(getattr(box, axis), f"{label}.{axis}", source)
-        if box.name:
-            if box.name in names:
-                _fail(f"{label}.name", f"duplicate obstacle name '{box.name}'", source)
-            names.add(box.name)
+    for i, obstacle in enumerate(s.obstacles):
+        label = f"obstacles[{i}]" + (f" ({obstacle.name})" if obstacle.name else "")
+        shape_of(obstacle).check(obstacle, label, source)
+        if obstacle.name:
+            if obstacle.name in names:
+                _fail(f"{label}.name", f"duplicate obstacle name '{obstacle.name}'", source)
+            names.add(obstacle.name)
     for name in ("start", "goal"):
         _check_rest_position(s, getattr(s, name), name, source)
 
 
 def _check_rest_position(s, position, name: str, source: str) -> None:
-    """A rest position: inside the workspace and clear of every box (payload and rope)."""
+    """A rest position: inside the workspace and clear of every obstacle (payload and rope)."""
     _check_length(position, 3, name, source)
     x, y, z = (float(v) for v in position)
     lim = s.limits
@@ -110,16 +97,16 @@ def _check_rest_position(s, position, name: str, source: str) -> None:
     margin = s.planner.safety_margin
     payload = np.array([x, y, z])
     trolley = np.array([x, y, 0.0])
-    for i, box in enumerate(s.obstacles):
-        lo, hi = box_bounds(box)
-        label = box.name or f"obstacles[{i}]"
-        d_payload = float(point_box_distance(payload, lo, hi))
+    for i, obstacle in enumerate(s.obstacles):
+        label = obstacle.name or f"obstacles[{i}]"
+        what = obstacle.shape  # "box", "cylinder", ...
+        d_payload = float(point_distance(obstacle, payload))
         if d_payload < margin:
             where = "inside" if d_payload == 0 else f"{d_payload * 1000:.1f} mm from"
-            _fail(name, f"the payload at {list(position)} is {where} box '{label}' "
+            _fail(name, f"the payload at {list(position)} is {where} {what} '{label}' "
                         f"(safety margin {margin * 1000:.1f} mm)", source)
-        d_rope, _ = segment_box_distance(trolley, payload, lo, hi)
+        d_rope, _ = segment_distance(obstacle, trolley, payload)
         if float(d_rope) < margin:
             where = "passes through" if d_rope == 0 else f"passes {float(d_rope) * 1000:.1f} mm from"
-            _fail(name, f"the hanging rope above {list(position)} {where} box '{label}' "
+            _fail(name, f"the hanging rope above {list(position)} {where} {what} '{label}' "
                         f"(safety margin {margin * 1000:.1f} mm)", source)

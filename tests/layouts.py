@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 from drake_crane.scenario import Box, Scenario, load_scenario, scenario_to_text
+from drake_crane.shapes import Cylinder
 
 TALL = (-0.75, -0.10)  # a wall the payload cannot be hoisted over
 LOW = (-0.75, -0.40)  # a wall it can (with the rope shorter than 0.40 m - margin)
@@ -108,3 +109,49 @@ LAYOUTS = {
     "maze 8 cm": lambda: maze(0.08),
     "beams 6 cm (hoist_over)": lambda: beams(0.06),
 }
+
+
+def _column(name, center, radius, z=TALL) -> Cylinder:
+    return Cylinder(name=name, center=list(center), radius=radius, z=list(z))
+
+
+def columns(base: str = "three_obstacles") -> Scenario:
+    """Four full-height columns (radius 3-5 cm) between a start and a goal on a diagonal."""
+    s = load_scenario(base)
+    return dataclasses.replace(s, name=f"columns_{base}", obstacles=[
+        _column("column_a", (0.15, 0.20), 0.04), _column("column_b", (0.25, 0.35), 0.05),
+        _column("column_c", (0.35, 0.20), 0.04), _column("column_d", (0.38, 0.45), 0.03)])
+
+
+def tank(base: str = "three_obstacles") -> Scenario:
+    """A full-height tank of radius 12 cm on the line from the start to the goal."""
+    s = load_scenario(base)
+    depth = s.start[2]
+    return dataclasses.replace(s, name=f"tank_{base}", start=[0.05, 0.30, depth], goal=[0.45, 0.30, depth],
+                               obstacles=[_column("tank", (0.25, 0.30), 0.12)])
+
+
+def gate(gap: float = 0.06, base: str = "three_obstacles") -> Scenario:
+    """A full-height wall across the cell with a gate between two posts (radius 3 cm) ``gap``
+    [m] apart (edge to edge) at y = 0.30 m."""
+    s = load_scenario(base)
+    depth = s.start[2]
+    r = 0.03
+    lo, hi = 0.30 - gap / 2 - r, 0.30 + gap / 2 + r  # the posts' axes
+    return dataclasses.replace(
+        s, name=f"gate_{gap * 100:g}cm_{base}", start=[0.05, 0.12, depth], goal=[0.45, 0.48, depth],
+        obstacles=[_box("wall_lower", (0.235, 0.265), (0.0, lo)), _column("post_lower", (0.25, lo), r),
+                   _column("post_upper", (0.25, hi), r), _box("wall_upper", (0.235, 0.265), (hi, 0.60))])
+
+
+def silo() -> Scenario:
+    """hoist_over with a full-height silo (radius 6 cm) behind its wall, beside the goal."""
+    s = load_scenario("hoist_over")
+    return dataclasses.replace(s, name="silo_hoist_over",
+                               obstacles=[*s.obstacles, _column("silo", (0.36, 0.16), 0.06)])
+
+
+def cylinder_layouts() -> dict:
+    """The cylinder layouts by name (each a function returning the scenario)."""
+    return {"columns": columns, "tank": tank, "gate 6 cm": gate, "silo (hoist_over)": silo,
+            "gate 1.5 cm (closed)": lambda: gate(0.015)}

@@ -1,4 +1,4 @@
-"""geometry.py against brute force: dense sampling of segments, independent point-box formulas."""
+"""The box shape module and geometry.py against brute force: dense sampling of segments, independent point-box formulas."""
 
 from __future__ import annotations
 
@@ -7,9 +7,25 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drake_crane.geometry import (box_bounds, point_box_distance, point_box_signed_distance, rope_points,
-                                  segment_box_distance)
+from drake_crane.geometry import rope_points
 from drake_crane.scenario import Box
+from drake_crane.shapes import box as box_shape
+
+
+def box_bounds(box):
+    return box_shape.bounds(box_shape.params(box))
+
+
+def point_box_distance(p, lo, hi):
+    return box_shape.point_distance(p, np.concatenate([lo, hi]))
+
+
+def point_box_signed_distance(p, lo, hi):
+    return box_shape.signed_distance(p, np.concatenate([lo, hi]))
+
+
+def segment_box_distance(a, b, lo, hi, iterations=60):
+    return box_shape.segment_distance(a, b, np.concatenate([lo, hi]), iterations)
 
 LO, HI = np.array([0.1, 0.2, -0.6]), np.array([0.3, 0.35, -0.2])
 

@@ -25,7 +25,8 @@ import pytest
 import scipy.sparse as sp
 
 from drake_crane.friction import DEFAULT_V_EPS, FrictionModel, friction_laws
-from drake_crane.planning.compiled import CompiledPathEvaluator, _flat_outputs, _segment_box
+from drake_crane.planning.compiled import CompiledPathEvaluator, _flat_outputs
+from drake_crane.shapes import box, cylinder
 from drake_crane.planning.evaluator import N_LOCAL, PathEvaluator, PathSpec
 from drake_crane.planning.initial_guess import make_initial_guess
 from drake_crane.planning.mesh import Mesh
@@ -80,16 +81,17 @@ def test_the_compiled_instruction_list_gives_casadis_numbers():
         np.testing.assert_allclose(Y[:, j], ref, rtol=1e-13, atol=1e-13 * np.max(np.abs(ref)))
 
 
-def test_clearance_curvature_equals_second_differences_of_the_distance():
-    lo, hi = np.array([0.2, -0.1, -1.0]), np.array([0.5, 0.3, -0.4])
+@pytest.mark.parametrize("shape, prm", [(box, np.array([0.2, -0.1, -1.0, 0.5, 0.3, -0.4])),
+                                        (cylinder, np.array([0.35, 0.1, 0.2, -1.0, -0.4]))], ids=["box", "cylinder"])
+def test_clearance_curvature_equals_second_differences_of_the_distance(shape, prm):
     rng = np.random.default_rng(5)
 
     def distance(u, mode, lam):
-        a, b = np.array([u[0], u[1], 0.0]), u[2:]
+        a, b = np.array([u[0], u[1], 0.0]), u[2:].copy()
         if mode == 0:
-            return _segment_box(a, b, lo, hi)[0]
+            return shape.nb_segment(a, b, prm)[0]
         p = (1 - lam) * a + lam * b
-        return np.linalg.norm(p - np.clip(p, lo, hi))
+        return float(shape.point_distance(p, prm))
 
     def second_differences(u, mode, lam, h):
         E = np.eye(5) * h
@@ -105,7 +107,8 @@ def test_clearance_curvature_equals_second_differences_of_the_distance():
         if distance(u, mode, lam) < 1e-3:
             continue
         H, grad_a = np.empty((5, 5)), np.empty(2)
-        _clearance_hessian(np.array([u[0], u[1], 0.0]), u[2:].copy(), lo, hi, mode, lam, grad_a, H)
+        _clearance_hessian(np.array([u[0], u[1], 0.0]), u[2:].copy(), prm, shape.nb_point, shape.nb_segment,
+                           shape.nb_point_hessian, mode, lam, grad_a, H)
         fd, fd_half = second_differences(u, mode, lam, 1e-4), second_differences(u, mode, lam, 3e-5)
         scale = np.max(np.abs(fd)) + 1e-3
         if np.max(np.abs(fd - fd_half)) > 1e-3 * scale:

@@ -21,7 +21,7 @@ from drake_crane.cli import main as cli_main
 from drake_crane.errors import PlanningFailed
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
-from drake_crane.geometry import box_bounds, point_box_distance, segment_box_distance
+from drake_crane.shapes import point_distance, segment_distance
 from drake_crane.files import Plan, load_plan
 from drake_crane.planning import plan_trajectory, recheck
 from drake_crane.planning.evaluator import PathSpec
@@ -82,9 +82,8 @@ def check_plan(plan: Plan, name: str) -> None:
     trolley = np.stack([fm.state[:, 0], fm.state[:, 2], 0 * fm.state[:, 0]], axis=1)
     margin = scenario.planner.safety_margin
     for box in scenario.obstacles:
-        lo, hi = box_bounds(box)
-        assert point_box_distance(payload, lo, hi).min() >= margin - 1e-3
-        dist, _ = segment_box_distance(trolley, payload, lo, hi)
+        assert point_distance(box, payload).min() >= margin - 1e-3
+        dist, _ = segment_distance(box, trolley, payload)
         assert dist.min() >= margin - 1e-3
     # Trolley travel, rope length and z'' + g >= g / 4 (the flat map's condition) on the same grid.
     lim = scenario.limits

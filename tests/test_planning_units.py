@@ -9,11 +9,11 @@ from layouts import LAYOUTS
 
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
-from drake_crane.geometry import box_bounds, point_box_distance, segment_box_distance
-from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weights, \
-    sample_derivatives, segment_box_closest
-from drake_crane.planning.initial_guess import Guess, _clearance_kernel, box_corners, hanging_clearance, \
-    make_initial_guess, point_clearance, rrt_star_path
+from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weights, sample_derivatives
+from drake_crane.planning.initial_guess import Guess, _clearance_kernel, hanging_clearance, make_initial_guess, \
+    rrt_star_path
+from drake_crane.shapes import box as box_shape
+from drake_crane.shapes import obstacle_table, point_distance, segment_distance
 from drake_crane.planning.options import StageTuning
 from drake_crane.planning.planner import DEFAULT_SCALES, guess_on_mesh, resample
 from drake_crane.planning.mesh import Trajectory, screen_rows, start_scales
@@ -27,12 +27,13 @@ coord = st.floats(-1.0, 1.0, allow_nan=False)
 @given(st.lists(coord, min_size=6, max_size=6))
 def test_segment_box_closed_form_matches_golden_section(v):
     a, b = np.array(v[:3]), np.array(v[3:])
-    lo, hi = np.array([-0.2, -0.1, -0.3]), np.array([0.1, 0.3, 0.05])
-    d, s, p, q = segment_box_closest(a, b, lo, hi)
-    ref, _ = segment_box_distance(a, b, lo, hi)
+    prm = np.array([-0.2, -0.1, -0.3, 0.1, 0.3, 0.05])
+    d, s = box_shape.segment_closest(a, b, prm)
+    ref, _ = box_shape.segment_distance(a, b, prm)
     assert d == pytest.approx(float(ref), abs=1e-9)
-    assert np.allclose(p, a + s * (b - a))
-    assert np.linalg.norm(p - q) == pytest.approx(float(d), abs=1e-12)
+    p = a + s * (b - a)
+    assert np.linalg.norm(p - box_shape.closest_point(p, prm)) == pytest.approx(float(d), abs=1e-12)
+    assert box_shape.nb_segment(a, b, prm)[0] == pytest.approx(float(d), abs=1e-12)
 
 
 def test_sample_derivatives_are_the_exact_quartic():
@@ -149,19 +150,17 @@ def test_problem_roundtrip_and_linear_dynamics(hoist, hoist_guess):
 def test_rrt_validity_clearance_is_the_hanging_rope_distance(x, y, z):
     """The scalar RRT* check equals the vectorized one and the exact distance of the vertical
     rope segment (trolley plane -> payload) computed independently."""
-    scenario = load_scenario("three_obstacles")
-    boxes = [box_bounds(b) for b in scenario.obstacles]
-    tuples = [(tuple(lo), tuple(hi)) for lo, hi in boxes]
-    p = np.array([x, y, z])
-    rope = min(float(segment_box_distance(np.array([x, y, 0.0]), p, lo, hi)[0]) for lo, hi in boxes)
-    payload = min(float(point_box_distance(p, lo, hi)) for lo, hi in boxes)
-    assert point_clearance(tuples, x, y, z) == pytest.approx(float(hanging_clearance(scenario, p)), abs=1e-12)
-    assert point_clearance(tuples, x, y, z) == pytest.approx(rope, abs=1e-7)
-    assert point_clearance(tuples, x, y, z, payload_only=True) == pytest.approx(payload, abs=1e-12)
-    # The compiled check RRT* calls gives the same floats, so the same tree and guess.
-    lo, hi = box_corners(scenario)
-    for payload_only in (False, True):
-        assert _clearance_kernel(lo, hi, x, y, z, payload_only) == point_clearance(tuples, x, y, z, payload_only)
+    from layouts import cylinder_layouts
+
+    for scenario in (load_scenario("three_obstacles"), cylinder_layouts()["columns"]()):
+        p = np.array([x, y, z])
+        rope = min(float(segment_distance(b, np.array([x, y, 0.0]), p)[0]) for b in scenario.obstacles)
+        payload = min(float(point_distance(b, p)) for b in scenario.obstacles)
+        t = obstacle_table(scenario.obstacles)
+        for payload_only, expected in ((False, rope), (True, payload)):
+            kernel = _clearance_kernel(t.kind, t.prm, t.hanging, x, y, z, payload_only)
+            assert kernel == pytest.approx(float(hanging_clearance(scenario, p, payload_only)), abs=1e-12)
+            assert kernel == pytest.approx(expected, abs=1e-7)
 
 
 def test_rrt_star_is_seeded_and_clear(hoist):
@@ -221,9 +220,8 @@ def test_guess_is_rest_to_rest_and_clear(hoist, hoist_guess):
     d = g.derivatives(t)
     fm = flat_map(hoist.crane, friction_laws(hoist, "CM"), d, smooth=True)
     trolley = np.stack([fm.state[:, 0], fm.state[:, 2], 0 * t], axis=1)
-    from drake_crane.geometry import box_bounds
     for box in hoist.obstacles:
-        dist, _ = segment_box_distance(trolley, d[:, :, 0], *box_bounds(box))
+        dist, _ = segment_distance(box, trolley, d[:, :, 0])
         assert dist.min() > hoist.planner.safety_margin  # strictly outside, with the margin
 
 

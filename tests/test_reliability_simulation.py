@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from drake_crane.cli import main
-from drake_crane.geometry import segment_box_distance
+from drake_crane.shapes import box as box_shape
 from drake_crane.files import load_simulation, save_plan
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
@@ -40,9 +40,7 @@ def rope_hits(scenario, states: np.ndarray, payload: np.ndarray) -> int:
     trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=1)
     hit = np.zeros(len(states), bool)
     for box in scenario.obstacles:
-        lo = np.array([box.x[0], box.y[0], box.z[0]])
-        hi = np.array([box.x[1], box.y[1], box.z[1]])
-        d, _ = segment_box_distance(trolley, payload, lo, hi)
+        d, _ = box_shape.segment_distance(trolley, payload, box_shape.params(box))
         hit |= np.asarray(d) <= 1e-9  # (unsigned distance: zero inside, up to round-off)
     return int(hit.sum())
 

@@ -80,13 +80,16 @@ def test_residual_oscillation_tracking_and_saturation():
     assert m["iae"] == pytest.approx({"x_t": 0.1, "y_t": 0.2, "L": 0.3})
 
 
-def test_signed_distance_matches_geometry():
-    from drake_crane.geometry import point_box_signed_distance
-    from drake_crane.simulation.metrics import signed_distance
+def test_signed_distance_is_clip_distance_and_depth():
+    """The box's signed distance: the distance to the clipped point outside, minus the depth to
+    the nearest face inside (an independent formula)."""
+    from drake_crane.shapes import box
     points = np.random.default_rng(2).uniform(-0.2, 1.0, (2000, 3))
     lo, hi = np.array([0.1, 0.2, 0.3]), np.array([0.5, 0.6, 0.9])
-    np.testing.assert_allclose(signed_distance(points, lo, hi), point_box_signed_distance(points, lo, hi),
-                               atol=1e-15)
+    outside = np.linalg.norm(points - np.clip(points, lo, hi), axis=-1)
+    depth = np.min(np.concatenate([points - lo, hi - points], axis=-1), axis=-1)
+    expected = np.where(outside > 0, outside, -depth)
+    np.testing.assert_allclose(box.signed_distance(points, np.concatenate([lo, hi])), expected, atol=1e-15)
 
 
 def test_travel_excess_flags_leaving_the_rails():
@@ -104,8 +107,9 @@ def test_travel_excess_flags_leaving_the_rails():
 def test_compiled_rope_clearance_is_the_sampled_rope():
     """``box_clearances``' rope distance (compiled) equals the minimum of ``signed_distance``
     over ``geometry.rope_points`` (the numpy definition) exactly, NaN samples included."""
-    from drake_crane.geometry import box_bounds, rope_points
-    from drake_crane.simulation.metrics import ROPE_SAMPLES, box_clearances, signed_distance
+    from drake_crane.geometry import rope_points
+    from drake_crane.shapes import signed_distance
+    from drake_crane.simulation.metrics import ROPE_SAMPLES, box_clearances
 
     scenario = load_scenario("three_obstacles")
     rng = np.random.default_rng(11)
@@ -120,8 +124,7 @@ def test_compiled_rope_clearance_is_the_sampled_rope():
     rope = rope_points(trolley, payload, ROPE_SAMPLES)
     inside = 0
     for box, (name, _, rope_distance) in zip(scenario.obstacles, box_clearances(scenario, states, payload)):
-        lo, hi = box_bounds(box)
-        expected = signed_distance(rope, lo, hi).min(axis=1)
+        expected = signed_distance(box, rope).min(axis=1)
         np.testing.assert_array_equal(rope_distance, expected)
         inside += int(np.sum(expected < 0))
     assert np.isnan(expected[7]) and np.isnan(expected[9])

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_crane.geometry import box_bounds, point_box_distance
+from drake_crane.shapes import point_distance
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
 
@@ -29,7 +29,7 @@ def test_cm_plan_from_the_planner_on_the_cm_crane(planned):
     assert abs(m["tracking"]["max"] - error.max()) < 1e-12
     # Clear of every box (with the payload a point), on every sample.
     for box in scenario.obstacles:
-        assert point_box_distance(sim.payload, *box_bounds(box)).min() > 0.0
+        assert point_distance(box, sim.payload).min() > 0.0
     assert not m["collisions"]["any"]
     # At rest at the goal at the end: position, trolley/rope speeds and swing from the states.
     assert np.linalg.norm(sim.payload[-1] - scenario.goal) < 1e-3

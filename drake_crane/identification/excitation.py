@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import UserInputError
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, friction_laws
-from ..geometry import box_bounds, point_box_distance
+from ..shapes import point_distance
 from ..files import Plan
 from ..scenario import Scenario, polynomial
 
@@ -280,14 +280,13 @@ def plan_forces(plan: Plan, scenario: Scenario) -> np.ndarray:
 
 
 def obstacle_hits(plan: Plan, scenario: Scenario) -> list[str]:
-    """Names of the scenario's boxes that the planned payload passes through."""
+    """Names of the scenario's obstacles that the planned payload passes through."""
     t = np.arange(0.0, plan.duration, 0.05)
     payload = plan.derivatives_at(t)[..., 0]
     hits = []
-    for i, box in enumerate(scenario.obstacles):
-        lo, hi = box_bounds(box)
-        if np.any(np.asarray(point_box_distance(payload, lo, hi)) <= 0.0):
-            hits.append(box.name or f"obstacles[{i}]")
+    for i, obstacle in enumerate(scenario.obstacles):
+        if np.any(np.asarray(point_distance(obstacle, payload)) <= 0.0):
+            hits.append(obstacle.name or f"obstacles[{i}]")
     return hits
 
 

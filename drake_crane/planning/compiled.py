@@ -5,7 +5,9 @@ for the tests that compare the two on random inputs and for the row screening): 
 derivatives at the sub-samples from the exact quartic, the flat map on scalars (the
 second-order time jets of :mod:`drake_crane.flatness` written out), the conservative-sign
 force rows with the per-row dry factors of ``PathSpec.dry_factors``, trolley/rope/tension
-rows, the exact segment-box clearance with its envelope-theorem gradient, and the
+rows, the exact segment clearance of each obstacle (its shape module's compiled kernels,
+called through the obstacle table of :mod:`drake_crane.shapes`) with its envelope-theorem
+gradient, and the
 Jacobian of the flat outputs by the same stacked central differences (same steps).
 
 Why: the optimizer evaluates each interval's rows in its own binding (small AutoDiff
@@ -27,7 +29,8 @@ from numba import njit
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import load_scenario
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
-from .initial_guess import _clearance_kernel, _motion_kernel, box_corners
+from ..shapes import obstacle_table
+from .initial_guess import _clearance_kernel, _motion_kernel
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
 _NO_JACOBIAN = np.empty((0, 0, 0))
@@ -137,64 +140,6 @@ def _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, out):
         out[i, 9] = qz0
 
 
-@njit(cache=True)
-def _segment_box(a, b, lo, hi):
-    """Exact distance from the segment a->b to the box [lo, hi] and the closest parameter s*
-    (``evaluator.segment_box_closest`` on scalars: minimum of the convex piecewise quadratic)."""
-    e = b - a
-    knots = np.empty(8)
-    knots[0] = 0.0
-    knots[7] = 1.0
-    for i in range(3):
-        for j in range(2):
-            bound = lo[i] if j == 0 else hi[i]
-            x = (bound - a[i]) / e[i] if e[i] != 0.0 else 0.0
-            if not math.isfinite(x):
-                x = 0.0
-            knots[1 + 2 * i + j] = min(1.0, max(0.0, x))
-    knots.sort()
-    best_d, best_s = np.inf, 0.0
-    for piece in range(9):
-        if piece < 7:
-            s0, s1 = knots[piece], knots[piece + 1]
-            mid = 0.5 * (s0 + s1)
-            A = 0.0
-            B = 0.0
-            for i in range(3):
-                pm = a[i] + mid * e[i]
-                if pm < lo[i] or pm > hi[i]:
-                    target = lo[i] if pm < lo[i] else hi[i]
-                    A += e[i] * e[i]
-                    B += e[i] * (a[i] - target)
-            s = -B / A if A > 0.0 else s0
-            s = min(s1, max(s0, s))
-        else:
-            s = knots[0] if piece == 7 else knots[7]
-        d2 = 0.0
-        for i in range(3):
-            pc = a[i] + s * e[i]
-            q = min(hi[i], max(lo[i], pc))
-            d2 += (pc - q) * (pc - q)
-        d = math.sqrt(d2)
-        if d < best_d:
-            best_d, best_s = d, s
-    return best_d, best_s
-
-
-@njit(cache=True)
-def _point_box(pt, lo, hi, n):
-    """Distance from a point to the box; n (3,) receives the outward unit normal (0 inside)."""
-    d2 = 0.0
-    for i in range(3):
-        q = min(hi[i], max(lo[i], pt[i]))
-        n[i] = pt[i] - q
-        d2 += n[i] * n[i]
-    d = math.sqrt(d2)
-    for i in range(3):
-        n[i] = n[i] / d if d > 0.0 else 0.0
-    return d
-
-
 @njit(cache=True, inline="always")
 def _derivatives_at(Zk, tau, D, dD, jacobian):
     """D (15) = the physical payload derivatives (axis-major, orders 0..4) at tau [s] of the
@@ -219,17 +164,19 @@ def _derivatives_at(Zk, tau, D, dD, jacobian):
 
 
 @njit(cache=True)
-def _evaluate(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shift, los, his, mode,
-              n_points, row_sample, row_output, row_mass, jacobian, rows, J):
+def _evaluate(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shift, kinds, prm, points,
+              segments, mode, n_points, row_sample, row_output, row_mass, jacobian, rows, J):
     """Rows (K, R) and, if ``jacobian``, J (K, R, 16) of the intervals with locals
-    Z = V * scale (K, 16) (normalized y (12, axis-major), w (3), c); J is w.r.t. V."""
+    Z = V * scale (K, 16) (normalized y (12, axis-major), w (3), c); J is w.r.t. V. The
+    obstacles: ``kinds`` (B,), ``prm`` (B, P) and the shapes' ``points`` and ``segments``
+    kernels (``shapes.ObstacleTable``)."""
     K = V.shape[0]
     Z = np.empty((K, N_LOCAL))
     for k in range(K):
         for m in range(N_LOCAL):
             Z[k, m] = V[k, m] * scale[m]
     S = sigmas.shape[0]
-    n_box = los.shape[0]
+    n_box = kinds.shape[0]
     n_obs = n_box * (n_points if mode == 1 else 1)
     n_out = 10 + n_obs
     n_m = masses.shape[0]
@@ -265,28 +212,29 @@ def _evaluate(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, sh
                     for i in range(n_m):
                         for o in range(10):
                             dper[i, si, o, q] = (op[i, o] - om[i, o]) / (2.0 * step)
-            # Clearances of the rope segment / rope points / payload against every box.
+            # Clearances of the rope segment / rope points / payload against every obstacle.
             a[0], a[1], a[2] = base[0, 6], base[0, 7], 0.0
             b[0], b[1], b[2] = D[0], D[5], D[10]
             col = 10
             for bi in range(n_box):
-                lo, hi = los[bi], his[bi]
+                pr = prm[bi]
+                point, segment = points[kinds[bi]], segments[kinds[bi]]
                 npts = n_points if mode == 1 else 1
                 for j in range(npts):
                     if mode == 0:
-                        d, s = _segment_box(a, b, lo, hi)
+                        d, s = segment(a, b, pr)
                         for i in range(3):
                             pt[i] = a[i] + s * (b[i] - a[i])
-                        _point_box(pt, lo, hi, n)
+                        point(pt, pr, n)
                         wt, wp = 1.0 - s, s
                     elif mode == 1:
                         lam = j / (n_points - 1)
                         for i in range(3):
                             pt[i] = (1.0 - lam) * a[i] + lam * b[i]
-                        d = _point_box(pt, lo, hi, n)
+                        d = point(pt, pr, n)
                         wt, wp = 1.0 - lam, lam
                     else:
-                        d = _point_box(b, lo, hi, n)
+                        d = point(b, pr, n)
                         wt, wp = 0.0, 1.0
                     per[0, si, col] = d
                     if jacobian:
@@ -322,9 +270,7 @@ class CompiledPathEvaluator:
         self._factors = np.array(sp.dry_factors(), float)
         self._v_eps = float(reference.v_eps)
         self._shift = float(sp.sign_shift * reference.v_eps)
-        boxes = reference.boxes
-        self._los = np.array([lo for lo, _ in boxes], float).reshape(-1, 3)
-        self._his = np.array([hi for _, hi in boxes], float).reshape(-1, 3)
+        self._obstacles = obstacle_table(sc.obstacles)
         self._mode = OBSTACLE_MODES[sp.obstacle_mode]
         self._n_points = int(sc.planner.rope_points)
         self._sigmas = np.asarray(reference.sigmas, float)
@@ -349,7 +295,8 @@ class CompiledPathEvaluator:
         rows = np.empty((V.shape[0], self.n_rows))
         J = np.empty((V.shape[0], self.n_rows, N_LOCAL)) if jacobian else _NO_JACOBIAN
         _evaluate(V, scale, float(h0), self._sigmas, self._crane, self._masses, self._visc, self._dry,
-                  self._factors, self._v_eps, self._shift, self._los, self._his, self._mode, self._n_points,
+                  self._factors, self._v_eps, self._shift, self._obstacles.kind, self._obstacles.prm,
+                  self._obstacles.point, self._obstacles.segment, self._mode, self._n_points,
                   self._row_sample, self._row_output, self._row_mass, bool(jacobian), rows, J)
         return rows, (J if jacobian else None)
 
@@ -364,10 +311,11 @@ def compile_ahead() -> float:
     locals_ = np.tile(np.linspace(0.1, 1.0, N_LOCAL), (2, 1))  # any values: only the types count
     for jacobian in (True, False):
         CompiledPathEvaluator(reference).evaluate_locals(locals_, np.ones(N_LOCAL), 0.01, jacobian)
-    lo, hi = box_corners(scenario)  # RRT*'s validity and motion checks
+    table = obstacle_table(scenario.obstacles)  # RRT*'s validity and motion checks
     for payload_only in (False, True):
-        _clearance_kernel(lo, hi, 0.1, 0.2, -0.3, payload_only)
-        _motion_kernel(lo, hi, 0.1, 0.2, -0.3, 0.2, 0.2, -0.3, payload_only, 0.05, 0.002)
+        _clearance_kernel(table.kind, table.prm, table.hanging, 0.1, 0.2, -0.3, payload_only)
+        _motion_kernel(table.kind, table.prm, table.hanging, 0.1, 0.2, -0.3, 0.2, 0.2, -0.3, payload_only,
+                       0.05, 0.002)
     return time.perf_counter() - t0
 
 

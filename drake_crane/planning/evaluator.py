@@ -12,8 +12,8 @@ for many intervals at once with numpy:
    trolley position, rope length and forces; its Jacobian w.r.t. the 15 payload derivatives
    of a sample is taken by central differences, all 15 directions stacked into one numpy
    pass;
-3. the obstacle clearance of the rope segment (trolley -> payload) is the exact
-   segment-box distance (closed form, piecewise quadratic in the segment parameter), its
+3. the obstacle clearance of the rope segment (trolley -> payload) is the exact segment
+   distance of the obstacle's shape module (``segment_closest``; a box's in closed form), its
    gradient by the envelope theorem (closest point held fixed);
 4. the chain rule to the 16 local variables is an einsum.
 
@@ -28,7 +28,7 @@ import numpy as np
 
 from ..flatness import crane_with_payload, flat_map
 from ..friction import FrictionLaws
-from ..geometry import box_bounds
+from ..shapes import params, shape_of
 from ..scenario import Scenario
 
 FACTORIAL = np.array([1.0, 1.0, 2.0, 6.0, 24.0])
@@ -65,44 +65,6 @@ def sample_derivatives(Y: np.ndarray, W: np.ndarray, c: np.ndarray, M: np.ndarra
         dD[:, :, a, :, 12 + a] = M[None, :, :, 4] * inv[:, None, :]
     dD[..., 15] = -np.arange(5.0) * D / c[:, None, None, None]
     return D, dD.reshape(K, S, 15, N_LOCAL)
-
-
-def segment_box_closest(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray):
-    """Exact distance from segments a->b (..., 3) to a box and the closest segment parameter.
-
-    The squared distance is convex and piecewise quadratic in the parameter s, with
-    breakpoints where a coordinate crosses a box face; minimizing each piece in closed form
-    gives the exact minimum. Returns (distance, s*, closest segment point, box point).
-    """
-    e = b - a
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cross = np.concatenate([(lo - a) / e, (hi - a) / e], axis=-1)  # (..., 6)
-    cross = np.where(np.isfinite(cross), np.clip(cross, 0.0, 1.0), 0.0)
-    knots = np.sort(np.concatenate([np.zeros(a.shape[:-1] + (1,)), cross,
-                                    np.ones(a.shape[:-1] + (1,))], axis=-1), axis=-1)  # (..., 8)
-    s0, s1 = knots[..., :-1], knots[..., 1:]  # 7 pieces
-    mid = 0.5 * (s0 + s1)
-    pm = a[..., None, :] + mid[..., None] * e[..., None, :]  # (..., 7, 3)
-    below = pm < lo
-    above = pm > hi
-    target = np.where(below, lo, np.where(above, hi, 0.0))
-    active = below | above
-    r0 = np.where(active, a[..., None, :] - target, 0.0)
-    ev = np.where(active, e[..., None, :], 0.0)
-    A = np.sum(ev * ev, axis=-1)
-    B = np.sum(ev * r0, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_opt = np.where(A > 0, -B / A, s0)
-    s_opt = np.clip(s_opt, s0, s1)
-    cand = np.concatenate([s_opt, s0[..., :1], s1[..., -1:]], axis=-1)  # (..., 9)
-    pc = a[..., None, :] + cand[..., None] * e[..., None, :]
-    q = np.clip(pc, lo, hi)
-    dist = np.linalg.norm(pc - q, axis=-1)
-    k = np.argmin(dist, axis=-1)
-    s_star = np.take_along_axis(cand, k[..., None], -1)[..., 0]
-    d_star = np.take_along_axis(dist, k[..., None], -1)[..., 0]
-    p_star = a + s_star[..., None] * e
-    return d_star, s_star, p_star, np.clip(p_star, lo, hi)
 
 
 @dataclass
@@ -163,11 +125,11 @@ class PathEvaluator:
         def where(values):
             return [int(np.argmin(abs(self.sigmas - x))) for x in values]
 
-        self.boxes = [box_bounds(b) for b in s.obstacles]
+        self.shapes = [(shape_of(b), params(b)) for b in s.obstacles]
         if sp.obstacle_mode not in ("segment", "points", "payload"):
             raise ValueError(f"unknown obstacle_mode {sp.obstacle_mode!r}")
         n_pts = s.planner.rope_points if sp.obstacle_mode == "points" else 1
-        self.n_obstacle_rows = len(self.boxes) * n_pts
+        self.n_obstacle_rows = len(self.shapes) * n_pts
         lim = s.limits
         flo, fhi = lim.force_bounds()
         back = sp.force_backoff
@@ -239,13 +201,14 @@ class PathEvaluator:
         dt3 = None
         if dtrolley is not None:
             dt3 = np.concatenate([dtrolley, np.zeros(shape + (1, 15))], axis=-2)  # (..., 3, 15)
-        for lo, hi in self.boxes:
+        for shape, prm in self.shapes:
             if mode == "segment":
-                d, s, pc, q = segment_box_closest(trolley, p, lo, hi)
+                d, s = shape.segment_closest(trolley, p, prm)
+                pc = trolley + s[..., None] * (p - trolley)
                 ws = [(1.0 - s, s)]
-                ds = [(d, pc, q)]
+                ds = [(d, pc, shape.closest_point(pc, prm))]
             elif mode == "payload":
-                q = np.clip(p, lo, hi)
+                q = shape.closest_point(p, prm)
                 d = np.linalg.norm(p - q, axis=-1)
                 ws = [(np.zeros(shape), np.ones(shape))]
                 ds = [(d, p, q)]
@@ -254,7 +217,7 @@ class PathEvaluator:
                 for j in range(n_pts):
                     lam = j / (n_pts - 1)
                     pt = (1 - lam) * trolley + lam * p
-                    q = np.clip(pt, lo, hi)
+                    q = shape.closest_point(pt, prm)
                     ws.append((np.full(shape, 1 - lam), np.full(shape, lam)))
                     ds.append((np.linalg.norm(pt - q, axis=-1), pt, q))
             for (wt, wp), (d, pc, q) in zip(ws, ds):

@@ -2,7 +2,7 @@
 
 1. **Path**: OMPL's ``RRTstar`` in the payload's workspace (x in the trolley X travel, y in
    the trolley Y travel, z within the rope reach). A state is valid when the payload and
-   the *hanging* rope above it (vertical segment to the trolley plane) clear every box by
+   the *hanging* rope above it (vertical segment to the trolley plane) clear every obstacle by
    the safety margin plus ``extra`` (room for the swing of the moving rope and the corner
    cutting of the smoothing). Deterministic: OMPL's RNG is seeded and the planner stops
    after a fixed number of iterations. The path is then shortcut greedily (deterministic).
@@ -13,7 +13,7 @@
    waypoint (no stops: ``tanh(v / v_eps)`` is hardest at v = 0).
 3. **Duration**: the smallest T on a geometric grid for which the flat map of the guess
    keeps trolley, rope length and forces inside their limits (forces with a safety factor)
-   and the moving rope and payload clear every box by the margin.
+   and the moving rope and payload clear every obstacle by the margin.
 
 Units: m, s.
 """
@@ -31,8 +31,8 @@ from scipy.interpolate import BSpline
 
 from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws
-from ..geometry import box_bounds, point_box_distance, segment_box_distance
 from ..scenario import Scenario
+from ..shapes import ObstacleTable, hanging_distance, obstacle_table, point_distance, segment_distance
 from .guess_timing import PLATEAU_RAMP, SMOOTHSTEP9, hoist_dry, plateau_derivs, vertical_stretch
 
 
@@ -60,92 +60,46 @@ class Guess:
 
 # ---------------------------------------------------------------------------- validity
 def hanging_clearance(scenario: Scenario, p: np.ndarray, payload_only: bool = False) -> np.ndarray:
-    """Clearance [m] of payload points (..., 3) and the vertical rope above them, min over boxes.
-
-    ``payload_only`` ignores the rope (only for demonstrating why the rope matters).
-    """
+    """Clearance [m] of payload points (..., 3) and the vertical rope above them, min over
+    the obstacles. ``payload_only`` ignores the rope (only for demonstrating why the rope
+    matters)."""
     p = np.asarray(p, dtype=float)
-    if payload_only:
-        best = np.full(p.shape[:-1], np.inf)
-        for box in scenario.obstacles:
-            best = np.minimum(best, point_box_distance(p, *box_bounds(box)))
-        return best
-    trolley = p.copy()
-    trolley[..., 2] = 0.0
     best = np.full(p.shape[:-1], np.inf)
-    for box in scenario.obstacles:
-        lo, hi = box_bounds(box)
-        # The vertical segment's distance is exact in closed form: horizontal offset and the
-        # vertical gap between [z_p, 0] and [z_lo, z_hi].
-        dxy = np.maximum(0.0, np.maximum(lo[:2] - p[..., :2], p[..., :2] - hi[:2]))
-        gap = np.maximum(0.0, np.maximum(lo[2] - 0.0, p[..., 2] - hi[2]))
-        d = np.sqrt(np.sum(dxy * dxy, axis=-1) + gap * gap)
-        best = np.minimum(best, d)
-        best = np.minimum(best, point_box_distance(p, lo, hi))
-    return best
-
-
-def point_clearance(boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]],
-                    x: float, y: float, z: float, payload_only: bool = False) -> float:
-    """:func:`hanging_clearance` of one payload point [m], in plain floats (RRT*'s validity
-    check calls it ~10^5 times; numpy's per-call overhead made it 4 s of a plan).
-
-    ``boxes`` are (lo, hi) corner tuples. The hanging rope contains the payload, so its
-    distance is the minimum of the two.
-    """
-    best = math.inf
-    for (x0, y0, z0), (x1, y1, z1) in boxes:
-        dx = max(0.0, x0 - x, x - x1)
-        dy = max(0.0, y0 - y, y - y1)
-        dz = max(0.0, z0 - z, z - z1) if payload_only else max(0.0, z0, z - z1)
-        best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz))
+    for obstacle in scenario.obstacles:
+        best = np.minimum(best, hanging_distance(obstacle, p, payload_only))
     return best
 
 
 @njit(cache=True)
-def _clearance_kernel(lo: np.ndarray, hi: np.ndarray, x: float, y: float, z: float,
+def _clearance_kernel(kinds: np.ndarray, prm: np.ndarray, hanging, x: float, y: float, z: float,
                       payload_only: bool) -> float:
-    """:func:`point_clearance` compiled, boxes as corner arrays lo, hi (B, 3) [m]; the same
-    operations in the same order, so the same floats (RRT*'s validity check: OMPL calls it
-    ~10^5 times a plan, 7 us each in Python, about 1 us compiled)."""
+    """:func:`hanging_clearance` of one payload point [m], compiled over the obstacle table
+    (``kinds``, ``prm``, the shapes' ``hanging`` kernels; RRT*'s validity check: OMPL calls
+    it ~10^5 times a plan)."""
     best = math.inf
-    for b in range(lo.shape[0]):
-        dx = max(0.0, max(lo[b, 0] - x, x - hi[b, 0]))
-        dy = max(0.0, max(lo[b, 1] - y, y - hi[b, 1]))
-        if payload_only:
-            dz = max(0.0, max(lo[b, 2] - z, z - hi[b, 2]))
-        else:
-            dz = max(0.0, max(lo[b, 2], z - hi[b, 2]))
-        best = min(best, math.sqrt(dx * dx + dy * dy + dz * dz))
+    for b in range(kinds.shape[0]):
+        best = min(best, hanging[kinds[b]](x, y, z, prm[b], payload_only))
     return best
 
 
 @njit(cache=True)
-def _motion_kernel(lo: np.ndarray, hi: np.ndarray, a0: float, a1: float, a2: float, b0: float, b1: float,
-                   b2: float, payload_only: bool, clearance: float, segment: float) -> bool:
+def _motion_kernel(kinds: np.ndarray, prm: np.ndarray, hanging, a0: float, a1: float, a2: float, b0: float,
+                   b1: float, b2: float, payload_only: bool, clearance: float, segment: float) -> bool:
     """OMPL's ``DiscreteMotionValidator::checkMotion(s1, s2)`` on a 3-D real vector space,
     compiled: the end state, then the states j / nd of the way from a to b for j = 1..nd-1,
     nd = ceil(|b - a| / segment) (``segment``: the space's longest valid segment [m]), each
     valid when :func:`_clearance_kernel` >= ``clearance`` [m]. The same states from the same
     floating-point operations (OMPL's distance and interpolation), so the same verdict; one
     call from OMPL per motion instead of one per state."""
-    if _clearance_kernel(lo, hi, b0, b1, b2, payload_only) < clearance:
+    if _clearance_kernel(kinds, prm, hanging, b0, b1, b2, payload_only) < clearance:
         return False
     d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
     nd = int(math.ceil(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / segment))
     for j in range(1, nd):
         t = j / nd
-        if _clearance_kernel(lo, hi, a0 + d0 * t, a1 + d1 * t, a2 + d2 * t, payload_only) < clearance:
+        if _clearance_kernel(kinds, prm, hanging, a0 + d0 * t, a1 + d1 * t, a2 + d2 * t, payload_only) < clearance:
             return False
     return True
-
-
-def box_corners(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The obstacles' lower and upper corners (B, 3) [m], as :func:`_clearance_kernel` takes them."""
-    corners = [box_bounds(box) for box in scenario.obstacles]
-    lo = np.array([c[0] for c in corners], float).reshape(-1, 3)
-    hi = np.array([c[1] for c in corners], float).reshape(-1, 3)
-    return lo, hi
 
 
 def _segment_valid(scenario: Scenario, a: np.ndarray, b: np.ndarray, clearance: float,
@@ -202,16 +156,17 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
 
-    lo, hi = box_corners(scenario)
+    table = obstacle_table(scenario.obstacles)
+    kinds, prm, hanging = table.kind, table.prm, table.hanging
 
     def valid(state) -> bool:
-        return _clearance_kernel(lo, hi, state[0], state[1], state[2], payload_only) >= clearance
+        return _clearance_kernel(kinds, prm, hanging, state[0], state[1], state[2], payload_only) >= clearance
 
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     validator = None
     if compiled_motions:
-        validator = _compiled_motion_validator_class()(si, space, lo, hi, clearance, payload_only)
+        validator = _compiled_motion_validator_class()(si, space, table, clearance, payload_only)
         si.setMotionValidator(validator)
     s0 = space.allocState()
     s1 = space.allocState()
@@ -266,9 +221,9 @@ def _compiled_motion_validator_class() -> type:
     import ompl.base as ob
 
     class CompiledMotionValidator(ob.MotionValidator):
-        def __init__(self, si, space, lo: np.ndarray, hi: np.ndarray, clearance: float, payload_only: bool):
+        def __init__(self, si, space, table: ObstacleTable, clearance: float, payload_only: bool):
             super().__init__(si)
-            self.space, self.lo, self.hi = space, lo, hi
+            self.space, self.table = space, table
             self.clearance, self.payload_only = clearance, payload_only
             self.segment = 0.0  # the space's longest valid segment [m], known once it is set up
 
@@ -279,7 +234,8 @@ def _compiled_motion_validator_class() -> type:
                 if self.space.getValidSegmentCountFactor() != 1:
                     raise RuntimeError("the state space counts valid segments with a factor")
                 self.segment = self.space.getLongestValidSegmentLength()
-            return _motion_kernel(self.lo, self.hi, s1[0], s1[1], s1[2], s2[0], s2[1], s2[2],
+            t = self.table
+            return _motion_kernel(t.kind, t.prm, t.hanging, s1[0], s1[1], s1[2], s2[0], s2[1], s2[2],
                                   self.payload_only, self.clearance, self.segment)
 
         def release(self) -> None:
@@ -374,7 +330,7 @@ def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_
     """Worst limit violations of a guess (<= 0 means satisfied), for choosing its duration.
 
     ``clearance=False`` leaves out the (costly) obstacle clearance; the moving rope must clear
-    every box by the margin plus ``clearance_slack`` [m] (negative: a guess that may enter
+    every obstacle by the margin plus ``clearance_slack`` [m] (negative: a guess that may enter
     the margin by that much, which the NLP then repairs); ``masses`` [kg] are the payload
     masses the forces must hold for (default: the crane's)."""
     n = max(50, int(guess.T * samples_per_second))
@@ -410,12 +366,11 @@ def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_
     clearance = np.inf
     payload = d[..., 0]
     trolley = np.stack([st[:, 0], st[:, 2], np.zeros(n)], axis=-1)
-    for box in scenario.obstacles:
-        blo, bhi = box_bounds(box)
+    for obstacle in scenario.obstacles:
         if payload_only:
-            dist = point_box_distance(payload, blo, bhi)
+            dist = point_distance(obstacle, payload)
         else:
-            dist, _ = segment_box_distance(trolley, payload, blo, bhi)
+            dist, _ = segment_distance(obstacle, trolley, payload)
         clearance = min(clearance, float(np.min(dist)))
     out["clearance"] = scenario.planner.safety_margin + clearance_slack - clearance
     return out

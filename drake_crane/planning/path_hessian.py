@@ -13,9 +13,10 @@ How, per sample of an interval (the same samples and rows as :mod:`.compiled`):
 2. that CasADi function's instruction list runs compiled (:func:`_run`: numba, vectorized
    over all samples), since CasADi's own virtual machine is ~20 ns per instruction here and
    its ~3,600 instructions per sample would cost more than IPOPT's whole iteration;
-3. a clearance row d(a, b) (rope segment or point to a box) adds its exact curvature in the
-   segment's end points (:func:`_clearance_hessian`; for the segment, the envelope of the
-   closest-point parameter), and its trolley weight to step 1;
+3. a clearance row d(a, b) (rope segment or point to an obstacle) adds its exact curvature in
+   the segment's end points (:func:`_clearance_hessian`, from the shape module's point
+   Hessian; for the segment, the envelope of the closest-point parameter), and its trolley
+   weight to step 1;
 4. the chain rule to the 16 locals, with the second derivatives of D = (quartic) / c^i in c.
 
 Units: m, s, N (a Hessian entry: row units per local units squared).
@@ -32,7 +33,7 @@ from numba import njit
 
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import load_scenario
-from .compiled import CompiledPathEvaluator, _derivatives_at, _flat_outputs, _point_box, _segment_box
+from .compiled import CompiledPathEvaluator, _derivatives_at, _flat_outputs
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator, PathSpec
 
 # CasADi's operation codes (casadi.OP_*) that :func:`_run` runs. The flat map's Hessian uses 16
@@ -199,27 +200,25 @@ def _run(op, a, b, o, const, n_work, n_out, X):
 
 
 @njit(cache=True)
-def _clearance_hessian(a, b, lo, hi, mode, lam, n_out, H):
+def _clearance_hessian(a, b, prm, point, segment, point_hessian, mode, lam, n_out, H):
     """Curvature of one clearance row in u = (a_x, a_y, b_x, b_y, b_z) (trolley a, a_z = 0;
     payload b; ``mode`` 0 segment, 1 the rope point at ``lam``, 2 the payload): H (5, 5) =
     d2 d / du2, and n_out (2) = the (a_x, a_y) gradient. A point p at distance d > 0 from
-    the box has d2 d / dp2 = (P - n n^T) / d (P: the axes along which p is outside); the
-    segment's distance is the minimum over its parameter s, whose Hessian (envelope) is
-    f_xx - f_xs f_xs^T / f_ss while 0 < s* < 1, with x = (a, b), p = (1 - s) a + s b."""
+    the obstacle has the shape's d2 d / dp2 (``point_hessian``; a box's (P - n n^T) / d, P
+    the axes along which p is outside); the segment's distance is the minimum over its
+    parameter s, whose Hessian (envelope) is f_xx - f_xs f_xs^T / f_ss while 0 < s* < 1,
+    with x = (a, b), p = (1 - s) a + s b."""
     e = b - a
     if mode == 0:
-        _, s = _segment_box(a, b, lo, hi)
+        _, s = segment(a, b, prm)
     else:
         s = lam if mode == 1 else 1.0
     p = a + s * e
     n = np.empty(3)
-    d = _point_box(p, lo, hi, n)
+    d = point(p, prm, n)
     Hp = np.zeros((3, 3))
     if d > 0.0:
-        for i in range(3):
-            outside = p[i] < lo[i] or p[i] > hi[i]
-            for j in range(3):
-                Hp[i, j] = ((1.0 if (i == j and outside) else 0.0) - n[i] * n[j]) / d
+        point_hessian(p, prm, n, d, Hp)
     Bm = np.zeros((3, 6))
     for i in range(3):
         Bm[i, i], Bm[i, 3 + i] = 1.0 - s, s
@@ -241,8 +240,8 @@ def _clearance_hessian(a, b, lo, hi, mode, lam, n_out, H):
 
 
 @njit(cache=True)
-def _weights(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shift, los, his, mode, n_points,
-             row_sample, row_output, row_mass, lam, X, Hc):
+def _weights(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shift, kinds, prm, points, segments,
+             point_hessians, mode, n_points, row_sample, row_output, row_mass, lam, X, Hc):
     """Per sample (column k * S + si of X): D, w_A, w_B into X's first 31 rows; the
     clearance rows' curvature in u, multiplier-weighted, into Hc (K, S, 5, 5)."""
     K, S = V.shape[0], sigmas.shape[0]
@@ -286,7 +285,9 @@ def _weights(V, scale, h0, sigmas, crane, masses, visc, dry, factors, v_eps, shi
                     j = (o - 10) % npts
                     bi = (o - 10) // npts
                     lam_pt = j / (n_points - 1) if mode == 1 else 1.0
-                    _clearance_hessian(a, b, los[bi], his[bi], mode, lam_pt, na, Hd)
+                    kind = kinds[bi]
+                    _clearance_hessian(a, b, prm[bi], points[kind], segments[kind], point_hessians[kind], mode,
+                                       lam_pt, na, Hd)
                     X[21, col] += mu * na[0]
                     X[22, col] += mu * na[1]
                     for i in range(5):
@@ -362,7 +363,8 @@ class PathHessian:
         X[31:] = self._prm[:, None]
         Hc = np.zeros((K, S, 5, 5))
         _weights(V, scale, float(h0), ev._sigmas, ev._crane, ev._masses, ev._visc, ev._dry, ev._factors,
-                 ev._v_eps, ev._shift, ev._los, ev._his, ev._mode, ev._n_points, ev._row_sample,
+                 ev._v_eps, ev._shift, ev._obstacles.kind, ev._obstacles.prm, ev._obstacles.point,
+                 ev._obstacles.segment, ev._obstacles.point_hessian, ev._mode, ev._n_points, ev._row_sample,
                  ev._row_output, ev._row_mass, np.ascontiguousarray(lam, dtype=float), X, Hc)
         Y = _run(*self._code, X)
         H = np.empty((K, N_LOCAL, N_LOCAL))

@@ -1,16 +1,16 @@
 """Complete reachability check of the payload workspace at the safety margin (before any RRT*).
 
 The initial guess moves the payload with its rope *hanging*: a payload point p is free when p
-and the vertical rope segment above it, up to the trolley plane z = 0, clear every box by the
+and the vertical rope segment above it, up to the trolley plane z = 0, clear every obstacle by the
 margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test). That free set
 is **closed upwards**: the rope of a higher payload is a part of the rope of a lower one, so
 a free point stays free when it is hoisted. Every free point therefore reaches the top slice
 z = -L_min (the shortest rope) straight up, and a path exists between start and goal if and
 only if one exists *in that slice*: the 3-D question is a 2-D one, exactly.
 
-In the slice each box is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z is
-the vertical gap between the box and the rope [z_top, 0] (a box under the hoisted payload
-only counts if it is within the margin of it). The slice is covered by a grid of
+In the slice each obstacle is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z
+is the vertical gap between the obstacle and the rope [z_top, 0] (one under the hoisted
+payload only counts if it is within the margin of it; the shape modules' ``slice_clearance``). The slice is covered by a grid of
 ``resolution`` (default 1 mm); the clearance is 1-Lipschitz in (x, y), so a cell can hold a
 free point only if its centre's clearance is at least margin - r (r = half the cell
 diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
@@ -35,6 +35,7 @@ from scipy import ndimage
 
 from ..errors import PlanningFailed
 from ..scenario import Scenario
+from ..shapes import bounds, footprint_gap, params, shape_of
 
 RESOLUTION = 0.001  # grid cell [m] of the check (the undecided band is +-0.7 mm of clearance)
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -47,9 +48,9 @@ class Slice:
     x: np.ndarray  # (nx,) cell centres [m]
     y: np.ndarray  # (ny,) cell centres [m]
     z_top: float  # payload height of the slice [m]
-    clearance: np.ndarray  # (nboxes, nx, ny) clearance of each box at the centres [m]
+    clearance: np.ndarray  # (n obstacles, nx, ny) clearance of each obstacle at the centres [m]
     half_diagonal: float  # r [m]
-    names: list[str]  # obstacle names (boxes without a name: "obstacle k")
+    names: list[str]  # obstacle names (those without a name: "obstacle k")
 
     def free(self, margin: float, optimistic: bool = True) -> np.ndarray:
         """Cells that may hold (optimistic) or only hold (conservative) free points."""
@@ -80,7 +81,7 @@ class Reachability:
 
 
 def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
-    """Per-box clearance of the hoisted payload and its rope on the grid of the top slice."""
+    """Per-obstacle clearance of the hoisted payload and its rope on the grid of the top slice."""
     lim = scenario.limits
     z_top = -float(lim.rope_length[0])
     axes = []
@@ -91,12 +92,9 @@ def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
     (x, hx), (y, hy) = axes
     rows = []
     names = []
-    for k, box in enumerate(scenario.obstacles):
-        dx = np.maximum(0.0, np.maximum(box.x[0] - x, x - box.x[1]))
-        dy = np.maximum(0.0, np.maximum(box.y[0] - y, y - box.y[1]))
-        gz = max(0.0, box.z[0], z_top - box.z[1])  # vertical gap to the rope [z_top, 0]
-        rows.append(np.sqrt(np.add.outer(dx * dx + gz * gz, dy * dy)))
-        names.append(box.name or f"obstacle {k}")
+    for k, obstacle in enumerate(scenario.obstacles):
+        rows.append(shape_of(obstacle).slice_clearance(x, y, z_top, params(obstacle)))
+        names.append(obstacle.name or f"obstacle {k}")
     clearance = np.array(rows) if rows else np.zeros((0, len(x), len(y)))
     return Slice(x=x, y=y, z_top=z_top, clearance=clearance, half_diagonal=0.5 * math.hypot(hx, hy),
                  names=names)
@@ -150,14 +148,13 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
                 border.add(name)
         sides.append(border)
     shared = sides[0] & sides[1] or sides[0]
-    boxes = scenario.obstacles
+    obstacles = scenario.obstacles
     bound = {f"{a}_{end}": (axis, values[k], f"limits.trolley_{a}")
              for axis, (a, values) in enumerate((("x", lim.trolley_x), ("y", lim.trolley_y)))
              for k, end in enumerate(("min", "max"))}
 
-    def reach(k: int) -> float:  # horizontal clearance a box needs at the slice
-        b = boxes[k]
-        gz = max(0.0, b.z[0], sl.z_top - b.z[1])
+    def reach(k: int) -> float:  # horizontal clearance an obstacle needs at the slice
+        gz = shape_of(obstacles[k]).vertical_gap(params(obstacles[k]), sl.z_top)
         return math.sqrt(max(0.0, margin * margin - gz * gz))
 
     found = []
@@ -168,19 +165,17 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
                 continue
             if isinstance(a, str):
                 a, b = b, a
-            A = boxes[a]
+            A = obstacles[a]
             if isinstance(b, str):
                 axis, value, field = bound[b]
-                span = (A.x, A.y)[axis]
+                lo, hi = bounds(A)
+                span = (lo[axis], hi[axis])
                 gap = max(0.0, span[0] - value) if b.endswith("min") else max(0.0, value - span[1])
                 need = reach(a)
                 what = (f"{sl.names[a]} and the workspace bound {b[0]} = {value:g} m ({field}) leave "
                         f"{gap * 1000:.1f} mm")
             else:
-                B = boxes[b]
-                dx = max(0.0, A.x[0] - B.x[1], B.x[0] - A.x[1])
-                dy = max(0.0, A.y[0] - B.y[1], B.y[0] - A.y[1])
-                gap = math.hypot(dx, dy)
+                gap = footprint_gap(A, obstacles[b])
                 need = reach(a) + reach(b)
                 what = f"{sl.names[a]} and {sl.names[b]} leave a {gap * 1000:.1f} mm gap"
             if gap < need:

@@ -9,9 +9,9 @@ every constraint is checked:
 * trolley travel x_t, y_t, rope length L, actuator forces F_x, F_y, F_l: within their
   limits up to ``rel_tol`` times the largest bound magnitude;
 * rope tension positive and z_p'' + g >= ``q_min`` (the flat map's condition);
-* obstacle clearance of the **whole rope segment** trolley -> payload (exact segment-box
-  distance, :func:`drake_crane.geometry.segment_box_distance`, which contains the payload and
-  the paper's N_r rope points) >= safety margin - ``clearance_tol``;
+* obstacle clearance of the **whole rope segment** trolley -> payload (the exact segment
+  distance of the obstacle's shape, :func:`drake_crane.shapes.segment_distance`, which
+  contains the payload and the paper's N_r rope points) >= safety margin - ``clearance_tol``;
 * with a friction uncertainty P > 0 (robust plans): the forces F_x, F_y, F_l again for the
   worst dry friction of the band |C~(q) - C(q)| <= P C(q) (rows ``band_force_*``): the
   upper limit against the largest force any C~ of the band needs at that sample, the lower
@@ -40,7 +40,7 @@ import numpy as np
 
 from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
-from ..geometry import box_bounds, segment_box_distance
+from ..shapes import segment_distance
 from ..scenario import Scenario
 from .mesh import MAX_INTERVALS, knot_spacing
 
@@ -232,11 +232,10 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     margin = scenario.planner.safety_margin
     trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
     payload = d[..., 0]
-    for k, box in enumerate(scenario.obstacles):
-        lo, hi = box_bounds(box)
-        dist, _ = segment_box_distance(trolley, payload, lo, hi)
+    for k, obstacle in enumerate(scenario.obstacles):
+        dist, _ = segment_distance(obstacle, trolley, payload)
         i = np.unravel_index(int(np.argmin(dist)), dist.shape)
-        label = box.name or f"obstacles[{k}]"
+        label = obstacle.name or f"obstacles[{k}]"
         checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= margin - clearance_tol),
                                   float(margin - dist[i]), clearance_tol, float(dist[i]), margin,
                                   float(times[i]), int(intervals[i]), "m"))

@@ -2,10 +2,10 @@
 
 Definitions (times in s, lengths in m, forces in N; samples at the logger period):
 
-* ``collisions``: per obstacle box and in total, for the payload (a point) and for the rope
+* ``collisions``: per obstacle and in total, for the payload (a point) and for the rope
   (``ROPE_SAMPLES = 50`` equidistant points from trolley to payload, both ends included),
   over every sample of the whole run: ``samples`` = number of samples with a point strictly
-  inside the box, ``max_depth`` = largest penetration depth (minus the signed distance),
+  inside the obstacle, ``max_depth`` = largest penetration depth (minus the signed distance),
   ``first_time`` = first such sample (null if none), ``min_clearance`` = smallest signed
   distance (negative inside).
 * ``stop_time``: per axis (x, y, hoist), the time of the last switch into *stuck* after
@@ -45,8 +45,8 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from ..geometry import box_bounds
 from ..scenario import Scenario
+from ..shapes import obstacle_table, signed_distance
 
 ROPE_SAMPLES = 50
 AXES = ("x", "y", "hoist")
@@ -54,30 +54,16 @@ CREEP_SPEED = 1e-3  # [m/s] an axis slipping slower than this at the end is cree
 HUNTING_SIGN_CHANGES = 2  # error sign changes after the plan's end that make a moving axis hunt
 
 
-def signed_distance(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Signed point-box distance [m] (positive outside, minus the penetration depth inside);
-    the same values as ``geometry.point_box_signed_distance`` (tested), in one pass. Written
-    per coordinate (no reductions over the short last axis: 2-3x faster on the rope's
-    (M, 50, 3) points, the same numbers)."""
-    p = np.asarray(points, dtype=float)
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    dx = np.maximum(lo[0] - x, x - hi[0])  # per axis: > 0 outside that slab
-    dy = np.maximum(lo[1] - y, y - hi[1])
-    dz = np.maximum(lo[2] - z, z - hi[2])
-    worst = np.maximum(np.maximum(dx, dy), dz)
-    ox, oy, oz = np.maximum(dx, 0.0), np.maximum(dy, 0.0), np.maximum(dz, 0.0)
-    outside = np.sqrt(ox * ox + oy * oy + oz * oz)
-    return np.where(worst > 0.0, outside, worst)
-
-
 @njit(cache=True)
-def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.ndarray,
-                              lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Per sample, the smallest :func:`signed_distance` of the rope points
-    ``(1 - w_j) trolley + w_j payload`` (``geometry.rope_points``) to the box [lo, hi]: the
-    same operations per point, without the (M, R, 3) temporaries (compiled; the rope
-    check was half of the metrics' time). A sample with a NaN coordinate gives NaN."""
+def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.ndarray, kind: int,
+                              prm: np.ndarray, signed) -> np.ndarray:
+    """Per sample, the smallest signed distance of the rope points
+    ``(1 - w_j) trolley + w_j payload`` (``geometry.rope_points``) to one obstacle (its shape
+    ``signed[kind]`` kernel, parameters ``prm``), without the (M, R, 3) temporaries
+    (compiled; the rope check was half of the metrics' time). A sample with a NaN
+    coordinate gives NaN."""
     out = np.empty(trolley.shape[0])
+    distance = signed[kind]
     for i in range(trolley.shape[0]):
         if np.isnan(trolley[i]).any() or np.isnan(payload[i]).any():
             out[i] = np.nan  # as numpy: every rope point of the sample has a NaN coordinate
@@ -88,16 +74,7 @@ def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.nd
             x = a * trolley[i, 0] + b * payload[i, 0]
             y = a * trolley[i, 1] + b * payload[i, 1]
             z = a * trolley[i, 2] + b * payload[i, 2]
-            dx = max(lo[0] - x, x - hi[0])
-            dy = max(lo[1] - y, y - hi[1])
-            dz = max(lo[2] - z, z - hi[2])
-            worst = max(max(dx, dy), dz)
-            if worst > 0.0:
-                ox, oy, oz = max(dx, 0.0), max(dy, 0.0), max(dz, 0.0)
-                d = np.sqrt(ox * ox + oy * oy + oz * oz)
-            else:
-                d = worst
-            best = min(best, d)
+            best = min(best, distance(x, y, z, prm))
         out[i] = best
     return out
 
@@ -118,10 +95,10 @@ def box_clearances(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
     trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=-1)
     payload = np.ascontiguousarray(payload, dtype=float)
     w = np.linspace(0.0, 1.0, rope_samples)  # the rope_points weights
-    for i, box in enumerate(scenario.obstacles):
-        lo, hi = (np.asarray(b, dtype=float) for b in box_bounds(box))
-        yield (box.name or f"box_{i}", signed_distance(payload, lo, hi),
-               _rope_min_signed_distance(trolley, payload, w, lo, hi))
+    table = obstacle_table(scenario.obstacles)
+    for i, obstacle in enumerate(scenario.obstacles):
+        yield (obstacle.name or f"box_{i}", signed_distance(obstacle, payload),
+               _rope_min_signed_distance(trolley, payload, w, int(table.kind[i]), table.prm[i], table.signed))
 
 
 def collisions(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,

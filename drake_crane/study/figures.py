@@ -14,12 +14,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 
 from ..friction import friction_laws  # noqa: E402
 from ..models import MODELS  # noqa: E402
 from ..files import Plan, Simulation  # noqa: E402
 from ..scenario import Scenario, polynomial  # noqa: E402
+from ..shapes import outline  # noqa: E402
 from ..simulation.metrics import box_clearances  # noqa: E402
 from ..visualization.style import MODEL_COLORS  # noqa: E402
 
@@ -42,12 +43,11 @@ def _save(fig, path: Path, tight: bool = True) -> list[Path]:
 
 def _boxes(ax, scenario: Scenario, axes: tuple[int, int]) -> None:
     """Obstacles projected on the plane of coordinates ``axes`` (0 x, 1 y, 2 z)."""
-    for box in scenario.obstacles:
-        ranges = (box.x, box.y, box.z)
-        (a0, a1), (b0, b1) = ranges[axes[0]], ranges[axes[1]]
-        ax.add_patch(Rectangle((a0, b0), a1 - a0, b1 - b0, facecolor=BOX_COLOR, alpha=0.35,
-                               edgecolor="k", lw=0.6))
-        ax.text(0.5 * (a0 + a1), 0.5 * (b0 + b1), box.name, ha="center", va="center", fontsize=6)
+    for obstacle in scenario.obstacles:
+        corners = outline(obstacle, axes)
+        ax.add_patch(Polygon(corners, closed=True, facecolor=BOX_COLOR, alpha=0.35, edgecolor="k", lw=0.6))
+        middle = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
+        ax.text(middle[0], middle[1], obstacle.name, ha="center", va="center", fontsize=6)
 
 
 def _markers(ax, scenario: Scenario, axes: tuple[int, int]) -> None:

@@ -11,12 +11,12 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatAnimation, Rgba
 from pydrake.math import RigidTransform
 
-from ..geometry import box_bounds
+from ..shapes import draw
 from ..files import Plan, Simulation
 from ..scenario import Scenario
 from .camera import PANELS_FOV, grid_camera, label_rotation, panel_offset
 from .labels import add_label
-from .scene import _animate_crane, _line, _set_box, _set_path, add_crane, build_scene, set_crane_state
+from .scene import _animate_crane, _line, _set_path, add_crane, build_scene, set_crane_state
 from .style import (COLLISION_COLOR, DEFAULT_FPS, GHOST_OPACITY, MAX_LINE_POINTS, PLAN_COLOR,
                     TEXT_COLOR, TEXT_HEIGHT, _path_name, _with_alpha, sim_color)
 from .tracks import collision_intervals, plan_payload, plan_states, sampled_collision_intervals, simulation_states
@@ -106,8 +106,7 @@ def _draw_simulation(meshcat: Meshcat, animation: MeshcatAnimation, base: str, s
             found[key] = sampled_collision_intervals(sim, boxes[key]) or reported
     for key, intervals in found.items():
         p = f"{base}/collisions/{key}"
-        lo, hi = box_bounds(boxes[key])
-        _set_box(meshcat, p, lo - 0.002, hi + 0.002, COLLISION_COLOR)
+        draw(meshcat, p, boxes[key], COLLISION_COLOR, pad=0.002)
         paths.append(p)
         visible = np.zeros(len(times), dtype=bool)
         for t0, t1 in intervals:

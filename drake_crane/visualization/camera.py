@@ -9,11 +9,12 @@ import numpy as np
 from pydrake.math import RotationMatrix
 
 from ..scenario import Scenario
+from ..shapes import bounds
 
 
 def floor_height(scenario: Scenario) -> float:
     """z of the floor [m]: below the longest rope and every obstacle."""
-    lows = [-scenario.limits.rope_length[1]] + [b.z[0] for b in scenario.obstacles]
+    lows = [-scenario.limits.rope_length[1]] + [float(bounds(b)[0][2]) for b in scenario.obstacles]
     return float(min(lows))
 
 

@@ -12,9 +12,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from ..dynamics import STATE_SIZE, payload_position_from_state
-from ..geometry import box_bounds, point_box_distance, segment_box_distance
+from ..shapes import draw, point_distance, segment_distance
 from ..scenario import Scenario
-from .scene import _line, _set_box, add_crane, build_scene, set_crane_state
+from .scene import _line, add_crane, build_scene, set_crane_state
 from .style import COLLISION_COLOR, DEFAULT_FPS, LIVE_COLOR, PAYLOAD_RADIUS, ROPE_RADIUS, TROLLEY_SIZE, _path_name
 
 
@@ -41,8 +41,7 @@ class CraneVisualizer(LeafSystem):
         self._last_time = -math.inf
         self._boxes = []
         if scenario is not None:
-            self._boxes = [(_path_name(b.name or f"box_{i}"), *box_bounds(b))
-                           for i, b in enumerate(scenario.obstacles)]
+            self._boxes = [(_path_name(b.name or f"box_{i}"), b) for i, b in enumerate(scenario.obstacles)]
         self._colliding: dict[str, bool] = {}
         self._drawn = False
         self.DeclareVectorInputPort("state", STATE_SIZE)
@@ -68,9 +67,9 @@ class CraneVisualizer(LeafSystem):
     def _draw(self) -> None:
         if self._scenario is not None:
             add_crane(self._meshcat, f"{self._path}/crane", self._scenario, self._color)
-            for name, lo, hi in self._boxes:
+            for name, obstacle in self._boxes:
                 p = f"{self._path}/collisions/{name}"
-                _set_box(self._meshcat, p, lo - 0.002, hi + 0.002, COLLISION_COLOR)
+                draw(self._meshcat, p, obstacle, COLLISION_COLOR, pad=0.002)
                 self._meshcat.SetProperty(p, "visible", False)
                 self._colliding[name] = False
         else:
@@ -101,9 +100,9 @@ class CraneVisualizer(LeafSystem):
                                       self._color)
         if self._boxes:
             trolley = np.array([state[0], state[2], 0.0])
-            for name, lo, hi in self._boxes:
-                hit = bool(point_box_distance(payload, lo, hi) <= 0.0
-                           or segment_box_distance(trolley, payload, lo, hi, iterations=30)[0] <= 0.0)
+            for name, obstacle in self._boxes:
+                hit = bool(point_distance(obstacle, payload) <= 0.0
+                           or segment_distance(obstacle, trolley, payload, iterations=30)[0] <= 0.0)
                 if restart or hit != self._colliding.get(name):  # keys at t0 and at changes
                     self._colliding[name] = hit
                     self._meshcat.SetProperty(f"{self._path}/collisions/{name}", "visible", hit, t)

@@ -12,8 +12,8 @@ from pydrake.geometry import Cylinder, Meshcat, MeshcatAnimation, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 
 from ..dynamics import payload_position_from_state
-from ..geometry import box_bounds
 from ..scenario import Scenario
+from ..shapes import bounds, draw
 from .camera import default_camera, floor_height, label_rotation, workspace_bounds
 from .labels import add_label
 from .style import (BEAM_WIDTH, FLOOR_COLOR, FRAME_COLOR, GHOST_PAYLOAD_SCALE, LIMITS_COLOR, MAX_LINE_POINTS,
@@ -113,15 +113,15 @@ def build_scene(meshcat: Meshcat, scenario: Scenario, *, labels: bool = True,
                       np.asarray(position, float) + [0, 0, -0.045], rot, TEXT_COLOR, 0.8 * TEXT_HEIGHT)
             paths.append(f"{P}/workspace/{name}_label")
     # Obstacles with their names.
-    for i, box in enumerate(scenario.obstacles):
-        name = _path_name(box.name or f"box_{i}")
-        blo, bhi = box_bounds(box)
-        _set_box(meshcat, f"{P}/obstacles/{name}/box", blo, bhi, OBSTACLE_COLOR)
+    for i, obstacle in enumerate(scenario.obstacles):
+        name = _path_name(obstacle.name or f"box_{i}")
+        blo, bhi = bounds(obstacle)
+        draw(meshcat, f"{P}/obstacles/{name}/box", obstacle, OBSTACLE_COLOR)
         paths.append(f"{P}/obstacles/{name}/box")
         if labels:  # above the crane frame (nothing hides it there), with a leader line
             top = np.array([0.5 * (blo[0] + bhi[0]), 0.5 * (blo[1] + bhi[1]), bhi[2]])
             tag = np.array([top[0], top[1], max(top[2], 0.0) + 0.07 + 0.02 * (i % 2)])
-            add_label(meshcat, f"{P}/obstacles/{name}/label", box.name or name, tag + [0, 0, 0.012], rot)
+            add_label(meshcat, f"{P}/obstacles/{name}/label", obstacle.name or name, tag + [0, 0, 0.012], rot)
             meshcat.SetLine(f"{P}/obstacles/{name}/leader", np.asfortranarray(np.column_stack([top, tag])),
                             1.0, _with_alpha(OBSTACLE_COLOR, 1.0))
             paths += [f"{P}/obstacles/{name}/label", f"{P}/obstacles/{name}/leader"]

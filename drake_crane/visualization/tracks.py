@@ -10,7 +10,8 @@ import numpy as np
 
 from ..dynamics import STATE_SIZE
 from ..flatness import trolley_coordinates
-from ..geometry import box_bounds, rope_points
+from ..geometry import rope_points
+from ..shapes import signed_distance
 from ..files import Plan, Simulation
 
 
@@ -134,17 +135,16 @@ def collision_intervals(metrics: Mapping | None, duration: float,
 
 def sampled_collision_intervals(sim: Simulation, box, rope_points_count: int = 20,
                                 min_length: float = 0.25) -> list[tuple[float, float]]:
-    """Intervals [s] in which the simulation's payload or rope is inside ``box``.
+    """Intervals [s] in which the simulation's payload or rope is inside the obstacle ``box``.
 
     Computed from the samples (payload point and ``rope_points_count`` rope points), each
     interval lasting at least ``min_length``; used to refine what the metrics report.
     """
     if len(sim.t) == 0:
         return []
-    lo, hi = box_bounds(box)
     trolley = np.column_stack([sim.states[:, 0], sim.states[:, 2], np.zeros(len(sim.t))])
     points = rope_points(trolley, sim.payload, rope_points_count)  # (M, R, 3)
-    inside = np.any(np.all((points > lo) & (points < hi), axis=-1), axis=1)
+    inside = np.any(signed_distance(box, points) < 0.0, axis=1)
     if not inside.any():
         return []
     edges = np.diff(np.concatenate([[0], inside.astype(np.int8), [0]]))
