@@ -14,6 +14,7 @@ from drake_crane.planning.initial_guess import Guess, _clearance_kernel, hanging
     rrt_star_path
 from drake_crane.shapes import box as box_shape
 from drake_crane.shapes import obstacle_table, point_distance, segment_distance
+from drake_crane.shapes.broad import Grid
 from drake_crane.planning.options import StageTuning
 from drake_crane.planning.planner import DEFAULT_SCALES, guess_on_mesh, resample
 from drake_crane.planning.mesh import Trajectory, screen_rows, start_scales
@@ -157,8 +158,11 @@ def test_rrt_validity_clearance_is_the_hanging_rope_distance(x, y, z):
         rope = min(float(segment_distance(b, np.array([x, y, 0.0]), p)[0]) for b in scenario.obstacles)
         payload = min(float(point_distance(b, p)) for b in scenario.obstacles)
         t = obstacle_table(scenario.obstacles)
+        lim = scenario.limits
         for payload_only, expected in ((False, rope), (True, payload)):
-            kernel = _clearance_kernel(t.kind, t.prm, t.hanging, x, y, z, payload_only)
+            # Every obstacle listed in every cell (reach 1 m): the exact clearance.
+            grid = Grid.build(scenario.obstacles, lim.trolley_x, lim.trolley_y, 1.0).arrays()
+            kernel = _clearance_kernel(t.kind, t.prm, t.hanging, grid, x, y, z, payload_only)
             assert kernel == pytest.approx(float(hanging_clearance(scenario, p, payload_only)), abs=1e-12)
             assert kernel == pytest.approx(expected, abs=1e-7)
 

@@ -30,6 +30,7 @@ from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
 from ..scenario import load_scenario
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
 from ..shapes import obstacle_table
+from ..shapes.broad import Grid
 from .initial_guess import _clearance_kernel, _motion_kernel
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
@@ -312,9 +313,10 @@ def compile_ahead() -> float:
     for jacobian in (True, False):
         CompiledPathEvaluator(reference).evaluate_locals(locals_, np.ones(N_LOCAL), 0.01, jacobian)
     table = obstacle_table(scenario.obstacles)  # RRT*'s validity and motion checks
+    grid = Grid.build(scenario.obstacles, scenario.limits.trolley_x, scenario.limits.trolley_y, 0.03).arrays()
     for payload_only in (False, True):
-        _clearance_kernel(table.kind, table.prm, table.hanging, 0.1, 0.2, -0.3, payload_only)
-        _motion_kernel(table.kind, table.prm, table.hanging, 0.1, 0.2, -0.3, 0.2, 0.2, -0.3, payload_only,
+        _clearance_kernel(table.kind, table.prm, table.hanging, grid, 0.1, 0.2, -0.3, payload_only)
+        _motion_kernel(table.kind, table.prm, table.hanging, grid, 0.1, 0.2, -0.3, 0.2, 0.2, -0.3, payload_only,
                        0.05, 0.002)
     return time.perf_counter() - t0
 

@@ -201,14 +201,14 @@ class PathEvaluator:
         dt3 = None
         if dtrolley is not None:
             dt3 = np.concatenate([dtrolley, np.zeros(shape + (1, 15))], axis=-2)  # (..., 3, 15)
-        for shape, prm in self.shapes:
+        for kind, prm in self.shapes:
             if mode == "segment":
-                d, s = shape.segment_closest(trolley, p, prm)
+                d, s = kind.segment_closest(trolley, p, prm)
                 pc = trolley + s[..., None] * (p - trolley)
                 ws = [(1.0 - s, s)]
-                ds = [(d, pc, shape.closest_point(pc, prm))]
+                ds = [(d, pc, kind.closest_point(pc, prm))]
             elif mode == "payload":
-                q = shape.closest_point(p, prm)
+                q = kind.closest_point(p, prm)
                 d = np.linalg.norm(p - q, axis=-1)
                 ws = [(np.zeros(shape), np.ones(shape))]
                 ds = [(d, p, q)]
@@ -217,7 +217,7 @@ class PathEvaluator:
                 for j in range(n_pts):
                     lam = j / (n_pts - 1)
                     pt = (1 - lam) * trolley + lam * p
-                    q = shape.closest_point(pt, prm)
+                    q = kind.closest_point(pt, prm)
                     ws.append((np.full(shape, 1 - lam), np.full(shape, lam)))
                     ds.append((np.linalg.norm(pt - q, axis=-1), pt, q))
             for (wt, wp), (d, pc, q) in zip(ws, ds):

@@ -33,6 +33,7 @@ from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws
 from ..scenario import Scenario
 from ..shapes import ObstacleTable, hanging_distance, obstacle_table, point_distance, segment_distance
+from ..shapes.broad import Grid, cell_of, lower_bounds, rope_boxes
 from .guess_timing import PLATEAU_RAMP, SMOOTHSTEP9, hoist_dry, plateau_derivs, vertical_stretch
 
 
@@ -62,42 +63,64 @@ class Guess:
 def hanging_clearance(scenario: Scenario, p: np.ndarray, payload_only: bool = False) -> np.ndarray:
     """Clearance [m] of payload points (..., 3) and the vertical rope above them, min over
     the obstacles. ``payload_only`` ignores the rope (only for demonstrating why the rope
-    matters)."""
+    matters). Nearest bounds first; an obstacle whose bounds are farther from the points'
+    box (and the rope's, up to z = 0) than every point's clearance so far cannot lower it."""
     p = np.asarray(p, dtype=float)
     best = np.full(p.shape[:-1], np.inf)
-    for obstacle in scenario.obstacles:
-        best = np.minimum(best, hanging_distance(obstacle, p, payload_only))
+    if not scenario.obstacles or not best.size:
+        return best
+    flat = p.reshape(-1, 3)
+    top = flat.copy()
+    if not payload_only:
+        top[:, 2] = 0.0
+    box_lo = np.minimum(flat.min(axis=0), top.min(axis=0))[None]
+    box_hi = np.maximum(flat.max(axis=0), top.max(axis=0))[None]
+    bound = lower_bounds(scenario.obstacles, box_lo, box_hi)
+    for k in np.argsort(bound, kind="stable"):
+        if bound[k] >= np.max(best):
+            break
+        best = np.minimum(best, hanging_distance(scenario.obstacles[k], p, payload_only))
     return best
 
 
 @njit(cache=True)
-def _clearance_kernel(kinds: np.ndarray, prm: np.ndarray, hanging, x: float, y: float, z: float,
+def _clearance_kernel(kinds: np.ndarray, prm: np.ndarray, hanging, grid, x: float, y: float, z: float,
                       payload_only: bool) -> float:
-    """:func:`hanging_clearance` of one payload point [m], compiled over the obstacle table
-    (``kinds``, ``prm``, the shapes' ``hanging`` kernels; RRT*'s validity check: OMPL calls
-    it ~10^5 times a plan)."""
+    """:func:`hanging_clearance` of one payload point [m] where it is below the ``grid``'s
+    reach (above it: a value at least the reach), compiled over the obstacle table
+    (``kinds``, ``prm``, the shapes' ``hanging`` kernels) and the obstacles listed in the
+    point's cell of ``grid`` (``shapes.broad.Grid.arrays``; outside the grid every
+    obstacle). RRT*'s validity check: OMPL calls it ~10^5 times a plan."""
+    geometry, shape, start, items = grid
     best = math.inf
-    for b in range(kinds.shape[0]):
+    cell = cell_of(geometry, shape, x, y)
+    if cell < 0:
+        for b in range(kinds.shape[0]):
+            best = min(best, hanging[kinds[b]](x, y, z, prm[b], payload_only))
+        return best
+    for k in range(start[cell], start[cell + 1]):
+        b = items[k]
         best = min(best, hanging[kinds[b]](x, y, z, prm[b], payload_only))
     return best
 
 
 @njit(cache=True)
-def _motion_kernel(kinds: np.ndarray, prm: np.ndarray, hanging, a0: float, a1: float, a2: float, b0: float,
-                   b1: float, b2: float, payload_only: bool, clearance: float, segment: float) -> bool:
+def _motion_kernel(kinds: np.ndarray, prm: np.ndarray, hanging, grid, a0: float, a1: float, a2: float,
+                   b0: float, b1: float, b2: float, payload_only: bool, clearance: float, segment: float) -> bool:
     """OMPL's ``DiscreteMotionValidator::checkMotion(s1, s2)`` on a 3-D real vector space,
     compiled: the end state, then the states j / nd of the way from a to b for j = 1..nd-1,
     nd = ceil(|b - a| / segment) (``segment``: the space's longest valid segment [m]), each
     valid when :func:`_clearance_kernel` >= ``clearance`` [m]. The same states from the same
     floating-point operations (OMPL's distance and interpolation), so the same verdict; one
     call from OMPL per motion instead of one per state."""
-    if _clearance_kernel(kinds, prm, hanging, b0, b1, b2, payload_only) < clearance:
+    if _clearance_kernel(kinds, prm, hanging, grid, b0, b1, b2, payload_only) < clearance:
         return False
     d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
     nd = int(math.ceil(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) / segment))
     for j in range(1, nd):
         t = j / nd
-        if _clearance_kernel(kinds, prm, hanging, a0 + d0 * t, a1 + d1 * t, a2 + d2 * t, payload_only) < clearance:
+        if _clearance_kernel(kinds, prm, hanging, grid, a0 + d0 * t, a1 + d1 * t, a2 + d2 * t,
+                             payload_only) < clearance:
             return False
     return True
 
@@ -157,16 +180,17 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     ss = og.SimpleSetup(space)
 
     table = obstacle_table(scenario.obstacles)
+    grid = Grid.build(scenario.obstacles, scenario.limits.trolley_x, scenario.limits.trolley_y, clearance).arrays()
     kinds, prm, hanging = table.kind, table.prm, table.hanging
 
     def valid(state) -> bool:
-        return _clearance_kernel(kinds, prm, hanging, state[0], state[1], state[2], payload_only) >= clearance
+        return _clearance_kernel(kinds, prm, hanging, grid, state[0], state[1], state[2], payload_only) >= clearance
 
     ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     validator = None
     if compiled_motions:
-        validator = _compiled_motion_validator_class()(si, space, table, clearance, payload_only)
+        validator = _compiled_motion_validator_class()(si, space, table, grid, clearance, payload_only)
         si.setMotionValidator(validator)
     s0 = space.allocState()
     s1 = space.allocState()
@@ -221,9 +245,9 @@ def _compiled_motion_validator_class() -> type:
     import ompl.base as ob
 
     class CompiledMotionValidator(ob.MotionValidator):
-        def __init__(self, si, space, table: ObstacleTable, clearance: float, payload_only: bool):
+        def __init__(self, si, space, table: ObstacleTable, grid: tuple, clearance: float, payload_only: bool):
             super().__init__(si)
-            self.space, self.table = space, table
+            self.space, self.table, self.grid = space, table, grid
             self.clearance, self.payload_only = clearance, payload_only
             self.segment = 0.0  # the space's longest valid segment [m], known once it is set up
 
@@ -235,7 +259,7 @@ def _compiled_motion_validator_class() -> type:
                     raise RuntimeError("the state space counts valid segments with a factor")
                 self.segment = self.space.getLongestValidSegmentLength()
             t = self.table
-            return _motion_kernel(t.kind, t.prm, t.hanging, s1[0], s1[1], s1[2], s2[0], s2[1], s2[2],
+            return _motion_kernel(t.kind, t.prm, t.hanging, self.grid, s1[0], s1[1], s1[2], s2[0], s2[1], s2[2],
                                   self.payload_only, self.clearance, self.segment)
 
         def release(self) -> None:
@@ -366,7 +390,13 @@ def guess_violations(scenario: Scenario, laws: FrictionLaws, guess: Guess, *, v_
     clearance = np.inf
     payload = d[..., 0]
     trolley = np.stack([st[:, 0], st[:, 2], np.zeros(n)], axis=-1)
-    for obstacle in scenario.obstacles:
+    # Nearest bounds first: an obstacle whose bounds are farther from the rope's chunk boxes
+    # than the clearance so far cannot lower it.
+    bound = lower_bounds(scenario.obstacles, *rope_boxes(payload if payload_only else trolley, payload))
+    for k in np.argsort(bound, kind="stable"):
+        if bound[k] >= clearance:
+            break
+        obstacle = scenario.obstacles[k]
         if payload_only:
             dist = point_distance(obstacle, payload)
         else:

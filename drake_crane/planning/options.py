@@ -71,13 +71,16 @@ class StageTuning:
     # Whether the dual-started fine stages use IPOPT's exact-Hessian Newton method instead of
     # L-BFGS (convexified on band and range plans).
     exact_hessian: bool = True
+    # [m] the NLP's clearance rows cover the obstacles whose bounds come this near the rope
+    # along the guess (the dense re-check covers all; see :mod:`.nearby`).
+    obstacle_reach: float = 0.15
 
     def validate(self) -> "StageTuning":
         """Itself, if every value is in range; else :class:`OptionError` naming the field."""
         _positive_int(self.cold_max_iter, "tuning.cold_max_iter")
         _positive_int(self.range_cold_max_iter, "tuning.range_cold_max_iter")
         _positives(self.range_cold_targets, "tuning.range_cold_targets", 4)
-        for name in ("nominal_mesh_ratio", "range_mesh_ratio", "level_over_fine"):
+        for name in ("nominal_mesh_ratio", "range_mesh_ratio", "level_over_fine", "obstacle_reach"):
             _positives([getattr(self, name)], f"tuning.{name}", 1)
         for name in ("nominal_levels", "range_levels"):
             _levels(getattr(self, name), f"tuning.{name}")

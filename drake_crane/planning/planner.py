@@ -45,7 +45,7 @@ from .. import files
 from ..flatness import flat_map
 from ..friction import FrictionModel, friction_laws
 from ..scenario import Scenario, scenario_to_text
-from . import ipopt_c
+from . import ipopt_c, nearby
 from .evaluator import PathSpec
 from .guess_stage import find_guess
 from .initial_guess import Guess, GuessFailed
@@ -191,12 +191,24 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
         # No hanging-rope path at the margin: PlanningFailed now; else RRT* and, only if it
         # fails, the retries (docs/PLANNING.md, "The guess stage").
         guess = find_guess(scenario, laws, seed, v_eps=options.v_eps, progress=say, masses=spec.payload_mass)
-    stages = StageRunner(scenario, model, laws, spec, options, solver, progress)
-    fine = stages.fine_stage(guess, stages.coarse_stages(guess))
-    out, report = fine.out, stages.check(fine.out.trajectory)
-    if out.converged and not report.passed and out.details.get("screened"):
-        out, report = stages.rescreened(fine, report)
-    return _result(stages, out, report, guess, seed, t_start)
+    reach = options.tuning.obstacle_reach
+    gt = np.linspace(0.0, guess.T, max(2, int(round(guess.T / scenario.planner.dt)) + 1))
+    kept = nearby.near_indices(scenario, laws, gt, guess.derivatives(gt), reach, options.v_eps)
+    while True:
+        stages = StageRunner(scenario, model, laws, spec, options, solver, progress,
+                             nearby.rows_scenario(scenario, kept))
+        fine = stages.fine_stage(guess, stages.coarse_stages(guess))
+        out, report = fine.out, stages.check(fine.out.trajectory)
+        if out.converged and not report.passed and out.details.get("screened"):
+            out, report = stages.rescreened(fine, report)
+        if report.passed or not nearby.failed_left_out(scenario, kept, report):
+            return _result(stages, out, report, guess, seed, t_start)
+        more = nearby.near_solution(scenario, laws, out.trajectory, reach, options.v_eps)
+        if more <= kept:
+            return _result(stages, out, report, guess, seed, t_start)
+        say(f"re-check failed on an obstacle the rows left out; planning again with the "
+            f"{len(kept | more)} obstacles near the guess or that solution")
+        kept |= more
 
 
 def _result(stages: StageRunner, out, report: RecheckReport, guess: Guess, seed: int,

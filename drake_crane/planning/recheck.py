@@ -12,6 +12,9 @@ every constraint is checked:
 * obstacle clearance of the **whole rope segment** trolley -> payload (the exact segment
   distance of the obstacle's shape, :func:`drake_crane.shapes.segment_distance`, which
   contains the payload and the paper's N_r rope points) >= safety margin - ``clearance_tol``;
+  one row per obstacle whose bounds come within ``FAR`` of the rope's chunk boxes, and one
+  row ``clearance[far obstacles]`` for the others, with their bounds' smallest gap (a lower
+  bound of their distance: the broad phase of :mod:`drake_crane.shapes.broad`);
 * with a friction uncertainty P > 0 (robust plans): the forces F_x, F_y, F_l again for the
   worst dry friction of the band |C~(q) - C(q)| <= P C(q) (rows ``band_force_*``): the
   upper limit against the largest force any C~ of the band needs at that sample, the lower
@@ -41,8 +44,12 @@ import numpy as np
 from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
 from ..shapes import segment_distance
+from ..shapes.broad import lower_bounds, rope_boxes
 from ..scenario import Scenario
 from .mesh import MAX_INTERVALS, knot_spacing
+
+# [m] beyond the margin: obstacles whose bounds stay this far from the rope share one row.
+FAR = 0.05
 
 
 @dataclass
@@ -232,7 +239,15 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     margin = scenario.planner.safety_margin
     trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
     payload = d[..., 0]
+    bound = lower_bounds(scenario.obstacles, *rope_boxes(trolley.reshape(-1, 3), payload.reshape(-1, 3)))
+    far = bound > margin + FAR
+    if far.any():
+        k = int(np.argmin(np.where(far, bound, np.inf)))
+        checks.append(CheckResult(f"clearance[far obstacles ({int(far.sum())})]", True, float(margin - bound[k]),
+                                  clearance_tol, float(bound[k]), margin, 0.0, 0, "m"))
     for k, obstacle in enumerate(scenario.obstacles):
+        if far[k]:
+            continue
         dist, _ = segment_distance(obstacle, trolley, payload)
         i = np.unravel_index(int(np.argmin(dist)), dist.shape)
         label = obstacle.name or f"obstacles[{k}]"

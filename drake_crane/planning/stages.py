@@ -123,12 +123,15 @@ class StageRunner:
     ``logs``: the solver's output of each)."""
 
     def __init__(self, scenario: Scenario, model: FrictionModel, laws, spec: PathSpec,
-                 options: PlannerOptions, solver: str, progress=None):
+                 options: PlannerOptions, solver: str, progress=None, rows_scenario: Scenario | None = None):
+        """``rows_scenario``: the scenario whose obstacles the clearance rows cover (default
+        ``scenario``; the dense re-check always covers all of ``scenario``'s)."""
         self.scenario, self.model, self.laws, self.spec = scenario, model, laws, spec
         self.options, self.tuning, self.solver = options, options.tuning, solver
         self.progress = progress or None
         self.say = progress or (lambda *_: None)
-        self.evaluator = PathEvaluator(scenario, laws, options.v_eps, spec)
+        self.rows_scenario = rows_scenario or scenario
+        self.evaluator = PathEvaluator(self.rows_scenario, laws, options.v_eps, spec)
         self.scales = np.asarray(options.scales, float)
         self.dt = scenario.planner.dt
         self.mesh_ratio, self.levels = options.stages
@@ -160,7 +163,7 @@ class StageRunner:
             mask |= keep
         own = (start_scales(start, mesh, self.scales, np.asarray(tuning.range_cold_targets, float))
                if scaled_start else self.scales)
-        problem = TrajectoryProblem(self.scenario, self.laws, mesh, v_eps=self.options.v_eps, scales=own,
+        problem = TrajectoryProblem(self.rows_scenario, self.laws, mesh, v_eps=self.options.v_eps, scales=own,
                                     spec=self.spec, row_mask=mask)
         multipliers, hessian, convex = None, {}, False
         if tuning.dual_start and after is not None and "multipliers" in after.details:

@@ -7,7 +7,9 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
   over every sample of the whole run: ``samples`` = number of samples with a point strictly
   inside the obstacle, ``max_depth`` = largest penetration depth (minus the signed distance),
   ``first_time`` = first such sample (null if none), ``min_clearance`` = smallest signed
-  distance (negative inside).
+  distance (negative inside). The rope's exact distances are computed on the chunks of
+  samples whose bounds can hold an obstacle's minimum or a collision (the broad phase of
+  ``shapes.broad``); the summaries are those of the exact values.
 * ``stop_time``: per axis (x, y, hoist), the time of the last switch into *stuck* after
   which the axis stays stuck to the end (from the plant's exact switch record; null if the
   axis is moving at the end). ``trolley`` = max of x and y, ``rope`` = hoist, ``crane`` =
@@ -47,6 +49,7 @@ from numba import njit
 
 from ..scenario import Scenario
 from ..shapes import obstacle_table, signed_distance
+from ..shapes.broad import CHUNK, aabbs, rope_boxes
 
 ROPE_SAMPLES = 50
 AXES = ("x", "y", "hoist")
@@ -96,9 +99,37 @@ def box_clearances(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
     payload = np.ascontiguousarray(payload, dtype=float)
     w = np.linspace(0.0, 1.0, rope_samples)  # the rope_points weights
     table = obstacle_table(scenario.obstacles)
+    box_lo, box_hi = rope_boxes(trolley, payload)
+    obs_lo, obs_hi = aabbs(scenario.obstacles)
     for i, obstacle in enumerate(scenario.obstacles):
-        yield (obstacle.name or f"box_{i}", signed_distance(obstacle, payload),
-               _rope_min_signed_distance(trolley, payload, w, int(table.kind[i]), table.prm[i], table.signed))
+        gap = np.maximum(0.0, np.maximum(obs_lo[i] - box_hi, box_lo - obs_hi[i]))
+        gap = np.sqrt(np.sum(gap * gap, axis=-1))  # (C,) a lower bound per chunk of samples
+        if not np.any(gap > 0.0):
+            rope = _rope_min_signed_distance(trolley, payload, w, int(table.kind[i]), table.prm[i], table.signed)
+        else:
+            rope = _pruned_rope(trolley, payload, w, int(table.kind[i]), table.prm[i], table.signed, gap)
+        yield obstacle.name or f"box_{i}", signed_distance(obstacle, payload), rope
+
+
+def _pruned_rope(trolley, payload, w, kind, prm, signed, gap) -> np.ndarray:
+    """The rope's smallest signed distance per sample on the chunks of samples that can hold
+    the minimum or a collision (nearest bound first, until a chunk's bound is positive and at
+    least the minimum so far); the other samples get their chunk's bound (a positive lower
+    bound). The minimum over the samples and the samples inside are the exact ones."""
+    m = len(trolley)
+    out = np.empty(m)
+    done = np.zeros(m, dtype=bool)
+    best = np.inf
+    for c in np.argsort(gap, kind="stable"):  # a NaN bound (a NaN sample) sorts last, evaluated
+        a, b = c * CHUNK, min(m, c * CHUNK + CHUNK + 1)
+        if gap[c] > 0.0 and gap[c] >= best:  # so are all later chunks: bounds only
+            out[a:b] = np.where(done[a:b], out[a:b], gap[c])
+            done[a:b] = True
+            continue
+        part = _rope_min_signed_distance(trolley[a:b], payload[a:b], w, kind, prm, signed)
+        out[a:b], done[a:b] = part, True
+        best = min(best, float(np.nanmin(part))) if not np.all(np.isnan(part)) else best
+    return out
 
 
 def collisions(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
