@@ -393,3 +393,22 @@ def test_legend_colours_are_the_drawn_paths_colours(meshcat, layout):
     assert legend == sorted(expected)
     for name, path in drawn.items():
         assert _material_rgb(msgs, f"/workspace/legend/{name}") == _material_rgb(msgs, path), (layout, name)
+
+
+def test_cylinders_in_the_scene_and_the_html_replay(tmp_path):
+    """Cylinders are drawn as cylinders (static scene and the red collision copy) in the HTML
+    of a real closed-loop run whose straight test path runs into one."""
+    from layouts import columns
+
+    from drake_crane.simulation import simulate_plan
+
+    scenario = columns()
+    plan = make_plan(scenario, duration=4.0, lift=0.2)
+    sim = simulate_plan(scenario, plan)
+    assert viz.collision_intervals(sim.metrics, 10.0).keys() >= {"column_b"}
+    msgs = mh.messages(viz.write_html_replay(scenario, plan, [sim], tmp_path / "replay.html"))
+    geometry = {m["path"]: m["object"]["geometries"][0]["type"] for m in msgs
+                if m.get("type") == "set_object" and "geometries" in m.get("object", {})}
+    for obstacle in scenario.obstacles:
+        assert geometry[f"/obstacles/{obstacle.name}/box"] == "CylinderGeometry"
+    assert geometry["/sim/CM/collisions/column_b"] == "CylinderGeometry"

@@ -191,6 +191,15 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
         # No hanging-rope path at the margin: PlanningFailed now; else RRT* and, only if it
         # fails, the retries (docs/PLANNING.md, "The guess stage").
         guess = find_guess(scenario, laws, seed, v_eps=options.v_eps, progress=say, masses=spec.payload_mass)
+    stages, out, report = _solve_near(scenario, model, laws, spec, options, solver, progress, guess)
+    return _result(stages, out, report, guess, seed, t_start)
+
+
+def _solve_near(scenario: Scenario, model, laws, spec, options: PlannerOptions, solver: str, progress,
+                guess: Guess) -> tuple[StageRunner, object, RecheckReport]:
+    """The stages with clearance rows for the obstacles near the guess (:mod:`.nearby`); if
+    the dense re-check fails on one left out, again with those near that solution too."""
+    say = progress or (lambda *_: None)
     reach = options.tuning.obstacle_reach
     gt = np.linspace(0.0, guess.T, max(2, int(round(guess.T / scenario.planner.dt)) + 1))
     kept = nearby.near_indices(scenario, laws, gt, guess.derivatives(gt), reach, options.v_eps)
@@ -202,10 +211,10 @@ def plan_trajectory(scenario: Scenario, model: "str | FrictionModel" = "CM",
         if out.converged and not report.passed and out.details.get("screened"):
             out, report = stages.rescreened(fine, report)
         if report.passed or not nearby.failed_left_out(scenario, kept, report):
-            return _result(stages, out, report, guess, seed, t_start)
+            return stages, out, report
         more = nearby.near_solution(scenario, laws, out.trajectory, reach, options.v_eps)
         if more <= kept:
-            return _result(stages, out, report, guess, seed, t_start)
+            return stages, out, report
         say(f"re-check failed on an obstacle the rows left out; planning again with the "
             f"{len(kept | more)} obstacles near the guess or that solution")
         kept |= more

@@ -172,6 +172,31 @@ def band_forces(laws: FrictionLaws, state: np.ndarray, forces_without_friction: 
             forces_without_friction + np.stack(lo, axis=-1))
 
 
+def clearance_checks(scenario: Scenario, trolley: np.ndarray, payload: np.ndarray, times: np.ndarray,
+                     intervals: np.ndarray, clearance_tol: float) -> list[CheckResult]:
+    """The rope segment's clearance rows at the samples (trolley, payload (..., 3) [m] at
+    ``times`` [s] of ``intervals``): one per obstacle within ``FAR`` beyond the margin of the
+    rope's chunk boxes (exact distance), one for all the others (their bounds' gap)."""
+    margin = scenario.planner.safety_margin
+    checks = []
+    bound = lower_bounds(scenario.obstacles, *rope_boxes(trolley.reshape(-1, 3), payload.reshape(-1, 3)))
+    far = bound > margin + FAR
+    if far.any():
+        k = int(np.argmin(np.where(far, bound, np.inf)))
+        checks.append(CheckResult(f"clearance[far obstacles ({int(far.sum())})]", True, float(margin - bound[k]),
+                                  clearance_tol, float(bound[k]), margin, 0.0, 0, "m"))
+    for k, obstacle in enumerate(scenario.obstacles):
+        if far[k]:
+            continue
+        dist, _ = segment_distance(obstacle, trolley, payload)
+        i = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        label = obstacle.name or f"obstacles[{k}]"
+        checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= margin - clearance_tol),
+                                  float(margin - dist[i]), clearance_tol, float(dist[i]), margin,
+                                  float(times[i]), int(intervals[i]), "m"))
+    return checks
+
+
 def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, snap: np.ndarray, *,
             sub: int = 10, rel_tol: float = 1e-3, clearance_tol: float = 1e-3,
             q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
@@ -236,24 +261,8 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     i = np.unravel_index(int(np.argmin(tension)), tension.shape)
     checks.append(CheckResult("rope_tension", bool(tension[i] > 0), float(-tension[i]), 0.0,
                               float(tension[i]), 0.0, float(times[i]), int(intervals[i]), "N"))
-    margin = scenario.planner.safety_margin
     trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
-    payload = d[..., 0]
-    bound = lower_bounds(scenario.obstacles, *rope_boxes(trolley.reshape(-1, 3), payload.reshape(-1, 3)))
-    far = bound > margin + FAR
-    if far.any():
-        k = int(np.argmin(np.where(far, bound, np.inf)))
-        checks.append(CheckResult(f"clearance[far obstacles ({int(far.sum())})]", True, float(margin - bound[k]),
-                                  clearance_tol, float(bound[k]), margin, 0.0, 0, "m"))
-    for k, obstacle in enumerate(scenario.obstacles):
-        if far[k]:
-            continue
-        dist, _ = segment_distance(obstacle, trolley, payload)
-        i = np.unravel_index(int(np.argmin(dist)), dist.shape)
-        label = obstacle.name or f"obstacles[{k}]"
-        checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= margin - clearance_tol),
-                                  float(margin - dist[i]), clearance_tol, float(dist[i]), margin,
-                                  float(times[i]), int(intervals[i]), "m"))
+    checks += clearance_checks(scenario, trolley, d[..., 0], times, intervals, clearance_tol)
     # Rest to rest, zero final snap.
     start = np.zeros(12)
     goal = np.zeros(12)

@@ -14,15 +14,16 @@ Scene tree (each folder can be toggled in the Meshcat control panel)
 
 * ``/workspace``: floor, runway rails along X with posts, the limits as a wire box,
   start and goal markers, and a legend.
-* ``/obstacles/<name>``: translucent blue boxes with their names as 3-D text (``box_<i>``
-  for an unnamed box, as in the simulation metrics).
+* ``/obstacles/<name>``: translucent blue obstacles (each drawn by its shape module: boxes,
+  cylinders) with their names as 3-D text (``box_<i>`` for an unnamed one, as in the
+  simulation metrics).
 * ``/plan``: planned payload path (green tube), trolley path (thin line at z = 0), and
   ``/plan/crane``: the planned crane (solid when there is no simulation, else a faint
   "ghost"). With several plans (by model): ``/plan/<name>/...`` in the model's colour.
 * ``/sim/<name>`` (``CM``, ``SM``, ``NFM``, ...): simulated payload path and crane in the
   simulation's colour (CM orange, SM magenta, NFM dark yellow: ``style.MODEL_COLORS``, as
   in the study's figures); ``/sim/<name>/collisions/<box>``
-  is a red copy of the box, visible while that simulation collides with the box.
+  is a red copy of the obstacle, visible while that simulation collides with it.
 * ``/live``: the crane drawn by :class:`CraneVisualizer` during a running simulation.
 
 The replay is one Meshcat animation (play/pause/scrub under "Animations" in the control
