@@ -27,8 +27,9 @@ from .shapes import SHAPES, Box, from_entry  # noqa: F401  (Box re-exported: sce
 NAN = float("nan")
 
 
-class _StrictLoader(pyyaml.SafeLoader):
-    """PyYAML's safe loader, but a key given twice in one mapping is an error (PyYAML and
+class _StrictLoader(getattr(pyyaml, "CSafeLoader", pyyaml.SafeLoader)):
+    """PyYAML's safe loader (libyaml's parser where installed: a cell of thousands of
+    obstacles), but a key given twice in one mapping is an error (PyYAML and
     ``yaml_load_typed`` silently keep the last value)."""
 
     def construct_mapping(self, node, deep=False):
@@ -209,7 +210,8 @@ def scenario_to_text(scenario: Scenario) -> str:
 def _typed(text: str, raw: dict) -> Scenario:
     """The scenario from its checked YAML: everything but the obstacles by ``yaml_load_typed``
     (the obstacles read as an empty list), each obstacle by its shape module's dataclass."""
-    body = yaml_load_typed(schema=_ScenarioBody, data=text, allow_yaml_with_no_schema=True)
+    rest = {key: value for key, value in raw.items() if key != "obstacles"}
+    body = yaml_load_typed(schema=_ScenarioBody, data=pyyaml.safe_dump(rest))
     return Scenario(**{f.name: getattr(body, f.name) for f in dataclasses.fields(_ScenarioBody)},
                     obstacles=[from_entry(entry) for entry in raw["obstacles"]])
 

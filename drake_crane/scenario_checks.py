@@ -14,6 +14,7 @@ from .polynomial import polynomial
 from .shapes import check_length as _check_length
 from .shapes import check_range as _check_range
 from .shapes import point_distance, segment_distance, shape_of
+from .shapes.broad import lower_bounds
 
 
 def _fail(field_name: str, message: str, source: str) -> None:
@@ -97,7 +98,10 @@ def _check_rest_position(s, position, name: str, source: str) -> None:
     margin = s.planner.safety_margin
     payload = np.array([x, y, z])
     trolley = np.array([x, y, 0.0])
+    near = lower_bounds(s.obstacles, np.minimum(payload, trolley)[None], np.maximum(payload, trolley)[None]) < margin
     for i, obstacle in enumerate(s.obstacles):
+        if not near[i]:  # its bounds are at least the margin from the payload and its rope
+            continue
         label = obstacle.name or f"obstacles[{i}]"
         what = obstacle.shape  # "box", "cylinder", ...
         d_payload = float(point_distance(obstacle, payload))

@@ -20,7 +20,9 @@ certificate, no false "no path"). Passages within r of twice the margin are the 
 undecided band: they count as open here, and the guess stage then reports a failed search
 instead. The **conservative** grid (centre clearance >= margin + r) gives the converse: a
 chain of its cells is a path that certainly clears the margin (segments between neighbouring
-centres stay in the two cells).
+centres stay in the two cells). Each obstacle's clearance is computed only in the window of
+cells within ``cap`` of its bounds (beyond, it is more than ``cap``), and the slice keeps the
+smallest clearance capped at ``cap``: the check costs the obstacles near each cell.
 
 Units: m.
 """
@@ -38,6 +40,7 @@ from ..scenario import Scenario
 from ..shapes import bounds, footprint_gap, params, shape_of
 
 RESOLUTION = 0.001  # grid cell [m] of the check (the undecided band is +-0.7 mm of clearance)
+CAP_BEYOND_MARGIN = 0.1  # [m] clearances above margin + this are kept as that (above every search's)
 _EIGHT = np.ones((3, 3), dtype=bool)
 
 
@@ -48,15 +51,27 @@ class Slice:
     x: np.ndarray  # (nx,) cell centres [m]
     y: np.ndarray  # (ny,) cell centres [m]
     z_top: float  # payload height of the slice [m]
-    clearance: np.ndarray  # (n obstacles, nx, ny) clearance of each obstacle at the centres [m]
+    best: np.ndarray  # (nx, ny) smallest clearance of the obstacles at the centres, at most ``cap`` [m]
+    cap: float  # [m]
     half_diagonal: float  # r [m]
     names: list[str]  # obstacle names (those without a name: "obstacle k")
+    obstacles: list  # the scenario's obstacles
 
     def free(self, margin: float, optimistic: bool = True) -> np.ndarray:
         """Cells that may hold (optimistic) or only hold (conservative) free points."""
-        shape = (len(self.x), len(self.y))
-        best = self.clearance.min(axis=0) if len(self.clearance) else np.full(shape, np.inf)
-        return best >= margin - self.half_diagonal if optimistic else best >= margin + self.half_diagonal
+        return self.best >= margin - self.half_diagonal if optimistic else self.best >= margin + self.half_diagonal
+
+    def window(self, k: int) -> tuple[slice, slice]:
+        """The cells within ``cap`` of obstacle ``k``'s bounds."""
+        lo, hi = bounds(self.obstacles[k])
+        return (slice(int(np.searchsorted(self.x, lo[0] - self.cap)), int(np.searchsorted(self.x, hi[0] + self.cap, "right"))),
+                slice(int(np.searchsorted(self.y, lo[1] - self.cap)), int(np.searchsorted(self.y, hi[1] + self.cap, "right"))))
+
+    def clearance(self, k: int) -> tuple[tuple[slice, slice], np.ndarray]:
+        """(window, clearance [m] of obstacle ``k`` in its window; beyond it, more than ``cap``)."""
+        wx, wy = self.window(k)
+        o = self.obstacles[k]
+        return (wx, wy), shape_of(o).slice_clearance(self.x[wx], self.y[wy], self.z_top, params(o))
 
     def cell(self, p) -> tuple[int, int]:
         """Index of the cell whose centre is nearest the payload's (x, y)."""
@@ -80,8 +95,10 @@ class Reachability:
                 f"(complete check, {self.resolution * 1000:g} mm grid)")
 
 
-def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
-    """Per-obstacle clearance of the hoisted payload and its rope on the grid of the top slice."""
+def top_slice(scenario: Scenario, resolution: float = RESOLUTION, cap: float | None = None) -> Slice:
+    """The smallest clearance of the hoisted payload and its rope over the obstacles on the grid
+    of the top slice, capped at ``cap`` [m] (default: the margin + ``CAP_BEYOND_MARGIN``)."""
+    cap = scenario.planner.safety_margin + CAP_BEYOND_MARGIN if cap is None else cap
     lim = scenario.limits
     z_top = -float(lim.rope_length[0])
     axes = []
@@ -90,14 +107,14 @@ def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
         h = (hi - lo) / n
         axes.append((lo + h * (np.arange(n) + 0.5), h))
     (x, hx), (y, hy) = axes
-    rows = []
-    names = []
-    for k, obstacle in enumerate(scenario.obstacles):
-        rows.append(shape_of(obstacle).slice_clearance(x, y, z_top, params(obstacle)))
-        names.append(obstacle.name or f"obstacle {k}")
-    clearance = np.array(rows) if rows else np.zeros((0, len(x), len(y)))
-    return Slice(x=x, y=y, z_top=z_top, clearance=clearance, half_diagonal=0.5 * math.hypot(hx, hy),
-                 names=names)
+    sl = Slice(x=x, y=y, z_top=z_top, best=np.full((len(x), len(y)), cap), cap=cap,
+               half_diagonal=0.5 * math.hypot(hx, hy),
+               names=[o.name or f"obstacle {k}" for k, o in enumerate(scenario.obstacles)],
+               obstacles=list(scenario.obstacles))
+    for k in range(len(scenario.obstacles)):
+        window, c = sl.clearance(k)
+        sl.best[window] = np.minimum(sl.best[window], c)
+    return sl
 
 
 def _connected(sl: Slice, free: np.ndarray, a, b) -> bool:
@@ -138,7 +155,11 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
     for p in (scenario.start, scenario.goal):
         comp = labels == labels[sl.cell(p)]
         edge = comp & ~ndimage.binary_erosion(comp, structure=_EIGHT, border_value=0)
-        border = {k for k in range(len(sl.names)) if np.any(edge & (sl.clearance[k] - margin <= near))}
+        border = set()
+        for k in range(len(sl.names)):
+            window, c = sl.clearance(k)
+            if np.any(edge[window] & (c - margin <= near)):
+                border.add(k)
         for name, axis, side in (("x_min", 0, 0), ("x_max", 0, -1), ("y_min", 1, 0), ("y_max", 1, -1)):
             strip = np.zeros_like(comp)
             index = [slice(None), slice(None)]
@@ -207,8 +228,8 @@ def check_reachability(scenario: Scenario, resolution: float = RESOLUTION,
 def widest_way(scenario: Scenario, resolution: float = RESOLUTION) -> float:
     """The largest clearance [m] a hanging-rope path from start to goal can keep everywhere
     (optimistic grid, to the resolution): what the narrowest passage on the best way leaves."""
-    sl = top_slice(scenario, resolution)
-    top = float(np.max(sl.clearance.min(axis=0))) if len(sl.names) else 1.0
+    sl = top_slice(scenario, resolution, cap=np.inf)
+    top = float(np.max(sl.best)) if len(sl.names) else 1.0
     return _largest(sl, scenario, True, top)
 
 

@@ -98,8 +98,9 @@ class Grid:
         return cls(float(x[0]), float(y[0]), float(h), int(nx), int(ny), start, items)
 
     def arrays(self) -> tuple:
-        """(cell geometry (4,) = x0, y0, h, (unused), shape (2,), start, items) for :func:`cell_of`."""
-        return (np.array([self.x0, self.y0, self.h, 0.0]), np.array([self.nx, self.ny], np.int64), self.start,
+        """(geometry (3,) = x0, y0, h [m], shape (2,) = nx, ny, start, items): the grid as the
+        compiled kernels take it (:func:`cell_of`)."""
+        return (np.array([self.x0, self.y0, self.h]), np.array([self.nx, self.ny], np.int64), self.start,
                 self.items)
 
 
