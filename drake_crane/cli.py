@@ -90,12 +90,17 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--seed", type=_seed, default=0, help="seed of the RRT* initial guess")
     plan.add_argument("--solver", default="ipopt-mumps", choices=("ipopt-mumps", "ipopt", "snopt"),
                       help="NLP solver: ipopt-mumps (the default: IPOPT's C interface with MUMPS, dual "
-                           "warm starts and the exact Hessian in the fine stages of nominal plans; "
-                           "3.3-4.4x less CPU than main before it, which used ipopt, on the six shared "
-                           "cases in the last side-by-side run; docs/PLANNING.md), ipopt (Drake's IpoptSolver, SPRAL) or snopt")
+                           "warm starts and exact or convexified Hessians in the fine stages; about 3-5x less "
+                           "CPU than ipopt on the built-in scenarios, docs/BENCHMARKS.md), ipopt (Drake's "
+                           "IpoptSolver with SPRAL and L-BFGS) or snopt")
     plan.add_argument("--quiet", action="store_true", help="print only the summary")
     plan.add_argument("--max-iterations", type=int, default=None, metavar="N",
                       help="give up after N IPOPT iterations per solve (default: the planner's 3000)")
+    plan.add_argument("--from-state", default=None, metavar="STATE.json",
+                      help="plan from this crane state instead of rest at the scenario's start: a JSON object "
+                           "with the 10 state values under the reference table's names (x_t, x_t_dot, y_t, "
+                           "y_t_dot, L, L_dot, alpha, alpha_dot, beta, beta_dot; m, m/s, rad, rad/s), e.g. a "
+                           "row of a simulation; the goal stays at rest (docs/FORMAT.md)")
     _planning_options(plan)
     plan.set_defaults(handler="drake_crane.commands.plan:run_plan")
 
@@ -109,22 +114,45 @@ def _parser() -> argparse.ArgumentParser:
                           "docs/SIMULATION.md, 'Friction uncertainty')")
     sim.add_argument("--seed", type=_seed, default=0, help="seed of the friction perturbation")
     sim.add_argument("--gains", help="PI gains file (JSON) from 'drake-crane study' tuning; default: gains "
-                                     "derived from the scenario's crane (pole placement, printed)")
+                                     "derived from the scenario's crane (pole placement, printed) for the "
+                                     "payload mass the controller knows (see --feedforward)")
     sim.add_argument("--rest-hold", type=float, default=None, metavar="TOL",
                      help="option (not the paper's PI): after the plan's end, hold each axis's integrator "
                           "while its error is within TOL metres, so that the crane stays at rest instead of "
                           "creeping its last millimetre against stiction (default: off)")
+    sim.add_argument("--settle-tol", type=float, default=0.002, metavar="TOL",
+                     help="settling in crane terms: the run settles once the payload stays within TOL metres "
+                          "of the goal, and its swing within TOL, to the end of the run; --check passes a "
+                          "collision-free run that settles (default 0.002: 2 mm, a fifth of the shared "
+                          "scenarios' safety margin; docs/SIMULATION.md, 'Settling')")
     sim.add_argument("--payload-mass", type=float, default=None, metavar="M",
                      help="simulate the crane carrying a payload of M kg (default: the scenario's mass_payload); "
                           "a mass outside the plan's payload-mass range is simulated with a warning")
     sim.add_argument("--feedforward", choices=("lift", "plan"), default=None,
                      help="with --payload-mass: 'lift' recomputes the feedforward for M from the plan's flat "
                           "trajectory (the default), 'plan' feeds the plan's stored feedforward (the operator "
-                          "does not know the load)")
+                          "does not know the load); the default gains follow: the rule for M with 'lift', for "
+                          "the plan's nominal mass with 'plan'")
+    sim.add_argument("--push", action="append", default=None, metavar="T:VX:VY[:VZ]",
+                     help="push the payload: change its velocity by (VX, VY, VZ) m/s (VZ default 0) at T s; "
+                          "repeatable. The swing rates take the change, and the rope speed its part along "
+                          "the rope (the trolley does not jump); docs/SIMULATION.md, 'Disturbances'")
+    sim.add_argument("--replan", type=float, default=None, metavar="HZ",
+                     help="replan the rest of the move HZ times a second from the crane's state (the planner's "
+                          "replanner, warm-started from the plan in effect); each new plan takes effect one "
+                          "period after the state it starts from was measured, in simulated time, so the run "
+                          "is the same on any machine; docs/SIMULATION.md, 'Replanning in the loop'")
+    sim.add_argument("--replan-budget", type=float, default=None, metavar="S",
+                     help="with --replan: CPU seconds per replan beyond which it counts as a miss (default: one "
+                          "period); counted and reported, not enforced")
+    sim.add_argument("--replan-enforce-budget", action="store_true",
+                     help="with --replan: a replan over its budget keeps the plan in effect (the run then "
+                          "depends on this machine's speed)")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--check", action="store_true",
-                     help="exit 3 when the run collides or does not come to rest (the verdict line says why)")
+                     help="exit 3 when the run collides or does not settle within --settle-tol of the goal "
+                          "(the verdict line says why)")
     sim.add_argument("--json", metavar="FILE", help="also write the run's full metrics to FILE (.json)")
     sim.add_argument("--meshcat", action="store_true",
                      help="watch the run live in Meshcat: waits for a browser, runs at --realtime-rate, "
@@ -143,6 +171,11 @@ def _parser() -> argparse.ArgumentParser:
                         help="samples per second, from t = 0 through the plan's end T (default 1000)")
     export.add_argument("--payload-mass", type=float, default=None, metavar="M",
                         help="feedforward forces for a payload of M kg (default: the plan's)")
+    export.add_argument("--hold", type=float, default=None, metavar="S",
+                        help="continue the table on the same 1/HZ grid for S seconds after the plan's end T "
+                             "at its final values (the goal at rest, the holding forces), so every row is on "
+                             "the grid (default: no hold; the last row is at T, off the grid unless T is a "
+                             "multiple of 1/HZ)")
     export.set_defaults(handler="drake_crane.commands.export:run_export")
 
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "
@@ -190,11 +223,11 @@ def _parser() -> argparse.ArgumentParser:
     ident.add_argument("--window", type=float, default=0.25, metavar="S",
                        help="Savitzky-Golay smoothing window for the derivatives [s] (default 0.25)")
     ident.add_argument("--v-slip", type=float, default=0.005, metavar="V",
-                       help="an axis slips where |v| > V [m/s] (default 0.005)")
+                       help="an axis slips where its speed exceeds V [m/s] (default 0.005)")
     ident.add_argument("--min-coverage", type=float, default=0.8, metavar="F",
                        help="fraction of the x and y travel each direction must cover (default 0.8)")
     ident.add_argument("--exact-rope-reaction", action="store_true",
-                       help="use the ERRATA's exact rope reaction in eqs. (1)-(2) (default: the paper's form, "
+                       help="use the exact rope reaction P - J_l L'' in eqs. (1)-(2) (docs/PAPER_NOTES.md; default: the paper's form, "
                             "as the planner and the simulator)")
     ident.set_defaults(handler="drake_crane.commands.identify:run_identify")
 

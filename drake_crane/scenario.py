@@ -22,7 +22,7 @@ from pydrake.common.yaml import yaml_load_typed
 from .errors import ScenarioError
 from .polynomial import polynomial  # noqa: F401  (re-exported: scenario.polynomial)
 from .scenario_checks import validate
-from .shapes import SHAPES, Box, from_entry  # noqa: F401  (Box re-exported: scenario.Box)
+from .shapes import SHAPES, Box, Cylinder, from_entry  # noqa: F401  (re-exported: scenario.Box, .Cylinder)
 
 NAN = float("nan")
 
@@ -84,12 +84,12 @@ class Crane:
 
     @property
     def mass_x(self) -> float:
-        """Effective mass moved by F_x: J_x + m_t + m_r [kg]."""
+        """Effective mass moved by F_x, J_x + m_t + m_r [kg]."""
         return self.inertia_x + self.mass_trolley + self.mass_rail
 
     @property
     def mass_y(self) -> float:
-        """Effective mass moved by F_y: J_y + m_t [kg]."""
+        """Effective mass moved by F_y, J_y + m_t [kg]."""
         return self.inertia_y + self.mass_trolley
 
 
@@ -101,11 +101,35 @@ class Limits:
     force_x: list[float] = field(default_factory=list)  # [min, max] F_x [N]
     force_y: list[float] = field(default_factory=list)  # [min, max] F_y [N]
     force_hoist: list[float] = field(default_factory=list)  # [min, max] F_l [N]
+    # Optional: where the payload may go, e.g. a real cell's walls (None: no bound on that axis).
+    payload_x: list[float] | None = None  # [min, max] x_p [m]
+    payload_y: list[float] | None = None  # [min, max] y_p [m]
+    payload_z: list[float] | None = None  # [min, max] z_p [m]
 
     def force_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) actuator-force bounds [F_x, F_y, F_l] [N]."""
         rows = np.array([self.force_x, self.force_y, self.force_hoist], dtype=float)
         return rows[:, 0], rows[:, 1]
+
+    def payload_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) bounds of the payload position [x_p, y_p, z_p] [m] (+-inf where the
+        scenario gives none)."""
+        lower, upper = np.full(3, -np.inf), np.full(3, np.inf)
+        for axis, name in enumerate(PAYLOAD_BOUNDS):
+            bound = getattr(self, name)
+            if bound is not None:
+                lower[axis], upper[axis] = bound
+        return lower, upper
+
+    def hanging_workspace(self) -> np.ndarray:
+        """[[x lo, hi], [y lo, hi], [z lo, hi]] [m] of a payload hanging below the trolley:
+        the trolley's travel and the rope's reach, within the payload bounds."""
+        reach = np.array([self.trolley_x, self.trolley_y, [-self.rope_length[1], -self.rope_length[0]]], float)
+        lower, upper = self.payload_bounds()
+        return np.stack([np.maximum(reach[:, 0], lower), np.minimum(reach[:, 1], upper)], axis=1)
+
+
+PAYLOAD_BOUNDS = ("payload_x", "payload_y", "payload_z")  # the optional fields of Limits
 
 
 @dataclass
@@ -118,6 +142,26 @@ class Planner:
 
 @dataclass
 class Scenario:
+    """A crane, its limits, a start and a goal at rest, the obstacles and the planner's settings.
+
+    The fields mirror the YAML file (docs/FORMAT.md, "Scenario"); make one with
+    :func:`load_scenario` or :func:`scenario_from_text`, which validate it.
+
+    Attributes:
+        name: Free text, used in reports.
+        crane: Masses [kg], inertias [kg], gravity [m/s^2] and friction.
+        limits: Travel [m], rope length [m] and actuator forces [N], each as ``[min, max]``.
+        start: The payload's position at rest at the start, ``[x, y, z]`` [m] (z < 0: below the
+            trolley plane).
+        goal: The payload's position at rest at the goal [m].
+        obstacles: The obstacles, each the dataclass of its shape (``drake_crane.shapes``:
+            a box's ``x``, ``y``, ``z`` as ``[min, max]`` [m], a cylinder's ``center``,
+            ``radius`` and ``z``), with an optional ``name``.
+        planner: Knot spacing ``dt`` [s], ``snap_weight`` lambda [s^7/m^2], ``safety_margin``
+            [m] and ``rope_points``.
+        source_text: The YAML text the scenario was read from.
+    """
+
     name: str = ""
     crane: Crane = field(default_factory=Crane)
     limits: Limits = field(default_factory=Limits)
@@ -138,7 +182,12 @@ _REQUIRED_TOP = ("crane", "limits", "start", "goal", "obstacles")
 
 
 def builtin_scenarios() -> list[str]:
-    """Names of the scenarios shipped inside the package."""
+    """Names of the scenarios shipped inside the package.
+
+    Returns:
+        The names, sorted (``["hoist_over", "three_obstacles"]``); each is accepted by
+        :func:`load_scenario` and by every command that takes a scenario.
+    """
     folder = resources.files("drake_crane") / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
@@ -149,7 +198,22 @@ def builtin_path(name: str) -> Path:
 
 
 def load_scenario(path_or_name: str | Path) -> Scenario:
-    """Load and validate a scenario from a YAML path or a built-in scenario name."""
+    """Load and validate a scenario from a YAML file or a built-in scenario name.
+
+    Args:
+        path_or_name: A path to a scenario YAML file (docs/FORMAT.md, "Scenario"), or the name
+            of a built-in scenario (:func:`builtin_scenarios`). An existing file wins over a
+            built-in name.
+
+    Returns:
+        The validated scenario; SI units throughout (m, s, kg, N).
+
+    Raises:
+        ScenarioError: (a :class:`~drake_crane.errors.UserInputError`) the file does not exist
+            and is not a built-in name, cannot be read, is not valid YAML, or a field is
+            missing, unknown, of the wrong length or physically invalid. The message names the
+            file, the field and the problem.
+    """
     text_source = str(path_or_name)
     path = Path(text_source)
     if not path.exists() and text_source in builtin_scenarios():
@@ -168,7 +232,20 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 
 
 def scenario_from_text(text: str, source: str = "<scenario>") -> Scenario:
-    """Parse YAML text into a validated :class:`Scenario`."""
+    """Parse YAML text into a validated :class:`Scenario`.
+
+    Args:
+        text: The scenario as YAML (docs/FORMAT.md, "Scenario").
+        source: How error messages name the text (a file name, say).
+
+    Returns:
+        The validated scenario; ``source_text`` keeps ``text``.
+
+    Raises:
+        ScenarioError: (a :class:`~drake_crane.errors.UserInputError`) malformed YAML, a
+            duplicated key, or a field that is missing, unknown or invalid, named with
+            ``source``.
+    """
     try:
         raw = pyyaml.load(text, Loader=_StrictLoader)
     except pyyaml.YAMLError as e:
@@ -204,6 +281,9 @@ def scenario_to_text(scenario: Scenario) -> str:
             pass
     data = dataclasses.asdict(scenario)
     data.pop("source_text")
+    for name in PAYLOAD_BOUNDS:  # optional: written only when given
+        if data["limits"][name] is None:
+            data["limits"].pop(name)
     return pyyaml.safe_dump(data, sort_keys=False)
 
 
@@ -269,6 +349,9 @@ def _check_type(value, kind, path: str, source: str) -> None:
     elif kind == list[float]:
         ok = isinstance(value, list) and all(_is_number(v) for v in value)
         expected = "a list of numbers"
+    elif kind == list[float] | None:  # optional: a list of numbers, or null (none)
+        ok = value is None or (isinstance(value, list) and all(_is_number(v) for v in value))
+        expected = "a list of numbers (or leave the field out)"
     elif kind is list:
         ok, expected = isinstance(value, list), "a list of obstacles (use [] for none)"
     else:  # pragma: no cover - every schema field is one of the above
@@ -281,7 +364,7 @@ def _check_required(raw: dict, source: str) -> None:
     """Required fields must be present (yaml_load_typed would silently use defaults)."""
     schema = {
         "crane": {f.name: None for f in dataclasses.fields(Crane)},
-        "limits": {f.name: None for f in dataclasses.fields(Limits)},
+        "limits": {f.name: None for f in dataclasses.fields(Limits) if f.name not in PAYLOAD_BOUNDS},
     }
     for key in _REQUIRED_TOP:
         if key not in raw:

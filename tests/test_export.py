@@ -18,6 +18,7 @@ from drake_crane.cli import main
 from drake_crane.flatness import Jet, payload_jets
 from drake_crane.identification.log import COLUMNS as LOG_COLUMNS
 from drake_crane.files import save_plan
+from drake_crane.scenario import scenario_from_text
 from drake_crane.simulation.export import COLUMNS, IDENTIFICATION_COLUMNS, reference_table, sample_times
 
 G = 9.81
@@ -66,9 +67,10 @@ def test_the_1khz_csv_reads_with_csv_and_numpy_uniform_steps_knot_values(csv_1kh
     # piece (knots are ~10 ms apart); the parabola through them, extrapolated back to t_k
     # (less than 1 ms), gives the plan's knot values: positions and angles within 1e-8 (m,
     # rad), their rates within 1e-7 (m/s, rad/s),
-    # forces within 1e-6 N where the axis moves faster than 20 mm/s and within 0.05 N
-    # (under 1 % of a force range) near a velocity reversal, where the smooth friction
-    # tanh(v / v_eps) turns within a millisecond (measured: 2e-9 m, 1.6e-8 m/s, 6e-8 N, 0.014 N).
+    # forces within 1e-6 N where the axis moves faster than 20 mm/s and within 0.1 N
+    # (under 2 % of a force range) near a velocity reversal, where the smooth friction
+    # tanh(v / v_eps) turns within a millisecond and a parabola through three 1 ms samples
+    # cannot follow it (measured: 2e-9 m, 1.6e-8 m/s, 6e-8 N, 0.078 N at the hoist's reversal).
     k = np.arange(1, len(plan.t) - 1)
     j = np.searchsorted(t, plan.t[k], side="left")
     assert np.all(t[j + 2] < plan.t[k + 1])
@@ -84,7 +86,7 @@ def test_the_1khz_csv_reads_with_csv_and_numpy_uniform_steps_knot_values(csv_1kh
     for i, col in enumerate(("F_x", "F_y", "F_l")):
         error = np.abs(at_knots(col) - plan.forces[k, i])
         moving = np.abs(plan.states[k, 2 * i + 1]) > 0.02
-        assert np.max(error) < 0.05 and np.all(error[moving] < 1e-6), col
+        assert np.max(error) < 0.1 and np.all(error[moving] < 1e-6), col
 
 
 def test_round_trip_against_the_plan_pieces_and_the_reverse_flat_map(planned):
@@ -134,6 +136,62 @@ def test_json_and_mat_carry_the_columns_and_the_metadata(plan_file, tmp_path):
     np.testing.assert_allclose(m["t"], doc["data"]["t"], rtol=0, atol=0)
     np.testing.assert_allclose(m["x_t"], doc["data"]["x_t"], rtol=0, atol=0)
     assert set(IDENTIFICATION_COLUMNS) <= set(m)
+
+
+def test_sample_times_with_a_hold_stay_on_the_grid_through_T_plus_S():
+    t = sample_times(1.2345, 1000.0, hold=0.5)
+    np.testing.assert_array_equal(t, np.arange(1735 + 1) / 1000.0)  # k / HZ only; 1.735 = T + S
+    assert t[-1] >= 1.2345 + 0.5 and t[-2] < 1.2345 + 0.5
+    t = sample_times(1.2345, 1000.0, hold=0.0)  # the first grid time at or after T
+    np.testing.assert_array_equal(t, np.arange(1235 + 1) / 1000.0)
+    t = sample_times(0.5, 100.0, hold=0.2)
+    np.testing.assert_array_equal(t, np.arange(71) / 100.0)
+
+
+def test_the_hold_rows_are_the_goal_at_rest_with_the_holding_forces(plan_file, planned, tmp_path):
+    plan = planned("hoist_over", "CM")
+    scenario = scenario_from_text(plan.scenario)
+    rate, hold = 500.0, 2.0
+    for mass, name in ((None, "held.csv"), (0.6, "held_heavy.csv")):
+        out = tmp_path / name
+        extra = [] if mass is None else ["--payload-mass", str(mass)]
+        assert main(["export", str(plan_file), "-o", str(out), "--rate", "500", "--hold", "2"] + extra) == 0
+        table = np.genfromtxt(out, delimiter=",", names=True)
+        t = table["t"]
+        k = np.rint(t * rate)
+        np.testing.assert_array_equal(k, np.arange(len(t)))  # every row on the k / HZ grid
+        np.testing.assert_allclose(t, k / rate, rtol=1e-12, atol=0)  # to the CSV's 12 digits
+        assert t[-1] >= plan.duration + hold > t[-2]
+        after = t > plan.duration
+        assert after.sum() == len(t) - int(np.floor(plan.duration * rate)) - 1
+        held = {n: table[n][after] for n in table.dtype.names}
+        x, y, z = scenario.goal
+        m = scenario.crane.mass_payload if mass is None else mass
+        expected = {"x_t": x, "y_t": y, "L": -z, "alpha": np.pi / 2, "beta": 0.0, "x_p": x, "y_p": y, "z_p": z,
+                    "F_x": 0.0, "F_y": 0.0, "F_l": -m * G}
+        for n, value in expected.items():
+            np.testing.assert_allclose(held[n], value, rtol=0, atol=1e-9 if n.startswith("F") else 1e-6,
+                                       err_msg=n)
+            assert np.all(held[n] == held[n][0]), n  # the same row throughout
+        for n in table.dtype.names:
+            if n.endswith("_dot") or n.endswith("_ddot"):
+                np.testing.assert_array_equal(held[n], 0.0, err_msg=n)
+
+
+def test_without_a_hold_the_last_row_is_at_T_off_the_grid(csv_1khz, planned):
+    plan = planned("hoist_over", "CM")
+    t = np.genfromtxt(csv_1khz, delimiter=",", names=True)["t"]
+    assert t[-1] == pytest.approx(plan.duration, rel=1e-11, abs=0)
+    assert abs(plan.duration * 1000 - round(plan.duration * 1000)) > 1e-6  # T is off the 1 ms grid here
+    assert 0.0 < t[-1] - t[-2] < 1e-3 - 1e-9
+
+
+@pytest.mark.parametrize("hold", ["-1", "nan", "inf", "1e9"])
+def test_a_bad_hold_exits_2_before_anything_is_written(plan_file, tmp_path, capsys, hold):
+    assert main(["export", str(plan_file), "-o", str(tmp_path / "r.csv"), "--hold", hold]) == 2
+    err = capsys.readouterr().err
+    assert "--hold" in err and err.count("\n") == 1, err  # 1e9 s: too many samples at the rate
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("argv, field", [

@@ -63,6 +63,18 @@ def test_cylinder_entry_errors_name_the_field(change, field, words):
     assert (words or "must be a positive") in str(e.value)
 
 
+@pytest.mark.parametrize("change, replacement, field", [
+    ("    center: [0.25, 0.30]\n", "    center: [2000.0, 0.30]\n", "obstacles[0] (column).center"),
+    ("    radius: 0.04\n", "    radius: 1.0e+4\n", "obstacles[0] (column).radius"),
+    ("    z: [-0.75, -0.10]\n", "    z: [-1.0e+9, -0.10]\n", "obstacles[0] (column).z"),
+])
+def test_cylinder_numbers_have_the_obstacle_range(change, replacement, field):
+    # The scenario ranges (docs/FORMAT.md, "Ranges") cover every shape's numbers, as a box's faces.
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_text(with_obstacles(COLUMN.replace(change, replacement)))
+    assert e.value.field == field and "outside the range [-1000, 1000] m" in str(e.value), str(e.value)
+
+
 @pytest.mark.parametrize("start, what", [("[0.25, 0.31, -0.45]", "inside cylinder 'column'"),
                                          ("[0.25, 0.345, -0.45]", "mm from cylinder 'column'")])
 def test_start_in_or_near_a_cylinder_is_refused(start, what):

@@ -9,14 +9,18 @@ import argparse
 import contextlib
 import math
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 from ..errors import OptionError, UserInputError
-from ..planning.options import PlannerOptions
 from ..scenario import Scenario
-from ..simulation.options import SimulationOptions
+
+if TYPE_CHECKING:  # imported where used: the planning and simulation packages take a second
+    from ..planning.options import PlannerOptions
+    from ..simulation.options import SimulationOptions
 
 # Option fields whose flag is not the field's name with dashes.
-_FLAGS = {"ipopt_options.max_iter": "--max-iterations"}
+_FLAGS = {"ipopt_options.max_iter": "--max-iterations", "initial_state": "--from-state", "pushes": "--push",
+          "replan_hz": "--replan", "replan_budget": "--replan-budget"}
 
 
 @contextlib.contextmanager
@@ -50,6 +54,8 @@ def payload_mass_range(text: str | None) -> list[float] | None:
 def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, **fields) -> PlannerOptions:
     """The PlannerOptions of a planning command (``--force-headroom``, ``--friction-uncertainty``,
     ``--payload-mass``, and ``fields`` a command adds), checked against ``scenario`` if given."""
+    from ..planning.options import PlannerOptions
+
     with flag_errors():
         options = PlannerOptions(force_headroom=args.force_headroom, friction_uncertainty=args.friction_uncertainty,
                                  payload_mass=payload_mass_range(args.payload_mass), **fields)
@@ -58,8 +64,12 @@ def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, 
 
 def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
-    ``--rest-hold``, ``--payload-mass``, ``--feedforward``, ``--realtime-rate`` with
+    ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--push``, ``--replan``,
+    ``--replan-budget``, ``--realtime-rate`` with
     ``--meshcat``; without it the run is not paced)."""
+    from ..simulation.disturbances import parse_push
+    from ..simulation.options import SimulationOptions
+
     mass, mode = args.payload_mass, args.feedforward
     if mass is None and mode is not None:
         raise UserInputError("needs --payload-mass M (without it the feedforward is the plan's, for the "
@@ -67,11 +77,18 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     rate = float(args.realtime_rate)
     if args.meshcat and not (math.isfinite(rate) and rate > 0.0):
         raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
+    pushes = [parse_push(text) for text in args.push or []]
+    if args.replan is None:
+        for flag, given in (("--replan-budget", args.replan_budget is not None),
+                            ("--replan-enforce-budget", args.replan_enforce_budget)):
+            if given:
+                raise UserInputError("needs --replan HZ", field=flag)
     with flag_errors():
         return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
-                                 rest_hold=args.rest_hold, payload_mass=mass,
+                                 rest_hold=args.rest_hold, settle_tol=args.settle_tol, payload_mass=mass,
                                  feedforward=mode or ("lift" if mass is not None else None),
-                                 realtime_rate=rate if args.meshcat else 0.0)
+                                 realtime_rate=rate if args.meshcat else 0.0, pushes=pushes,
+                                 replan_hz=args.replan, replan_budget=args.replan_budget)
 
 
 def positive(args, name: str, flag: str, upper: float = math.inf) -> float:

@@ -1,12 +1,15 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
-[--gains FILE] [--rest-hold TOL] [--force] [--check] [--json FILE] [--meshcat [--port N]
-[--realtime-rate R]]``: closed-loop simulation of a plan, written as a FORMAT.md file (the
-metrics inside it, and with ``--json`` in a JSON file), a summary and one verdict line
-(``verdict.py``); ``--check`` exits 3 when the run collides or does not come to rest.
+[--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--replan HZ [--replan-budget S]
+[--replan-enforce-budget]] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
+closed-loop simulation of a plan, written as a FORMAT.md file (the metrics inside it, and with
+``--json`` in a JSON file), a summary and one verdict line
+(``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
+``--settle-tol`` of the goal by the end of the run.
 
 Without ``--gains`` the default gains of the scenario's crane are used (pole placement per axis,
-``simulation/default_gains.py``); a gains file may give some axes or gains only, the rest keep those
-defaults. The command prints the gains it used and where they came from. With
+``simulation/default_gains.py``) for the payload mass the controller knows: the load's with
+``--feedforward lift``, the plan's nominal mass with ``--feedforward plan``; a gains file may
+give some axes or gains only, the rest keep those defaults. The command prints the gains it used and where they came from. With
 ``--meshcat`` the run is shown live: the command prints the Meshcat URL, waits for a
 browser to open it, simulates at ``R`` x real time with the crane drawn from the plant's
 state, writes the file, publishes the recording as a replay and serves it until Ctrl-C.
@@ -17,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import warnings
 
@@ -25,10 +29,11 @@ from ..files import check_output_path, load_plan, save_simulation, write_text_at
 from ..scenario import load_scenario, scenario_from_text
 from ..simulation.closed_loop import plan_scenario
 from ..simulation.controller import PIGains
-from ..simulation.default_gains import RULE, axis_models, closed_loop_poles, default_gains, describe
+from ..simulation.default_gains import axis_models, closed_loop_poles, default_gains_for_run, describe
+from ..simulation.disturbances import check_push_times
 from ..simulation.feedforward import carry_payload
 from ..simulation.results import simulate_plan
-from ..simulation.verdict import CHECK_FAILED, passes, verdict_line
+from ..simulation.verdict import CHECK_FAILED, passes, settling_text, verdict_line
 from .options import simulation_options
 
 
@@ -54,6 +59,7 @@ def _summary(metrics: dict) -> str:
         "saturation      " + ", ".join(f"{k} {v:.2f} s" for k, v in metrics["saturation_time"].items()),
         "IAE             " + ", ".join(f"{k} {v:.4g} m s" for k, v in metrics["iae"].items()),
         f"final rest      {metrics['final']['goal_error'] * 1000:.3f} mm from the goal",
+        f"settling        {settling_text(metrics) or 'not computed'}",
         f"solver          {metrics['solver']['integrator']}, accuracy {metrics['solver']['accuracy']:g}, "
         f"{metrics['solver']['steps']} steps, {metrics['solver']['mode_switches']} mode switches, "
         f"{metrics['solver']['real_time_factor']:.0f}x real time",
@@ -129,30 +135,31 @@ def run_simulate(args: argparse.Namespace) -> int:
                             "anyway", source=str(args.plan))
     _check_plan_scenario(scenario, plan, args)
     options = simulation_options(args)
-    base = default_gains(scenario)
+    base, source = default_gains_for_run(scenario, plan_scenario(plan, scenario).crane.mass_payload,
+                                         options.payload_mass, options.feedforward)
     if args.gains:
         gains = PIGains.load(args.gains, base=base)
-        source = f"file {args.gains} (entries it lacks: default for this crane)"
+        source = f"file {args.gains} (entries it lacks: {source})"
     else:
-        gains, source = base, f"default for this crane ({RULE})"
+        gains = base
     for (name, model), axis in zip(axis_models(scenario).items(), gains.axes):
         if max(closed_loop_poles(model, axis).real) >= 0.0:
             print(f"drake-crane simulate: warning: {args.gains}: the {name} loop is unstable when linearized "
                   f"(M {model.mass:g} kg, D {model.damping:g} N s/m: needs ki < kp D / M = "
                   f"{axis.kp * model.damping / model.mass:.4g})", file=sys.stderr)
     p, hold, mass, mode = options.friction_variation, options.rest_hold, options.payload_mass, options.feedforward
+    check_push_times(options.pushes, plan.duration + options.settle)
     if mass is not None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)
-            _, _, controlled, _ = carry_payload(plan, scenario, plan_scenario(plan, scenario), mass, mode)
+            carry_payload(plan, scenario, plan_scenario(plan, scenario), mass, mode)
         for w in caught:  # a mass outside the plan's range
             print(f"drake-crane simulate: warning: {args.plan}: {w.message}", file=sys.stderr)
-        if not args.gains:  # the default gains follow what the feedforward knows
-            gains = default_gains(controlled)
     meshcat = _start_live_view(args, plan, options.realtime_rate) if args.meshcat else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above
-        sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat)
+        sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat,
+                            replan=_replanner(args, scenario, plan, options))
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
     band = plan.friction_uncertainty
@@ -164,6 +171,11 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(f"drake-crane simulate: note: the friction variation {p:g} exceeds the plan's band "
               f"{band:g}: its force limits are not guaranteed", file=sys.stderr)
     print(_payload_line(plan, scenario, mass, mode))
+    if options.pushes:
+        print("pushes          " + "; ".join(f"at {p.time:g} s by ({', '.join(f'{v:g}' for v in p.velocity)}) m/s"
+                                             for p in options.pushes) + " (payload velocity)")
+    if "replan" in sim.metrics:
+        print(_replan_line(sim.metrics["replan"], args.replan_enforce_budget))
     print(f"PI gains        {describe(gains)}\n                from: {source}")
     if hold is not None:
         print(f"rest hold       integrators held within {hold * 1000:g} mm of the reference after the plan's end "
@@ -180,6 +192,31 @@ def run_simulate(args: argparse.Namespace) -> int:
               "Ctrl-C to quit)", flush=True)
         viz.serve_until_interrupted()
     return CHECK_FAILED if args.check and not passes(sim.metrics) else 0
+
+
+def _replanner(args, scenario, plan, options):
+    """``--replan HZ``: the planner's ``Replanner`` of ``plan`` as the run's replan callable
+    (None without it). Its own CPU budget is off unless ``--replan-enforce-budget`` (the run
+    then depends on this machine's speed); the simulator counts misses against the budget."""
+    if options.replan_hz is None:
+        return None
+    from ..planning.replanner import ReplanOptions, Replanner  # the planner only when asked for
+
+    period = 1.0 / options.replan_hz
+    budget = options.replan_budget if options.replan_budget is not None else period
+    return Replanner(plan_scenario(plan, scenario), plan,
+                     ReplanOptions(period=period, budget=budget if args.replan_enforce_budget else math.inf))
+
+
+def _replan_line(block: dict, enforced: bool) -> str:
+    """The summary of a run's replans (``metrics["replan"]``)."""
+    if not block["count"]:
+        return f"replanning      {block['hz']:g} Hz: no replan (the move ended within the first period)"
+    return (f"replanning      {block['hz']:g} Hz: {block['count']} replans, {block['switches']} new plans took "
+            f"effect, {block['failures']} kept the plan; CPU per replan median "
+            f"{block['solve_time_median'] * 1000:.0f} ms, p99 {block['solve_time_p99'] * 1000:.0f} ms, "
+            f"{block['misses']} over the {block['budget'] * 1000:.0f} ms budget ("
+            + ("enforced: they kept the plan)" if enforced else "counted, not enforced)"))
 
 
 def _payload_line(plan, scenario, mass: float | None, mode: str | None) -> str:

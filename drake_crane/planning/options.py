@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
+from ..dynamics import STATE_SIZE
 from ..errors import OptionError
 from ..friction import DEFAULT_V_EPS
 from ..scenario import Scenario
@@ -76,7 +77,7 @@ class StageTuning:
     obstacle_reach: float = 0.15
 
     def validate(self) -> "StageTuning":
-        """Itself, if every value is in range; else :class:`OptionError` naming the field."""
+        """Itself, if every value is in range; else :class:`~drake_crane.errors.OptionError` naming the field."""
         _positive_int(self.cold_max_iter, "tuning.cold_max_iter")
         _positive_int(self.range_cold_max_iter, "tuning.range_cold_max_iter")
         _positives(self.range_cold_targets, "tuning.range_cold_targets", 4)
@@ -93,40 +94,57 @@ class StageTuning:
 class PlannerOptions:
     """Everything :func:`~.planner.plan_trajectory` plans with besides the scenario and the model.
 
-    Units: ``force_headroom`` [N], ``v_eps`` [m/s], ``payload_mass`` [kg]; the others are counts,
-    fractions or IPOPT's own options.
+    Attributes:
+        solver: ``"ipopt-mumps"`` (IPOPT's C interface with MUMPS and dual warm starts; without
+            its library the planner says so and uses ``"ipopt"``), ``"ipopt"`` (Drake's
+            ``IpoptSolver`` with SPRAL) or ``"snopt"``; the plan records which ran.
+        ipopt_options: IPOPT options on top of the planner's, for every stage (for example
+            ``{"max_iter": 200}``).
+        coarse_options: IPOPT options for the warm coarse stages only, on top of the above.
+        v_eps: Smoothing velocity of the friction model's sign, ``tanh(v / v_eps)`` [m/s].
+        mesh_ratio: The cold stage's mesh covers this multiple of the guess's duration (None:
+            the tuning's nominal or payload-mass-range value).
+        coarse_levels: The coarse levels' knot spacings as multiples of dt (None: the tuning's).
+        remesh_tolerance: The fine solve is re-meshed while its knot spacing is more than this
+            fraction from dt ...
+        max_remesh: ... at most this many times.
+        scales: Scales of the decision variables by derivative order: position [m], velocity
+            [m/s], acceleration [m/s^2], jerk [m/s^3], snap [m/s^4].
+        screen: Keep only the near-active path rows in the fine solve.
+        coarse_screen: The same in the warm coarse stages.
+        max_intervals: A plan longer than ``max_intervals`` x dt is planned, and re-checked, on
+            knots T / ``max_intervals`` apart (a *long* plan).
+        force_headroom: Every actuator-force limit tightened by this much [N], leaving control
+            authority to the feedback; below half of the narrowest force range.
+        friction_uncertainty: Robust to any dry friction within +-P of the model's, pointwise,
+            per axis and direction (0 <= P < 1.5; 0: nominal).
+        payload_mass: Plan for every payload mass in ``[lo, hi]`` [kg], which must contain the
+            scenario's ``mass_payload`` (None: that mass only).
+        tuning: How the stages are run (:class:`StageTuning`).
+
+    Every value is checked on construction (:meth:`validate`); docs/PLANNING.md explains what
+    each does.
     """
 
-    # "ipopt-mumps" (IPOPT's C interface with MUMPS and dual warm starts), "ipopt" (Drake's
-    # IpoptSolver, SPRAL) or "snopt"; the plan records which ran.
     solver: str = DEFAULT_SOLVER
-    # IPOPT options on top of the planner's, for every stage (e.g. {"max_iter": 200}).
     ipopt_options: dict[str, IpoptValue] = field(default_factory=dict)
-    # IPOPT options for the warm coarse stages only, on top of the above.
     coarse_options: dict[str, IpoptValue] = field(default_factory=dict)
-    # Smoothing velocity of the friction model's sign [m/s].
     v_eps: float = DEFAULT_V_EPS
-    # The cold stage's mesh covers mesh_ratio x the guess's duration; the coarse levels are
-    # multiples of dt (None: the tuning's nominal or payload-mass-range values).
     mesh_ratio: typing.Optional[float] = None
     coarse_levels: typing.Optional[list[int]] = None
-    # The fine solve is re-meshed while its knot spacing is more than this fraction from dt,
-    # at most max_remesh times.
     remesh_tolerance: float = 0.08
     max_remesh: int = 3
-    # Scales of the decision variables by derivative order (position ... snap).
     scales: list[float] = field(default_factory=lambda: DEFAULT_SCALES.tolist())
-    # Only the near-active path rows in the fine solve (screen) and the warm coarse stages.
     screen: bool = True
     coarse_screen: bool = True
-    # A plan longer than max_intervals x dt is planned on knots T / max_intervals apart.
     max_intervals: int = MAX_INTERVALS
-    # Every actuator-force limit tightened by this much [N], leaving authority to the feedback.
     force_headroom: float = 0.0
-    # Robust to dry friction within +-P of the model's (0 <= P < 1.5).
     friction_uncertainty: float = 0.0
-    # Plan for every payload mass in [lo, hi] kg (None: the scenario's mass_payload only).
     payload_mass: typing.Optional[list[float]] = None
+    # Plan from this crane state instead of rest at the scenario's start: the 10 values
+    # [x_t, x_t', y_t, y_t', L, L', alpha, alpha', beta, beta'] [m, m/s, rad, rad/s]
+    # (docs/FORMAT.md); the rope tension and its rate at t = 0 are the planner's to choose.
+    initial_state: typing.Optional[list[float]] = None
     tuning: StageTuning = field(default_factory=StageTuning)
 
     def __post_init__(self):
@@ -134,7 +152,7 @@ class PlannerOptions:
 
     def validate(self) -> "PlannerOptions":
         """Itself, if every value is in range (values normalized: lists of floats, ...); else
-        :class:`OptionError` naming the field. The checks that need the scenario are in
+        :class:`~drake_crane.errors.OptionError` naming the field. The checks that need the scenario are in
         :meth:`check_for`."""
         if self.solver not in SOLVERS:
             raise OptionError("solver", f"must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
@@ -168,13 +186,22 @@ class PlannerOptions:
             except (TypeError, ValueError):
                 raise OptionError("payload_mass", f"must be a pair [lo, hi] of masses in kg, "
                                                   f"got {self.payload_mass!r}") from None
+        if self.initial_state is not None:
+            try:
+                state = [float(v) for v in np.asarray(self.initial_state, dtype=object).reshape(-1)]
+            except (TypeError, ValueError):
+                state = []
+            if len(state) != STATE_SIZE or not all(math.isfinite(v) for v in state):
+                raise OptionError("initial_state", f"must be {STATE_SIZE} finite numbers (the crane state), "
+                                                   f"got {self.initial_state!r}")
+            self.initial_state = state
         self.tuning.validate()
         return self
 
     def check_for(self, scenario: Scenario) -> "PlannerOptions":
         """Itself, checked against ``scenario``: the force headroom leaves force to plan with
         and the payload-mass range contains the scenario's mass_payload; else
-        :class:`OptionError`."""
+        :class:`~drake_crane.errors.OptionError`."""
         headroom = self.force_headroom
         lim = scenario.limits
         narrowest = min(hi - lo for lo, hi in (lim.force_x, lim.force_y, lim.force_hoist))

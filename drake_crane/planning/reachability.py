@@ -2,18 +2,22 @@
 
 The initial guess moves the payload with its rope *hanging*: a payload point p is free when p
 and the vertical rope segment above it, up to the trolley plane z = 0, clear every obstacle by the
-margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test). That free set
-is **closed upwards**: the rope of a higher payload is a part of the rope of a lower one, so
-a free point stays free when it is hoisted. Every free point therefore reaches the top slice
-z = -L_min (the shortest rope) straight up, and a path exists between start and goal if and
-only if one exists *in that slice*: the 3-D question is a 2-D one, exactly.
+margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test), within the
+hanging payload's reach (trolley travel, rope length) cut by the scenario's optional payload
+bounds (``limits.payload_x/y/z``, :meth:`~drake_crane.scenario.Limits.hanging_workspace`).
+That free set is **closed upwards**: the rope of a higher payload is a part of the rope of a
+lower one, so a free point stays free when it is hoisted. Every free point therefore reaches
+the top slice z = -L_min (the shortest rope; lower if ``payload_z`` caps it) straight up, and
+a path exists between start and goal if and only if one exists *in that slice*: the 3-D
+question is a 2-D one, exactly.
 
 In the slice each obstacle is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z
 is the vertical gap between the obstacle and the rope [z_top, 0] (one under the hoisted
-payload only counts if it is within the margin of it; the shape modules' ``slice_clearance``). The slice is covered by a grid of
-``resolution`` (default 1 mm); the clearance is 1-Lipschitz in (x, y), so a cell can hold a
-free point only if its centre's clearance is at least margin - r (r = half the cell
-diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
+payload only counts if it is within the margin of it; the shape modules' ``slice_clearance``).
+The slice is covered by a grid of ``resolution`` (default 1 mm; coarser for a workspace that
+would need more than :data:`MAX_GRID_CELLS` cells at it, :func:`grid_resolution`); the
+clearance is 1-Lipschitz in (x, y), so a cell can hold a free point only if its centre's
+clearance is at least margin - r (r = half the cell diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
 joined with 8-connectivity, which any continuous path respects: if start and goal fall in
 different components, no collision-free hanging-rope path exists at that margin (a
 certificate, no false "no path"). Passages within r of twice the margin are the grid's
@@ -40,8 +44,19 @@ from ..scenario import Scenario
 from ..shapes import bounds, footprint_gap, params, shape_of
 
 RESOLUTION = 0.001  # grid cell [m] of the check (the undecided band is +-0.7 mm of clearance)
-CAP_BEYOND_MARGIN = 0.1  # [m] clearances above margin + this are kept as that (above every search's)
+CAP_BEYOND_MARGIN = 0.1  # [m] clearances above margin + this (+ r) are kept as that (above every search's)
+# Most grid cells the check holds (its smallest-clearance array: 32 MB). The lab crane's
+# 0.5 x 0.6 m at 1 mm is 0.3 million; a larger workspace gets a coarser grid (still a
+# certificate: only the undecided band widens with the cell).
+MAX_GRID_CELLS = 4_000_000
 _EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def grid_resolution(scenario: Scenario, resolution: float = RESOLUTION) -> float:
+    """The grid cell [m] of the check: ``resolution``, or coarser where the workspace would
+    need more than :data:`MAX_GRID_CELLS` cells at it."""
+    sx, sy = (max(float(hi - lo), resolution) for lo, hi in scenario.limits.hanging_workspace()[:2])
+    return max(float(resolution), math.sqrt(sx * sy / MAX_GRID_CELLS))
 
 
 @dataclass
@@ -56,6 +71,7 @@ class Slice:
     half_diagonal: float  # r [m]
     names: list[str]  # obstacle names (those without a name: "obstacle k")
     obstacles: list  # the scenario's obstacles
+    resolution: float = RESOLUTION  # the grid cell [m] (grid_resolution)
 
     def free(self, margin: float, optimistic: bool = True) -> np.ndarray:
         """Cells that may hold (optimistic) or only hold (conservative) free points."""
@@ -97,20 +113,22 @@ class Reachability:
 
 def top_slice(scenario: Scenario, resolution: float = RESOLUTION, cap: float | None = None) -> Slice:
     """The smallest clearance of the hoisted payload and its rope over the obstacles on the grid
-    of the top slice, capped at ``cap`` [m] (default: the margin + ``CAP_BEYOND_MARGIN``)."""
-    cap = scenario.planner.safety_margin + CAP_BEYOND_MARGIN if cap is None else cap
-    lim = scenario.limits
-    z_top = -float(lim.rope_length[0])
+    of the top slice (cells of :func:`grid_resolution`), capped at ``cap`` [m] (default: the
+    margin + ``CAP_BEYOND_MARGIN`` + half the cell diagonal)."""
+    box = scenario.limits.hanging_workspace()  # the payload bounds cut the reach
+    resolution = grid_resolution(scenario, resolution)
+    z_top = float(box[2, 1])
     axes = []
-    for lo, hi in (lim.trolley_x, lim.trolley_y):
+    for lo, hi in box[:2]:
         n = max(1, int(math.ceil((hi - lo) / resolution - 1e-9)))
         h = (hi - lo) / n
         axes.append((lo + h * (np.arange(n) + 0.5), h))
     (x, hx), (y, hy) = axes
-    sl = Slice(x=x, y=y, z_top=z_top, best=np.full((len(x), len(y)), cap), cap=cap,
-               half_diagonal=0.5 * math.hypot(hx, hy),
+    r = 0.5 * math.hypot(hx, hy)
+    cap = scenario.planner.safety_margin + CAP_BEYOND_MARGIN + r if cap is None else cap
+    sl = Slice(x=x, y=y, z_top=z_top, best=np.full((len(x), len(y)), cap), cap=cap, half_diagonal=r,
                names=[o.name or f"obstacle {k}" for k, o in enumerate(scenario.obstacles)],
-               obstacles=list(scenario.obstacles))
+               obstacles=list(scenario.obstacles), resolution=resolution)
     for k in range(len(scenario.obstacles)):
         window, c = sl.clearance(k)
         sl.best[window] = np.minimum(sl.best[window], c)
@@ -170,9 +188,11 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
         sides.append(border)
     shared = sides[0] & sides[1] or sides[0]
     obstacles = scenario.obstacles
-    bound = {f"{a}_{end}": (axis, values[k], f"limits.trolley_{a}")
-             for axis, (a, values) in enumerate((("x", lim.trolley_x), ("y", lim.trolley_y)))
-             for k, end in enumerate(("min", "max"))}
+    box = lim.hanging_workspace()
+    travel = (lim.trolley_x, lim.trolley_y)
+    bound = {f"{a}_{end}": (axis, box[axis, k],
+                            f"limits.trolley_{a}" if box[axis, k] == travel[axis][k] else f"limits.payload_{a}")
+             for axis, a in enumerate("xy") for k, end in enumerate(("min", "max"))}
 
     def reach(k: int) -> float:  # horizontal clearance an obstacle needs at the slice
         gz = shape_of(obstacles[k]).vertical_gap(params(obstacles[k]), sl.z_top)
@@ -221,7 +241,7 @@ def check_reachability(scenario: Scenario, resolution: float = RESOLUTION,
     reachable = bool(ls != 0 and ls == lg)
     closing = [] if reachable else _closing(sl, scenario, margin, labels)
     largest = 0.0 if reachable else _largest(sl, scenario, False, margin)
-    return Reachability(reachable=reachable, margin=margin, resolution=resolution, closing=closing,
+    return Reachability(reachable=reachable, margin=margin, resolution=sl.resolution, closing=closing,
                         largest_margin=largest)
 
 

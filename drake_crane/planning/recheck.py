@@ -6,8 +6,9 @@ knots with piecewise-constant snap). At each sample the flat map is evaluated wi
 plan's friction model and the **exact** sign of the velocity (not the optimizer's tanh), and
 every constraint is checked:
 
-* trolley travel x_t, y_t, rope length L, actuator forces F_x, F_y, F_l: within their
-  limits up to ``rel_tol`` times the largest bound magnitude;
+* trolley travel x_t, y_t, rope length L, actuator forces F_x, F_y, F_l, and the payload
+  position where the scenario bounds it (``limits.payload_x/y/z``): within their limits up
+  to ``rel_tol`` times the largest bound magnitude;
 * rope tension positive and z_p'' + g >= ``q_min`` (the flat map's condition);
 * obstacle clearance of the **whole rope segment** trolley -> payload (the exact segment
   distance of the obstacle's shape, :func:`drake_crane.shapes.segment_distance`, which
@@ -26,7 +27,8 @@ every constraint is checked:
   each end), which suffices because along the plan's flat path every force is affine in the
   payload mass (:func:`drake_crane.flatness.crane_with_payload`); the rope tension at both
   ends too (it is m_p times a factor of the motion);
-* rest at start and goal, zero final snap, knot-to-knot consistency of the piecewise
+* rest at start and goal (with an ``initial_state``: the plan's state at t = 0, through the
+  flat map, against that state instead of rest), zero final snap, knot-to-knot consistency of the piecewise
   quartic (the discrete dynamics), and knot spacing within 10 % of ``planner.dt`` (for a
   plan longer than ``max_intervals`` x dt: of anything from dt to T / ``max_intervals``,
   :func:`~drake_crane.planning.mesh.knot_spacing`).
@@ -45,7 +47,7 @@ from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
 from ..shapes import segment_distance
 from ..shapes.broad import lower_bounds, rope_boxes
-from ..scenario import Scenario
+from ..scenario import PAYLOAD_BOUNDS, Scenario
 from .mesh import MAX_INTERVALS, knot_spacing
 
 # [m] beyond the margin: obstacles whose bounds stay this far from the rope share one row.
@@ -54,7 +56,9 @@ FAR = 0.05
 
 @dataclass
 class CheckResult:
-    """The worst sample of one constraint."""
+    """The worst sample of one constraint: its ``value`` against its ``bound`` (in ``unit``),
+    ``violation`` beyond the bound (<= 0: satisfied with that much slack) against the
+    ``tolerance``, at ``time`` [s] in knot ``interval``; ``ok`` when within the tolerance."""
 
     name: str
     ok: bool
@@ -90,6 +94,18 @@ class CheckResult:
 
 @dataclass
 class RecheckReport:
+    """The dense re-check of a plan, independent of the optimizer (docs/PLANNING.md).
+
+    Attributes:
+        passed: Every row holds within its tolerance.
+        checks: One result per row kind (forces, travel, rope, clearance, band and range rows,
+            knot spacing): the worst value against its bound, where and when.
+        samples: Samples per knot interval.
+        model: The friction model checked with.
+        friction_uncertainty: The band P of the ``band_force_*`` rows (0: none).
+        payload_mass: The ``(lo, hi)`` range [kg] of the ``range_force_*`` rows (None: none).
+    """
+
     passed: bool
     checks: list[CheckResult] = field(default_factory=list)
     samples: int = 0
@@ -98,6 +114,7 @@ class RecheckReport:
     payload_mass: tuple[float, float] | None = None  # [kg] range of the range rows (None: none)
 
     def worst(self, name: str) -> CheckResult:
+        """The result of the row kind ``name`` (``"force_x"``, ``"clearance"``, ...)."""
         return next(c for c in self.checks if c.name == name)
 
     @property
@@ -202,12 +219,16 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
             q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
             friction_uncertainty: float = 0.0,
             payload_mass: tuple[float, float] | None = None,
-            max_intervals: int = MAX_INTERVALS) -> RecheckReport:
+            max_intervals: int = MAX_INTERVALS,
+            initial_state: np.ndarray | None = None) -> RecheckReport:
     """Check every constraint of the plan (t, flat, snap) densely; see the module docstring.
 
     ``friction_uncertainty`` P adds the robust force rows (``band_force_*``) of the band
     |C~ - C| <= P C of the plan's own ``model``; ``payload_mass`` (lo, hi) [kg] the force rows
-    at both ends of the mass range (``range_force_*``, with the band's corners if P > 0)."""
+    at both ends of the mass range (``range_force_*``, with the band's corners if P > 0).
+    ``initial_state`` (10,): the crane state the plan must start from (row ``start_state``:
+    the largest difference of the 10 values [m, m/s, rad, rad/s] at most ``rest_tol``) instead
+    of rest at the scenario's start (row ``rest_start``)."""
     laws = friction_laws(scenario, model)
     crane = scenario.crane
     lim = scenario.limits
@@ -233,6 +254,9 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     limit_check("trolley_x", st[..., 0], *lim.trolley_x, "m")
     limit_check("trolley_y", st[..., 2], *lim.trolley_y, "m")
     limit_check("rope_length", st[..., 4], *lim.rope_length, "m")
+    for a, name in enumerate(PAYLOAD_BOUNDS):  # the optional payload workspace
+        if getattr(lim, name) is not None:
+            limit_check(name, d[..., a, 0], *getattr(lim, name), "m")
     limit_check("force_x", fm.forces[..., 0], *lim.force_x, "N")
     limit_check("force_y", fm.forces[..., 1], *lim.force_y, "N")
     limit_check("force_hoist", fm.forces[..., 2], *lim.force_hoist, "N")
@@ -273,8 +297,12 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     err_snap = float(np.max(np.abs(snap[-1])))
     T = float(t[-1])
     flat_error = "(SI)"  # the largest error over the flat state: m, m/s, m/s^2, m/s^3
-    checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0, 0,
-                              flat_error))
+    if initial_state is None:
+        checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0,
+                                  0, flat_error))
+    else:
+        err = float(np.max(np.abs(st[0, 0] - np.asarray(initial_state, float))))
+        checks.append(CheckResult("start_state", err <= rest_tol, err, rest_tol, err, 0.0, 0.0, 0, "(SI)"))
     checks.append(CheckResult("rest_goal", err_goal <= rest_tol, err_goal, rest_tol, err_goal, 0.0, T,
                               len(snap) - 1, flat_error))
     checks.append(CheckResult("final_snap", err_snap <= rest_tol, err_snap, rest_tol, err_snap, 0.0, T,

@@ -7,7 +7,7 @@ and the reasons are in :mod:`.planner`'s docstring and docs/PLANNING.md):
 * :meth:`StageRunner.coarse_stages`: it and the warm coarse levels, each from the previous
   solution resampled exactly;
 * :meth:`StageRunner.fine_stage`: the fine solve on knots dt apart, re-meshed while its
-  spacing is off;
+  spacing is off (a long plan's keeps every path row);
 * :meth:`StageRunner.rescreened`: after a failed dense re-check of a screened fine solve,
   the re-screened solve and, if needed, the solve with every path row.
 """
@@ -28,6 +28,7 @@ from .options import PlannerOptions
 from .problem import TrajectoryProblem
 from .program_arrays import transfer_multipliers
 from .recheck import RecheckReport, recheck
+from .start_state import StartState
 
 # IPOPT options for a solve that starts from a (resampled) solution: a small initial barrier
 # parameter and small pushes keep the start near its active constraints; bound multipliers
@@ -44,13 +45,13 @@ WARM_START_OPTIONS: dict[str, object] = {
 }
 
 # The fine stages of a nominal plan when dual-started (StageTuning.exact_hessian): Newton's
-# method on the exact Hessian with the adaptive barrier update (docs/PLANNING.md, "The exact
-# Hessian on the fine stages").
+# method on the exact Hessian with the adaptive barrier update (docs/PLANNING.md,
+# "Solving").
 EXACT_HESSIAN_OPTIONS: dict[str, object] = {"hessian_approximation": "exact", "mu_strategy": "adaptive"}
 # Band and range plans: each interval's block of the exact Hessian cut to its positive
 # semi-definite part (program_arrays.psd_part), with LOQO's barrier rule: their Lagrangian is
 # far from convex where the band's or the second mass's force rows are active (docs/PLANNING.md,
-# "A convex model of the Hessian on band and range plans").
+# "Solving": why convexified on band and range plans).
 CONVEX_HESSIAN_OPTIONS: dict[str, object] = {**EXACT_HESSIAN_OPTIONS, "mu_oracle": "loqo"}
 # A warm stage from the previous stage's multipliers (StageTuning.dual_start, MUMPS path):
 # IPOPT takes the given duals and pushes the start only 1e-6 into the interior.
@@ -132,6 +133,9 @@ class StageRunner:
         self.say = progress or (lambda *_: None)
         self.rows_scenario = rows_scenario or scenario
         self.evaluator = PathEvaluator(self.rows_scenario, laws, options.v_eps, spec)
+        # A plan from a crane state (None: from rest at the scenario's start).
+        self.start = (None if options.initial_state is None
+                      else StartState.from_state(options.initial_state, scenario.crane.gravity))
         self.scales = np.asarray(options.scales, float)
         self.dt = scenario.planner.dt
         self.mesh_ratio, self.levels = options.stages
@@ -164,7 +168,7 @@ class StageRunner:
         own = (start_scales(start, mesh, self.scales, np.asarray(tuning.range_cold_targets, float))
                if scaled_start else self.scales)
         problem = TrajectoryProblem(self.rows_scenario, self.laws, mesh, v_eps=self.options.v_eps, scales=own,
-                                    spec=self.spec, row_mask=mask)
+                                    spec=self.spec, row_mask=mask, initial_state=self.start)
         multipliers, hessian, convex = None, {}, False
         if tuning.dual_start and after is not None and "multipliers" in after.details:
             multipliers = transfer_multipliers(after.details["row_mask"], after.details["multipliers"],
@@ -193,10 +197,15 @@ class StageRunner:
         self.say(f"{label}: N = {N}, T = {T:.4f} s (spacing {T / N * 1000:.2f} ms), "
                  f"{res.iterations} iterations, {res.solve_time:.2f} s, {res.status}")
 
+    def cold_spacing(self, factor: int, duration: float) -> float:
+        """A cold stage's knot spacing over ``duration`` [s]: ``factor`` x dt, or ``duration /
+        max_intervals`` if longer (no stage has more than max_intervals intervals, whatever dt)."""
+        return knot_spacing(factor * self.dt, duration, self.options.max_intervals)
+
     def cold_stage(self, guess: Guess, factor: int, label: str) -> SolveOutput:
         """The first coarse solve, from the guess, at ``factor`` x dt over mesh_ratio x its
         duration; a range plan's first scaled by the guess; retried once if it fails."""
-        hc = factor * self.dt
+        hc = self.cold_spacing(factor, self.mesh_ratio * guess.T)
         Nc = max(8, int(round(self.mesh_ratio * guess.T / hc)))
         start = guess_on_mesh(guess, Nc)
         opts = {"max_iter": self.tuning.cold_max_iter, **self.options.ipopt_options}
@@ -221,8 +230,8 @@ class StageRunner:
 
     def _cold_retry(self, guess: Guess, factor: int, Nc: int) -> tuple[int, float, str] | None:
         """(N, spacing, why) of the retry of a failed cold stage on ``Nc`` intervals, or None."""
-        hc = factor * self.dt
-        retry = max(8, int(round(guess.T / hc)))
+        hc = self.cold_spacing(factor, self.mesh_ratio * guess.T)
+        retry = min(self.options.max_intervals, max(8, int(round(guess.T / hc))))
         if retry > Nc:
             # The cold mesh assumed that T halves; when it does not (strong actuators: the guess
             # is already near the optimum), its spacing is up to 2x hc and the stage can fail.
@@ -231,7 +240,7 @@ class StageRunner:
         if self.ranged and (self.mesh_ratio, factor) != (ratio, first):
             # A range plan's cold stage over the guess's own duration failed: once more as a
             # nominal plan's.
-            hn = first * self.dt
+            hn = self.cold_spacing(first, ratio * guess.T)
             return (max(8, int(round(ratio * guess.T / hn))), hn,
                     f"spacing {hn * 1000:.0f} ms over {ratio:g} x the guess's duration")
         return None
@@ -281,7 +290,13 @@ class StageRunner:
         warm, after = previous is not None, previous
         for attempt in range(options.max_remesh + 1):
             label = f"solve {attempt + 1}"
-            out = self.solve(N, h, current, opts, label, screened=options.screen and warm, after=after, fine=True)
+            # A long plan's fine solve keeps every path row: its knots (T / max_intervals apart)
+            # are hardly finer than the last coarse level's, so its start is no closer to the
+            # optimum than that level's, and a screened solve can slide far as T changes: a wall
+            # crossing moves into intervals whose clearance rows were dropped (docs/PLANNING.md,
+            # "Long plans").
+            screened = options.screen and warm and h <= self.dt
+            out = self.solve(N, h, current, opts, label, screened=screened, after=after, fine=True)
             fine = FineSolve(out=out, N=N, h=h, start=current, opts=opts, label=label, after=after)
             T = out.trajectory.T
             actual, h = T / N, self.spacing(T)
@@ -298,7 +313,8 @@ class StageRunner:
         spec = self.spec
         return recheck(self.scenario, self.model.value, candidate.t, candidate.flat, candidate.snap,
                        q_min_fraction=spec.q_min_fraction, friction_uncertainty=spec.friction_uncertainty,
-                       payload_mass=spec.payload_mass, max_intervals=self.options.max_intervals)
+                       payload_mass=spec.payload_mass, max_intervals=self.options.max_intervals,
+                       initial_state=self.options.initial_state)
 
     def rescreened(self, fine: FineSolve, report: RecheckReport) -> tuple[SolveOutput, RecheckReport]:
         """After a screened fine solve failed the dense re-check (a dropped row is violated):

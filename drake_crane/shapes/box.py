@@ -24,7 +24,15 @@ REQUIRED = ("x", "y", "z")
 
 @dataclass
 class Box:
-    """An axis-aligned obstacle box [m]."""
+    """An axis-aligned obstacle box [m] (``shape: box``, the default).
+
+    Attributes:
+        name: Optional, unique among the obstacles; used in messages and the viewer.
+        shape: ``"box"``.
+        x: ``[min, max]`` of the box in x [m].
+        y: ``[min, max]`` in y [m].
+        z: ``[min, max]`` in z [m] (z < 0: below the trolley plane).
+    """
 
     name: str = ""
     shape: str = NAME

@@ -26,7 +26,15 @@ NAN = float("nan")
 
 @dataclass
 class Cylinder:
-    """A vertical cylinder [m]."""
+    """A vertical cylinder [m] (``shape: cylinder``).
+
+    Attributes:
+        name: Optional, unique among the obstacles; used in messages and the viewer.
+        shape: ``"cylinder"``.
+        center: ``[x, y]`` of its vertical axis [m].
+        radius: Its radius [m], positive.
+        z: ``[min, max]`` of its height [m] (z < 0: below the trolley plane).
+    """
 
     name: str = ""
     shape: str = NAME

@@ -16,10 +16,12 @@ settles at ``I`` such that ``ki e = kb (u - u_sat)`` instead of growing without 
 keeps the right-hand side continuous (no events needed). Default tracking gain
 ``kb = 1 / Tt`` with ``Tt = Ti / 2 = kp / (2 ki)``.
 
-``PIGains()`` holds fixed starting values (x kp 200 N/m, ki 200 N/(m s); y and hoist kp
-100, ki 100; kb = 2 ki / kp), the start of the study's IAE tuning. The simulator's default
-(``simulate_plan(gains=None)``, ``drake-crane simulate`` without ``--gains``) is instead
-derived from the scenario's crane by ``default_gains.default_gains`` (pole placement per axis).
+``PIGains()`` holds fixed values (x kp 200 N/m, ki 200 N/(m s); y and hoist kp 100, ki 100;
+kb = 2 ki / kp), the base of a gains file read without one. The default gains everywhere
+(``simulate_plan(gains=None)``, ``drake-crane simulate`` without ``--gains``, the untuned
+study and its viewer) are instead derived from the scenario's crane by
+``default_gains.default_gains_for_run`` (pole placement per axis, for the payload mass the
+controller knows).
 """
 
 from __future__ import annotations
@@ -56,7 +58,17 @@ class AxisGains:
 
 @dataclass(frozen=True)
 class PIGains:
-    """Gains of the three PI controllers (x_t, y_t, L)."""
+    """Gains of the three PI controllers with anti-windup (x_t, y_t, L).
+
+    ``PIGains()`` is a fixed set (kp 200 N/m and ki 200 N/(m s) on x, 100 and 100 on y and on
+    the hoist); ``simulate_plan(..., gains=None)`` derives gains from the crane instead
+    (docs/SIMULATION.md, "Default gains").
+
+    Attributes:
+        x: The x axis's :class:`AxisGains`.
+        y: The y axis's.
+        hoist: The hoist's (rope length L).
+    """
 
     x: AxisGains = field(default_factory=lambda: AxisGains(kp=200.0, ki=200.0))
     y: AxisGains = field(default_factory=lambda: AxisGains(kp=100.0, ki=100.0))
@@ -115,6 +127,29 @@ class PIGains:
         except (OSError, json.JSONDecodeError) as e:
             raise UserInputError(f"not a readable JSON gains file: {e}", source=str(path)) from None
         return PIGains.from_dict(data, source=str(path), base=base)
+
+
+ANTI_WINDUP = "back-calculation"
+CONTROL_LAW = ("per axis q in (x_t, y_t, L): e = q_ref - q [m]; u = u_ff + kp e + I [N]; applied "
+               "sat(u), clipped to [lower, upper]; dI/dt = ki e + kb (sat(u) - u), I(0) = 0")
+
+
+def controller_description(gains: PIGains, lower: Sequence[float], upper: Sequence[float],
+                           rest_hold: "RestHold | None" = None) -> dict:
+    """The PI law as data, for a user who rebuilds it (``simulate --json``, the export's
+    metadata): the gains kp [N/m], ki [N/(m s)], kb [1/s] per axis (floats, exact in JSON),
+    the anti-windup scheme and the saturation limits [N] it works against, and the rest
+    hold (None: the paper's law). ``PIGains.from_dict(d["gains"])`` gives the same gains."""
+    limits = {name: [float(lo), float(hi)] for name, lo, hi in zip(GAIN_AXES, lower, upper)}
+    return {
+        "law": CONTROL_LAW,
+        "gains": gains.to_dict(),
+        "anti_windup": {"scheme": ANTI_WINDUP, "tracking_gain": "kb of each axis [1/s]",
+                        "saturation": limits},
+        "rest_hold": None if rest_hold is None else {"tolerance": float(rest_hold.tolerance),
+                                                     "after": float(rest_hold.after)},
+        "units": {"kp": "N/m", "ki": "N/(m s)", "kb": "1/s", "saturation": "N"},
+    }
 
 
 @dataclass(frozen=True)
@@ -219,3 +254,7 @@ class PIController(Diagram):
             builder.ExportOutput(split.get_output_port(i), name)
         builder.ExportOutput(self.integrator.get_output_port(), "integral")
         builder.BuildInto(self)
+
+    def describe(self) -> dict:
+        """This controller's law, gains, anti-windup and limits (:func:`controller_description`)."""
+        return controller_description(self.gains, self.lower, self.upper, self.rest_hold)

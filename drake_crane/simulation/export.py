@@ -1,7 +1,10 @@
 """A plan as a reference table for a controller (``drake-crane export``, docs/FORMAT.md "Reference").
 
 The table samples the plan at exactly ``1 / rate`` from t = 0, with one more sample at the
-plan's end T when T is not a multiple of the period (the last step is then shorter). Every
+plan's end T when T is not a multiple of the period (the last step is then shorter); with a
+hold of S seconds it stays on that grid instead, through the first grid time at or after
+T + S, the rows after T at the plan's final values (the goal at rest, the static holding
+forces), so a fixed-rate consumer never meets an off-grid row. Every
 value comes from the plan's exact quartic pieces through the flat map, as the simulator's
 feedforward source computes it (:func:`~drake_crane.simulation.feedforward.plan_flat_map`:
 the plan's friction model, smooth form, the plan's ``v_eps``; at T the payload at rest, so
@@ -34,6 +37,8 @@ from ..errors import UserInputError
 from ..flatness import crane_with_payload
 from ..files import Plan, check_output_path, versions, write_bytes_atomic, write_text_atomic
 from ..scenario import Crane, Scenario, scenario_from_text
+from .controller import controller_description
+from .default_gains import default_gains_for_run
 from .feedforward import plan_flat_map
 
 SUFFIXES = (".csv", ".json", ".mat")
@@ -65,14 +70,22 @@ CONVENTIONS = ("state as the plant's: alpha = pi/2 and beta = 0 with the payload
 
 @dataclass
 class Reference:
-    """An exported plan: the columns (each (M,)) and the metadata."""
+    """An exported plan.
+
+    Attributes:
+        columns: Column name -> (M,) values, SI units (docs/FORMAT.md, "Reference").
+        metadata: Scenario, model, T [s], rate [Hz], payload masses [kg], units, versions, ...
+    """
 
     columns: dict[str, np.ndarray]
     metadata: dict
 
 
-def sample_times(duration: float, rate: float) -> np.ndarray:
-    """Times k / rate for k = 0, 1, ... up to the duration T [s], and T itself as the last sample."""
+def sample_times(duration: float, rate: float, hold: float | None = None) -> np.ndarray:
+    """Times k / rate for k = 0, 1, ... up to the duration T [s], and T itself as the last
+    sample; with ``hold`` S [s], k / rate only, through the first of them at or after T + S."""
+    if hold is not None:
+        return np.arange(int(math.ceil((duration + hold) * rate - 1e-9)) + 1) / rate
     n = int(math.floor(duration * rate + 1e-9))
     t = np.arange(n + 1) / rate
     if duration - t[-1] > 1e-9 / rate:
@@ -91,6 +104,17 @@ def check_rate(rate: float, duration: float, field: str = "--rate") -> float:
         raise UserInputError(f"{rate:g} Hz gives {duration * rate:.3g} samples for a {duration:.3g} s plan "
                              f"(more than {MAX_SAMPLES:.0e}); give a lower rate", field=field)
     return rate
+
+
+def check_hold(hold: float | None, field: str = "--hold") -> float | None:
+    """The hold after T [s] as a float (None: no hold): finite and >= 0."""
+    if hold is None:
+        return None
+    hold = float(hold)
+    if not (math.isfinite(hold) and hold >= 0.0):
+        raise UserInputError(f"must be a number of seconds >= 0 to hold the final row after T, got {hold:g}",
+                             field=field)
+    return hold
 
 
 def crane_with_payload_mass(crane: Crane, mass: float) -> Crane:
@@ -117,14 +141,38 @@ def plan_scenario(plan: Plan, source: str = "plan") -> Scenario:
 
 
 def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
-                    scenario: Scenario | None = None) -> Reference:
-    """Sample ``plan`` at ``rate`` [Hz] (see the module docstring); ``payload_mass`` [kg]
-    recomputes the forces for that payload; ``scenario`` defaults to the plan's own."""
+                    scenario: Scenario | None = None, hold: float | None = None) -> Reference:
+    """Sample a plan for a controller, without writing it.
+
+    Args:
+        plan: The plan.
+        rate: Samples per second [Hz]: ``t = k / rate``, and the plan's end T last (unless
+            ``hold``).
+        payload_mass: Recompute the forces for this payload [kg] on the same path (default: the
+            scenario's ``mass_payload``). The forces are not re-checked against the limits: the
+            metadata's ``force_limit_excess`` [N] says by how much each axis exceeds its limit.
+        scenario: The crane to compute the forces for (default: the plan's own scenario).
+        hold: Continue the ``k / rate`` grid this many seconds [s] after T at the final values
+            (the goal at rest, the holding forces); None: the last row at T.
+
+    Returns:
+        The columns (docs/FORMAT.md, "Reference": positions [m], angles [rad], forces [N] and
+        their derivatives, SI) and the metadata.
+
+    Raises:
+        UserInputError: ``rate`` or ``hold`` is not a valid number, or they give more than
+            ``MAX_SAMPLES`` samples; ``payload_mass`` is not a positive mass.
+    """
     scenario = plan_scenario(plan) if scenario is None else scenario
+    hold = check_hold(hold)
     rate = check_rate(rate, plan.duration)
+    if hold is not None and (plan.duration + hold) * rate > MAX_SAMPLES:
+        raise UserInputError(f"{hold:g} s after the {plan.duration:.3g} s plan at {rate:g} Hz gives "
+                             f"{(plan.duration + hold) * rate:.3g} samples (more than {MAX_SAMPLES:.0e}); "
+                             "give a shorter hold", field="--hold")
     nominal = scenario.crane.mass_payload
     crane = scenario.crane if payload_mass is None else crane_with_payload_mass(scenario.crane, payload_mass)
-    t = sample_times(plan.duration, rate)
+    t = sample_times(plan.duration, rate, hold)
     d, fm = plan_flat_map(plan, crane, scenario, t)
     s = fm.state
     columns = {"t": t}
@@ -136,18 +184,24 @@ def reference_table(plan: Plan, rate: float, payload_mass: float | None = None,
     for order, suffix in enumerate(("", "_dot", "_ddot")):
         columns.update({name + suffix: d[:, i, order] for i, name in enumerate(_PAYLOAD_NAMES)})
     lim = scenario.limits
+    gains, gains_source = default_gains_for_run(scenario, nominal, payload_mass, "lift")
     excess = {axis: float(max(0.0, np.max(columns[col]) - hi, lo - np.min(columns[col])))
               for axis, col, (lo, hi) in (("x", "F_x", lim.force_x), ("y", "F_y", lim.force_y),
                                           ("hoist", "F_l", lim.force_hoist))}
     metadata = {
         "format": "drake-crane reference (docs/FORMAT.md)",
         "scenario": scenario.name, "scenario_yaml": plan.scenario, "model": plan.model,
-        "T": plan.duration, "rate": rate, "samples": len(t),
+        "T": plan.duration, "rate": rate, "samples": len(t), "hold": hold, "t_end": float(t[-1]),
         "payload_mass": crane.mass_payload, "payload_mass_plan": nominal,
         "payload_mass_range": list(plan.payload_mass) if plan.payload_mass else None,
         "friction_uncertainty": plan.friction_uncertainty,
         "force_headroom": float(plan.extras.get("force_headroom", 0.0)),
-        "force_limit_excess": excess, "units": dict(COLUMNS), "conventions": CONVENTIONS,
+        "force_limit_excess": excess,
+        # The controller `simulate` runs this plan with by default (for this payload, as its
+        # lift feedforward): gains, anti-windup and limits, exact.
+        "controller": controller_description(gains, *lim.force_bounds()),
+        "controller_gains_source": gains_source,
+        "units": dict(COLUMNS), "conventions": CONVENTIONS,
         "version": versions().get("drake-crane", "unknown"), "versions": versions(),
     }
     return Reference(columns=columns, metadata=metadata)
@@ -194,20 +248,37 @@ def write_reference(path: str | Path, reference: Reference) -> Path:
 
 
 def export(plan: Plan | str | Path, output: str | Path, rate: float = 1000.0,
-           payload_mass: float | None = None) -> Reference:
-    """Export a plan (a :class:`~drake_crane.files.Plan` or a plan file) as a reference table at
-    ``rate`` [Hz] to ``output`` (.csv, .json or .mat), for a payload of ``payload_mass`` [kg]
-    (default: the plan's); returns the table."""
+           payload_mass: float | None = None, hold: float | None = None) -> Reference:
+    """Write a plan as a reference table for a controller (``drake-crane export``).
+
+    Args:
+        plan: A :class:`~drake_crane.files.Plan`, or the path of a plan file.
+        output: The file to write; its suffix picks the format: ``.csv``, ``.json`` or ``.mat``
+            (docs/FORMAT.md, "Reference").
+        rate: Samples per second [Hz].
+        payload_mass: The payload the forces are for [kg] (default: the scenario's
+            ``mass_payload``).
+        hold: Seconds [s] after T that the table continues on the same grid at the goal at rest
+            with the holding forces (default: none, the last row at T).
+
+    Returns:
+        The table written (see :func:`reference_table`).
+
+    Raises:
+        UserInputError: ``output`` has another suffix, ``rate`` or ``hold`` is invalid, or the
+            plan file is unreadable; checked before anything is computed.
+    """
     from ..files import load_plan
 
     check_export_path(output)
     if not isinstance(plan, Plan):
         plan = load_plan(plan)
-    reference = reference_table(plan, rate, payload_mass)
+    reference = reference_table(plan, rate, payload_mass, hold=hold)
     write_reference(output, reference)
     return reference
 
 
-__all__ = ["COLUMNS", "CONVENTIONS", "IDENTIFICATION_COLUMNS", "Reference", "SUFFIXES", "check_export_path", "check_rate",
+__all__ = ["COLUMNS", "CONVENTIONS", "IDENTIFICATION_COLUMNS", "Reference", "SUFFIXES", "check_export_path", "check_hold",
+           "check_rate",
            "crane_with_payload_mass", "export", "plan_scenario", "reference_table", "sample_times",
            "write_reference"]

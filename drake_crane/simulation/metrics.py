@@ -4,12 +4,20 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
 
 * ``collisions``: per obstacle and in total, for the payload (a point) and for the rope
   (``ROPE_SAMPLES = 50`` equidistant points from trolley to payload, both ends included),
-  over every sample of the whole run: ``samples`` = number of samples with a point strictly
-  inside the obstacle, ``max_depth`` = largest penetration depth (minus the signed distance),
-  ``first_time`` = first such sample (null if none), ``min_clearance`` = smallest signed
-  distance (negative inside). The rope's exact distances are computed on the chunks of
-  samples whose bounds can hold an obstacle's minimum or a collision (the broad phase of
-  ``shapes.broad``); the summaries are those of the exact values.
+  over the whole run: ``samples`` = number of logged samples with a point strictly inside
+  the obstacle; ``max_depth`` = largest penetration depth (minus the signed distance),
+  ``first_time`` = first time a point is inside (null if none; the zero crossing of the
+  signed distance, linear between the two dense samples around it) and ``min_clearance`` =
+  smallest signed distance (negative inside), all three also *between* the logged samples:
+  each sample interval is cut into ``DENSE_SUBSTEPS`` and the coordinates (x_t, y_t, L,
+  alpha, beta) are interpolated there by the cubic Hermite polynomial of their values and
+  velocities at its ends (:func:`dense_states`; the velocities are the simulator's own, so
+  the interpolant is as accurate as the state to O(h^4) on a smooth stretch); ``any`` is
+  true when a point is inside anywhere, so a contact shorter than a sample interval counts.
+  The distances are the obstacle's shape's (:mod:`drake_crane.shapes`); the rope's exact
+  distances are computed on the chunks of dense samples whose bounds can hold an obstacle's
+  minimum or a collision (the broad phase of ``shapes.broad``); the summaries are those of
+  the exact values.
 * ``stop_time``: per axis (x, y, hoist), the time of the last switch into *stuck* after
   which the axis stays stuck to the end (from the plant's exact switch record; null if the
   axis is moving at the end). ``trolley`` = max of x and y, ``rope`` = hoist, ``crane`` =
@@ -35,6 +43,13 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
   pushing a stuck axis's last millimetre against stiction, see docs/SIMULATION.md),
   ``hunting`` (a slipping axis whose error changed sign ``HUNTING_SIGN_CHANGES`` times or
   more after T), ``moving`` otherwise.
+* ``settling``: settling in crane terms, the time from which the payload stays within
+  ``settle_tolerance`` of the goal and its swing within the same band, to the end of the run
+  (:mod:`.settling`).
+* ``replan`` (runs with replanning only, ``replanning.py``): ``count`` of replanning calls,
+  their CPU time [s] (``solve_time_median``, ``solve_time_p99``; null without calls),
+  ``misses`` (calls over the ``budget`` [s], counted, not enforced), ``failures`` (calls that
+  kept the plan in effect), ``switches`` (new plans that took effect), ``hz``, ``budget``.
 * ``travel_excess``: per coordinate (x_t, y_t, L), the largest excursion beyond the
   scenario's travel limits (0 if it stays inside) [m]. The simulated crane has no end
   stops, so a run that leaves the rails is flagged here rather than stopped.
@@ -47,11 +62,14 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
+from ..dynamics import payload_position_from_state
 from ..scenario import Scenario
 from ..shapes import obstacle_table, signed_distance
 from ..shapes.broad import CHUNK, aabbs, rope_boxes
+from .settling import DEFAULT_SETTLE_TOL, settling
 
 ROPE_SAMPLES = 50
+DENSE_SUBSTEPS = 16  # collision checks per logged sample interval (cubic Hermite in between)
 AXES = ("x", "y", "hoist")
 CREEP_SPEED = 1e-3  # [m/s] an axis slipping slower than this at the end is creeping
 HUNTING_SIGN_CHANGES = 2  # error sign changes after the plan's end that make a moving axis hunt
@@ -82,12 +100,20 @@ def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.nd
     return out
 
 
-def _collision_summary(t: np.ndarray, signed: np.ndarray) -> dict:
-    """``signed``: (M,) smallest signed distance per sample."""
+def _collision_summary(t: np.ndarray, signed: np.ndarray, logged: np.ndarray | None = None) -> dict:
+    """``signed``: (M,) smallest signed distance per (dense) sample; ``logged``: the indices of
+    the logged samples among them (``samples`` counts those; default all)."""
     inside = signed < 0.0
-    return {"samples": int(np.count_nonzero(inside)),
+    counted = inside if logged is None else inside[logged]
+    first = None
+    if np.any(inside):
+        i = int(np.argmax(inside))
+        first = float(t[i])
+        if i > 0 and signed[i - 1] >= 0.0:  # the zero crossing, linear between the two samples
+            first = float(t[i - 1] + (t[i] - t[i - 1]) * signed[i - 1] / (signed[i - 1] - signed[i]))
+    return {"samples": int(np.count_nonzero(counted)),
             "max_depth": float(max(0.0, -float(np.min(signed)))) if len(signed) else 0.0,
-            "first_time": float(t[np.argmax(inside)]) if np.any(inside) else None,
+            "first_time": first,
             "min_clearance": float(np.min(signed)) if len(signed) else None}
 
 
@@ -126,31 +152,62 @@ def _pruned_rope(trolley, payload, w, kind, prm, signed, gap) -> np.ndarray:
             out[a:b] = np.where(done[a:b], out[a:b], gap[c])
             done[a:b] = True
             continue
+        a = max(0, a - 1)  # and the sample before, exact: a zero crossing's first_time needs it
         part = _rope_min_signed_distance(trolley[a:b], payload[a:b], w, kind, prm, signed)
         out[a:b], done[a:b] = part, True
         best = min(best, float(np.nanmin(part))) if not np.all(np.isnan(part)) else best
     return out
 
 
+def dense_states(t: np.ndarray, states: np.ndarray, substeps: int = DENSE_SUBSTEPS
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Times and plant states (positions and velocities) at ``substeps`` points per sample
+    interval, the samples included: per coordinate q (x_t, y_t, L, alpha, beta) the cubic
+    Hermite polynomial of (q, q') at the interval's ends, and its derivative."""
+    t = np.asarray(t, float)
+    states = np.asarray(states, float)
+    if len(t) < 2 or substeps <= 1:
+        return t, states
+    s = np.arange(substeps) / substeps
+    h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
+    h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
+    d00, d10, d01, d11 = 6 * s ** 2 - 6 * s, 3 * s ** 2 - 4 * s + 1, -6 * s ** 2 + 6 * s, 3 * s ** 2 - 2 * s
+    h = np.diff(t)[:, None, None]
+    q0, q1 = states[:-1, None, 0::2], states[1:, None, 0::2]
+    v0, v1 = states[:-1, None, 1::2], states[1:, None, 1::2]
+    out = np.empty((len(t) - 1, substeps, states.shape[1]))
+    out[..., 0::2] = (h00[:, None] * q0 + h10[:, None] * h * v0 + h01[:, None] * q1 + h11[:, None] * h * v1)
+    out[..., 1::2] = (d00[:, None] * q0 / h + d10[:, None] * v0 + d01[:, None] * q1 / h + d11[:, None] * v1)
+    times = (t[:-1, None] + np.diff(t)[:, None] * s[None, :]).ravel()
+    return np.append(times, t[-1]), np.concatenate([out.reshape(-1, states.shape[1]), states[-1:]])
+
+
 def collisions(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
-               rope_samples: int = ROPE_SAMPLES) -> dict:
-    """Payload and rope collisions with every obstacle (see the module docstring)."""
-    boxes = {}
-    payload_min = np.full(len(t), np.inf)
-    rope_min = np.full(len(t), np.inf)
-    for name, sd_payload, sd_rope in box_clearances(scenario, states, payload, rope_samples):
-        payload_min = np.minimum(payload_min, sd_payload)
-        rope_min = np.minimum(rope_min, sd_rope)
-        boxes[name] = {"payload": _collision_summary(t, sd_payload), "rope": _collision_summary(t, sd_rope)}
+               rope_samples: int = ROPE_SAMPLES, substeps: int = DENSE_SUBSTEPS) -> dict:
+    """Payload and rope collisions with every obstacle (see the module docstring): ``samples``
+    on the logged samples, the rest on :func:`dense_states` (``substeps`` per interval).
+    ``payload`` holds the logged payload positions; the dense ones come from the states by the
+    same map (``dynamics.payload_position_from_state``)."""
     if not scenario.obstacles:
         empty = {"samples": 0, "max_depth": 0.0, "first_time": None, "min_clearance": None}
         return {"payload": dict(empty), "rope": dict(empty), "any": False, "boxes": {},
-                "rope_samples": rope_samples}
-    total_payload = _collision_summary(t, payload_min)
-    total_rope = _collision_summary(t, rope_min)
+                "rope_samples": rope_samples, "substeps": substeps}
+    td, sd = dense_states(t, states, substeps)
+    logged = np.arange(0, len(td), max(1, substeps) if len(t) > 1 else 1)  # the logged samples in td
+    pd = payload_position_from_state(sd)
+    boxes = {}
+    payload_min = np.full(len(td), np.inf)
+    rope_min = np.full(len(td), np.inf)
+    for name, sd_payload, sd_rope in box_clearances(scenario, sd, pd, rope_samples):
+        payload_min = np.minimum(payload_min, sd_payload)
+        rope_min = np.minimum(rope_min, sd_rope)
+        boxes[name] = {"payload": _collision_summary(td, sd_payload, logged),
+                       "rope": _collision_summary(td, sd_rope, logged)}
+    total_payload = _collision_summary(td, payload_min, logged)
+    total_rope = _collision_summary(td, rope_min, logged)
     return {"payload": total_payload, "rope": total_rope,
-            "any": bool(total_payload["samples"] or total_rope["samples"]),
-            "boxes": boxes, "rope_samples": rope_samples}
+            "any": bool(total_payload["first_time"] is not None or total_rope["first_time"] is not None),
+            "boxes": boxes, "rope_samples": rope_samples, "substeps": substeps}
 
 
 def stop_times(events: Sequence[tuple], end_time: float, final_modes: Sequence[int]) -> dict:
@@ -220,9 +277,11 @@ def travel_excess(scenario: Scenario, states: np.ndarray) -> dict:
 def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
                     planned_payload: np.ndarray, applied: np.ndarray, command: np.ndarray,
                     axis_error: np.ndarray, plan_duration: float, events: Sequence[tuple], *,
-                    final_modes: Sequence[int] | None = None, modes: np.ndarray | None = None) -> dict:
+                    final_modes: Sequence[int] | None = None, modes: np.ndarray | None = None,
+                    settle_tolerance: float = DEFAULT_SETTLE_TOL) -> dict:
     """All metrics of one run as a JSON-ready dict; ``axis_error`` (M, 3) is q_ref - q [m],
-    ``modes`` (M, 3) the plant's stick/slip modes per sample (for ``rest``)."""
+    ``modes`` (M, 3) the plant's stick/slip modes per sample (for ``rest``),
+    ``settle_tolerance`` [m] the band of ``settling``."""
     t = np.asarray(t, float)
     end_time = float(t[-1])
     if final_modes is None:
@@ -257,8 +316,22 @@ def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, paylo
                   "payload_speed": float(velocity)},
         "rest": rest_summary(t, states, axis_error, None if modes is None else np.asarray(modes),
                              plan_duration),
+        "settling": settling(t, states, payload, goal, plan_duration, settle_tolerance),
         "travel_excess": travel_excess(scenario, states),
         "plan_duration": float(plan_duration),
         "end_time": end_time,
         "samples": int(len(t)),
     }
+
+
+def replan_metrics(solve_times: Sequence[float], replanned: Sequence[bool], switches: int, hz: float,
+                   budget: float) -> dict:
+    """The ``replan`` block (see the module docstring) from each call's CPU time [s] and
+    outcome, the number of new plans that took effect, the rate [1/s] and the budget [s]."""
+    times = np.asarray(solve_times, float)
+    return {"count": int(len(times)),
+            "solve_time_median": float(np.median(times)) if len(times) else None,
+            "solve_time_p99": float(np.percentile(times, 99)) if len(times) else None,
+            "misses": int(np.count_nonzero(times > budget)),
+            "failures": int(len(times) - np.count_nonzero(replanned)),
+            "switches": int(switches), "hz": float(hz), "budget": float(budget)}

@@ -12,77 +12,97 @@ from ..files import Plan, Simulation, versions
 from ..scenario import Scenario
 from .closed_loop import INTEGRATOR, build_closed_loop, plan_scenario
 from .controller import PIGains
-from .default_gains import RULE, default_gains
+from .default_gains import default_gains_for_run
 from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
-from .metrics import compute_metrics
+from .metrics import compute_metrics, replan_metrics
 from .options import SimulationOptions
+from .replanning import Replan
 from .runner import run_closed_loop
 
 
 def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
                   options: SimulationOptions | None = None, *, friction: SimFrictionLaws | None = None,
-                  meshcat=None, **overrides) -> Simulation:
-    """Closed-loop simulation of ``plan`` on ``scenario``'s crane; see the module docstring.
+                  meshcat=None, replan: Replan | None = None, **overrides) -> Simulation:
+    """Run a plan in closed loop on the scenario's crane (``drake-crane simulate``).
 
-    ``options`` (default :class:`~.options.SimulationOptions`) says how; keyword ``overrides``
-    of its fields are a shorthand: ``simulate_plan(s, plan, friction_variation=0.5, seed=11)``
-    runs with ``SimulationOptions(friction_variation=0.5, seed=11)``; an unknown keyword is a
-    ``TypeError``.
+    The crane with the complete position- and direction-dependent friction and true stick-slip,
+    PI control with anti-windup on x_t, y_t and L, and the plan's feedforward, as one Drake
+    diagram, until ``settle`` seconds after the plan's end (docs/SIMULATION.md).
 
-    ``friction_variation`` p (a fraction, 0..1.5) with ``seed``: the simulated dry friction
-    differs from the scenario's by up to p of it at every position (``uncertainty.py``);
-    ``friction`` replaces the simulator's friction laws altogether.
-    ``settle`` [s]: simulated time after the plan's end; ``accuracy`` (relative), ``max_step``
-    [s], ``witness_isolation`` [s] and ``sample_period`` [s] (of the logged samples) set the
-    integrator.
+    Args:
+        scenario: The crane to simulate (its friction is the truth the plan is judged by).
+        plan: The plan to run.
+        gains: The PI gains (None: the crane's default gains for the payload mass the
+            controller knows, ``default_gains.default_gains_for_run``: the load's with
+            ``feedforward="lift"``, the plan's nominal mass with ``"plan"``;
+            ``extras["gains"]`` and ``extras["gains_source"]`` record which).
+        options: How to simulate (default: ``SimulationOptions()``): friction variation and
+            seed, settling time [s], the integrator, ``rest_hold`` [m], another payload mass
+            [kg] and what the feedforward knows of it (:class:`~.options.SimulationOptions`).
+        friction: Friction laws that replace the simulator's altogether.
+        meshcat: Watch the run live in this Meshcat (paced by ``options.realtime_rate``).
+        replan: A :class:`~.replanning.Replan` callable, ``replan(state, t) -> Plan | None``
+            (the planner's replanner), called at ``options.replan_hz`` (both or neither).
+        **overrides: Fields of ``options`` to replace, as a shorthand:
+            ``simulate_plan(s, plan, friction_variation=0.5, seed=11)``.
 
-    ``gains=None``: the default gains of ``scenario``'s crane (``default_gains.py``, a
-    pole-placement rule). ``extras["gains"]`` holds the gains used, ``extras["gains_source"]``
-    where they came from (``gains_source``, else "default rule ..." or "given by the caller").
-    ``rest_hold`` [m]: hold each axis's integrator within this error band after the plan's
-    end (:class:`controller.RestHold`, an option; None = the paper's PI).
+    Returns:
+        The simulation: samples ``t`` [s], ``states``, applied ``forces`` [N], ``payload``
+        positions [m], ``metrics`` (collisions, rest, tracking errors [m], saturation [s], ...)
+        and ``extras`` (reference, feedforward and feedback forces, friction, modes, stick-slip
+        events, settings, versions).
 
-    ``meshcat``: watch the run live in this Meshcat (see :func:`build_closed_loop`).
-    ``switch_forecast``: stop short of predicted mode switches (see :func:`run_closed_loop`).
-    ``realtime_rate``: pace the run to this multiple of real time (0: as fast as possible).
+    Raises:
+        TypeError: ``options`` is not a ``SimulationOptions``, or an override names no field.
+        ValueError: ``replan`` without ``options.replan_hz`` or the other way round.
+        OptionError: (a :class:`~drake_crane.errors.UserInputError`) an option out of range.
 
-    ``payload_mass`` M [kg]: the simulated crane carries M instead of its ``mass_payload``;
-    ``feedforward`` then says what the feedforward knows: ``"lift"`` (default) recomputes it
-    for M from the plan's flat trajectory (:func:`feedforward.feedforward_for_mass`), ``"plan"``
-    feeds the plan's stored one (its nominal mass: the operator does not know the load). The
-    default gains follow the same knowledge (the hoist's mass M or the nominal). A mass
-    outside the plan's range is simulated with a ``UserWarning``
-    (:func:`feedforward.payload_mass_warning`).
+    A payload mass outside the plan's range is simulated with a ``UserWarning``.
 
-    Returns the FORMAT.md simulation with metrics and extras (reference, u_ff, u_fb, planned
-    payload, friction, modes, stick-slip events, settings, versions).
+    Pushes (``options.pushes``, :class:`~.disturbances.Push`): instantaneous changes of the
+    payload's velocity (``disturbances.py``), listed in ``extras["pushes"]`` as rows
+    (T, dv_x, dv_y, dv_z).
+
+    Replanning (``replan`` with ``options.replan_hz``, ``replanning.py``): each new plan takes
+    effect one period after the state it was planned from was measured; ``replan_budget`` [s]
+    of CPU per call (default one period) is counted, not enforced. Adds ``metrics["replan"]``,
+    ``extras["replan_calls"]`` (rows: tick, when its plan takes effect, CPU time [s], 1 if it
+    returned a plan) and ``extras["replan_switches"]`` (when each new plan took effect [s]); the
+    tracking metrics and ``planned_payload`` then follow the plan in effect, and
+    ``plan_duration`` is the end of the last plan's move.
     """
     if options is not None and not isinstance(options, SimulationOptions):
         raise TypeError(f"options must be a SimulationOptions, got {type(options).__name__}")
     options = (options or SimulationOptions()).replace(**overrides)
-    gains_source = options.gains_source
-    if gains_source is None:
-        gains_source = f"default for this crane ({RULE})" if gains is None else "given by the caller"
     planning = plan_scenario(plan, scenario)
+    source = "given by the caller"
+    if gains is None:
+        gains, source = default_gains_for_run(scenario, planning.crane.mass_payload, options.payload_mass,
+                                              options.feedforward)
+    gains_source = options.gains_source or source
     mode = None
     if options.payload_mass is not None or options.feedforward is not None:
-        scenario, planning, controlled, mode = carry_payload(plan, scenario, planning, options.payload_mass,
-                                                             options.feedforward)
-        gains = gains or default_gains(controlled)
+        scenario, planning, _, mode = carry_payload(plan, scenario, planning, options.payload_mass,
+                                                    options.feedforward)
     loop = build_closed_loop(scenario, plan, gains, options, friction=friction, meshcat=meshcat,
-                             planning_scenario=planning)
+                             planning_scenario=planning, replan=replan)
     end_time = plan.duration + float(options.settle)
     t, data, stats, wall = run_closed_loop(loop, end_time, options)
     data["payload"] = payload_position_from_state(data["state"])
     data["command"] = data["feedforward"] + data["feedback"]
-    planned = plan.derivatives_at(t)[..., 0]
+    planned, move_end = planned_payload(plan, loop, t)
     events = loop.plant.events
     metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
-                              data["command"], data["error"], plan.duration, events,
-                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
+                              data["command"], data["error"], move_end, events,
+                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"],
+                              settle_tolerance=float(options.settle_tol))
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
-    extras = _extras(scenario, plan, loop, options, data, planned, events, gains_source, mode)
+    metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits
+    extras = _extras(scenario, plan, loop, options, data, planned, move_end, events, gains_source, mode)
+    if loop.replanning is not None:
+        metrics["replan"], more = replan_results(loop.replanning)
+        extras.update(more)
     return Simulation(t=t, states=data["state"], forces=data["applied"], payload=data["payload"],
                       metrics=metrics, extras=extras)
 
@@ -103,7 +123,7 @@ def _solver_statistics(options: SimulationOptions, stats: dict, mode_switches: i
 
 
 def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, data: dict, planned: np.ndarray,
-            events: list, gains_source: str, mode: str | None) -> dict:
+            move_end: float, events: list, gains_source: str, mode: str | None) -> dict:
     """The FORMAT.md extras of a run: its signals, settings, gains and versions."""
     extras = {
         "reference": data["reference"], "u_ff": data["feedforward"], "u_fb": data["feedback"],
@@ -116,13 +136,41 @@ def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, da
         "gains_source": np.array(str(gains_source)),
         "rest_hold": np.array(float("nan") if options.rest_hold is None else float(options.rest_hold)),
         "sample_period": np.array(float(options.sample_period)), "settle": np.array(float(options.settle)),
-        "plan_duration": np.array(plan.duration),
+        "plan_duration": np.array(move_end),
         "exact_rope_reaction": np.array(bool(loop.plant.exact_rope_reaction)),
         "v_eps": np.array(plan_v_eps(plan)),
         "versions": np.array(json.dumps(versions(), sort_keys=True)),
         "payload_mass": np.array(float(scenario.crane.mass_payload)),
         "feedforward": np.array(mode or "plan"),
     }
+    if options.pushes:
+        extras["pushes"] = np.array([[p.time, *p.velocity] for p in options.pushes], dtype=float).reshape(-1, 4)
     if plan.payload_mass is not None:
         extras["plan_payload_mass"] = np.array(plan.payload_mass, float)
     return extras
+
+
+def planned_payload(plan: Plan, loop, t: np.ndarray) -> tuple[np.ndarray, float]:
+    """The planned payload (M, 3) [m] at the sample times ``t`` [s] and the end of the move
+    [s]: the plan's, or with replanning the plan in effect at each sample's (right-continuous
+    at the switches) and the last one's end."""
+    if loop.replanning is None:
+        return plan.derivatives_at(t)[..., 0], plan.duration
+    switches = loop.replanning.switches
+    which = np.searchsorted([s.start for s in switches], t, side="right") - 1
+    planned = np.empty((len(t), 3))
+    for i, scheduled in enumerate(switches):
+        mine = which == i
+        planned[mine] = scheduled.plan.derivatives_at(t[mine] - scheduled.start)[..., 0]
+    return planned, switches[-1].end
+
+
+def replan_results(system) -> tuple[dict, dict]:
+    """``metrics["replan"]`` and the replanning extras of a run (see :func:`simulate_plan`)
+    from its :class:`~.replanning.ReplanningSystem`."""
+    records, replanning = system.records, system.replanning
+    metrics = replan_metrics([r.solve_time for r in records], [r.replanned for r in records],
+                             len(system.switches) - 1, replanning.hz, replanning.cpu_budget)
+    calls = np.array([[r.time, r.effective, r.solve_time, float(r.replanned)] for r in records], float)
+    return metrics, {"replan_calls": calls.reshape(-1, 4),
+                     "replan_switches": np.array([s.start for s in system.switches[1:]], float)}

@@ -1,0 +1,384 @@
+"""Replanning the rest of a move from a measured crane state, within a time budget.
+
+:class:`Replanner` holds the plan being tracked. ``replan(state, t)`` plans the rest of the
+move from the crane ``state`` measured at time ``t`` to rest at the goal: one solve of the NLP
+(:mod:`.problem`) with the start rows of :mod:`.start_state`, on a mesh fitted to the
+remaining duration (``ReplanOptions.spacing``), started from the current plan's remaining
+part (resampled, its start blended into the measured state) with the warm-start IPOPT
+options of the planner's fine stages, and with the duals of the previous replan where there
+is one. The result is dense re-checked (against the measured state at its start). A replan
+that fails, runs out of its budget (IPOPT's ``max_cpu_time`` and ``max_iter``) or fails the
+re-check keeps the current plan, never a half-solved one, and is counted.
+
+Time: a new plan's time axis starts at 0 at the replan instant ``t``; the replanner keeps
+track of where its current plan starts (``Replanner.plan_start``), so ``t`` is always the
+caller's clock (the simulation's time, the time of the measurement).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import files
+from ..flatness import flat_map
+from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
+from ..scenario import Scenario
+from .compiled import CompiledPathEvaluator
+from .evaluator import N_LOCAL, PathEvaluator, PathSpec
+from .path_hessian import PathHessian
+from .ipopt import MUMPS_OPTIONS
+from .options import DEFAULT_SCALES, PlannerOptions
+from .planner import knot_forces, path_spec
+from .stages import DUAL_START_OPTIONS, EXACT_HESSIAN_OPTIONS, WARM_START_OPTIONS
+from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
+from .precheck import start_state_violations
+from .problem import TrajectoryProblem
+from .recheck import RecheckReport, recheck
+from .start_state import N_START_ROWS, StartState
+from .start_guess import blended_start, shift_multipliers
+
+# Scales of the decision variables by derivative order (the planner's).
+SCALES = DEFAULT_SCALES
+
+
+@dataclass
+class ReplanOptions:
+    """How a replan is solved and what it may cost.
+
+    Attributes:
+        spacing: knot spacing of a replan's mesh [s] (the remaining duration over
+            round(remaining / spacing) intervals, at least ``min_intervals``); with a
+            ``period`` the largest spacing up to it that divides the period.
+        period: the time between replans [s], if known (None: the time since the last
+            replan, once there is one). Knots that divide it make the next replan's mesh
+            continue this one's, so that its guess, this solution's rest, is feasible on it.
+        min_intervals: fewest knot intervals of a replan.
+        min_duration: shortest reference duration of a replan [s] (near or after the plan's
+            end the rest of the move is stretched to it: a disturbed crane may need longer).
+        end_tolerance: within ``min_duration`` of the plan's end, a state that differs from
+            the plan's by at most this much (each of the 10 values, SI) keeps the plan.
+        blend: duration [s] over which the guess's start is blended from the measured state
+            into the current plan (at most half the remaining duration).
+        max_iter: IPOPT's iteration limit per replan.
+        budget: the whole replan's CPU-time budget [s] (setup, solve and re-check); IPOPT
+            gets what the setup leaves of it (its ``max_cpu_time``), and a replan over it keeps
+            the current plan and counts as a miss.
+        exact_hessian: IPOPT's Newton method on the exact Hessian (else L-BFGS).
+        screen: keep only the path rows near active along the guess (as the fine stages).
+        dual_start: start the duals from the previous replan's (shifted in time).
+    """
+
+    spacing: float = 0.04
+    twin: bool = True
+    period: float | None = None
+    min_intervals: int = 8
+    min_duration: float = 0.25
+    end_tolerance: float = 1e-3
+    blend: float = 0.4
+    max_iter: int = 40
+    budget: float = 0.25
+    exact_hessian: bool = True
+    convex_hessian: bool = False
+    screen: bool = True
+    dual_start: bool = True
+    ipopt_options: dict = field(default_factory=dict)
+
+
+@dataclass
+class ReplanResult:
+    """What one replan did.
+
+    Attributes:
+        plan: the plan to track from now on: the new plan (time 0 = the replan instant) if
+            ``replanned``, else the current plan (unchanged, its own time axis).
+        replanned: whether a new, verified plan replaced the current one.
+        status: ``"replanned"``; ``"settled"`` (the crane is on the plan within
+            ``min_duration`` of its end: nothing to replan); ``"miss"`` (solved, but over the
+            CPU budget); ``"failed"`` (no safe plan from the state, not solved within the
+            budget's iterations and CPU time, or the re-check failed).
+        reason: ``"replanned"`` or why the current plan was kept.
+        cpu_time: CPU time of the whole replan [s] (this process).
+        times: CPU time per part [s]: ``setup`` (pre-check, guess, mesh, the
+            MathematicalProgram), ``arrays`` (IPOPT's arrays read from the program), ``solve``
+            (IPOPT with its callbacks), ``recheck`` (the dense re-check).
+        iterations: IPOPT iterations (0 if not solved).
+        t: the replan instant [s] (caller's clock).
+    """
+
+    plan: files.Plan
+    replanned: bool
+    status: str
+    reason: str
+    cpu_time: float
+    times: dict
+    iterations: int
+    t: float
+
+
+class Replanner:
+    """Replans the rest of a move from measured crane states (see the module docstring).
+
+    Args:
+        scenario: the scenario the plan was made for.
+        plan: the plan being tracked; its time 0 is ``plan_start`` on the caller's clock.
+        options: :class:`ReplanOptions` (default: its defaults).
+        plan_start: the caller's time [s] at the plan's t = 0.
+        spec: the path rows' :class:`~.evaluator.PathSpec` (default: the one the plan's extras
+            record: friction band, payload-mass range, force headroom).
+        prepare: solve the plan's twin on a replan's mesh now (:meth:`prepare`, before the
+            move; its CPU time is ``prepare_time`` [s]).
+
+    The replanner is also the plain callable ``replanner(state, t) -> Plan | None`` (a new
+    plan, time 0 at ``t``, or None when the current plan is kept).
+    """
+
+    def __init__(self, scenario: Scenario, plan: files.Plan, options: ReplanOptions | None = None, *,
+                 plan_start: float = 0.0, spec: PathSpec | None = None, prepare: bool = True):
+        self.scenario = scenario
+        self.options = options or ReplanOptions()
+        self.plan = plan
+        self.plan_start = float(plan_start)
+        self.model = FrictionModel.parse(plan.model)
+        self.laws = friction_laws(scenario, self.model)
+        self.v_eps = float(plan.extras.get("v_eps", DEFAULT_V_EPS))
+        self.spec = spec or plan_spec(plan, scenario)
+        self.evaluator = PathEvaluator(scenario, self.laws, self.v_eps, self.spec)  # for the screening
+        self.results: list[ReplanResult] = []
+        # The last solve's (multipliers, row mask, mesh, start time, duration) for the duals.
+        self._last: tuple | None = None
+        self._iterations = 0
+        # Where the guess comes from: (plan, its start on the caller's clock, whether it is a
+        # solution on a replan's mesh).
+        self._source: tuple[files.Plan, float, bool] = (plan, self.plan_start, False)
+        self.prepare_status = "not prepared"
+        self.prepare_time = self.prepare() if prepare else 0.0
+
+    # -- counters ------------------------------------------------------------------------
+    @property
+    def count(self) -> int:
+        """Replans asked for."""
+        return len(self.results)
+
+    @property
+    def kept(self) -> int:
+        """Replans that kept the current plan (for any reason, a settled crane included)."""
+        return sum(not r.replanned for r in self.results)
+
+    @property
+    def misses(self) -> int:
+        """Replans over their CPU budget (``status == "miss"``)."""
+        return sum(r.status == "miss" for r in self.results)
+
+    @property
+    def failures(self) -> int:
+        """The count of failed replans (``status == "failed"``; not solved, re-check failed or no
+        safe plan from the state)."""
+        return sum(r.status == "failed" for r in self.results)
+
+    def __call__(self, state: np.ndarray, t: float) -> files.Plan | None:
+        """``replan(state, t).plan`` if it replanned, else None."""
+        result = self.replan(state, t)
+        return result.plan if result.replanned else None
+
+    # -- one replan ----------------------------------------------------------------------
+    def prepare(self) -> float:
+        """Solve the tracked plan once on a replan's mesh from its own start (its twin): a cold
+        solve from the plan, then one more from that solve with its duals (the replans' own
+        method, which also loads their compiled Hessian), so that the first replan starts from
+        a solution of its own discretization and its duals instead of the fine plan's knots.
+        Called by the constructor unless ``prepare=False``. Returns the CPU time it took [s]; a
+        twin that fails is dropped (the first replan then starts from the plan itself)."""
+        cpu0 = time.process_time()
+        initial = self.plan.extras.get("initial_state")
+        state = (np.asarray(initial, float) if initial is not None
+                 else knot_state(self.scenario, self.laws, self.plan, 0.0))
+        for _ in range(2 if self.options.twin else 0):
+            times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
+            solved = self._solve(state, self.plan_start, times, time.process_time(), budget=np.inf,
+                                 max_iter=PREPARE_MAX_ITER)
+            if isinstance(solved, str):
+                self.prepare_status = f"twin not made: {solved}"
+                break
+            out, report, N = solved
+            self._source = (self._plan(out, report, state, N), self.plan_start, True)
+            self.prepare_status = f"twin T = {out.trajectory.T:.4f} s, N = {N}"
+        # The exact Hessian's compiled program is built once per process: here, not in the
+        # first replan.
+        hessian = PathHessian(CompiledPathEvaluator(self.evaluator))
+        hessian.hessian(np.ones((1, N_LOCAL)), np.ones(N_LOCAL), 0.01, np.zeros((1, self.evaluator.n_rows)))
+        return time.process_time() - cpu0
+
+    def replan(self, state: np.ndarray, t: float) -> ReplanResult:
+        """Plan the rest of the move from ``state`` measured at time ``t``.
+
+        Args:
+            state: crane state (10,) ``[x_t, x_t', y_t, y_t', L, L', alpha, alpha', beta,
+                beta']`` [m, m/s, rad, rad/s] (docs/FORMAT.md).
+            t: the measurement's time [s] on the caller's clock (the current plan started at
+                ``plan_start``).
+
+        Returns:
+            A :class:`ReplanResult`. On success the replanner's current plan becomes the new
+            plan, whose time axis starts at 0 at ``t`` (``plan_start`` becomes ``t``).
+
+        Raises:
+            ValueError: ``state`` is not 10 finite values.
+        """
+        cpu0 = time.process_time()
+        state = np.asarray(state, float).reshape(-1)
+        if state.shape != (10,) or not np.all(np.isfinite(state)):
+            raise ValueError(f"a crane state is 10 finite values, got {state!r}")
+        t = float(t)
+        times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
+        solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget)
+        cpu = time.process_time() - cpu0
+        if isinstance(solved, str):
+            status = "settled" if solved == SETTLED else "failed"
+            result = ReplanResult(self.plan, False, status, solved, cpu, times, self._iterations, t)
+        elif cpu > self.options.budget:
+            result = ReplanResult(self.plan, False, "miss", f"over budget ({cpu * 1000:.0f} ms CPU > "
+                                  f"{self.options.budget * 1000:.0f} ms)", cpu, times, self._iterations, t)
+        else:
+            out, report, N = solved
+            new = self._plan(out, report, state, N)
+            self.plan, self.plan_start, self._source = new, t, (new, t, True)
+            result = ReplanResult(new, True, "replanned", "replanned", cpu, times, out.iterations, t)
+        self.results.append(result)
+        return result
+
+    def _settled(self, state: np.ndarray, t: float) -> str | None:
+        """SETTLED if ``t`` is within ``min_duration`` of the plan's end (or after it) and the
+        crane is on the plan there, else None."""
+        local = t - self.plan_start
+        if self.plan.duration - local >= self.options.min_duration:
+            return None
+        planned = knot_state(self.scenario, self.laws, self.plan, local)
+        return SETTLED if np.max(np.abs(planned - state)) <= self.options.end_tolerance else None
+
+    def _solve(self, state: np.ndarray, t: float, times: dict, cpu0: float, budget: float,
+               max_iter: int | None = None):
+        """(solve output, re-check report, N) of the rest of the move from ``state`` at ``t``,
+        or why not (a string)."""
+        opt, scenario = self.options, self.scenario
+        self._iterations = 0
+        problems = start_state_violations(scenario, self.laws, state)
+        if problems:
+            return "no safe plan from this state: " + "; ".join(problems)
+        start = StartState.from_state(state, scenario.crane.gravity)
+        source, source_start, coarse = self._source
+        local = t - source_start
+        remaining = source.duration - local
+        if coarse and remaining >= opt.min_duration:
+            # A solution on a replan's mesh: continue its knots (spacing h), so that its rest is
+            # feasible on the new mesh up to the time the knots drifted.
+            h = source.duration / len(source.snap)
+            N = max(opt.min_intervals, int(round(remaining / h)))
+            T0 = N * h
+        else:
+            T0 = max(remaining, opt.min_duration)
+            N = max(opt.min_intervals, int(round(T0 / self._spacing(t))))
+        mesh = Mesh(N, T0)
+        guess = blended_start(source, local, T0, N, start, min(opt.blend, 0.5 * T0))
+        mask = screen_rows(self.evaluator, guess, mesh) if opt.screen else None
+        problem = TrajectoryProblem(scenario, self.laws, mesh, v_eps=self.v_eps, scales=SCALES, spec=self.spec,
+                                    row_mask=mask, initial_state=start)
+        multipliers = None
+        if opt.dual_start and self._last is not None:
+            multipliers = shift_multipliers(*self._last, problem.row_mask, mesh, t,
+                                            0 if problem.start_rows is None else N_START_ROWS)
+        times["setup"] = time.process_time() - cpu0
+        # IPOPT gets what is left of the budget, less a re-check's worth.
+        cpu_left = budget - times["setup"] - RECHECK_RESERVE
+        if cpu_left <= 0.0:
+            return f"over budget before the solve ({times['setup'] * 1000:.0f} ms of setup)"
+        options = {**MUMPS_OPTIONS, **WARM_START_OPTIONS}
+        if multipliers is not None:
+            options.update(DUAL_START_OPTIONS)
+            if opt.exact_hessian:
+                options.update(EXACT_HESSIAN_OPTIONS)
+        options.update({**REPLAN_OPTIONS, "max_iter": int(max_iter or opt.max_iter),
+                        "max_cpu_time": float(min(cpu_left, 1e6)), **opt.ipopt_options})
+        c1 = time.process_time()
+        out = problem.solve(guess, solver="ipopt-mumps", options=options, multipliers=multipliers,
+                            check_arrays=False, convex_hessian=opt.convex_hessian and multipliers is not None)
+        times["arrays"] = out.details["arrays_time"]
+        times["solve"] = time.process_time() - c1 - times["arrays"]
+        self._iterations = out.iterations
+        if not out.converged:
+            return f"not solved: {out.status}"
+        c2 = time.process_time()
+        report = self.check(out.trajectory, state, N)
+        times["recheck"] = time.process_time() - c2
+        if not report.passed:
+            return "re-check failed: " + "; ".join(c.line().strip() for c in report.failures)
+        self._last = (out.details["multipliers"], problem.row_mask, mesh, t, out.trajectory.T)
+        return out, report, N
+
+    def _spacing(self, t: float) -> float:
+        """The knot spacing of a replan at ``t`` [s]: ``spacing``, or the nearest one that divides
+        the replan period (given, or the time since the last replan)."""
+        opt = self.options
+        period = opt.period
+        if period is None and self.results:
+            period = t - self.results[-1].t
+        if not period or period <= 0.0:
+            return opt.spacing
+        return period / max(1, math.ceil(period / opt.spacing - 1e-9))
+
+    def check(self, traj: Trajectory, state: np.ndarray, N: int) -> RecheckReport:
+        """The dense re-check of a replan (``N`` knot intervals) from ``state``."""
+        return recheck(self.scenario, self.model.value, traj.t, traj.flat, traj.snap,
+                       q_min_fraction=self.spec.q_min_fraction, friction_uncertainty=self.spec.friction_uncertainty,
+                       payload_mass=self.spec.payload_mass, max_intervals=N, initial_state=state)
+
+    def _plan(self, out: SolveOutput, report: RecheckReport, state: np.ndarray, N: int) -> files.Plan:
+        traj = out.trajectory
+        states, forces = knot_forces(self.scenario, self.model, traj, self.v_eps)
+        extras = {key: self.plan.extras[key] for key in CARRIED_EXTRAS if key in self.plan.extras}
+        extras.update({"initial_state": np.asarray(state, float), "max_intervals": np.array(int(N)),
+                       "v_eps": np.array(self.v_eps), "iterations": np.array(int(out.iterations)),
+                       "solver_status": np.array(out.status), "solver": np.array("ipopt-mumps"),
+                       "recheck": np.array(report.to_json())})
+        return files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
+                          model=self.model.value, scenario=self.plan.scenario, solve_time=out.solve_time,
+                          success=True, extras=extras)
+
+
+def knot_state(scenario: Scenario, laws, plan: files.Plan, t: float) -> np.ndarray:
+    """The crane state (10,) ``plan`` passes at its time ``t`` [s] (flat map of its pieces)."""
+    return flat_map(scenario.crane, laws, plan.derivatives_at(np.array([t]))).state[0]
+
+
+def plan_spec(plan: files.Plan, scenario: Scenario) -> PathSpec:
+    """The path rows' spec a plan was made with, from its extras (friction band, payload-mass
+    range, force headroom)."""
+    masses = plan.payload_mass
+    options = PlannerOptions(force_headroom=float(plan.extras.get("force_headroom", 0.0)),
+                             friction_uncertainty=plan.friction_uncertainty,
+                             payload_mass=None if masses is None else list(masses))
+    return path_spec(options, scenario)
+
+
+SETTLED = "on the plan near its end"
+PREPARE_MAX_ITER = 500  # the twin's iteration limit (before the move, no budget)
+# CPU time [s] kept back from IPOPT's share of the budget for the dense re-check.
+RECHECK_RESERVE = 0.015
+# IPOPT options of a replan on top of the fine stages' warm-start ones (and their exact
+# Hessian): stop at the first acceptable point, i.e. feasible to 1e-7 with the objective
+# settled to 1e-3 over one iteration, complementarity below 1e-2 and a loose overall
+# optimality error (10): a replan is one step of a loop that replans again a period later,
+# and its dense re-check, not its optimality, decides whether it is used; and the monotone
+# barrier update from the warm start's small mu (the adaptive one of the fine stages, from
+# duals moved along in time, let mu rise again and wander; docs/BENCHMARKS.md, "Replanning
+# (2026-12-24)").
+REPLAN_OPTIONS: dict[str, object] = {"acceptable_tol": 10.0, "acceptable_compl_inf_tol": 1e-2,
+                                     "acceptable_obj_change_tol": 1e-3, "acceptable_iter": 1,
+                                     "mu_strategy": "monotone"}
+
+
+# The plan's extras a replan keeps (what it was planned for).
+CARRIED_EXTRAS = ("friction_uncertainty", "payload_mass", "force_headroom", "seed", "versions")
