@@ -137,6 +137,6 @@ def test_the_reachability_grid_is_bounded_and_unchanged_for_the_lab_crane():
     big.limits.trolley_x, big.limits.trolley_y = [-100.0, 100.0], [-100.0, 100.0]
     resolution = grid_resolution(big)
     sl = top_slice(big)
-    cells = sl.clearance.shape[1] * sl.clearance.shape[2] * max(1, len(big.obstacles))
+    cells = sl.best.size
     assert resolution > RESOLUTION and cells <= 1.01 * MAX_GRID_CELLS
     assert np.isclose(sl.resolution, resolution)

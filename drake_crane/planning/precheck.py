@@ -28,8 +28,8 @@ import numpy as np
 from ..errors import PlanningFailed
 from ..flatness import state_to_flat
 from ..friction import DEFAULT_V_EPS, FrictionLaws
-from ..geometry import box_bounds, segment_box_distance
 from ..scenario import Scenario
+from ..shapes import segment_distance
 from .evaluator import PathEvaluator, PathSpec
 from .start_state import StartState
 
@@ -207,11 +207,11 @@ def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.nda
     margin = scenario.planner.safety_margin
     clearance_tol = 1e-3  # as the dense re-check's
     trolley = np.array([state[0], state[2], 0.0])
-    for k, box in enumerate(scenario.obstacles):
-        dist, _ = segment_box_distance(trolley[None], start.position[None], *box_bounds(box))
+    for k, obstacle in enumerate(scenario.obstacles):
+        dist, _ = segment_distance(obstacle, trolley[None], start.position[None])
         if dist[0] < margin - clearance_tol:
             where = "inside" if dist[0] <= 0.0 else "within the safety margin of"
-            out.append(f"the rope or payload is {where} obstacle {box.name or f'obstacles[{k}]'} "
+            out.append(f"the rope or payload is {where} obstacle {obstacle.name or f'obstacles[{k}]'} "
                        f"(clearance {dist[0] * 1000:.1f} mm, planner.safety_margin {margin * 1000:g} mm)")
     return out + _stopping_violations(scenario, laws, state)
 

@@ -1,7 +1,7 @@
 """Complete reachability check of the payload workspace at the safety margin (before any RRT*).
 
 The initial guess moves the payload with its rope *hanging*: a payload point p is free when p
-and the vertical rope segment above it, up to the trolley plane z = 0, clear every box by the
+and the vertical rope segment above it, up to the trolley plane z = 0, clear every obstacle by the
 margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test), within the
 hanging payload's reach (trolley travel, rope length) cut by the scenario's optional payload
 bounds (``limits.payload_x/y/z``, :meth:`~drake_crane.scenario.Limits.hanging_workspace`).
@@ -11,20 +11,22 @@ the top slice z = -L_min (the shortest rope; lower if ``payload_z`` caps it) str
 a path exists between start and goal if and only if one exists *in that slice*: the 3-D
 question is a 2-D one, exactly.
 
-In the slice each box is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z is
-the vertical gap between the box and the rope [z_top, 0] (a box under the hoisted payload
-only counts if it is within the margin of it). The slice is covered by a grid of
-``resolution`` (default 1 mm; coarser for a workspace and boxes that would need more than
-:data:`MAX_GRID_CELLS` box-cells, :func:`grid_resolution`); the clearance is 1-Lipschitz in
-(x, y), so a cell can hold a free point only if its centre's clearance is at least margin - r
-(r = half the cell diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
+In the slice each obstacle is its footprint with a clearance sqrt(d_xy^2 + g_z^2), where g_z
+is the vertical gap between the obstacle and the rope [z_top, 0] (one under the hoisted
+payload only counts if it is within the margin of it; the shape modules' ``slice_clearance``).
+The slice is covered by a grid of ``resolution`` (default 1 mm; coarser for a workspace that
+would need more than :data:`MAX_GRID_CELLS` cells at it, :func:`grid_resolution`); the
+clearance is 1-Lipschitz in (x, y), so a cell can hold a free point only if its centre's
+clearance is at least margin - r (r = half the cell diagonal). Cells are kept **optimistically** (every cell that might hold a free point) and
 joined with 8-connectivity, which any continuous path respects: if start and goal fall in
 different components, no collision-free hanging-rope path exists at that margin (a
 certificate, no false "no path"). Passages within r of twice the margin are the grid's
 undecided band: they count as open here, and the guess stage then reports a failed search
 instead. The **conservative** grid (centre clearance >= margin + r) gives the converse: a
 chain of its cells is a path that certainly clears the margin (segments between neighbouring
-centres stay in the two cells).
+centres stay in the two cells). Each obstacle's clearance is computed only in the window of
+cells within ``cap`` of its bounds (beyond, it is more than ``cap``), and the slice keeps the
+smallest clearance capped at ``cap``: the check costs the obstacles near each cell.
 
 Units: m.
 """
@@ -39,21 +41,22 @@ from scipy import ndimage
 
 from ..errors import PlanningFailed
 from ..scenario import Scenario
+from ..shapes import bounds, footprint_gap, params, shape_of
 
 RESOLUTION = 0.001  # grid cell [m] of the check (the undecided band is +-0.7 mm of clearance)
-# Most box-cells (grid cells x boxes) the check holds: 32 MB of clearances. The lab crane's
-# 0.5 x 0.6 m at 1 mm with three boxes is 0.9 million; a larger workspace or more boxes get a
-# coarser grid (still a certificate: only the undecided band widens with the cell).
+CAP_BEYOND_MARGIN = 0.1  # [m] clearances above margin + this (+ r) are kept as that (above every search's)
+# Most grid cells the check holds (its smallest-clearance array: 32 MB). The lab crane's
+# 0.5 x 0.6 m at 1 mm is 0.3 million; a larger workspace gets a coarser grid (still a
+# certificate: only the undecided band widens with the cell).
 MAX_GRID_CELLS = 4_000_000
 _EIGHT = np.ones((3, 3), dtype=bool)
 
 
 def grid_resolution(scenario: Scenario, resolution: float = RESOLUTION) -> float:
-    """The grid cell [m] of the check: ``resolution``, or coarser where the workspace and the
-    boxes would need more than :data:`MAX_GRID_CELLS` box-cells at it."""
+    """The grid cell [m] of the check: ``resolution``, or coarser where the workspace would
+    need more than :data:`MAX_GRID_CELLS` cells at it."""
     sx, sy = (max(float(hi - lo), resolution) for lo, hi in scenario.limits.hanging_workspace()[:2])
-    boxes = max(1, len(scenario.obstacles))
-    return max(float(resolution), math.sqrt(sx * sy * boxes / MAX_GRID_CELLS))
+    return max(float(resolution), math.sqrt(sx * sy / MAX_GRID_CELLS))
 
 
 @dataclass
@@ -63,16 +66,28 @@ class Slice:
     x: np.ndarray  # (nx,) cell centres [m]
     y: np.ndarray  # (ny,) cell centres [m]
     z_top: float  # payload height of the slice [m]
-    clearance: np.ndarray  # (nboxes, nx, ny) clearance of each box at the centres [m]
+    best: np.ndarray  # (nx, ny) smallest clearance of the obstacles at the centres, at most ``cap`` [m]
+    cap: float  # [m]
     half_diagonal: float  # r [m]
-    names: list[str]  # obstacle names (boxes without a name: "obstacle k")
+    names: list[str]  # obstacle names (those without a name: "obstacle k")
+    obstacles: list  # the scenario's obstacles
     resolution: float = RESOLUTION  # the grid cell [m] (grid_resolution)
 
     def free(self, margin: float, optimistic: bool = True) -> np.ndarray:
         """Cells that may hold (optimistic) or only hold (conservative) free points."""
-        shape = (len(self.x), len(self.y))
-        best = self.clearance.min(axis=0) if len(self.clearance) else np.full(shape, np.inf)
-        return best >= margin - self.half_diagonal if optimistic else best >= margin + self.half_diagonal
+        return self.best >= margin - self.half_diagonal if optimistic else self.best >= margin + self.half_diagonal
+
+    def window(self, k: int) -> tuple[slice, slice]:
+        """The cells within ``cap`` of obstacle ``k``'s bounds."""
+        lo, hi = bounds(self.obstacles[k])
+        return (slice(int(np.searchsorted(self.x, lo[0] - self.cap)), int(np.searchsorted(self.x, hi[0] + self.cap, "right"))),
+                slice(int(np.searchsorted(self.y, lo[1] - self.cap)), int(np.searchsorted(self.y, hi[1] + self.cap, "right"))))
+
+    def clearance(self, k: int) -> tuple[tuple[slice, slice], np.ndarray]:
+        """(window, clearance [m] of obstacle ``k`` in its window; beyond it, more than ``cap``)."""
+        wx, wy = self.window(k)
+        o = self.obstacles[k]
+        return (wx, wy), shape_of(o).slice_clearance(self.x[wx], self.y[wy], self.z_top, params(o))
 
     def cell(self, p) -> tuple[int, int]:
         """Index of the cell whose centre is nearest the payload's (x, y)."""
@@ -96,9 +111,10 @@ class Reachability:
                 f"(complete check, {self.resolution * 1000:g} mm grid)")
 
 
-def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
-    """Per-box clearance of the hoisted payload and its rope on the grid of the top slice
-    (cells of :func:`grid_resolution`)."""
+def top_slice(scenario: Scenario, resolution: float = RESOLUTION, cap: float | None = None) -> Slice:
+    """The smallest clearance of the hoisted payload and its rope over the obstacles on the grid
+    of the top slice (cells of :func:`grid_resolution`), capped at ``cap`` [m] (default: the
+    margin + ``CAP_BEYOND_MARGIN`` + half the cell diagonal)."""
     box = scenario.limits.hanging_workspace()  # the payload bounds cut the reach
     resolution = grid_resolution(scenario, resolution)
     z_top = float(box[2, 1])
@@ -108,17 +124,15 @@ def top_slice(scenario: Scenario, resolution: float = RESOLUTION) -> Slice:
         h = (hi - lo) / n
         axes.append((lo + h * (np.arange(n) + 0.5), h))
     (x, hx), (y, hy) = axes
-    rows = []
-    names = []
-    for k, box in enumerate(scenario.obstacles):
-        dx = np.maximum(0.0, np.maximum(box.x[0] - x, x - box.x[1]))
-        dy = np.maximum(0.0, np.maximum(box.y[0] - y, y - box.y[1]))
-        gz = max(0.0, box.z[0], z_top - box.z[1])  # vertical gap to the rope [z_top, 0]
-        rows.append(np.sqrt(np.add.outer(dx * dx + gz * gz, dy * dy)))
-        names.append(box.name or f"obstacle {k}")
-    clearance = np.array(rows) if rows else np.zeros((0, len(x), len(y)))
-    return Slice(x=x, y=y, z_top=z_top, clearance=clearance, half_diagonal=0.5 * math.hypot(hx, hy),
-                 names=names, resolution=resolution)
+    r = 0.5 * math.hypot(hx, hy)
+    cap = scenario.planner.safety_margin + CAP_BEYOND_MARGIN + r if cap is None else cap
+    sl = Slice(x=x, y=y, z_top=z_top, best=np.full((len(x), len(y)), cap), cap=cap, half_diagonal=r,
+               names=[o.name or f"obstacle {k}" for k, o in enumerate(scenario.obstacles)],
+               obstacles=list(scenario.obstacles), resolution=resolution)
+    for k in range(len(scenario.obstacles)):
+        window, c = sl.clearance(k)
+        sl.best[window] = np.minimum(sl.best[window], c)
+    return sl
 
 
 def _connected(sl: Slice, free: np.ndarray, a, b) -> bool:
@@ -159,7 +173,11 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
     for p in (scenario.start, scenario.goal):
         comp = labels == labels[sl.cell(p)]
         edge = comp & ~ndimage.binary_erosion(comp, structure=_EIGHT, border_value=0)
-        border = {k for k in range(len(sl.names)) if np.any(edge & (sl.clearance[k] - margin <= near))}
+        border = set()
+        for k in range(len(sl.names)):
+            window, c = sl.clearance(k)
+            if np.any(edge[window] & (c - margin <= near)):
+                border.add(k)
         for name, axis, side in (("x_min", 0, 0), ("x_max", 0, -1), ("y_min", 1, 0), ("y_max", 1, -1)):
             strip = np.zeros_like(comp)
             index = [slice(None), slice(None)]
@@ -169,16 +187,15 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
                 border.add(name)
         sides.append(border)
     shared = sides[0] & sides[1] or sides[0]
-    boxes = scenario.obstacles
+    obstacles = scenario.obstacles
     box = lim.hanging_workspace()
     travel = (lim.trolley_x, lim.trolley_y)
     bound = {f"{a}_{end}": (axis, box[axis, k],
                             f"limits.trolley_{a}" if box[axis, k] == travel[axis][k] else f"limits.payload_{a}")
              for axis, a in enumerate("xy") for k, end in enumerate(("min", "max"))}
 
-    def reach(k: int) -> float:  # horizontal clearance a box needs at the slice
-        b = boxes[k]
-        gz = max(0.0, b.z[0], sl.z_top - b.z[1])
+    def reach(k: int) -> float:  # horizontal clearance an obstacle needs at the slice
+        gz = shape_of(obstacles[k]).vertical_gap(params(obstacles[k]), sl.z_top)
         return math.sqrt(max(0.0, margin * margin - gz * gz))
 
     found = []
@@ -189,19 +206,17 @@ def _closing(sl: Slice, scenario: Scenario, margin: float, labels: np.ndarray) -
                 continue
             if isinstance(a, str):
                 a, b = b, a
-            A = boxes[a]
+            A = obstacles[a]
             if isinstance(b, str):
                 axis, value, field = bound[b]
-                span = (A.x, A.y)[axis]
+                lo, hi = bounds(A)
+                span = (lo[axis], hi[axis])
                 gap = max(0.0, span[0] - value) if b.endswith("min") else max(0.0, value - span[1])
                 need = reach(a)
                 what = (f"{sl.names[a]} and the workspace bound {b[0]} = {value:g} m ({field}) leave "
                         f"{gap * 1000:.1f} mm")
             else:
-                B = boxes[b]
-                dx = max(0.0, A.x[0] - B.x[1], B.x[0] - A.x[1])
-                dy = max(0.0, A.y[0] - B.y[1], B.y[0] - A.y[1])
-                gap = math.hypot(dx, dy)
+                gap = footprint_gap(A, obstacles[b])
                 need = reach(a) + reach(b)
                 what = f"{sl.names[a]} and {sl.names[b]} leave a {gap * 1000:.1f} mm gap"
             if gap < need:
@@ -233,8 +248,8 @@ def check_reachability(scenario: Scenario, resolution: float = RESOLUTION,
 def widest_way(scenario: Scenario, resolution: float = RESOLUTION) -> float:
     """The largest clearance [m] a hanging-rope path from start to goal can keep everywhere
     (optimistic grid, to the resolution): what the narrowest passage on the best way leaves."""
-    sl = top_slice(scenario, resolution)
-    top = float(np.max(sl.clearance.min(axis=0))) if len(sl.names) else 1.0
+    sl = top_slice(scenario, resolution, cap=np.inf)
+    top = float(np.max(sl.best)) if len(sl.names) else 1.0
     return _largest(sl, scenario, True, top)
 
 

@@ -10,9 +10,12 @@ every constraint is checked:
   position where the scenario bounds it (``limits.payload_x/y/z``): within their limits up
   to ``rel_tol`` times the largest bound magnitude;
 * rope tension positive and z_p'' + g >= ``q_min`` (the flat map's condition);
-* obstacle clearance of the **whole rope segment** trolley -> payload (exact segment-box
-  distance, :func:`drake_crane.geometry.segment_box_distance`, which contains the payload and
-  the paper's N_r rope points) >= safety margin - ``clearance_tol``;
+* obstacle clearance of the **whole rope segment** trolley -> payload (the exact segment
+  distance of the obstacle's shape, :func:`drake_crane.shapes.segment_distance`, which
+  contains the payload and the paper's N_r rope points) >= safety margin - ``clearance_tol``;
+  one row per obstacle whose bounds come within ``FAR`` of the rope's chunk boxes, and one
+  row ``clearance[far obstacles]`` for the others, with their bounds' smallest gap (a lower
+  bound of their distance: the broad phase of :mod:`drake_crane.shapes.broad`);
 * with a friction uncertainty P > 0 (robust plans): the forces F_x, F_y, F_l again for the
   worst dry friction of the band |C~(q) - C(q)| <= P C(q) (rows ``band_force_*``): the
   upper limit against the largest force any C~ of the band needs at that sample, the lower
@@ -42,9 +45,13 @@ import numpy as np
 
 from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
-from ..geometry import box_bounds, segment_box_distance
+from ..shapes import segment_distance
+from ..shapes.broad import lower_bounds, rope_boxes
 from ..scenario import PAYLOAD_BOUNDS, Scenario
 from .mesh import MAX_INTERVALS, knot_spacing
+
+# [m] beyond the margin: obstacles whose bounds stay this far from the rope share one row.
+FAR = 0.05
 
 
 @dataclass
@@ -182,6 +189,31 @@ def band_forces(laws: FrictionLaws, state: np.ndarray, forces_without_friction: 
             forces_without_friction + np.stack(lo, axis=-1))
 
 
+def clearance_checks(scenario: Scenario, trolley: np.ndarray, payload: np.ndarray, times: np.ndarray,
+                     intervals: np.ndarray, clearance_tol: float) -> list[CheckResult]:
+    """The rope segment's clearance rows at the samples (trolley, payload (..., 3) [m] at
+    ``times`` [s] of ``intervals``): one per obstacle within ``FAR`` beyond the margin of the
+    rope's chunk boxes (exact distance), one for all the others (their bounds' gap)."""
+    margin = scenario.planner.safety_margin
+    checks = []
+    bound = lower_bounds(scenario.obstacles, *rope_boxes(trolley.reshape(-1, 3), payload.reshape(-1, 3)))
+    far = bound > margin + FAR
+    if far.any():
+        k = int(np.argmin(np.where(far, bound, np.inf)))
+        checks.append(CheckResult(f"clearance[far obstacles ({int(far.sum())})]", True, float(margin - bound[k]),
+                                  clearance_tol, float(bound[k]), margin, 0.0, 0, "m"))
+    for k, obstacle in enumerate(scenario.obstacles):
+        if far[k]:
+            continue
+        dist, _ = segment_distance(obstacle, trolley, payload)
+        i = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        label = obstacle.name or f"obstacles[{k}]"
+        checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= margin - clearance_tol),
+                                  float(margin - dist[i]), clearance_tol, float(dist[i]), margin,
+                                  float(times[i]), int(intervals[i]), "m"))
+    return checks
+
+
 def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, snap: np.ndarray, *,
             sub: int = 10, rel_tol: float = 1e-3, clearance_tol: float = 1e-3,
             q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
@@ -253,17 +285,8 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     i = np.unravel_index(int(np.argmin(tension)), tension.shape)
     checks.append(CheckResult("rope_tension", bool(tension[i] > 0), float(-tension[i]), 0.0,
                               float(tension[i]), 0.0, float(times[i]), int(intervals[i]), "N"))
-    margin = scenario.planner.safety_margin
     trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
-    payload = d[..., 0]
-    for k, box in enumerate(scenario.obstacles):
-        lo, hi = box_bounds(box)
-        dist, _ = segment_box_distance(trolley, payload, lo, hi)
-        i = np.unravel_index(int(np.argmin(dist)), dist.shape)
-        label = box.name or f"obstacles[{k}]"
-        checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= margin - clearance_tol),
-                                  float(margin - dist[i]), clearance_tol, float(dist[i]), margin,
-                                  float(times[i]), int(intervals[i]), "m"))
+    checks += clearance_checks(scenario, trolley, d[..., 0], times, intervals, clearance_tol)
     # Rest to rest, zero final snap.
     start = np.zeros(12)
     goal = np.zeros(12)

@@ -124,12 +124,15 @@ class StageRunner:
     ``logs``: the solver's output of each)."""
 
     def __init__(self, scenario: Scenario, model: FrictionModel, laws, spec: PathSpec,
-                 options: PlannerOptions, solver: str, progress=None):
+                 options: PlannerOptions, solver: str, progress=None, rows_scenario: Scenario | None = None):
+        """``rows_scenario``: the scenario whose obstacles the clearance rows cover (default
+        ``scenario``; the dense re-check always covers all of ``scenario``'s)."""
         self.scenario, self.model, self.laws, self.spec = scenario, model, laws, spec
         self.options, self.tuning, self.solver = options, options.tuning, solver
         self.progress = progress or None
         self.say = progress or (lambda *_: None)
-        self.evaluator = PathEvaluator(scenario, laws, options.v_eps, spec)
+        self.rows_scenario = rows_scenario or scenario
+        self.evaluator = PathEvaluator(self.rows_scenario, laws, options.v_eps, spec)
         # A plan from a crane state (None: from rest at the scenario's start).
         self.start = (None if options.initial_state is None
                       else StartState.from_state(options.initial_state, scenario.crane.gravity))
@@ -164,7 +167,7 @@ class StageRunner:
             mask |= keep
         own = (start_scales(start, mesh, self.scales, np.asarray(tuning.range_cold_targets, float))
                if scaled_start else self.scales)
-        problem = TrajectoryProblem(self.scenario, self.laws, mesh, v_eps=self.options.v_eps, scales=own,
+        problem = TrajectoryProblem(self.rows_scenario, self.laws, mesh, v_eps=self.options.v_eps, scales=own,
                                     spec=self.spec, row_mask=mask, initial_state=self.start)
         multipliers, hessian, convex = None, {}, False
         if tuning.dual_start and after is not None and "multipliers" in after.details:

@@ -2,10 +2,10 @@
 
 Definitions (times in s, lengths in m, forces in N; samples at the logger period):
 
-* ``collisions``: per obstacle box and in total, for the payload (a point) and for the rope
+* ``collisions``: per obstacle and in total, for the payload (a point) and for the rope
   (``ROPE_SAMPLES = 50`` equidistant points from trolley to payload, both ends included),
   over the whole run: ``samples`` = number of logged samples with a point strictly inside
-  the box; ``max_depth`` = largest penetration depth (minus the signed distance),
+  the obstacle; ``max_depth`` = largest penetration depth (minus the signed distance),
   ``first_time`` = first time a point is inside (null if none; the zero crossing of the
   signed distance, linear between the two dense samples around it) and ``min_clearance`` =
   smallest signed distance (negative inside), all three also *between* the logged samples:
@@ -14,6 +14,10 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
   velocities at its ends (:func:`dense_states`; the velocities are the simulator's own, so
   the interpolant is as accurate as the state to O(h^4) on a smooth stretch); ``any`` is
   true when a point is inside anywhere, so a contact shorter than a sample interval counts.
+  The distances are the obstacle's shape's (:mod:`drake_crane.shapes`); the rope's exact
+  distances are computed on the chunks of dense samples whose bounds can hold an obstacle's
+  minimum or a collision (the broad phase of ``shapes.broad``); the summaries are those of
+  the exact values.
 * ``stop_time``: per axis (x, y, hoist), the time of the last switch into *stuck* after
   which the axis stays stuck to the end (from the plant's exact switch record; null if the
   axis is moving at the end). ``trolley`` = max of x and y, ``rope`` = hoist, ``crane`` =
@@ -59,8 +63,9 @@ import numpy as np
 from numba import njit
 
 from ..dynamics import payload_position_from_state
-from ..geometry import box_bounds
 from ..scenario import Scenario
+from ..shapes import obstacle_table, signed_distance
+from ..shapes.broad import CHUNK, aabbs, rope_boxes
 from .settling import DEFAULT_SETTLE_TOL, settling
 
 ROPE_SAMPLES = 50
@@ -70,30 +75,16 @@ CREEP_SPEED = 1e-3  # [m/s] an axis slipping slower than this at the end is cree
 HUNTING_SIGN_CHANGES = 2  # error sign changes after the plan's end that make a moving axis hunt
 
 
-def signed_distance(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Signed point-box distance [m] (positive outside, minus the penetration depth inside);
-    the same values as ``geometry.point_box_signed_distance`` (tested), in one pass. Written
-    per coordinate (no reductions over the short last axis: 2-3x faster on the rope's
-    (M, 50, 3) points, the same numbers)."""
-    p = np.asarray(points, dtype=float)
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    dx = np.maximum(lo[0] - x, x - hi[0])  # per axis: > 0 outside that slab
-    dy = np.maximum(lo[1] - y, y - hi[1])
-    dz = np.maximum(lo[2] - z, z - hi[2])
-    worst = np.maximum(np.maximum(dx, dy), dz)
-    ox, oy, oz = np.maximum(dx, 0.0), np.maximum(dy, 0.0), np.maximum(dz, 0.0)
-    outside = np.sqrt(ox * ox + oy * oy + oz * oz)
-    return np.where(worst > 0.0, outside, worst)
-
-
 @njit(cache=True)
-def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.ndarray,
-                              lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Per sample, the smallest :func:`signed_distance` of the rope points
-    ``(1 - w_j) trolley + w_j payload`` (``geometry.rope_points``) to the box [lo, hi]: the
-    same operations per point, without the (M, R, 3) temporaries (compiled; the rope
-    check was half of the metrics' time). A sample with a NaN coordinate gives NaN."""
+def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.ndarray, kind: int,
+                              prm: np.ndarray, signed) -> np.ndarray:
+    """Per sample, the smallest signed distance of the rope points
+    ``(1 - w_j) trolley + w_j payload`` (``geometry.rope_points``) to one obstacle (its shape
+    ``signed[kind]`` kernel, parameters ``prm``), without the (M, R, 3) temporaries
+    (compiled; the rope check was half of the metrics' time). A sample with a NaN
+    coordinate gives NaN."""
     out = np.empty(trolley.shape[0])
+    distance = signed[kind]
     for i in range(trolley.shape[0]):
         if np.isnan(trolley[i]).any() or np.isnan(payload[i]).any():
             out[i] = np.nan  # as numpy: every rope point of the sample has a NaN coordinate
@@ -104,16 +95,7 @@ def _rope_min_signed_distance(trolley: np.ndarray, payload: np.ndarray, w: np.nd
             x = a * trolley[i, 0] + b * payload[i, 0]
             y = a * trolley[i, 1] + b * payload[i, 1]
             z = a * trolley[i, 2] + b * payload[i, 2]
-            dx = max(lo[0] - x, x - hi[0])
-            dy = max(lo[1] - y, y - hi[1])
-            dz = max(lo[2] - z, z - hi[2])
-            worst = max(max(dx, dy), dz)
-            if worst > 0.0:
-                ox, oy, oz = max(dx, 0.0), max(dy, 0.0), max(dz, 0.0)
-                d = np.sqrt(ox * ox + oy * oy + oz * oz)
-            else:
-                d = worst
-            best = min(best, d)
+            best = min(best, distance(x, y, z, prm))
         out[i] = best
     return out
 
@@ -142,10 +124,39 @@ def box_clearances(scenario: Scenario, states: np.ndarray, payload: np.ndarray,
     trolley = np.stack([states[:, 0], states[:, 2], np.zeros(len(states))], axis=-1)
     payload = np.ascontiguousarray(payload, dtype=float)
     w = np.linspace(0.0, 1.0, rope_samples)  # the rope_points weights
-    for i, box in enumerate(scenario.obstacles):
-        lo, hi = (np.asarray(b, dtype=float) for b in box_bounds(box))
-        yield (box.name or f"box_{i}", signed_distance(payload, lo, hi),
-               _rope_min_signed_distance(trolley, payload, w, lo, hi))
+    table = obstacle_table(scenario.obstacles)
+    box_lo, box_hi = rope_boxes(trolley, payload)
+    obs_lo, obs_hi = aabbs(scenario.obstacles)
+    for i, obstacle in enumerate(scenario.obstacles):
+        gap = np.maximum(0.0, np.maximum(obs_lo[i] - box_hi, box_lo - obs_hi[i]))
+        gap = np.sqrt(np.sum(gap * gap, axis=-1))  # (C,) a lower bound per chunk of samples
+        if not np.any(gap > 0.0):
+            rope = _rope_min_signed_distance(trolley, payload, w, int(table.kind[i]), table.prm[i], table.signed)
+        else:
+            rope = _pruned_rope(trolley, payload, w, int(table.kind[i]), table.prm[i], table.signed, gap)
+        yield obstacle.name or f"box_{i}", signed_distance(obstacle, payload), rope
+
+
+def _pruned_rope(trolley, payload, w, kind, prm, signed, gap) -> np.ndarray:
+    """The rope's smallest signed distance per sample on the chunks of samples that can hold
+    the minimum or a collision (nearest bound first, until a chunk's bound is positive and at
+    least the minimum so far); the other samples get their chunk's bound (a positive lower
+    bound). The minimum over the samples and the samples inside are the exact ones."""
+    m = len(trolley)
+    out = np.empty(m)
+    done = np.zeros(m, dtype=bool)
+    best = np.inf
+    for c in np.argsort(gap, kind="stable"):  # a NaN bound (a NaN sample) sorts last, evaluated
+        a, b = c * CHUNK, min(m, c * CHUNK + CHUNK + 1)
+        if gap[c] > 0.0 and gap[c] >= best:  # so are all later chunks: bounds only
+            out[a:b] = np.where(done[a:b], out[a:b], gap[c])
+            done[a:b] = True
+            continue
+        a = max(0, a - 1)  # and the sample before, exact: a zero crossing's first_time needs it
+        part = _rope_min_signed_distance(trolley[a:b], payload[a:b], w, kind, prm, signed)
+        out[a:b], done[a:b] = part, True
+        best = min(best, float(np.nanmin(part))) if not np.all(np.isnan(part)) else best
+    return out
 
 
 def dense_states(t: np.ndarray, states: np.ndarray, substeps: int = DENSE_SUBSTEPS
