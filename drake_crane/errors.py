@@ -7,6 +7,8 @@ verified plan was found). Anything else is a bug.
 
 from __future__ import annotations
 
+import dataclasses
+
 
 class DrakeCraneError(Exception):
     """Base class of the errors the CLI reports without a traceback."""
@@ -59,3 +61,13 @@ class OptionError(UserInputError):
 
     def __init__(self, option: str, problem: str):
         super().__init__(problem, field=option)
+
+
+def replace_fields(options, changes: dict, kind: str):
+    """A copy of the options dataclass ``options`` with ``changes`` (field names);
+    ``TypeError`` naming the unknown fields, ``kind`` naming the options in the message
+    (e.g. "planner": "unknown planner option(s): ... (fields of PlannerOptions)")."""
+    unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(options)})
+    if unknown:
+        raise TypeError(f"unknown {kind} option(s): {', '.join(unknown)} (fields of {type(options).__name__})")
+    return dataclasses.replace(options, **changes)

@@ -146,3 +146,12 @@ def test_keyword_overrides_and_unknown_keywords():
         plan_trajectory(HOIST, "CM", 3)  # the seed is a keyword now
     with pytest.raises(TypeError, match="frction_variation"):
         simulate_plan(HOIST, None, frction_variation=0.5)
+
+
+def test_an_unknown_option_is_a_type_error_naming_it():
+    from drake_crane.simulation.options import SimulationOptions
+    with pytest.raises(TypeError, match=r"unknown planner option\(s\): bogus \(fields of PlannerOptions\)"):
+        PlannerOptions().replace(bogus=1)
+    with pytest.raises(TypeError, match=r"unknown simulation option\(s\): bogus \(fields of SimulationOptions\)"):
+        SimulationOptions().replace(bogus=1)
+    assert PlannerOptions().replace(friction_uncertainty=0.3).friction_uncertainty == 0.3

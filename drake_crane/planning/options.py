@@ -14,7 +14,6 @@ naming the field.
 
 # No ``from __future__ import annotations``: Drake's YAML loader reads the field types.
 
-import dataclasses
 import math
 import typing
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from ..dynamics import STATE_SIZE
-from ..errors import OptionError
+from ..errors import OptionError, replace_fields
 from ..friction import DEFAULT_V_EPS
 from ..scenario import Scenario
 from .mass_range import check_payload_mass
@@ -220,10 +219,7 @@ class PlannerOptions:
 
     def replace(self, **changes) -> "PlannerOptions":
         """A copy with ``changes`` (field names), checked; ``TypeError`` naming an unknown field."""
-        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
-        if unknown:
-            raise TypeError(f"unknown planner option(s): {', '.join(unknown)} (fields of PlannerOptions)")
-        return dataclasses.replace(self, **changes)
+        return replace_fields(self, changes, "planner")
 
     @property
     def stages(self) -> tuple[float, tuple[int, ...]]:

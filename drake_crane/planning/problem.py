@@ -28,9 +28,9 @@ sign feasibility), trolley x/y, rope length, z_p'' + g >= q_min and rope/payload
 at 2 sub-samples. Boundary conditions: rest at start and goal (all 12 flat states), zero snap
 in the last interval. From a given crane state (``initial_state``) the start knot's positions
 are bounds and its velocity, acceleration and jerk one binding of 7 rows over interval 0's
-locals (:mod:`.start_state`: the rope tension and its rate at t = 0 stay free). The scenario's optional payload bounds (``limits.payload_x/y/z``)
-bound the payload position at the inner knots (variable bounds; the dense re-check checks
-them between the knots).
+locals (:mod:`.start_state`: the rope tension and its rate at t = 0 stay free). The
+scenario's optional payload bounds (``limits.payload_x/y/z``) bound the payload position at
+the inner knots (variable bounds; the dense re-check checks them between the knots).
 """
 
 from __future__ import annotations

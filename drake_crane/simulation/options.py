@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
-from ..errors import OptionError
+from ..errors import OptionError, replace_fields
 from .disturbances import Push
 from .feedforward import FEEDFORWARD_MODES
 from .settling import DEFAULT_SETTLE_TOL
@@ -127,10 +127,7 @@ class SimulationOptions:
 
     def replace(self, **changes) -> "SimulationOptions":
         """A copy with ``changes``; ``TypeError`` naming an unknown field."""
-        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
-        if unknown:
-            raise TypeError(f"unknown simulation option(s): {', '.join(unknown)} (fields of SimulationOptions)")
-        return dataclasses.replace(self, **changes)
+        return replace_fields(self, changes, "simulation")
 
 
 def load_simulation_options(path: "str | Path | None" = None, *, data: str | None = None) -> SimulationOptions:
