@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drake_crane.scenario import load_scenario
-from drake_crane.simulation.metrics import collisions, compute_metrics, stop_times
+from drake_crane.simulation.metrics import RunSignals, collisions, compute_metrics, stop_times
 
 SCENARIO = load_scenario("hoist_over")  # one wall: x [0.20, 0.28], y [0, 0.6], z [-0.75, -0.36]
 
@@ -75,8 +75,8 @@ def test_residual_oscillation_tracking_and_saturation():
     applied = np.clip(command, *SCENARIO.limits.force_bounds())
     events = [(0.0, (0, 0, 0), (1, 0, 0)), (1.0, (1, 0, 0), (0, 0, 0))]
     error = np.tile([0.1, -0.2, 0.3], (n, 1)) / 3.0  # constant |e| over 3 s
-    m = compute_metrics(SCENARIO, t, states, payload, planned, applied, command, error, 0.8,
-                        events, final_modes=(0, 0, 0))
+    run = RunSignals(t, states, payload, planned, applied, command, error, events, final_modes=(0, 0, 0))
+    m = compute_metrics(SCENARIO, run, 0.8)
     assert m["stop_time"]["crane"] == 1.0
     assert m["residual_oscillation"] == pytest.approx(0.004, rel=1e-3)  # after the stop only
     assert m["tracking"]["max"] == pytest.approx(0.02 + np.linalg.norm([0.45, 0.3, -0.6] - goal), abs=1e-9)

@@ -190,6 +190,97 @@ def _finite(v: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.clip(np.asarray(v, dtype=float), -INF, INF))
 
 
+class _Callbacks:
+    """IPOPT's C callbacks of one solve over ``nlp``: the evaluations, the sparsity patterns
+    and the iteration count. An exception raised inside a callback is kept in ``failure``
+    (IPOPT is stopped by the callback's False) and raised again by :func:`solve`. The ctypes
+    function objects live as long as this object, which outlives the solve."""
+
+    def __init__(self, nlp: NLP, exact: bool, intermediate: Callable[[int, float, float], None] | None):
+        self.rows = np.ascontiguousarray(nlp.jac_rows, dtype=np.intc)
+        self.cols = np.ascontiguousarray(nlp.jac_cols, dtype=np.intc)
+        self.h_rows = np.ascontiguousarray(nlp.hess_rows if exact else [], dtype=np.intc)
+        self.h_cols = np.ascontiguousarray(nlp.hess_cols if exact else [], dtype=np.intc)
+        self.failure: list[BaseException] = []
+        self.iterations = 0
+        self.functions = self._functions(nlp, exact, intermediate)
+        self.step = self.functions[-1]
+
+    def _functions(self, nlp: NLP, exact: bool, intermediate):
+        """(eval_f, eval_g, eval_grad_f, eval_jac_g, eval_h, intermediate) as ctypes functions."""
+        failure = self.failure
+
+        def view(p, size):
+            return np.ctypeslib.as_array(p, shape=(size,))
+
+        def guarded(fn):
+            def wrapped(*args):
+                if failure:
+                    return False
+                try:
+                    return fn(*args)
+                except BaseException as exc:  # noqa: BLE001 - raised again after the solve
+                    failure.append(exc)
+                    return False
+            return wrapped
+
+        @guarded
+        def eval_f(n_, x, new_x, out, _user):
+            out[0] = float(nlp.objective(view(x, n_).copy()))
+            return True
+
+        @guarded
+        def eval_grad_f(n_, x, new_x, out, _user):
+            view(out, n_)[:] = nlp.gradient(view(x, n_).copy())
+            return True
+
+        @guarded
+        def eval_g(n_, x, new_x, m_, out, _user):
+            view(out, m_)[:] = nlp.constraints(view(x, n_).copy())
+            return True
+
+        @guarded
+        def eval_jac_g(n_, x, new_x, m_, nele, i_row, j_col, values, _user):
+            if not values:
+                view(i_row, nele)[:] = self.rows
+                view(j_col, nele)[:] = self.cols
+            else:
+                view(values, nele)[:] = nlp.jacobian(view(x, n_).copy())
+            return True
+
+        @guarded
+        def eval_h(n_, x, new_x, obj_factor, m_, lam, new_lam, nele, i_row, j_col, values, _user):
+            if not exact:
+                return False  # limited-memory quasi-Newton: IPOPT never asks
+            if not values:
+                view(i_row, nele)[:] = self.h_rows
+                view(j_col, nele)[:] = self.h_cols
+            else:
+                view(values, nele)[:] = nlp.hessian(view(x, n_).copy(), float(obj_factor), view(lam, m_).copy())
+            return True
+
+        @guarded
+        def on_iteration(alg_mod, iter_count, obj, inf_pr, inf_du, mu, d_norm, reg, a_du, a_pr, ls, _user):
+            self.iterations = int(iter_count)
+            if intermediate is not None:
+                intermediate(int(iter_count), float(obj), float(inf_pr))
+            return True
+
+        return (_EVAL_F(eval_f), _EVAL_G(eval_g), _EVAL_GRAD_F(eval_grad_f), _EVAL_JAC_G(eval_jac_g),
+                _EVAL_H(eval_h), _INTERMEDIATE(on_iteration))
+
+
+def _dual_start(multipliers: tuple | None, m: int, n: int):
+    """(mult_g, z_L, z_U): copies of ``multipliers`` (checked against m rows, n variables), or zeros."""
+    if multipliers is None:
+        return np.zeros(m), np.zeros(n), np.zeros(n)
+    mult_g, z_L, z_U = (np.ascontiguousarray(a, dtype=float).copy() for a in multipliers)
+    if (len(mult_g), len(z_L), len(z_U)) != (m, n, n):
+        raise ValueError(f"dual start of sizes {(len(mult_g), len(z_L), len(z_U))} for an NLP of "
+                         f"{m} rows and {n} variables")
+    return mult_g, z_L, z_U
+
+
 def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None = None,
           intermediate: Callable[[int, float, float], None] | None = None) -> Solution:
     """Solve ``nlp`` from ``x0`` with IPOPT ``options``.
@@ -203,105 +294,33 @@ def solve(nlp: NLP, x0: np.ndarray, options: dict, *, multipliers: tuple | None 
     n, m = len(x0), len(nlp.g_lower)
     x_L, x_U = _finite(nlp.x_lower), _finite(nlp.x_upper)
     g_L, g_U = _finite(nlp.g_lower), _finite(nlp.g_upper)
-    nnz = len(nlp.jac_rows)
-    rows = np.ascontiguousarray(nlp.jac_rows, dtype=np.intc)
-    cols = np.ascontiguousarray(nlp.jac_cols, dtype=np.intc)
     options = {"hessian_approximation": "limited-memory", **options}
     exact = options["hessian_approximation"] == "exact"
     if exact and nlp.hessian is None:
         raise ValueError("hessian_approximation = exact needs the NLP's hessian callback")
-    h_rows = np.ascontiguousarray(nlp.hess_rows if exact else [], dtype=np.intc)
-    h_cols = np.ascontiguousarray(nlp.hess_cols if exact else [], dtype=np.intc)
-    failure: list[BaseException] = []
-    iterations = [0]
-
-    def view(p, size):
-        return np.ctypeslib.as_array(p, shape=(size,))
-
-    def guarded(fn):
-        def wrapped(*args):
-            if failure:
-                return False
-            try:
-                return fn(*args)
-            except BaseException as exc:  # noqa: BLE001 - raised again after the solve
-                failure.append(exc)
-                return False
-        return wrapped
-
-    @guarded
-    def eval_f(n_, x, new_x, out, _user):
-        out[0] = float(nlp.objective(view(x, n_).copy()))
-        return True
-
-    @guarded
-    def eval_grad_f(n_, x, new_x, out, _user):
-        view(out, n_)[:] = nlp.gradient(view(x, n_).copy())
-        return True
-
-    @guarded
-    def eval_g(n_, x, new_x, m_, out, _user):
-        view(out, m_)[:] = nlp.constraints(view(x, n_).copy())
-        return True
-
-    @guarded
-    def eval_jac_g(n_, x, new_x, m_, nele, i_row, j_col, values, _user):
-        if not values:
-            view(i_row, nele)[:] = rows
-            view(j_col, nele)[:] = cols
-        else:
-            view(values, nele)[:] = nlp.jacobian(view(x, n_).copy())
-        return True
-
-    @guarded
-    def eval_h(n_, x, new_x, obj_factor, m_, lam, new_lam, nele, i_row, j_col, values, _user):
-        if not exact:
-            return False  # limited-memory quasi-Newton: IPOPT never asks
-        if not values:
-            view(i_row, nele)[:] = h_rows
-            view(j_col, nele)[:] = h_cols
-        else:
-            view(values, nele)[:] = nlp.hessian(view(x, n_).copy(), float(obj_factor), view(lam, m_).copy())
-        return True
-
-    @guarded
-    def on_iteration(alg_mod, iter_count, obj, inf_pr, inf_du, mu, d_norm, reg, a_du, a_pr, ls, _user):
-        iterations[0] = int(iter_count)
-        if intermediate is not None:
-            intermediate(int(iter_count), float(obj), float(inf_pr))
-        return True
-
-    callbacks = (_EVAL_F(eval_f), _EVAL_G(eval_g), _EVAL_GRAD_F(eval_grad_f), _EVAL_JAC_G(eval_jac_g),
-                 _EVAL_H(eval_h))
-    step = _INTERMEDIATE(on_iteration)
-    handle = lib.CreateIpoptProblem(n, _ptr(x_L), _ptr(x_U), m, _ptr(g_L), _ptr(g_U), nnz, len(h_rows), 0,
-                                    *callbacks)
+    cb = _Callbacks(nlp, exact, intermediate)
+    handle = lib.CreateIpoptProblem(n, _ptr(x_L), _ptr(x_U), m, _ptr(g_L), _ptr(g_U), len(cb.rows),
+                                    len(cb.h_rows), 0, *cb.functions[:5])
     if not handle:
         raise RuntimeError("IPOPT refused the problem (CreateIpoptProblem returned NULL)")
     try:
         for key, value in options.items():
             _set_option(lib, handle, key, value)
-        lib.SetIntermediateCallback(handle, step)
+        lib.SetIntermediateCallback(handle, cb.step)
         x = np.ascontiguousarray(x0, dtype=float).copy()
         g = np.zeros(m)
         obj = np.zeros(1)
-        if multipliers is None:
-            mult_g, z_L, z_U = np.zeros(m), np.zeros(n), np.zeros(n)
-        else:
-            mult_g, z_L, z_U = (np.ascontiguousarray(a, dtype=float).copy() for a in multipliers)
-            if (len(mult_g), len(z_L), len(z_U)) != (m, n, n):
-                raise ValueError(f"dual start of sizes {(len(mult_g), len(z_L), len(z_U))} for an NLP of "
-                                 f"{m} rows and {n} variables")
-        with _deferred_interrupt(failure):
+        mult_g, z_L, z_U = _dual_start(multipliers, m, n)
+        with _deferred_interrupt(cb.failure):
             status = int(lib.IpoptSolve(handle, _ptr(x), _ptr(g), _ptr(obj), _ptr(mult_g), _ptr(z_L),
                                         _ptr(z_U), None))
     finally:
         lib.FreeIpoptProblem(handle)
-    if failure:
-        raise failure[0]
+    if cb.failure:
+        raise cb.failure[0]
     message, result, success = STATUS.get(status, (f"IPOPT status {status}", "kSolverSpecificError", False))
     return Solution(x=x, status=status, message=message, solution_result=f"SolutionResult.{result}",
-                    success=success, objective=float(obj[0]), iterations=iterations[0], mult_g=mult_g,
+                    success=success, objective=float(obj[0]), iterations=cb.iterations, mult_g=mult_g,
                     mult_x_lower=z_L, mult_x_upper=z_U)
 
 

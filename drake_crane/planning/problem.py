@@ -96,9 +96,17 @@ class TrajectoryProblem:
 
     # -- construction --------------------------------------------------------------------
     def _build(self) -> None:
-        N, h0 = self.mesh.N, self.mesh.h0
-        prog = MathematicalProgram()
-        self.prog = prog
+        """The program, in this order (the order of its variables and rows): variables,
+        dynamics, boundary conditions and bounds, cost, path rows, start-state rows."""
+        self.prog = MathematicalProgram()
+        self._variables()
+        self._dynamics()
+        self._boundary()
+        self._cost()
+        self._path_constraints()
+
+    def _variables(self) -> None:
+        N, prog = self.mesh.N, self.prog
         # Interleaved per interval: [y_k (12), w_k (3), c_k], then y_N.
         # Created in this order, so that the program's variable order is the interleaved one.
         self.vy, self.vw, self.vc = [], [], []
@@ -117,6 +125,9 @@ class TrajectoryProblem:
         sy = np.tile(s[:4], 3)
         self.col_scale = np.concatenate([sy, np.full(3, s[4]), [1.0]])  # scale of each of the 12 flat entries (axis-major)
         self.sy, self.sw = sy, s[4]
+
+    def _dynamics(self) -> None:
+        N, h0, prog, sy = self.mesh.N, self.mesh.h0, self.prog, self.sy
         # Dynamics: y_{k+1} = Phi y_k + Gamma w_k, in scaled variables; c_k = c_{k+1}.
         Phi = np.zeros((4, 4))
         Gam = np.zeros(4)
@@ -150,6 +161,9 @@ class TrajectoryProblem:
                        shape=(rows, len(self.all_vars))).tocsr()
         A.sort_indices()
         prog.AddLinearEqualityConstraint(A, np.zeros(rows), self.all_vars)
+
+    def _boundary(self) -> None:
+        N, prog, sy = self.mesh.N, self.prog, self.sy
         # Boundary conditions: rest (or the given state) at the start, rest at the goal, zero
         # final snap.
         start = np.zeros(12)
@@ -170,6 +184,9 @@ class TrajectoryProblem:
             prog.AddBoundingBoxConstraint(np.full(N - 1, lower[a] / sy[4 * a]), np.full(N - 1, upper[a] / sy[4 * a]),
                                           positions)
         prog.AddBoundingBoxConstraint(0.2, 5.0, np.array(self.vc))
+
+    def _cost(self) -> None:
+        N, h0, prog = self.mesh.N, self.mesh.h0, self.prog
         # Cost: c T0 (c_0 only) + per interval lambda h0 |w|^2 / c^7.
         lam = self.scenario.planner.snap_weight
         prog.AddLinearCost(np.array([self.mesh.T0]), 0.0, [self.vc[0]])
@@ -178,6 +195,9 @@ class TrajectoryProblem:
             for k in range(N):
                 w, c = self.vw[k], self.vc[k]
                 prog.AddCost(k_cost * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * c ** -7)
+
+    def _path_constraints(self) -> None:
+        N, prog = self.mesh.N, self.prog
         # Path constraints: one binding per interval over its own 16 variables, so that the
         # AutoDiff conversions stay small (16 inputs; its rows with 16 derivatives each), each
         # evaluated by the compiled evaluator (tens of microseconds per interval). Measured

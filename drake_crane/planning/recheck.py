@@ -43,6 +43,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..errors import replace_fields
 from ..flatness import crane_with_payload, flat_map
 from ..friction import DEFAULT_V_EPS, FrictionLaws, friction_laws
 from ..shapes import segment_distance
@@ -214,63 +215,62 @@ def clearance_checks(scenario: Scenario, trolley: np.ndarray, payload: np.ndarra
     return checks
 
 
-def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, snap: np.ndarray, *,
-            sub: int = 10, rel_tol: float = 1e-3, clearance_tol: float = 1e-3,
-            q_min_fraction: float = 0.25, rest_tol: float = 1e-6,
-            friction_uncertainty: float = 0.0,
-            payload_mass: tuple[float, float] | None = None,
-            max_intervals: int = MAX_INTERVALS,
-            initial_state: np.ndarray | None = None) -> RecheckReport:
-    """Check every constraint of the plan (t, flat, snap) densely; see the module docstring.
+@dataclass(frozen=True)
+class RecheckOptions:
+    """What :func:`recheck` checks and how strictly."""
 
-    ``friction_uncertainty`` P adds the robust force rows (``band_force_*``) of the band
-    |C~ - C| <= P C of the plan's own ``model``; ``payload_mass`` (lo, hi) [kg] the force rows
-    at both ends of the mass range (``range_force_*``, with the band's corners if P > 0).
-    ``initial_state`` (10,): the crane state the plan must start from (row ``start_state``:
-    the largest difference of the 10 values [m, m/s, rad, rad/s] at most ``rest_tol``) instead
-    of rest at the scenario's start (row ``rest_start``)."""
-    laws = friction_laws(scenario, model)
-    crane = scenario.crane
-    lim = scenario.limits
-    times, intervals, d = dense_samples(np.asarray(t, float), np.asarray(flat, float),
-                                        np.asarray(snap, float), sub)
-    fm = flat_map(crane, laws, d, smooth=False)
-    st = fm.state
-    checks: list[CheckResult] = []
+    sub: int = 10  # sub-intervals sampled per knot interval
+    rel_tol: float = 1e-3  # limits: tolerance relative to the largest bound magnitude
+    clearance_tol: float = 1e-3  # clearance below the safety margin tolerated [m]
+    q_min_fraction: float = 0.25  # z_p'' + g >= q_min_fraction * g
+    rest_tol: float = 1e-6  # rest, start-state and final-snap errors [SI]
+    friction_uncertainty: float = 0.0  # P of the dry-friction band (0: no band rows)
+    payload_mass: tuple[float, float] | None = None  # (lo, hi) [kg] of the range rows
+    max_intervals: int = MAX_INTERVALS  # the knot-spacing check's longest mesh
+    initial_state: np.ndarray | None = None  # (10,) the state the plan must start from
 
-    def limit_check(name: str, values: np.ndarray, lo: float, hi: float, unit: str,
-                    lower_values: np.ndarray | None = None) -> None:
+
+class _Checks:
+    """The report's rows, collected in order; the dense samples' times and intervals say
+    where each worst value is."""
+
+    def __init__(self, times: np.ndarray, intervals: np.ndarray, rel_tol: float):
+        self.times, self.intervals, self.rel_tol = times, intervals, rel_tol
+        self.rows: list[CheckResult] = []
+
+    def limit(self, name: str, values: np.ndarray, lo: float, hi: float, unit: str,
+              lower_values: np.ndarray | None = None) -> None:
         """Worst of ``values`` against [lo, hi] (``lower_values`` against lo, if given)."""
         low = values if lower_values is None else lower_values
-        tol = rel_tol * max(abs(b) for b in (lo, hi) if np.isfinite(b))  # (an infinite bound gave tol = inf)
+        tol = self.rel_tol * max(abs(b) for b in (lo, hi) if np.isfinite(b))  # (an infinite bound gave tol = inf)
         viol = np.maximum(values - hi, lo - low)
         i = np.unravel_index(int(np.argmax(viol)), viol.shape)
         upper = values[i] - hi >= lo - low[i]
         bound = hi if upper else lo
         values = values if upper else low
-        checks.append(CheckResult(name, bool(viol[i] <= tol), float(viol[i]), tol, float(values[i]),
-                                  float(bound), float(times[i]), int(intervals[i]), unit))
+        self.rows.append(CheckResult(name, bool(viol[i] <= tol), float(viol[i]), tol, float(values[i]),
+                                     float(bound), float(self.times[i]), int(self.intervals[i]), unit))
 
-    limit_check("trolley_x", st[..., 0], *lim.trolley_x, "m")
-    limit_check("trolley_y", st[..., 2], *lim.trolley_y, "m")
-    limit_check("rope_length", st[..., 4], *lim.rope_length, "m")
-    for a, name in enumerate(PAYLOAD_BOUNDS):  # the optional payload workspace
-        if getattr(lim, name) is not None:
-            limit_check(name, d[..., a, 0], *getattr(lim, name), "m")
-    limit_check("force_x", fm.forces[..., 0], *lim.force_x, "N")
-    limit_check("force_y", fm.forces[..., 1], *lim.force_y, "N")
-    limit_check("force_hoist", fm.forces[..., 2], *lim.force_hoist, "N")
-    if friction_uncertainty > 0:
-        f_up, f_lo = band_forces(laws, st, fm.forces - fm.friction, friction_uncertainty)
+
+def _force_checks(checks: _Checks, scenario: Scenario, laws: FrictionLaws, d: np.ndarray, fm,
+                  opt: RecheckOptions) -> np.ndarray:
+    """The force rows (nominal, band, mass range); returns the smallest rope tension over the
+    payload masses checked [N]."""
+    lim, crane, st = scenario.limits, scenario.crane, fm.state
+    checks.limit("force_x", fm.forces[..., 0], *lim.force_x, "N")
+    checks.limit("force_y", fm.forces[..., 1], *lim.force_y, "N")
+    checks.limit("force_hoist", fm.forces[..., 2], *lim.force_hoist, "N")
+    if opt.friction_uncertainty > 0:
+        f_up, f_lo = band_forces(laws, st, fm.forces - fm.friction, opt.friction_uncertainty)
         for a, name in enumerate(("force_x", "force_y", "force_hoist")):
-            limit_check(f"band_{name}", f_up[..., a], *getattr(lim, name), "N", lower_values=f_lo[..., a])
+            checks.limit(f"band_{name}", f_up[..., a], *getattr(lim, name), "N", lower_values=f_lo[..., a])
     tension = np.asarray(fm.tension, float)
-    if payload_mass is not None:
+    if opt.payload_mass is not None:
         ups, lows = [], []
-        for m in payload_mass:
+        for m in opt.payload_mass:
             fm_m = flat_map(crane_with_payload(crane, m), laws, d, smooth=False)
-            if friction_uncertainty > 0:
-                f_up, f_lo = band_forces(laws, st, fm_m.forces - fm_m.friction, friction_uncertainty)
+            if opt.friction_uncertainty > 0:
+                f_up, f_lo = band_forces(laws, st, fm_m.forces - fm_m.friction, opt.friction_uncertainty)
             else:
                 f_up, f_lo = fm_m.forces, fm_m.forces
             ups.append(f_up)
@@ -278,16 +278,15 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
             tension = np.minimum(tension, np.asarray(fm_m.tension, float))
         f_up, f_lo = np.maximum(*ups), np.minimum(*lows)
         for a, name in enumerate(("force_x", "force_y", "force_hoist")):
-            limit_check(f"range_{name}", f_up[..., a], *getattr(lim, name), "N", lower_values=f_lo[..., a])
-    q_min = q_min_fraction * crane.gravity
-    qz = d[..., 2, 2] + crane.gravity
-    limit_check("z_acc_plus_g", qz, q_min, np.inf, "m/s^2")
-    i = np.unravel_index(int(np.argmin(tension)), tension.shape)
-    checks.append(CheckResult("rope_tension", bool(tension[i] > 0), float(-tension[i]), 0.0,
-                              float(tension[i]), 0.0, float(times[i]), int(intervals[i]), "N"))
-    trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
-    checks += clearance_checks(scenario, trolley, d[..., 0], times, intervals, clearance_tol)
-    # Rest to rest, zero final snap.
+            checks.limit(f"range_{name}", f_up[..., a], *getattr(lim, name), "N", lower_values=f_lo[..., a])
+    return tension
+
+
+def _end_checks(scenario: Scenario, t: np.ndarray, flat: np.ndarray, snap: np.ndarray, st: np.ndarray,
+                d: np.ndarray, opt: RecheckOptions) -> list[CheckResult]:
+    """Rest to rest (or from ``initial_state``), zero final snap, knot continuity, knot spacing."""
+    checks = []
+    rest_tol = opt.rest_tol
     start = np.zeros(12)
     goal = np.zeros(12)
     start[[0, 4, 8]] = scenario.start
@@ -297,11 +296,11 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     err_snap = float(np.max(np.abs(snap[-1])))
     T = float(t[-1])
     flat_error = "(SI)"  # the largest error over the flat state: m, m/s, m/s^2, m/s^3
-    if initial_state is None:
+    if opt.initial_state is None:
         checks.append(CheckResult("rest_start", err_start <= rest_tol, err_start, rest_tol, err_start, 0.0, 0.0,
                                   0, flat_error))
     else:
-        err = float(np.max(np.abs(st[0, 0] - np.asarray(initial_state, float))))
+        err = float(np.max(np.abs(st[0, 0] - np.asarray(opt.initial_state, float))))
         checks.append(CheckResult("start_state", err <= rest_tol, err, rest_tol, err, 0.0, 0.0, 0, "(SI)"))
     checks.append(CheckResult("rest_goal", err_goal <= rest_tol, err_goal, rest_tol, err_goal, 0.0, T,
                               len(snap) - 1, flat_error))
@@ -317,10 +316,50 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
                               float(t[i + 1]), i, "relative"))
     h = np.diff(t)
     # Within 10 % of [dt, knot_spacing(T)] (one value, dt, unless the plan is long).
-    lo, hi = scenario.planner.dt, knot_spacing(scenario.planner.dt, float(t[-1] - t[0]), max_intervals)
+    lo, hi = scenario.planner.dt, knot_spacing(scenario.planner.dt, float(t[-1] - t[0]), opt.max_intervals)
     dev = float(max(np.max((lo - h) / lo), np.max((h - hi) / hi)))
     checks.append(CheckResult("knot_spacing", dev <= 0.10, dev, 0.10, float(np.mean(h)), hi, 0.0, 0, "s",
                               "relative"))
-    return RecheckReport(passed=all(c.ok for c in checks), checks=checks, samples=int(times.size),
-                         model=laws.model.value, friction_uncertainty=float(friction_uncertainty),
-                         payload_mass=None if payload_mass is None else tuple(float(m) for m in payload_mass))
+    return checks
+
+
+def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, snap: np.ndarray,
+            options: RecheckOptions | None = None, **changes) -> RecheckReport:
+    """Check every constraint of the plan (t, flat, snap) densely; see the module docstring.
+
+    ``options`` (:class:`RecheckOptions`), with ``changes`` to its fields by name. Its
+    ``friction_uncertainty`` P adds the robust force rows (``band_force_*``) of the band
+    |C~ - C| <= P C of the plan's own ``model``; ``payload_mass`` (lo, hi) [kg] the force rows
+    at both ends of the mass range (``range_force_*``, with the band's corners if P > 0).
+    ``initial_state`` (10,): the crane state the plan must start from (row ``start_state``:
+    the largest difference of the 10 values [m, m/s, rad, rad/s] at most ``rest_tol``) instead
+    of rest at the scenario's start (row ``rest_start``)."""
+    opt = replace_fields(options or RecheckOptions(), changes, "re-check")
+    laws = friction_laws(scenario, model)
+    crane = scenario.crane
+    lim = scenario.limits
+    times, intervals, d = dense_samples(np.asarray(t, float), np.asarray(flat, float),
+                                        np.asarray(snap, float), opt.sub)
+    fm = flat_map(crane, laws, d, smooth=False)
+    st = fm.state
+    checks = _Checks(times, intervals, opt.rel_tol)
+    checks.limit("trolley_x", st[..., 0], *lim.trolley_x, "m")
+    checks.limit("trolley_y", st[..., 2], *lim.trolley_y, "m")
+    checks.limit("rope_length", st[..., 4], *lim.rope_length, "m")
+    for a, name in enumerate(PAYLOAD_BOUNDS):  # the optional payload workspace
+        if getattr(lim, name) is not None:
+            checks.limit(name, d[..., a, 0], *getattr(lim, name), "m")
+    tension = _force_checks(checks, scenario, laws, d, fm, opt)
+    q_min = opt.q_min_fraction * crane.gravity
+    qz = d[..., 2, 2] + crane.gravity
+    checks.limit("z_acc_plus_g", qz, q_min, np.inf, "m/s^2")
+    rows = checks.rows
+    i = np.unravel_index(int(np.argmin(tension)), tension.shape)
+    rows.append(CheckResult("rope_tension", bool(tension[i] > 0), float(-tension[i]), 0.0,
+                            float(tension[i]), 0.0, float(times[i]), int(intervals[i]), "N"))
+    trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
+    rows += clearance_checks(scenario, trolley, d[..., 0], times, intervals, opt.clearance_tol)
+    rows += _end_checks(scenario, np.asarray(t), np.asarray(flat), np.asarray(snap), st, d, opt)
+    return RecheckReport(passed=all(c.ok for c in rows), checks=rows, samples=int(times.size),
+                         model=laws.model.value, friction_uncertainty=float(opt.friction_uncertainty),
+                         payload_mass=None if opt.payload_mass is None else tuple(float(m) for m in opt.payload_mass))

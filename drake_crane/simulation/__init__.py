@@ -24,7 +24,7 @@ from .runner import run_closed_loop
 from .controller import AxisGains, PIController, PIGains
 from .disturbances import Push
 from .feedforward import FeedforwardSource
-from .metrics import compute_metrics
+from .metrics import RunSignals, compute_metrics
 from .friction_law import FrictionLawSystem, SimFrictionLaws
 from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
@@ -32,5 +32,5 @@ from .uncertainty import simulator_friction
 __all__ = ["ACCURACY", "MAX_STEP", "SAMPLE_PERIOD", "SETTLE", "WITNESS_ISOLATION", "AxisGains", "ClosedLoop",
            "FeedforwardSource", "FrictionLawSystem", "PIController", "PIGains", "Push", "SimFrictionLaws",
            "SimulationOptions",
-           "StickSlipCranePlant", "build_closed_loop", "compute_metrics", "run_closed_loop",
+           "RunSignals", "StickSlipCranePlant", "build_closed_loop", "compute_metrics", "run_closed_loop",
            "load_simulation_options", "simulate_plan", "simulator_friction"]

@@ -57,6 +57,7 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -274,14 +275,28 @@ def travel_excess(scenario: Scenario, states: np.ndarray) -> dict:
     return out
 
 
-def compute_metrics(scenario: Scenario, t: np.ndarray, states: np.ndarray, payload: np.ndarray,
-                    planned_payload: np.ndarray, applied: np.ndarray, command: np.ndarray,
-                    axis_error: np.ndarray, plan_duration: float, events: Sequence[tuple], *,
-                    final_modes: Sequence[int] | None = None, modes: np.ndarray | None = None,
+@dataclass(frozen=True)
+class RunSignals:
+    """The sampled signals of one closed-loop run that :func:`compute_metrics` reads (M samples)."""
+
+    t: np.ndarray  # (M,) sample times [s]
+    states: np.ndarray  # (M, 10) plant states
+    payload: np.ndarray  # (M, 3) payload position [m]
+    planned_payload: np.ndarray  # (M, 3) the plan's payload position [m]
+    applied: np.ndarray  # (M, 3) forces the actuators applied [N]
+    command: np.ndarray  # (M, 3) forces commanded (before saturation) [N]
+    axis_error: np.ndarray  # (M, 3) q_ref - q of x_t, y_t, L [m]
+    events: Sequence[tuple]  # the plant's stick/slip events (time, modes before, modes after)
+    final_modes: Sequence[int] | None = None  # the modes at the end (default: the last event's)
+    modes: np.ndarray | None = None  # (M, 3) stick/slip modes per sample (for ``rest``)
+
+
+def compute_metrics(scenario: Scenario, run: RunSignals, plan_duration: float, *,
                     settle_tolerance: float = DEFAULT_SETTLE_TOL) -> dict:
-    """All metrics of one run as a JSON-ready dict; ``axis_error`` (M, 3) is q_ref - q [m],
-    ``modes`` (M, 3) the plant's stick/slip modes per sample (for ``rest``),
+    """All metrics of one run as a JSON-ready dict; ``plan_duration`` [s] the end of the move,
     ``settle_tolerance`` [m] the band of ``settling``."""
+    t, states, payload, planned_payload = run.t, run.states, run.payload, run.planned_payload
+    command, axis_error, events, final_modes, modes = run.command, run.axis_error, run.events, run.final_modes, run.modes
     t = np.asarray(t, float)
     end_time = float(t[-1])
     if final_modes is None:

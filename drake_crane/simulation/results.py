@@ -15,7 +15,7 @@ from .controller import PIGains
 from .default_gains import default_gains_for_run
 from .feedforward import carry_payload, plan_v_eps
 from .friction_law import SimFrictionLaws
-from .metrics import compute_metrics, replan_metrics
+from .metrics import RunSignals, compute_metrics, replan_metrics
 from .options import SimulationOptions
 from .replanning import Replan
 from .runner import run_closed_loop
@@ -93,10 +93,9 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     data["command"] = data["feedforward"] + data["feedback"]
     planned, move_end = planned_payload(plan, loop, t)
     events = loop.plant.events
-    metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
-                              data["command"], data["error"], move_end, events,
-                              final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"],
-                              settle_tolerance=float(options.settle_tol))
+    run = RunSignals(t, data["state"], data["payload"], planned, data["applied"], data["command"], data["error"],
+                     events, final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
+    metrics = compute_metrics(scenario, run, move_end, settle_tolerance=float(options.settle_tol))
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
     metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits
     extras = _extras(scenario, plan, loop, options, data, planned, move_end, events, gains_source, mode)
