@@ -24,13 +24,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import net_hoist_force, rope_reaction
+from .formulas import jet_atan2, jet_div, jet_mul, jet_sqrt
 from .friction import DEFAULT_V_EPS, FrictionLaws
 from .scenario import Crane
 
 
 @dataclass(frozen=True)
 class Jet:
-    """A quantity with its first two time derivatives; exact arithmetic (Leibniz rule)."""
+    """A quantity with its first two time derivatives; exact arithmetic (the Leibniz rules of
+    :mod:`drake_crane.formulas`)."""
 
     v: object  # value
     d: object  # first derivative
@@ -58,24 +60,17 @@ class Jet:
     def __mul__(self, o):
         if not isinstance(o, Jet):
             return Jet(self.v * o, self.d * o, self.dd * o)
-        return Jet(self.v * o.v, self.d * o.v + self.v * o.d,
-                   self.dd * o.v + 2.0 * self.d * o.d + self.v * o.dd)
+        return Jet(*jet_mul(self.v, self.d, self.dd, o.v, o.d, o.dd))
 
     __rmul__ = __mul__
 
     def __truediv__(self, o):
         if not isinstance(o, Jet):
             return self * (1.0 / o)
-        c0 = self.v / o.v
-        c1 = (self.d - c0 * o.d) / o.v
-        c2 = (self.dd - 2.0 * c1 * o.d - c0 * o.dd) / o.v
-        return Jet(c0, c1, c2)
+        return Jet(*jet_div(self.v, self.d, self.dd, o.v, o.d, o.dd))
 
     def sqrt(self) -> "Jet":
-        c0 = np.sqrt(self.v)
-        c1 = self.d / (2.0 * c0)
-        c2 = (self.dd - 2.0 * c1 * c1) / (2.0 * c0)
-        return Jet(c0, c1, c2)
+        return Jet(*jet_sqrt(self.v, self.d, self.dd))
 
     def sin(self) -> "Jet":
         s, c = np.sin(self.v), np.cos(self.v)
@@ -87,12 +82,7 @@ class Jet:
 
     @staticmethod
     def atan2(y: "Jet", x: "Jet") -> "Jet":
-        r2 = x.v * x.v + y.v * y.v
-        num = x.v * y.d - y.v * x.d
-        first = num / r2
-        num_d = x.v * y.dd - y.v * x.dd
-        r2_d = 2.0 * (x.v * x.d + y.v * y.d)
-        return Jet(np.arctan2(y.v, x.v), first, (num_d * r2 - num * r2_d) / (r2 * r2))
+        return Jet(*jet_atan2(y.v, y.d, y.dd, x.v, x.d, x.dd))
 
 
 def flat_derivatives(flat: np.ndarray, snap: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression, Variable, if_then_else
 
+from .formulas import slipping, smooth_dry, smooth_sign, smooth_viscous
 from .models import MODELS, FrictionModel  # noqa: F401  (re-exported: the models' home is models.py)
 from .scenario import Scenario, polynomial
 
@@ -69,19 +70,17 @@ class AxisLaw:
         """Friction with the exact sign, 0 at v = 0 [N]."""
         pos, neg = _indicators(velocity)
         c_pos, c_neg = self.dry_bounds(position)
-        return pos * (self.viscous_pos * velocity + c_pos) + neg * (self.viscous_neg * velocity - c_neg)
+        f_pos, f_neg = slipping(velocity, c_pos, c_neg, self.viscous_pos, self.viscous_neg)
+        return pos * f_pos + neg * f_neg
 
     def smooth(self, position, velocity, v_eps: float = DEFAULT_V_EPS):
         """Friction with tanh(v / v_eps) in place of sign(v) [N]."""
         # AutoDiffXd's tanh overflows cosh() internally for |v| >~ 350 v_eps (value and
         # derivative are still right); numpy would report that FP flag as a RuntimeWarning.
         with np.errstate(over="ignore", invalid="ignore"):
-            s = np.tanh(velocity * (1.0 / v_eps))
-        w_pos = 0.5 * (1.0 + s)
-        w_neg = 0.5 * (1.0 - s)
+            s = smooth_sign(velocity, 1.0 / v_eps)
         c_pos, c_neg = self.dry_bounds(position)
-        viscous = w_pos * self.viscous_pos + w_neg * self.viscous_neg
-        return viscous * velocity + s * (w_pos * c_pos + w_neg * c_neg)
+        return smooth_viscous(s, velocity, self.viscous_pos, self.viscous_neg) + smooth_dry(s, c_pos, c_neg)
 
     def slipping(self, position, velocity_sign: float):
         """Dry magnitude and viscous coefficient for slipping in direction ``velocity_sign``."""

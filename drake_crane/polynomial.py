@@ -6,8 +6,11 @@ from __future__ import annotations
 
 
 def polynomial(coefficients, position):
-    """c0 + c1 p + ... + c4 p^4, for any scalar type (Horner)."""
-    result = 0.0 * position + coefficients[-1]
-    for c in reversed(coefficients[:-1]):
-        result = result * position + c
+    """c0 + c1 p + ... + c4 p^4, for any scalar type (Horner). Plain arithmetic on a sequence
+    of coefficients, so that numba compiles this same code (``numba.njit(polynomial)``, the
+    planner's path rows and the simulator's friction law)."""
+    n = len(coefficients)
+    result = 0.0 * position + coefficients[n - 1]
+    for j in range(n - 2, -1, -1):
+        result = result * position + coefficients[j]
     return result

@@ -26,7 +26,10 @@ import time
 import numpy as np
 from numba import njit
 
+from .. import formulas
+from ..formulas import numba_form
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
+from ..polynomial import polynomial
 from ..scenario import load_scenario
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
 from ..shapes import obstacle_table
@@ -37,43 +40,13 @@ OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
 _NO_JACOBIAN = np.empty((0, 0, 0))
 
 
-# -- second-order jets (value, first, second time derivative) on scalars -----------------
-@njit(cache=True, inline="always")
-def _mul(a0, a1, a2, b0, b1, b2):
-    return a0 * b0, a1 * b0 + a0 * b1, a2 * b0 + 2.0 * a1 * b1 + a0 * b2
-
-
-@njit(cache=True, inline="always")
-def _div(a0, a1, a2, b0, b1, b2):
-    c0 = a0 / b0
-    c1 = (a1 - c0 * b1) / b0
-    c2 = (a2 - 2.0 * c1 * b1 - c0 * b2) / b0
-    return c0, c1, c2
-
-
-@njit(cache=True, inline="always")
-def _sqrt(a0, a1, a2):
-    c0 = math.sqrt(a0)
-    c1 = a1 / (2.0 * c0)
-    c2 = (a2 - 2.0 * c1 * c1) / (2.0 * c0)
-    return c0, c1, c2
-
-
-@njit(cache=True, inline="always")
-def _atan2(y0, y1, y2, x0, x1, x2):
-    r2 = x0 * x0 + y0 * y0
-    num = x0 * y1 - y0 * x1
-    num_d = x0 * y2 - y0 * x2
-    r2_d = 2.0 * (x0 * x1 + y0 * y1)
-    return math.atan2(y0, x0), num / r2, (num_d * r2 - num * r2_d) / (r2 * r2)
-
-
-@njit(cache=True, inline="always")
-def _poly(c, k, side, p):
-    r = c[k, side, 4]
-    for j in range(3, -1, -1):
-        r = r * p + c[k, side, j]
-    return r
+# -- the shared formulas (drake_crane.formulas, drake_crane.polynomial), compiled ------------
+_trolley_jets = numba_form(formulas.trolley_jets)
+_hoist_force_per_mass = numba_form(formulas.hoist_force_per_mass)
+_smooth_sign = numba_form(formulas.smooth_sign)
+_smooth_viscous = numba_form(formulas.smooth_viscous)
+_shifted_dry = numba_form(formulas.shifted_dry)
+_polynomial = numba_form(polynomial)
 
 
 @njit(cache=True)
@@ -85,30 +58,10 @@ def _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, out):
     ``dry`` (3, 2, 5) the C_pos / C_neg coefficients; ``factors`` (2, 2) the dry factors of the
     upper and lower rows (``PathSpec.dry_factors``)."""
     m_x, m_y, J_l, g = crane[0], crane[1], crane[3], crane[4]
-    qx0, qx1, qx2 = D[2], D[3], D[4]
-    qy0, qy1, qy2 = D[7], D[8], D[9]
-    qz0, qz1, qz2 = D[12] + g, D[13], D[14]
-    xp0, xp1, xp2 = D[0], D[1], D[2]
-    yp0, yp1, yp2 = D[5], D[6], D[7]
-    zp0, zp1, zp2 = D[10], D[11], D[12]
-    a0, a1, a2 = _mul(qx0, qx1, qx2, qx0, qx1, qx2)
-    b0, b1, b2 = _mul(qz0, qz1, qz2, qz0, qz1, qz2)
-    h0, h1, h2 = _sqrt(a0 + b0, a1 + b1, a2 + b2)  # horizontal
-    c0, c1, c2 = _mul(qy0, qy1, qy2, qy0, qy1, qy2)
-    n0, n1, n2 = _sqrt(a0 + c0 + b0, a1 + c1 + b1, a2 + c2 + b2)  # |q|
-    r0, r1, r2 = _div(qx0, qx1, qx2, qz0, qz1, qz2)
-    t0, t1, t2 = _mul(zp0, zp1, zp2, r0, r1, r2)
-    xt0, xt1, xt2 = xp0 - t0, xp1 - t1, xp2 - t2
-    r0, r1, r2 = _div(qy0, qy1, qy2, qz0, qz1, qz2)
-    t0, t1, t2 = _mul(zp0, zp1, zp2, r0, r1, r2)
-    yt0, yt1, yt2 = yp0 - t0, yp1 - t1, yp2 - t2
-    t0, t1, t2 = _mul(zp0, zp1, zp2, n0, n1, n2)
-    L0, L1, L2 = _div(-t0, -t1, -t2, qz0, qz1, qz2)
-    al0, al1, al2 = _atan2(h0, h1, h2, -qy0, -qy1, -qy2)
-    be0, be1, be2 = _atan2(-qx0, -qx1, -qx2, qz0, qz1, qz2)
+    xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, al0, al1, be0, be1 = _trolley_jets(D, g)
     sa, ca, sb, cb = math.sin(al0), math.cos(al0), math.sin(be0), math.cos(be0)
     # P = F_l - f_l is affine in m_p: P = J_l L'' + m_p * per_mass.
-    per_mass = L2 + yt2 * ca + xt2 * sa * sb - (L0 * (al1 * al1 + be1 * be1 * sa * sa) + g * cb * sa)
+    per_mass = _hoist_force_per_mass(L0, L2, xt2, yt2, al1, be1, sa, ca, sb, cb, g)
     inv = 1.0 / v_eps
     friction = np.empty(6)
     for axis in range(3):
@@ -118,15 +71,13 @@ def _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, out):
             p, v = yt0, yt1
         else:
             p, v = L0, L1
-        s = math.tanh(v * inv)
-        viscous = (0.5 * (1.0 + s) * visc[axis, 0] + 0.5 * (1.0 - s) * visc[axis, 1]) * v
-        c_pos = _poly(dry, axis, 0, p)
-        c_neg = _poly(dry, axis, 1, p)
+        viscous = _smooth_viscous(_smooth_sign(v, inv), v, visc[axis, 0], visc[axis, 1])
+        c_pos = _polynomial(dry[axis, 0], p)
+        c_neg = _polynomial(dry[axis, 1], p)
         for row in range(2):
             sgn = 1.0 if row == 0 else -1.0
-            su = math.tanh((v + sgn * shift) * inv)
-            d = 0.5 * (1.0 + su) * (factors[row, 0] * c_pos) - 0.5 * (1.0 - su) * (factors[row, 1] * c_neg)
-            friction[3 * row + axis] = viscous + d
+            su = _smooth_sign(v + sgn * shift, inv)
+            friction[3 * row + axis] = viscous + _shifted_dry(su, c_pos, c_neg, factors[row, 0], factors[row, 1])
     for i in range(masses.shape[0]):
         P = J_l * L2 + masses[i] * per_mass
         base0 = m_x * xt2 + P * sa * sb
@@ -138,7 +89,7 @@ def _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, out):
         out[i, 6] = xt0
         out[i, 7] = yt0
         out[i, 8] = L0
-        out[i, 9] = qz0
+        out[i, 9] = D[12] + g
 
 
 @njit(cache=True, inline="always")

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..flatness import crane_with_payload, flat_map
+from ..formulas import shifted_dry, smooth_sign, smooth_viscous
 from ..friction import FrictionLaws
 from ..shapes import params, shape_of
 from ..scenario import Scenario
@@ -175,12 +176,10 @@ class PathEvaluator:
         out = []
         for sgn, (k_pos, k_neg) in zip((1.0, -1.0), self.spec.dry_factors()):
             for law, p, v in zip(self.laws.axes, pos, vel):
-                s = np.tanh(v * (1.0 / self.v_eps))
-                visc = (0.5 * (1 + s) * law.viscous_pos + 0.5 * (1 - s) * law.viscous_neg) * v
-                su = np.tanh((v + sgn * shift) * (1.0 / self.v_eps))
+                visc = smooth_viscous(smooth_sign(v, 1.0 / self.v_eps), v, law.viscous_pos, law.viscous_neg)
+                su = smooth_sign(v + sgn * shift, 1.0 / self.v_eps)
                 c_pos, c_neg = law.dry_bounds(p)
-                dry = 0.5 * (1 + su) * (k_pos * c_pos) - 0.5 * (1 - su) * (k_neg * c_neg)
-                out.append(visc + dry)
+                out.append(visc + shifted_dry(su, c_pos, c_neg, k_pos, k_neg))
         f = np.stack(out, axis=-1)  # (..., 6)
         forces = np.concatenate([base, base], axis=-1) + f
         qz = D[..., 2, 2] + crane.gravity

@@ -21,6 +21,7 @@ from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from ..formulas import numba_form, slipping
 from ..friction import AxisLaw, FrictionLaws
 from ..scenario import polynomial
 
@@ -82,7 +83,7 @@ class SimAxisFriction:
     def evaluate(self, p: float, v: float) -> tuple[float, float, float, float]:
         """(C_pos, C_neg, f if slipping +, f if slipping -) [N] at position p, velocity v."""
         c_pos, c_neg = self.dry_pos(p), self.dry_neg(p)
-        return c_pos, c_neg, self.viscous_pos * v + c_pos, self.viscous_neg * v - c_neg
+        return (c_pos, c_neg) + slipping(v, c_pos, c_neg, self.viscous_pos, self.viscous_neg)
 
 
 @dataclass(frozen=True)
@@ -116,12 +117,14 @@ COEFFICIENTS = 5
 _VARIATION, _LO, _HI, _VISCOUS, _SHAPE_LENGTH, _SHAPE = range(COEFFICIENTS, COEFFICIENTS + 6)
 
 
+_polynomial = numba_form(polynomial)
+_slipping = numba_form(slipping)
+
+
 @njit(cache=True)
 def _dry(row, p):
     """:meth:`DryFunction.__call__` on one packed row (the same operations in the same order)."""
-    value = row[COEFFICIENTS - 1]
-    for j in range(COEFFICIENTS - 2, -1, -1):
-        value = value * p + row[j]
+    value = _polynomial(row[:COEFFICIENTS], p)
     variation = row[_VARIATION]
     if variation == 0.0:
         return value
@@ -146,8 +149,7 @@ def law_vector_into(state, table, out):
         c_pos, c_neg = _dry(table[2 * k], p), _dry(table[2 * k + 1], p)
         out[4 * k] = c_pos
         out[4 * k + 1] = c_neg
-        out[4 * k + 2] = table[2 * k, _VISCOUS] * v + c_pos
-        out[4 * k + 3] = table[2 * k + 1, _VISCOUS] * v - c_neg
+        out[4 * k + 2], out[4 * k + 3] = _slipping(v, c_pos, c_neg, table[2 * k, _VISCOUS], table[2 * k + 1, _VISCOUS])
 
 
 def pack(laws: SimFrictionLaws) -> np.ndarray:
