@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dynamics import net_hoist_force, rope_reaction
-from .formulas import jet_atan2, jet_div, jet_mul, jet_sqrt
+from .formulas import jet_div, jet_mul, trolley_jets
 from .friction import DEFAULT_V_EPS, FrictionLaws
 from .scenario import Crane
 
@@ -69,9 +69,6 @@ class Jet:
             return self * (1.0 / o)
         return Jet(*jet_div(self.v, self.d, self.dd, o.v, o.d, o.dd))
 
-    def sqrt(self) -> "Jet":
-        return Jet(*jet_sqrt(self.v, self.d, self.dd))
-
     def sin(self) -> "Jet":
         s, c = np.sin(self.v), np.cos(self.v)
         return Jet(s, c * self.d, c * self.dd - s * self.d * self.d)
@@ -79,10 +76,6 @@ class Jet:
     def cos(self) -> "Jet":
         s, c = np.sin(self.v), np.cos(self.v)
         return Jet(c, -s * self.d, -s * self.dd - c * self.d * self.d)
-
-    @staticmethod
-    def atan2(y: "Jet", x: "Jet") -> "Jet":
-        return Jet(*jet_atan2(y.v, y.d, y.dd, x.v, x.d, x.dd))
 
 
 def flat_derivatives(flat: np.ndarray, snap: np.ndarray) -> np.ndarray:
@@ -124,22 +117,11 @@ def crane_with_payload(crane: Crane, mass: float) -> Crane:
 
 
 def trolley_coordinates(derivatives: np.ndarray, gravity: float):
-    """Jets of (x_t, y_t, L, alpha, beta) from the flat output's derivatives (..., 3, 5)."""
+    """Jets of (x_t, y_t, L, alpha, beta) from the flat output's derivatives (..., 3, 5)
+    (:func:`drake_crane.formulas.trolley_jets`, the formulas of the module docstring)."""
     d = derivatives
-    qx = Jet(d[..., 0, 2], d[..., 0, 3], d[..., 0, 4])
-    qy = Jet(d[..., 1, 2], d[..., 1, 3], d[..., 1, 4])
-    qz = Jet(d[..., 2, 2] + gravity, d[..., 2, 3], d[..., 2, 4])
-    xp = Jet(d[..., 0, 0], d[..., 0, 1], d[..., 0, 2])
-    yp = Jet(d[..., 1, 0], d[..., 1, 1], d[..., 1, 2])
-    zp = Jet(d[..., 2, 0], d[..., 2, 1], d[..., 2, 2])
-    horizontal = (qx * qx + qz * qz).sqrt()
-    norm = (qx * qx + qy * qy + qz * qz).sqrt()
-    x_t = xp - zp * (qx / qz)
-    y_t = yp - zp * (qy / qz)
-    L = -(zp * norm) / qz
-    alpha = Jet.atan2(horizontal, -qy)
-    beta = Jet.atan2(-qx, qz)
-    return x_t, y_t, L, alpha, beta
+    jets = trolley_jets([d[..., a, i] for a in range(3) for i in range(5)], gravity)
+    return tuple(Jet(*jets[3 * k:3 * k + 3]) for k in range(5))
 
 
 def flat_map(crane: Crane, laws: FrictionLaws, derivatives: np.ndarray, *, smooth: bool = True,

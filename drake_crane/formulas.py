@@ -18,8 +18,9 @@ What is here (units: m, s, N):
 * the second-order time jets (value, first and second derivative) of a product, a quotient,
   a square root and atan2: the Leibniz rules the flat map carries its derivatives with
   (:class:`drake_crane.flatness.Jet`, and the planner's scalar flat map below);
-* the planner's flat map on scalars (:func:`trolley_jets`, :func:`hoist_force_per_mass`): the
-  compiled path rows and their CasADi Hessian are this code;
+* the flat map's kinematics (:func:`trolley_jets`: the flat map of :mod:`drake_crane.flatness`
+  and the planner's compiled path rows are this code) and the planner's form of the net hoist
+  force, affine in the payload mass (:func:`hoist_force_per_mass`);
 * the friction law's terms (paper eqs. 6-10): the smooth sign, the direction-blended viscous
   force, the smooth dry force of :meth:`drake_crane.friction.AxisLaw.smooth`, the planner's
   sign-shifted dry force with the band's factors, the exact law while slipping.
@@ -101,11 +102,10 @@ def slipping(v, c_pos, c_neg, viscous_pos, viscous_neg):
 
 # -- the planner's flat map on scalars -------------------------------------------------------
 def trolley_jets(D, g):
-    """The jets of (x_t, y_t, L) and (value, rate) of alpha and beta from the payload
-    derivatives ``D`` (15: axis-major orders 0..4) [m, m/s, ...] and gravity ``g`` [m/s^2]:
-    the kinematic part of the flat map (:func:`drake_crane.flatness.trolley_coordinates`),
-    written on scalars for the planner's compiled and CasADi forms. Returns
-    (xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, alpha, alpha', beta, beta')."""
+    """The jets of x_t, y_t, L, alpha and beta from the payload derivatives ``D`` (15 scalars
+    or arrays: axis-major orders 0..4) [m, m/s, ...] and gravity ``g`` [m/s^2]: the kinematic
+    part of the flat map (what :func:`drake_crane.flatness.trolley_coordinates` returns as
+    ``Jet``s). Returns (xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, al0, al1, al2, be0, be1, be2)."""
     qx0, qx1, qx2 = D[2], D[3], D[4]
     qy0, qy1, qy2 = D[7], D[8], D[9]
     qz0, qz1, qz2 = D[12] + g, D[13], D[14]
@@ -125,9 +125,9 @@ def trolley_jets(D, g):
     yt0, yt1, yt2 = yp0 - t0, yp1 - t1, yp2 - t2
     t0, t1, t2 = jet_mul(zp0, zp1, zp2, n0, n1, n2)
     L0, L1, L2 = jet_div(-t0, -t1, -t2, qz0, qz1, qz2)
-    al0, al1, _ = jet_atan2(h0, h1, h2, -qy0, -qy1, -qy2)
-    be0, be1, _ = jet_atan2(-qx0, -qx1, -qx2, qz0, qz1, qz2)
-    return xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, al0, al1, be0, be1
+    al0, al1, al2 = jet_atan2(h0, h1, h2, -qy0, -qy1, -qy2)
+    be0, be1, be2 = jet_atan2(-qx0, -qx1, -qx2, qz0, qz1, qz2)
+    return xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, al0, al1, al2, be0, be1, be2
 
 
 def hoist_force_per_mass(L0, L2, xt2, yt2, al1, be1, sa, ca, sb, cb, g):
@@ -144,7 +144,7 @@ _FORMS: dict = {}
 
 
 def _math(kind: str) -> dict:
-    if kind == "numba":
+    if kind in ("math", "numba"):
         return {"tanh": math.tanh, "sqrt": math.sqrt, "atan2": math.atan2}
     import casadi as ca
 
@@ -152,8 +152,9 @@ def _math(kind: str) -> dict:
 
 
 def _form(fn, kind: str):
-    """``fn``'s own code with the math functions of ``kind`` ("numba": :mod:`math`, compiled;
-    "casadi": CasADi's) and, for the formulas it calls, their forms of the same kind."""
+    """``fn``'s own code with the math functions of ``kind`` ("math": :mod:`math`'s; "numba":
+    those, compiled; "casadi": CasADi's) and, for the formulas it calls, their forms of the
+    same kind."""
     key = (fn.__module__, fn.__qualname__, kind)
     if key not in _FORMS:
         scope = dict(fn.__globals__)
@@ -174,6 +175,12 @@ def numba_form(fn):
     """``numba.njit`` of ``fn``'s own code (math functions from :mod:`math`; cached on disk,
     inlined into its callers)."""
     return _form(fn, "numba")
+
+
+def math_form(fn):
+    """``fn``'s own code with :mod:`math`'s functions, run by Python: what :func:`numba_form`
+    compiles (the tests compare the two)."""
+    return _form(fn, "math")
 
 
 def casadi_form(fn):

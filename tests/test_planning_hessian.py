@@ -1,8 +1,7 @@
 """The exact Hessian of the Lagrangian on the MUMPS path (``planning.path_hessian``).
 
-* The CasADi twin of the flat map gives the compiled evaluator's rows (every model, a
-  friction band and a payload-mass range), and the compiled run of its instruction list
-  gives CasADi's own numbers.
+* The compiled run of the CasADi flat map's instruction list gives CasADi's own numbers (the
+  CasADi flat map itself is held to the compiled rows in ``test_formulas.py``).
 * A clearance row's curvature in the segment's end points equals second differences of the
   exact distance (rope segment, rope point, payload) wherever the distance is smooth.
 * On a fine stage of each scenario (knots dt apart, at a perturbed RRT* guess, random
@@ -46,26 +45,6 @@ def random_derivatives(rng: np.random.Generator, n: int) -> np.ndarray:
     D[:, 2, 0] = -0.4 - np.abs(D[:, 2, 0])
     D[:, :, 2] *= 0.5
     return D.reshape(n, 15)
-
-
-@pytest.mark.parametrize("model", ["CM", "SM", "NFM"])
-def test_the_casadi_flat_map_gives_the_compiled_rows(model):
-    scenario = load_scenario("hoist_over")
-    spec = PathSpec(friction_uncertainty=0.3, payload_mass=(0.35, 0.65))
-    ev = CompiledPathEvaluator(PathEvaluator(scenario, friction_laws(scenario, FrictionModel[model]),
-                                             DEFAULT_V_EPS, spec))
-    D, prm = ca.SX.sym("D", 15), ca.SX.sym("p", N_PARAMS)
-    A, B = flat_map_sx(D, prm)
-    f = ca.Function("f", [D, prm], [ca.vertcat(*A), ca.vertcat(*B)])
-    prm_values = PathHessian.parameters(ev)
-    rng = np.random.default_rng(3)
-    for Dv in random_derivatives(rng, 20):
-        ours = np.empty((2, 10))
-        _flat_outputs(Dv, ev._crane, ev._masses, ev._visc, ev._dry, ev._factors, ev._v_eps, ev._shift, ours)
-        a, b = (np.array(o).ravel() for o in f(Dv, prm_values))
-        for i, m in enumerate(ev._masses):
-            twin = a + m * np.concatenate([b, np.zeros(4)])
-            np.testing.assert_allclose(twin, ours[i], rtol=1e-11, atol=1e-11)
 
 
 def test_the_compiled_instruction_list_gives_casadis_numbers():

@@ -58,7 +58,7 @@ def _flat_outputs(D, crane, masses, visc, dry, factors, v_eps, shift, out):
     ``dry`` (3, 2, 5) the C_pos / C_neg coefficients; ``factors`` (2, 2) the dry factors of the
     upper and lower rows (``PathSpec.dry_factors``)."""
     m_x, m_y, J_l, g = crane[0], crane[1], crane[3], crane[4]
-    xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, al0, al1, be0, be1 = _trolley_jets(D, g)
+    xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, al0, al1, _, be0, be1, _ = _trolley_jets(D, g)
     sa, ca, sb, cb = math.sin(al0), math.cos(al0), math.sin(be0), math.cos(be0)
     # P = F_l - f_l is affine in m_p: P = J_l L'' + m_p * per_mass.
     per_mass = _hoist_force_per_mass(L0, L2, xt2, yt2, al1, be1, sa, ca, sb, cb, g)
