@@ -21,7 +21,7 @@ from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
 from drake_crane import formulas
 from drake_crane.flatness import flat_map
-from drake_crane.formulas import math_form, numba_form
+from drake_crane.formulas import casadi_form, math_form, numba_form
 from drake_crane.friction import DEFAULT_V_EPS, AxisLaw, FrictionLaws, FrictionModel, friction_laws
 from drake_crane.planning.compiled import CompiledPathEvaluator, _flat_outputs
 from drake_crane.planning.evaluator import PathEvaluator, PathSpec
@@ -167,3 +167,48 @@ def test_the_casadi_jacobian_is_the_foundation_flat_maps_exact_jacobian():
         J = JA[:, 15 * j:15 * (j + 1)] + m_p * np.vstack([JB[:, 15 * j:15 * (j + 1)], np.zeros((4, 15))])
         np.testing.assert_allclose(J, exact, rtol=1e-10, atol=1e-10 * np.max(np.abs(exact)))
 
+
+
+def _traced_sx(D, prm):
+    """The rows of ``flat_map_sx`` traced from the definitions (:func:`formulas.casadi_form`):
+    the compiled rows' own code on CasADi symbols."""
+    m_x, m_y, J_l, g, v_eps, shift = (prm[i] for i in range(6))
+    xt0, xt1, xt2, yt0, yt1, yt2, L0, L1, L2, al0, al1, _, be0, be1, _ = casadi_form(formulas.trolley_jets)(D, g)
+    sa, c_a, sb, cb = ca.sin(al0), ca.cos(al0), ca.sin(be0), ca.cos(be0)
+    per_mass = formulas.hoist_force_per_mass(L0, L2, xt2, yt2, al1, be1, sa, c_a, sb, cb, g)
+    smooth_sign, inv = casadi_form(formulas.smooth_sign), 1.0 / v_eps
+    friction = [None] * 6
+    for axis, (p, v) in enumerate(((xt0, xt1), (yt0, yt1), (L0, L1))):
+        viscous = formulas.smooth_viscous(smooth_sign(v, inv), v, prm[6 + 2 * axis], prm[7 + 2 * axis])
+        c_pos, c_neg = (polynomial([prm[12 + 10 * axis + 5 * side + j] for j in range(5)], p) for side in (0, 1))
+        for row, sgn in enumerate((1.0, -1.0)):
+            dry = formulas.shifted_dry(smooth_sign(v + sgn * shift, inv), c_pos, c_neg, prm[42 + 2 * row],
+                                       prm[43 + 2 * row])
+            friction[3 * row + axis] = viscous + dry
+    P = J_l * L2
+    base = (m_x * xt2 + P * sa * sb, m_y * yt2 + P * c_a, P)
+    per = (per_mass * sa * sb, per_mass * c_a, per_mass)
+    return [base[i % 3] + friction[i] for i in range(6)] + [xt0, yt0, L0, D[12] + g], [per[i % 3] for i in range(6)]
+
+
+def test_the_casadi_hessian_is_the_hessian_of_the_traced_definitions():
+    """The Hessian IPOPT receives (of the hand-written CasADi rows) against CasADi's Hessian of
+    the definitions' own code traced on CasADi symbols, multiplier-weighted, every model."""
+    scenario = load_scenario("three_obstacles")
+    D, prm, wA, wB = ca.SX.sym("D", 15), ca.SX.sym("p", N_PARAMS), ca.SX.sym("wA", 10), ca.SX.sym("wB", 6)
+    hessians = []
+    for build in (flat_map_sx, _traced_sx):
+        A, B = build(D, prm)
+        phi = ca.dot(wA, ca.vertcat(*A)) + ca.dot(wB, ca.vertcat(*B))
+        H, grad = ca.hessian(phi, D)
+        hessians.append(ca.Function("h", [D, prm, wA, wB], [H, grad]).map(500))
+    rng = np.random.default_rng(24)
+    for model in FrictionModel:
+        spec = PathSpec(friction_uncertainty=0.3)
+        ev = CompiledPathEvaluator(PathEvaluator(scenario, friction_laws(scenario, model), DEFAULT_V_EPS, spec))
+        args = (random_derivatives(rng, 500).T, np.tile(PathHessian.parameters(ev)[:, None], (1, 500)),
+                rng.normal(size=(10, 500)), rng.normal(size=(6, 500)))
+        (H1, g1), (H2, g2) = ([np.array(o).reshape(15, 500, -1) for o in h(*args)] for h in hessians)
+        for ours, traced in ((H1, H2), (g1, g2)):
+            scale = np.max(np.abs(traced), axis=(0, 2), keepdims=True)  # per sample
+            assert np.max(np.abs(ours - traced) / scale) < 1e-12

@@ -2,13 +2,14 @@
 
 Same rows and the same Jacobians as ``PathEvaluator.evaluate`` (the numpy reference, kept
 for the tests that compare the two on random inputs and for the row screening): the payload
-derivatives at the sub-samples from the exact quartic, the flat map on scalars (the
-second-order time jets of :mod:`drake_crane.flatness` written out), the conservative-sign
-force rows with the per-row dry factors of ``PathSpec.dry_factors``, trolley/rope/tension
-rows, the exact segment clearance of each obstacle (its shape module's compiled kernels,
-called through the obstacle table of :mod:`drake_crane.shapes`) with its envelope-theorem
-gradient, and the
-Jacobian of the flat outputs by the same stacked central differences (same steps).
+derivatives at the sub-samples from the exact quartic, the flat map on scalars and the
+conservative-sign force rows with the per-row dry factors of ``PathSpec.dry_factors`` (the
+formulas of :mod:`drake_crane.formulas` and :mod:`drake_crane.polynomial`, compiled from
+their own code: the same numbers as the flat map of :mod:`drake_crane.flatness` and the
+friction law), trolley/rope/tension rows, the exact segment clearance of each obstacle (its
+shape module's compiled kernels, called through the obstacle table of
+:mod:`drake_crane.shapes`) with its envelope-theorem gradient, and the Jacobian of the flat
+outputs by the same stacked central differences (same steps).
 
 Why: the optimizer evaluates each interval's rows in its own binding (small AutoDiff
 conversions; see :mod:`.problem`), so the per-call cost is what counts. numpy spends ~0.6 ms

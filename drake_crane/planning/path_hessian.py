@@ -4,10 +4,13 @@ the MUMPS path (:mod:`.program_arrays`).
 
 How, per sample of an interval (the same samples and rows as :mod:`.compiled`):
 
-1. the flat map's force, trolley, rope and tension outputs are written once as a CasADi
+1. the flat map's force, trolley, rope and tension outputs are written as a CasADi
    expression of the 15 payload derivatives D (:func:`flat_map_sx`, the twin of
    ``compiled._flat_outputs``; the time jets are CasADi's derivatives along the Taylor
-   expansion of the payload path), and CasADi's automatic differentiation gives the Hessian
+   expansion of the payload path; kept in this form, which the planner's results depend on
+   to the last bit, and held to the compiled rows and to the exact Jacobian of
+   :func:`drake_crane.flatness.flat_map` by ``tests/test_formulas.py``), and CasADi's
+   automatic differentiation gives the Hessian
    (15 x 15) of the multiplier-weighted outputs, their gradient and the trolley position's
    Jacobian, exactly;
 2. that CasADi function's instruction list runs compiled (:func:`_run`: numba, vectorized
