@@ -7,7 +7,7 @@ from __future__ import annotations
 
 def polynomial(coefficients, position):
     """c0 + c1 p + ... + c4 p^4, for any scalar type (Horner). Plain arithmetic on a sequence
-    of coefficients, so that numba compiles this same code (``numba.njit(polynomial)``, the
+    of coefficients, so that numba compiles this same code (``formulas.numba_form(polynomial)``: the
     planner's path rows and the simulator's friction law)."""
     n = len(coefficients)
     result = 0.0 * position + coefficients[n - 1]

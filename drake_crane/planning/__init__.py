@@ -7,8 +7,8 @@ move from a measured state: :class:`Replanner` (:class:`ReplanOptions`, :class:`
 
 from .options import PlannerOptions, StageTuning, load_planner_options
 from .planner import PlanResult, plan_trajectory
-from .recheck import RecheckReport, recheck
+from .recheck import RecheckOptions, RecheckReport, recheck
 from .replanner import Replanner, ReplanOptions, ReplanResult
 
 __all__ = ["PlanResult", "PlannerOptions", "StageTuning", "load_planner_options", "plan_trajectory", "RecheckReport",
-           "recheck", "Replanner", "ReplanOptions", "ReplanResult"]
+           "RecheckOptions", "recheck", "Replanner", "ReplanOptions", "ReplanResult"]
