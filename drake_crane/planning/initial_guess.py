@@ -143,6 +143,56 @@ def planner_name(algorithm: str) -> str:
     return "RRT*" if algorithm == "RRTstar" else algorithm
 
 
+def _seed_ompl(seed: int) -> None:
+    """Seed OMPL's random numbers (quietly) and let it report warnings only."""
+    import ompl.util as ou
+
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed) + 1)  # OMPL needs a non-zero seed
+    finally:
+        ou.setLogLevel(level)
+    ou.setLogLevel(ou.LOG_WARN)
+
+
+def _payload_space(scenario: Scenario):
+    """OMPL's state space of the payload position: the box of :func:`_workspace` [m]."""
+    import ompl.base as ob
+
+    box = _workspace(scenario)
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    for i in range(3):
+        bounds.setLow(i, float(box[i, 0]))
+        bounds.setHigh(i, float(box[i, 1]))
+    space.setBounds(bounds)
+    return space
+
+
+def _configured_planner(si, algorithm: str, step: float, k_nearest: bool):
+    """OMPL's planner ``algorithm`` on the space information ``si``: range ``step`` [m], the
+    neighbourhoods of ``k_nearest``, a goal bias of 5 %."""
+    import ompl.geometric as og
+
+    planner = getattr(og, algorithm)(si)
+    planner.setRange(step)
+    # RRT* looks for a new node's parent and rewires among its neighbours. OMPL's default takes
+    # the k nearest (k = ceil(k_rrt log n): 530 at 4000 nodes) and then drops every one farther
+    # than the range (``step``); with ``setKNearest(False)`` it takes the nodes within
+    # r = min(range, r_rrt (log n / n)^(1/3)). On the shared scenarios' workspace (0.165 m^3)
+    # r_rrt's term stays above the 5 cm range up to about 10,000 nodes, and far fewer than k
+    # nodes lie within 5 cm (about 13 at 4000 uniformly spread ones), so both consider the same
+    # neighbours: the same tree and path (288 of 288 searches on both built-in scenarios and
+    # the layouts of tests/layouts.py), at about a seventh of the cost (docs/PLANNING.md,
+    # "The guess stage"; measured in docs/BENCHMARKS.md).
+    if hasattr(planner, "setKNearest"):
+        planner.setKNearest(k_nearest)
+    if hasattr(planner, "setGoalBias"):
+        planner.setGoalBias(0.05)
+    return planner
+
+
 def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, iterations: int = 4000,
                   step: float = 0.05, payload_only: bool = False, algorithm: str = "RRTstar",
                   compiled_motions: bool = True, k_nearest: bool = False) -> np.ndarray:
@@ -156,27 +206,14 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
     neighbourhoods instead of the nodes within ``step`` (the same paths here, slower)."""
     import ompl.base as ob
     import ompl.geometric as og
-    import ompl.util as ou
 
     clearance = scenario.planner.safety_margin + extra
     start = np.asarray(scenario.start, float)
     goal = np.asarray(scenario.goal, float)
     if _segment_valid(scenario, start, goal, clearance, payload_only=payload_only):
         return np.stack([start, goal])
-    level = ou.getLogLevel()
-    ou.setLogLevel(ou.LOG_NONE)
-    try:
-        ou.RNG.setSeed(int(seed) + 1)  # OMPL needs a non-zero seed
-    finally:
-        ou.setLogLevel(level)
-    ou.setLogLevel(ou.LOG_WARN)
-    box = _workspace(scenario)
-    space = ob.RealVectorStateSpace(3)
-    bounds = ob.RealVectorBounds(3)
-    for i in range(3):
-        bounds.setLow(i, float(box[i, 0]))
-        bounds.setHigh(i, float(box[i, 1]))
-    space.setBounds(bounds)
+    _seed_ompl(seed)
+    space = _payload_space(scenario)
     ss = og.SimpleSetup(space)
 
     table = obstacle_table(scenario.obstacles)
@@ -199,21 +236,7 @@ def rrt_star_path(scenario: Scenario, seed: int = 0, *, extra: float = 0.02, ite
         s1[i] = float(goal[i])
     ss.setStartAndGoalStates(s0, s1)
     si.setStateValidityCheckingResolution(0.002)
-    planner = getattr(og, algorithm)(si)
-    planner.setRange(step)
-    # RRT* looks for a new node's parent and rewires among its neighbours. OMPL's default takes
-    # the k nearest (k = ceil(k_rrt log n): 530 at 4000 nodes) and then drops every one farther
-    # than the range (``step``); with ``setKNearest(False)`` it takes the nodes within
-    # r = min(range, r_rrt (log n / n)^(1/3)). On the shared scenarios' workspace (0.165 m^3)
-    # r_rrt's term stays above the 5 cm range up to about 10,000 nodes, and far fewer than k
-    # nodes lie within 5 cm (about 13 at 4000 uniformly spread ones), so both consider the same
-    # neighbours: the same tree and path (288 of 288 searches on both built-in scenarios and
-    # the layouts of tests/layouts.py), at about a seventh of the cost (docs/PLANNING.md,
-    # "The guess stage"; measured in docs/BENCHMARKS.md).
-    if hasattr(planner, "setKNearest"):
-        planner.setKNearest(k_nearest)
-    if hasattr(planner, "setGoalBias"):
-        planner.setGoalBias(0.05)
+    planner = _configured_planner(si, algorithm, step, k_nearest)
     ss.setPlanner(planner)
     count = [0]
 
