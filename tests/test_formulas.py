@@ -8,8 +8,9 @@ equal their definition, and the forms that stay written by hand are held to it.
   (``flatness.flat_map``: ``Jet`` arithmetic and ``dynamics.net_hoist_force``) with the
   planner's friction terms: the rows to 1e-12 relative, on thousands of random samples.
 * The CasADi form of the rows (``path_hessian.flat_map_sx``, whose Hessian IPOPT receives)
-  against the compiled rows, values to 1e-12 relative on thousands of samples, and its
-  Jacobian against the exact Jacobian of the foundation's flat map on ``AutoDiffXd``.
+  against the compiled rows, values to 1e-12 relative on thousands of samples, its Jacobian
+  against the exact Jacobian of the foundation's flat map on ``AutoDiffXd``, and its Hessian
+  against CasADi's Hessian of the definitions traced on CasADi symbols.
 """
 
 from __future__ import annotations
@@ -67,11 +68,12 @@ def test_numba_form_is_the_definition_to_the_last_bit(fn, n_args, positive):
 
 def test_numba_forms_of_the_flat_map_and_the_polynomial_are_the_definition():
     rng = np.random.default_rng(11)
-    jets = numba_form(formulas.trolley_jets)
+    jets, jets_math = numba_form(formulas.trolley_jets), math_form(formulas.trolley_jets)
     poly = numba_form(polynomial)
     for D in random_derivatives(rng, N):
         got = np.array(jets(D, 9.81))
-        ref = np.array(formulas.trolley_jets(D, 9.81))
+        np.testing.assert_array_equal(got, np.array(jets_math(D, 9.81)))
+        ref = np.array(formulas.trolley_jets(D, 9.81))  # numpy's sqrt and arctan2
         np.testing.assert_allclose(got, ref, rtol=1e-15, atol=1e-15 * np.max(np.abs(ref)))
     coefficients = rng.standard_normal((N, 5)) * 10.0 ** rng.uniform(-3, 1, (N, 5))
     for c, p in zip(coefficients, rng.uniform(-2.0, 2.0, N)):
