@@ -1,14 +1,30 @@
-"""PI tuning as in the paper (Sec. IV-A): minimize the summed IAE of x_t, y_t and L.
+"""PI tuning (paper Sec. IV-A) on the NFM plan: the summed IAE of x_t, y_t and L plus the
+feedback effort it costs.
+
+The objective of one nominal closed-loop run on the **NFM** plan is, per axis a (x, y, hoist),
+
+    J = sum_a [ IAE_a + E_a ],    E_a = (1 / kp0_a) * integral |u_fb,a| dt     [m s]
+
+``IAE_a`` is the paper's integral of the absolute tracking error (what the report states as
+"summed IAE", beside J); ``u_fb`` is the PI's force beyond the plan's feedforward and
+``kp0_a`` the crane's default proportional gain of that axis (``default_gains.py``, pole
+placement). ``E_a`` counts the feedback impulse as the error the crane's default loop would
+answer with the same force, so the exchange rate between metres and newtons comes from the
+crane, not from a hand-set weight: with the default gains both terms are of one order, and a
+gain that halves the error by spending twice the force gains nothing. IAE alone falls with
+every stiffer gain: against stiction and the payload's swing a stiff PI answers the last
+millimetre with a chattering force (the impulse grows with the gain) and hunts instead of
+coming to rest, which the IAE of the run hardly sees. An axis the plan does not move at all
+(no error and no feedback force with the starting gains, to rounding) gives the run no say over its
+gains: it keeps them (:attr:`TuningResult.untuned`).
 
 The gains (kp, ki per axis; anti-windup tracking gain kb = 2 ki / kp) are searched in
-log-space with SciPy's bounded Powell method, tracking the **NFM** plan in the nominal
-simulator. The search starts from the crane's default gains (``default_gains.py``, pole
-placement) and its box is derived from them the same way: each gain within a factor
-``BOX_FACTOR`` of its default either way (``search_box``), so that a larger or
-smaller crane gets a box of its own scale. Gains whose linearized loop is unstable
-(``ki >= kp D / M`` on an axis, ``default_gains.closed_loop_poles``) count as an infinite
-cost, as does a run that fails to simulate: the IAE of one saturated plan does not see an
-unstable loop. The search is deterministic (no random start), so the same plan gives the
+log-space with SciPy's bounded Powell method. The search starts from the crane's default
+gains and its box is derived from them the same way: each gain within a factor
+``BOX_FACTOR`` of its default either way (``search_box``), so that a larger or smaller crane
+gets a box of its own scale. Gains whose linearized loop is unstable (``ki >= kp D / M`` on
+an axis, ``default_gains.closed_loop_poles``) count as an infinite cost, as does a run that
+fails to simulate. The search is deterministic (no random start), so the same plan gives the
 same gains.
 
 ``drake-crane run`` and ``drake-crane study`` call the same :func:`tune_gains` with the same
@@ -39,12 +55,45 @@ from ..simulation.default_gains import axis_models, closed_loop_poles, default_g
 BOX_FACTOR = 10.0
 TUNING_EVALUATIONS = 120  # closed-loop runs after the starting gains (run and study alike)
 BOUND_TOLERANCE = 1e-3  # relative distance to a bound that counts as "at the bound"
+IAE_NAMES = dict(zip(GAIN_AXES, ("x_t", "y_t", "L")))  # the metrics' IAE key of each gain axis
+FAILED_COST = 1e6  # [m s] the cost of unstable gains or a run that fails to simulate
+# An axis whose IAE + effort with the starting gains is at most this share of J is one the plan
+# does not move (what is left is rounding: the run cannot tell its gains apart).
+UNMOVED_SHARE = 1e-9
+
+
+@dataclass(frozen=True)
+class ObjectiveParts:
+    """The objective's parts of one run, per gain axis (x, y, hoist) [m s]: ``iae`` (the
+    paper's IAE of x_t, y_t, L) and ``effort`` (the feedback impulse over the default kp)."""
+
+    iae: dict[str, float]
+    effort: dict[str, float]
+
+    @property
+    def total(self) -> float:
+        """The objective J = summed IAE + summed effort [m s]."""
+        return self.summed_iae + float(sum(self.effort.values()))
+
+    @property
+    def summed_iae(self) -> float:
+        return float(sum(self.iae.values()))
+
+    def to_dict(self) -> dict:
+        return {"iae": dict(self.iae), "effort": dict(self.effort), "objective": self.total}
+
+    @staticmethod
+    def from_dict(data: dict) -> "ObjectiveParts":
+        return ObjectiveParts(iae={k: float(v) for k, v in data["iae"].items()},
+                              effort={k: float(v) for k, v in data["effort"].items()})
 
 
 @dataclass
 class TuningResult:
     """What :func:`tune_gains` found: ``gains``, ``iae`` and ``initial_iae`` (the summed IAE
-    [m s] at the optimum and at the start), ``evaluations``, ``wall_time`` [s], ``history``."""
+    [m s] at the optimum and at the start), ``objective`` and ``initial_objective`` (J [m s]),
+    their ``parts`` and ``initial_parts``, ``evaluations``, ``wall_time`` [s], ``history``
+    (gains, J), the search ``bounds`` and the ``untuned`` axes (kept at their start)."""
 
     gains: PIGains
     iae: float  # summed IAE at the optimum [m s]
@@ -53,12 +102,19 @@ class TuningResult:
     wall_time: float  # [s]
     history: list[tuple[list[float], float]]
     bounds: dict = field(default_factory=dict)  # {"x": {"kp": [lo, hi], "ki": [lo, hi]}, ...}
+    objective: float | None = None  # J at the optimum [m s] (None: a record of IAE alone)
+    initial_objective: float | None = None  # J with the starting gains [m s]
+    parts: ObjectiveParts | None = None
+    initial_parts: ObjectiveParts | None = None
+    untuned: list[str] = field(default_factory=list)  # axes the plan does not move
 
     @property
     def at_bounds(self) -> list[str]:
         """The gains that ended at a search bound, e.g. ``["hoist kp at its upper bound 5430"]``."""
         out = []
         for axis, g in zip(GAIN_AXES, self.gains.axes):
+            if axis in self.untuned:
+                continue
             for name, value in (("kp", g.kp), ("ki", g.ki)):
                 lo, hi = self.bounds.get(axis, {}).get(name, (0.0, math.inf))
                 for side, bound in (("lower", lo), ("upper", hi)):
@@ -67,39 +123,52 @@ class TuningResult:
         return out
 
     def describe(self) -> str:
-        """One line: gains (4 significant digits), IAE before -> after, runs, bounds reached."""
-        text = (f"{describe_gains(self.gains)} (summed IAE {self.initial_iae:.4g} -> {self.iae:.4g} m s, "
-                f"{self.evaluations} closed-loop runs)")
+        """One line: gains (4 significant digits), J and IAE before -> after, runs, bounds reached."""
+        text = describe_gains(self.gains) + " ("
+        if self.objective is not None and self.initial_objective is not None:
+            text += f"objective {self.initial_objective:.4g} -> {self.objective:.4g} m s, "
+        text += f"summed IAE {self.initial_iae:.4g} -> {self.iae:.4g} m s, {self.evaluations} closed-loop runs)"
+        if self.untuned:
+            text += "; kept at the start (the plan does not move them): " + ", ".join(self.untuned)
         if self.at_bounds:
             text += "; the tuning ended at a search bound: " + ", ".join(self.at_bounds)
         return text
 
     def to_dict(self) -> dict:
         return {"gains": self.gains.to_dict(), "iae": self.iae, "initial_iae": self.initial_iae,
+                "objective": self.objective, "initial_objective": self.initial_objective,
+                "parts": None if self.parts is None else self.parts.to_dict(),
+                "initial_parts": None if self.initial_parts is None else self.initial_parts.to_dict(),
+                "untuned": list(self.untuned),
                 "evaluations": self.evaluations, "wall_time": self.wall_time,
-                "method": "scipy.optimize.minimize(Powell), log-space, bounded",
+                "method": "scipy.optimize.minimize(Powell), log-space, bounded; "
+                          "objective: summed IAE + feedback impulse / default kp",
                 "bounds": self.bounds, "at_bounds": self.at_bounds,
                 "history": self.history}
 
     @staticmethod
     def from_dict(data: dict) -> "TuningResult":
-        """Inverse of :meth:`to_dict` (e.g. a study's ``tuning.json``)."""
+        """Inverse of :meth:`to_dict` (e.g. a study's ``tuning.json``; a record without the
+        objective's fields, written by IAE alone, reads with them None)."""
+        def parts(key):
+            return ObjectiveParts.from_dict(data[key]) if data.get(key) else None
+
+        def number(key):
+            return None if data.get(key) is None else float(data[key])
+
         return TuningResult(gains=PIGains.from_dict(data["gains"]), iae=float(data["iae"]),
                             initial_iae=float(data["initial_iae"]), evaluations=int(data["evaluations"]),
                             wall_time=float(data["wall_time"]),
                             history=[(list(g), float(v)) for g, v in data.get("history", [])],
-                            bounds=data.get("bounds") if isinstance(data.get("bounds", {}).get("x"), dict) else {})
+                            bounds=data.get("bounds") if isinstance(data.get("bounds", {}).get("x"), dict) else {},
+                            objective=number("objective"), initial_objective=number("initial_objective"),
+                            parts=parts("parts"), initial_parts=parts("initial_parts"),
+                            untuned=list(data.get("untuned", [])))
 
 
 def describe_gains(gains: PIGains) -> str:
     """``x kp 1234 ki 56.78, y ..., hoist ...`` with 4 significant digits [N/m, N/(m s)]."""
     return ", ".join(f"{axis} kp {g.kp:.4g} ki {g.ki:.4g}" for axis, g in zip(GAIN_AXES, gains.axes))
-
-
-def _gains_from_vector(z: np.ndarray) -> PIGains:
-    g = [float(v) for v in np.exp(z)]
-    return PIGains(x=AxisGains(kp=g[0], ki=g[1]), y=AxisGains(kp=g[2], ki=g[3]),
-                   hoist=AxisGains(kp=g[4], ki=g[5]))
 
 
 def search_box(scenario: Scenario) -> dict:
@@ -110,10 +179,27 @@ def search_box(scenario: Scenario) -> dict:
             for axis, g in zip(GAIN_AXES, rule.axes)}
 
 
+def effort_scales(scenario: Scenario) -> dict[str, float]:
+    """kp0 [N/m] per gain axis: the crane's default proportional gain, the exchange rate of
+    the objective's effort term (feedback force -> the error the default loop answers it with)."""
+    return {axis: g.kp for axis, g in zip(GAIN_AXES, default_gains(scenario).axes)}
+
+
 def stable(scenario: Scenario, gains: PIGains) -> bool:
     """Every axis's linearized loop (``default_gains.closed_loop_poles``) strictly stable."""
     return all(max(closed_loop_poles(model, g).real) < 0.0
                for model, g in zip(axis_models(scenario).values(), gains.axes))
+
+
+def objective_parts(scenario: Scenario, plan: Plan, gains: PIGains) -> ObjectiveParts:
+    """The objective's parts [m s] of one nominal closed-loop run of ``plan`` with ``gains``."""
+    sim = simulate_plan(scenario, plan, gains)
+    u_fb = np.asarray(sim.extras["u_fb"], float)
+    scales = effort_scales(scenario)
+    return ObjectiveParts(
+        iae={axis: float(sim.metrics["iae"][IAE_NAMES[axis]]) for axis in GAIN_AXES},
+        effort={axis: float(np.trapezoid(np.abs(u_fb[:, k]), sim.t)) / scales[axis]
+                for k, axis in enumerate(GAIN_AXES)})
 
 
 def summed_iae(scenario: Scenario, plan: Plan, gains: PIGains) -> float:
@@ -122,14 +208,24 @@ def summed_iae(scenario: Scenario, plan: Plan, gains: PIGains) -> float:
     return float(sum(metrics["iae"].values()))
 
 
+def _gain_vector(gains: PIGains) -> np.ndarray:
+    return np.array([v for g in gains.axes for v in (g.kp, g.ki)], float)
+
+
+def _gains_from_vector(values: np.ndarray) -> PIGains:
+    g = [float(v) for v in values]
+    return PIGains(**{axis: AxisGains(kp=g[2 * k], ki=g[2 * k + 1]) for k, axis in enumerate(GAIN_AXES)})
+
+
 def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
                max_evaluations: int = TUNING_EVALUATIONS, progress: Callable[[str], None] | None = None
                ) -> TuningResult:
-    """PI gains that minimize the summed IAE of x_t, y_t and L on ``plan``.
+    """PI gains that minimize the objective J (summed IAE + feedback effort) on ``plan``.
 
     SciPy's bounded Powell in log-space over the crane's search box (``search_box``,
     ``BOX_FACTOR`` either way of each default gain); linearized-unstable gains count as an
-    infinite IAE. The study tunes on the NFM plan, as the paper does.
+    infinite cost; an axis the plan does not move keeps its start. The study tunes on the NFM
+    plan, as the paper does.
 
     Args:
         scenario: The scenario (its crane is simulated nominally).
@@ -140,40 +236,55 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
         progress: Called with a progress line every 10 runs.
 
     Returns:
-        The gains, the summed IAE [m s] before and after, the runs made and the wall time [s].
+        The gains, J and the summed IAE [m s] (with their parts) before and after, the runs
+        made, the wall time [s] and the axes left untuned.
     """
     start = start or default_gains(scenario)
     box = search_box(scenario)
     lo = np.log([box[a][name][0] for a in GAIN_AXES for name in ("kp", "ki")])
     hi = np.log([box[a][name][1] for a in GAIN_AXES for name in ("kp", "ki")])
-    z0 = np.clip(np.log([start.x.kp, start.x.ki, start.y.kp, start.y.ki, start.hoist.kp, start.hoist.ki]), lo, hi)
+    z_start = np.clip(np.log(_gain_vector(start)), lo, hi)
     history: list[tuple[list[float], float]] = []
+    parts_of: list[ObjectiveParts | None] = []
     began = time.perf_counter()
 
-    def cost(z: np.ndarray) -> float:
-        z = np.clip(z, lo, hi)
-        gains = _gains_from_vector(z)
-        try:
-            value = summed_iae(scenario, plan, gains) if stable(scenario, gains) else math.inf
-        except RuntimeError:  # the integrator gave up: an unstable loop
-            value = math.inf
-        if not math.isfinite(value):
-            value = 1e6
-        history.append((np.exp(z).tolist(), value))
+    def evaluate(z_full: np.ndarray) -> float:
+        gains = _gains_from_vector(np.exp(z_full))
+        parts = None
+        if stable(scenario, gains):
+            try:
+                parts = objective_parts(scenario, plan, gains)
+            except RuntimeError:  # the integrator gave up: an unstable loop
+                parts = None
+        value = parts.total if parts is not None and math.isfinite(parts.total) else FAILED_COST
+        history.append((np.exp(z_full).tolist(), value))
+        parts_of.append(parts)
         if progress and len(history) % 10 == 0:
-            best = min(v for _, v in history)
-            progress(f"  tuning: {len(history)} runs, best summed IAE {best:.5f} m s")
+            progress(f"  tuning: {len(history)} runs, best objective {min(v for _, v in history):.5f} m s")
         return value
 
-    initial = cost(z0)
-    minimize(cost, z0, method="Powell", bounds=list(zip(lo, hi)),
-                      options={"maxfev": max_evaluations, "xtol": 1e-2, "ftol": 1e-4})
-    best_index = int(np.argmin([v for _, v in history]))
-    best_gains, best_value = history[best_index]
-    gains = _gains_from_vector(np.log(best_gains))
-    return TuningResult(gains=gains, iae=float(best_value), initial_iae=float(initial),
-                        evaluations=len(history), wall_time=time.perf_counter() - began,
-                        history=history, bounds=box)
+    evaluate(z_start)
+    first = parts_of[0]
+    untuned = [axis for axis in GAIN_AXES if first is not None
+               and first.iae[axis] + first.effort[axis] <= UNMOVED_SHARE * first.total]
+    free = np.array([2 * k + j for k, axis in enumerate(GAIN_AXES) if axis not in untuned for j in (0, 1)], int)
+
+    def cost(z: np.ndarray) -> float:
+        z_full = z_start.copy()
+        z_full[free] = np.clip(z, lo[free], hi[free])
+        return evaluate(z_full)
+
+    if free.size:
+        minimize(cost, z_start[free], method="Powell", bounds=list(zip(lo[free], hi[free])),
+                 options={"maxfev": max_evaluations, "xtol": 1e-2, "ftol": 1e-4})
+    best = int(np.argmin([v for _, v in history]))
+    best_parts = parts_of[best] or first
+    return TuningResult(gains=_gains_from_vector(np.array(history[best][0])),
+                        iae=best_parts.summed_iae if best_parts else math.inf,
+                        initial_iae=first.summed_iae if first else math.inf,
+                        evaluations=len(history), wall_time=time.perf_counter() - began, history=history,
+                        bounds=box, objective=float(history[best][1]), initial_objective=float(history[0][1]),
+                        parts=best_parts, initial_parts=first, untuned=untuned)
 
 
 def save_gains(path, result: TuningResult) -> None:
@@ -182,7 +293,7 @@ def save_gains(path, result: TuningResult) -> None:
 
 
 def save_tuning(path, result: TuningResult) -> None:
-    """Write the whole tuning record (gains, IAE, budget, bounds reached, history) as JSON."""
+    """Write the whole tuning record (gains, objective and IAE, budget, bounds reached, history) as JSON."""
     write_text_atomic(path, json.dumps(result.to_dict(), indent=1) + "\n")
 
 
