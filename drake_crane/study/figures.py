@@ -61,6 +61,13 @@ def _views(ncols_rows=(1, 2), figsize=(7.0, 3.0)):
     return fig, axs
 
 
+def _legend(ax) -> None:
+    """A legend of ``ax``'s labelled lines, if it has any (a panel whose series are all empty,
+    e.g. stop times in a sweep where no run stops, gets none instead of a warning)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", framealpha=0.8)
+
+
 def _label_views(ax_top, ax_side, scenario: Scenario) -> None:
     lim = scenario.limits
     ax_top.set_xlabel("x [m]")
@@ -92,7 +99,7 @@ def guess_vs_optimized(scenario: Scenario, plan: Plan, path: Path) -> list[Path]
         ax.plot(trolley[:, i], trolley[:, j], ":", color="k", lw=1.0, label="trolley")
         _markers(ax, scenario, (i, j))
     _label_views(top, side, scenario)
-    top.legend(loc="best", framealpha=0.8)
+    _legend(top)
     fig.suptitle(f"{scenario.name}: initial guess and optimized trajectory", fontsize=8)
     return _save(fig, path)
 
@@ -117,7 +124,7 @@ def forces(scenario: Scenario, simulations: dict[str, Simulation], path: Path) -
             ax.set_ylabel(f"{model}: {names[k]}")
             if r == len(models) - 1:
                 ax.set_xlabel("t [s]")
-    axs[0, 0].legend(loc="best", framealpha=0.8)
+    _legend(axs[0, 0])
     fig.suptitle(f"{scenario.name}: planned vs simulated actuator forces (limits dotted)", fontsize=8)
     return _save(fig, path)
 
@@ -152,7 +159,7 @@ def trajectories(scenario: Scenario, plans: dict[str, Plan], simulations: dict[s
         _label_views(axs[r, 0], axs[r, 1], scenario)
         axs[r, 0].set_title(f"{model}: top view")
         axs[r, 1].set_title(f"{model}: side view")
-        axs[r, 0].legend(loc="best", framealpha=0.8)
+        _legend(axs[r, 0])
     fig.suptitle(f"{scenario.name}: planned (target) vs simulated payload", fontsize=8)
     return _save(fig, path)
 
@@ -181,7 +188,7 @@ def friction_profiles(scenario: Scenario, profiles: Sequence[dict], path: Path) 
             ax.set_ylabel(f"$C_{axis}^{sign}$ [N]")
             if r == 1:
                 ax.set_xlabel(f"${axis}_t$ [m]")
-    axs[0, 0].legend(loc="best", framealpha=0.8)
+    _legend(axs[0, 0])
     sm_map = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 100 * pmax))
     fig.colorbar(sm_map, ax=axs, label="friction variation [%]", shrink=0.8)
     fig.suptitle(f"{scenario.name}: randomized dry-friction profiles", fontsize=8)
@@ -212,7 +219,7 @@ def sweep(scenario_name: str, records: Sequence[dict], path: Path, box_up_to: fl
         ax.set_xlabel("dry-friction variation [%]")
         ax.set_ylabel(label)
         ax.axvline(100 * box_up_to, color="0.6", lw=0.6, ls="--")
-        ax.legend(loc="best", framealpha=0.8)
+        _legend(ax)
         box = axs[r, 1]
         names = list(data)
         values = [scale * v[p <= box_up_to + 1e-12] for m, (p, v) in data.items()]
@@ -248,7 +255,7 @@ def collision_rate(scenario_name: str, records: Sequence[dict], path: Path, bins
     ax.set_xlabel("dry-friction variation [%]")
     ax.set_ylabel("runs with a collision [%]")
     ax.set_ylim(0, 105)
-    ax.legend(loc="best", framealpha=0.8)
+    _legend(ax)
     ax.set_title(f"{scenario_name}: collision rate", fontsize=8)
     return _save(fig, path)
 
