@@ -148,17 +148,18 @@ def test_report_verdicts_are_the_claims_of_the_records(reduced_study, tmp_path):
 
 def test_tuned_gains_beat_the_default_gains(reduced_study):
     """Tuning improves on the default gains: a fresh simulation with the defaults gives a
-    larger summed IAE on the NFM plan than the tuned gains (the start is in the history, so
-    ``iae <= initial_iae`` alone could never fail)."""
+    larger objective (summed IAE + feedback effort) on the NFM plan than the tuned gains (the
+    start is in the history, so ``objective <= initial_objective`` alone could never fail)."""
     from drake_crane.simulation.default_gains import default_gains
-    from drake_crane.study.tuning import summed_iae
+    from drake_crane.study.tuning import objective_parts
 
     study, _ = reduced_study
     rule = default_gains(study.scenario)  # the tuning's start
-    default = summed_iae(study.scenario, study.plans["NFM"], rule)
-    assert study.tuning.initial_iae == pytest.approx(default, rel=1e-9)
+    default = objective_parts(study.scenario, study.plans["NFM"], rule)
+    assert study.tuning.initial_objective == pytest.approx(default.total, rel=1e-9)
+    assert study.tuning.initial_iae == pytest.approx(default.summed_iae, rel=1e-9)
     assert study.gains.to_dict() != rule.to_dict()
-    assert study.tuning.iae < 0.99 * default, (study.tuning.iae, default)
+    assert study.tuning.objective < 0.99 * default.total, (study.tuning.objective, default.total)
 
 
 def test_sweep_levels_and_seeds_are_the_documented_ones(reduced_study):

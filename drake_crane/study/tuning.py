@@ -35,6 +35,7 @@ at that bound (:attr:`TuningResult.at_bounds`): the optimum may lie outside the 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -279,7 +280,9 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
                  options={"maxfev": max_evaluations, "xtol": 1e-2, "ftol": 1e-4})
     best = int(np.argmin([v for _, v in history]))
     best_parts = parts_of[best] or first
-    return TuningResult(gains=_gains_from_vector(np.array(history[best][0])),
+    gains = dataclasses.replace(_gains_from_vector(np.array(history[best][0])),
+                                **{axis: getattr(start, axis) for axis in untuned})  # exactly the start
+    return TuningResult(gains=gains,
                         iae=best_parts.summed_iae if best_parts else math.inf,
                         initial_iae=first.summed_iae if first else math.inf,
                         evaluations=len(history), wall_time=time.perf_counter() - began, history=history,
