@@ -5,7 +5,7 @@ Usage::
     python examples/robust_tradeoff.py OUT_DIR [--scenarios three_obstacles hoist_over]
         [--uncertainty 0,0.1,0.2,0.3,0.4] [--headroom 0.25,0.5,0.75] [--runs 75] [--jobs 2]
 
-Per scenario: the PI gains are tuned by IAE on the NFM plan (the study's procedure); CM
+Per scenario: the PI gains are tuned on the NFM plan (the study's procedure); CM
 plans are made robust to a dry-friction band P (``--friction-uncertainty``) and, for
 comparison, with a uniform force headroom N (``--force-headroom``); each plan runs the
 study's sweep (``runs`` simulations, dry friction perturbed 2 %..150 %, run i with seed i).

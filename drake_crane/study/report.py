@@ -127,13 +127,16 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
                   "Wall time: " + ", ".join(f"{k} {v:.0f} s" for k, v in study.wall_time.items()), ""]
         if study.tuning:
             t = study.tuning
-            lines.append(f"PI gains tuned by summed IAE on the NFM plan ({t.evaluations} closed-loop runs, "
-                         f"{t.wall_time:.0f} s): summed IAE {t.initial_iae:.4g} -> {t.iae:.4g} m s. "
-                         f"Gains [N/m, N/(m s)]: {describe_gains(study.gains)} (also in `gains.json`).")
+            objective = ("" if t.objective is None else "objective (summed IAE + feedback effort) "
+                         f"{t.initial_objective:.4g} -> {t.objective:.4g} m s, ")
+            kept = f" Kept at the start (the plan does not move them): {', '.join(t.untuned)}." if t.untuned else ""
+            lines.append(f"PI gains tuned on the NFM plan ({t.evaluations} closed-loop runs, {t.wall_time:.0f} s): "
+                         f"{objective}summed IAE {t.initial_iae:.4g} -> {t.iae:.4g} m s. "
+                         f"Gains [N/m, N/(m s)]: {describe_gains(study.gains)} (also in `gains.json`).{kept}")
             if t.at_bounds:
                 lines.append("")
                 lines.append("**The tuning ended at a search bound** (" + ", ".join(t.at_bounds) +
-                             "): the summed IAE may fall further outside the search box "
+                             "): the objective may fall further outside the search box "
                              "(`drake_crane.study.tuning.search_box`, `BOX_FACTOR`).")
         else:
             lines.append(f"PI gains: the simulator's defaults, derived from the crane ({RULE}) for the payload "

@@ -76,7 +76,7 @@ def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
 
 
 def tune_task(scenario_text: str, nfm_plan: dict, max_evaluations: int):
-    """PI gains by summed IAE on the NFM plan (:func:`drake_crane.study.tuning.tune_gains`)."""
+    """PI gains by summed IAE + feedback effort on the NFM plan (:func:`drake_crane.study.tuning.tune_gains`)."""
     from .tuning import tune_gains
 
     return tune_gains(_scenario(scenario_text), _plan(nfm_plan["file"]), max_evaluations=max_evaluations)

@@ -15,8 +15,8 @@ gain that halves the error by spending twice the force gains nothing. IAE alone 
 every stiffer gain: against stiction and the payload's swing a stiff PI answers the last
 millimetre with a chattering force (the impulse grows with the gain) and hunts instead of
 coming to rest, which the IAE of the run hardly sees. An axis the plan does not move at all
-(no error and no feedback force with the starting gains, to rounding) gives the run no say over its
-gains: it keeps them (:attr:`TuningResult.untuned`).
+(no error and no feedback force with the starting gains, to rounding) gives the run no say
+over its gains: it keeps them (:attr:`TuningResult.untuned`).
 
 The gains (kp, ki per axis; anti-windup tracking gain kb = 2 ki / kp) are searched in
 log-space with SciPy's bounded Powell method. The search starts from the crane's default
