@@ -15,10 +15,10 @@ import pytest
 
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation import simulate_plan
-from drake_crane.simulation.controller import GAIN_AXES
-from drake_crane.simulation.default_gains import default_gains
-from drake_crane.study.tuning import (IAE_NAMES, ObjectiveParts, TuningResult, effort_scales, objective_parts,
-                                      search_box, tune_gains)
+from drake_crane.simulation.controller import GAIN_AXES, AxisGains, PIGains
+from drake_crane.simulation.default_gains import axis_models, default_gains
+from drake_crane.study.tuning import (DECAY_SHARE, IAE_NAMES, ObjectiveParts, TuningResult, admissible, decay_rates,
+                                      effort_scales, objective_parts, search_box, tune_gains)
 
 
 def inside_box(result: TuningResult) -> bool:
@@ -54,6 +54,8 @@ def test_a_short_tuning_ends_inside_the_box_and_reports_its_parts(planned):
     assert result.untuned == ["y"] and result.gains.y == start.y
     assert result.bounds == search_box(scenario) and inside_box(result) and result.at_bounds == []
     assert result.objective <= result.initial_objective
+    assert result.decay == decay_rates(scenario, result.gains)
+    assert all(rate >= floor for rate, floor in result.decay.values())
     fresh = objective_parts(scenario, plan, result.gains)
     assert result.parts.total == pytest.approx(fresh.total, rel=1e-9) == pytest.approx(result.objective, rel=1e-9)
     assert result.iae == pytest.approx(fresh.summed_iae, rel=1e-9)
@@ -62,6 +64,24 @@ def test_a_short_tuning_ends_inside_the_box_and_reports_its_parts(planned):
     assert "objective" in text and "summed IAE" in text and "kept at the start" in text and ": y" in text
     again = TuningResult.from_dict(result.to_dict())
     assert again.parts == result.parts and again.untuned == ["y"] and again.objective == result.objective
+
+
+def test_gains_that_trade_away_the_loops_decay_are_refused():
+    """The rule's poles all decay at D / (3 M) (analytic); the floor is half that; a trolley
+    loop whose pole pair sits near the imaginary axis (stable: ki < kp D / M) is refused."""
+    scenario = load_scenario("hoist_over")
+    rule = default_gains(scenario)
+    for axis, model in axis_models(scenario).items():
+        rate, floor = decay_rates(scenario, rule)[axis]
+        assert rate == pytest.approx(model.damping / (3 * model.mass), rel=1e-6)
+        assert floor == pytest.approx(DECAY_SHARE * rate, rel=1e-6)
+    assert admissible(scenario, rule)
+    x = axis_models(scenario)["x"]
+    ringing = AxisGains(kp=1100.0, ki=0.99 * 1100.0 * x.damping / x.mass)  # just inside Routh's bound
+    assert not admissible(scenario, PIGains(x=ringing, y=rule.y, hoist=rule.hoist))
+    result = TuningResult(gains=rule, iae=0.1, initial_iae=0.2, evaluations=3, wall_time=1.0, history=[],
+                          bounds=search_box(scenario), decay={"x": [0.3851, 0.385], "hoist": [2.0, 1.1]})
+    assert result.at_decay_floor == ["x decays at its floor 0.385 1/s"] and "x decays at its floor" in result.describe()
 
 
 def test_a_tuning_record_of_iae_alone_still_reads():

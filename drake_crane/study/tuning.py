@@ -27,6 +27,15 @@ an axis, ``default_gains.closed_loop_poles``) count as an infinite cost, as does
 fails to simulate. The search is deterministic (no random start), so the same plan gives the
 same gains.
 
+Gains must also keep the loop's decay: every pole of each axis's linearized loop at least
+``DECAY_SHARE`` (half) as fast as the default rule's ``D / (3 M)``, which puts all three
+poles on the fastest common decay a PI can give that axis (its pole sum is ``-D / M``
+whatever the gains). Gains that trade more decay for IAE are refused like unstable ones: a
+lightly damped loop rings through the settling window (e.g. a trolley axis tuned to a pole
+pair near the imaginary axis), which one NFM run's IAE and effort do not see either. A tuned
+axis whose slowest pole ends within 1 % of that floor is reported
+(:attr:`TuningResult.at_decay_floor`).
+
 ``drake-crane run`` and ``drake-crane study`` call the same :func:`tune_gains` with the same
 budget (:data:`TUNING_EVALUATIONS` closed-loop runs after the start), so the same plan gets
 the same gains from both. A gain that ends within 0.1 % of its search bound is reported as
@@ -57,6 +66,7 @@ BOX_FACTOR = 10.0
 TUNING_EVALUATIONS = 120  # closed-loop runs after the starting gains (run and study alike)
 BOUND_TOLERANCE = 1e-3  # relative distance to a bound that counts as "at the bound"
 IAE_NAMES = dict(zip(GAIN_AXES, ("x_t", "y_t", "L")))  # the metrics' IAE key of each gain axis
+DECAY_SHARE = 0.5  # the slowest pole's decay rate, as a share of the rule's D / (3 M)
 FAILED_COST = 1e6  # [m s] the cost of unstable gains or a run that fails to simulate
 # An axis whose IAE + effort with the starting gains is at most this share of J is one the plan
 # does not move (what is left is rounding: the run cannot tell its gains apart).
@@ -108,6 +118,7 @@ class TuningResult:
     parts: ObjectiveParts | None = None
     initial_parts: ObjectiveParts | None = None
     untuned: list[str] = field(default_factory=list)  # axes the plan does not move
+    decay: dict = field(default_factory=dict)  # {axis: [slowest decay rate, its floor]} [1/s]
 
     @property
     def at_bounds(self) -> list[str]:
@@ -123,6 +134,13 @@ class TuningResult:
                         out.append(f"{axis} {name} at its {side} bound {bound:.4g}")
         return out
 
+    @property
+    def at_decay_floor(self) -> list[str]:
+        """The tuned axes whose slowest pole ended within 1 % of the decay floor, e.g.
+        ``["x decays at its floor 0.385 1/s"]``."""
+        return [f"{axis} decays at its floor {floor:.3g} 1/s" for axis, (rate, floor) in self.decay.items()
+                if axis not in self.untuned and rate <= 1.01 * floor]
+
     def describe(self) -> str:
         """One line: gains (4 significant digits), J and IAE before -> after, runs, bounds reached."""
         text = describe_gains(self.gains) + " ("
@@ -131,6 +149,8 @@ class TuningResult:
         text += f"summed IAE {self.initial_iae:.4g} -> {self.iae:.4g} m s, {self.evaluations} closed-loop runs)"
         if self.untuned:
             text += "; kept at the start (the plan does not move them): " + ", ".join(self.untuned)
+        if self.at_decay_floor:
+            text += "; " + ", ".join(self.at_decay_floor)
         if self.at_bounds:
             text += "; the tuning ended at a search bound: " + ", ".join(self.at_bounds)
         return text
@@ -140,7 +160,7 @@ class TuningResult:
                 "objective": self.objective, "initial_objective": self.initial_objective,
                 "parts": None if self.parts is None else self.parts.to_dict(),
                 "initial_parts": None if self.initial_parts is None else self.initial_parts.to_dict(),
-                "untuned": list(self.untuned),
+                "untuned": list(self.untuned), "decay": self.decay, "at_decay_floor": self.at_decay_floor,
                 "evaluations": self.evaluations, "wall_time": self.wall_time,
                 "method": "scipy.optimize.minimize(Powell), log-space, bounded; "
                           "objective: summed IAE + feedback impulse / default kp",
@@ -164,7 +184,8 @@ class TuningResult:
                             bounds=data.get("bounds") if isinstance(data.get("bounds", {}).get("x"), dict) else {},
                             objective=number("objective"), initial_objective=number("initial_objective"),
                             parts=parts("parts"), initial_parts=parts("initial_parts"),
-                            untuned=list(data.get("untuned", [])))
+                            untuned=list(data.get("untuned", [])),
+                            decay={k: [float(r), float(f)] for k, (r, f) in data.get("decay", {}).items()})
 
 
 def describe_gains(gains: PIGains) -> str:
@@ -186,10 +207,18 @@ def effort_scales(scenario: Scenario) -> dict[str, float]:
     return {axis: g.kp for axis, g in zip(GAIN_AXES, default_gains(scenario).axes)}
 
 
-def stable(scenario: Scenario, gains: PIGains) -> bool:
-    """Every axis's linearized loop (``default_gains.closed_loop_poles``) strictly stable."""
-    return all(max(closed_loop_poles(model, g).real) < 0.0
-               for model, g in zip(axis_models(scenario).values(), gains.axes))
+def decay_rates(scenario: Scenario, gains: PIGains) -> dict[str, list[float]]:
+    """``{axis: [rate, floor]}`` [1/s]: the decay rate of the slowest pole of each axis's
+    linearized loop (``default_gains.closed_loop_poles``; negative if unstable) and the
+    least the tuning accepts, ``DECAY_SHARE * D / (3 M)``."""
+    return {axis: [float(-max(closed_loop_poles(model, g).real)),
+                   DECAY_SHARE * model.damping / (3.0 * model.mass)]
+            for axis, model, g in zip(GAIN_AXES, axis_models(scenario).values(), gains.axes)}
+
+
+def admissible(scenario: Scenario, gains: PIGains) -> bool:
+    """Every axis's linearized loop decays at least at its floor (:func:`decay_rates`)."""
+    return all(rate >= floor for rate, floor in decay_rates(scenario, gains).values())
 
 
 def objective_parts(scenario: Scenario, plan: Plan, gains: PIGains) -> ObjectiveParts:
@@ -224,8 +253,9 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
     """PI gains that minimize the objective J (summed IAE + feedback effort) on ``plan``.
 
     SciPy's bounded Powell in log-space over the crane's search box (``search_box``,
-    ``BOX_FACTOR`` either way of each default gain); linearized-unstable gains count as an
-    infinite cost; an axis the plan does not move keeps its start. The study tunes on the NFM
+    ``BOX_FACTOR`` either way of each default gain); gains whose linearized loop decays slower
+    than its floor (:func:`decay_rates`) count as an infinite cost; an axis the plan does not
+    move keeps its start. The study tunes on the NFM
     plan, as the paper does.
 
     Args:
@@ -252,7 +282,7 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
     def evaluate(z_full: np.ndarray) -> float:
         gains = _gains_from_vector(np.exp(z_full))
         parts = None
-        if stable(scenario, gains):
+        if admissible(scenario, gains):
             try:
                 parts = objective_parts(scenario, plan, gains)
             except RuntimeError:  # the integrator gave up: an unstable loop
@@ -287,7 +317,8 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
                         initial_iae=first.summed_iae if first else math.inf,
                         evaluations=len(history), wall_time=time.perf_counter() - began, history=history,
                         bounds=box, objective=float(history[best][1]), initial_objective=float(history[0][1]),
-                        parts=best_parts, initial_parts=first, untuned=untuned)
+                        parts=best_parts, initial_parts=first, untuned=untuned,
+                        decay=decay_rates(scenario, gains))
 
 
 def save_gains(path, result: TuningResult) -> None:
