@@ -130,6 +130,8 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
             objective = ("" if t.objective is None else "objective (summed IAE + feedback effort) "
                          f"{t.initial_objective:.4g} -> {t.objective:.4g} m s, ")
             kept = f" Kept at the start (the plan does not move them): {', '.join(t.untuned)}." if t.untuned else ""
+            kept += (f" On the decay floor (half the default rule's decay rate): {', '.join(t.at_decay_floor)}."
+                     if t.at_decay_floor else "")
             lines.append(f"PI gains tuned on the NFM plan ({t.evaluations} closed-loop runs, {t.wall_time:.0f} s): "
                          f"{objective}summed IAE {t.initial_iae:.4g} -> {t.iae:.4g} m s. "
                          f"Gains [N/m, N/(m s)]: {describe_gains(study.gains)} (also in `gains.json`).{kept}")
