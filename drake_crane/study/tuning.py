@@ -232,12 +232,6 @@ def objective_parts(scenario: Scenario, plan: Plan, gains: PIGains) -> Objective
                 for k, axis in enumerate(GAIN_AXES)})
 
 
-def summed_iae(scenario: Scenario, plan: Plan, gains: PIGains) -> float:
-    """IAE(x_t) + IAE(y_t) + IAE(L) [m s] of one nominal closed-loop run."""
-    metrics = simulate_plan(scenario, plan, gains).metrics
-    return float(sum(metrics["iae"].values()))
-
-
 def _gain_vector(gains: PIGains) -> np.ndarray:
     return np.array([v for g in gains.axes for v in (g.kp, g.ki)], float)
 
@@ -255,8 +249,7 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
     SciPy's bounded Powell in log-space over the crane's search box (``search_box``,
     ``BOX_FACTOR`` either way of each default gain); gains whose linearized loop decays slower
     than its floor (:func:`decay_rates`) count as an infinite cost; an axis the plan does not
-    move keeps its start. The study tunes on the NFM
-    plan, as the paper does.
+    move keeps its start. The study tunes on the NFM plan, as the paper does.
 
     Args:
         scenario: The scenario (its crane is simulated nominally).
