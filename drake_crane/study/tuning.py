@@ -248,7 +248,7 @@ def tune_gains(scenario: Scenario, plan: Plan, start: PIGains | None = None, *,
 
     SciPy's bounded Powell in log-space over the crane's search box (``search_box``,
     ``BOX_FACTOR`` either way of each default gain); gains whose linearized loop decays slower
-    than its floor (:func:`decay_rates`) count as an infinite cost; an axis the plan does not
+    than its floor (``decay_rates``) count as an infinite cost; an axis the plan does not
     move keeps its start. The study tunes on the NFM plan, as the paper does.
 
     Args:
