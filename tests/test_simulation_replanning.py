@@ -200,3 +200,29 @@ def test_bad_replanning_options_exit_2(plan, tmp_path, capsys, extra, flag):
     save_plan(path, plan)
     assert main(["simulate", "hoist_over", str(path), "-o", str(out), *extra]) == 2
     assert flag in capsys.readouterr().err and not out.exists()
+
+
+def test_the_rest_hold_starts_at_the_end_of_the_plan_in_effect(plan):
+    """With replanning the hold starts where the replanned move ends, not at the first plan's
+    end. A band of 1 m holds every integrator from its start on: the integral
+    I = u_fb - kp e (e = reference - position) is then constant, and before it still moves."""
+    from drake_crane.simulation.default_gains import default_gains
+
+    t_eff = 1.1
+    new = make_plan(SCENARIO, duration=4.5, dt=0.012, model="CM", start=plan.derivatives_at(t_eff)[:, 0])
+    end = t_eff + new.duration
+    assert end > plan.duration + 0.5
+
+    def replan(state, t):
+        return new if abs(t - t_eff) < 1e-9 else None
+
+    gains = default_gains(SCENARIO)
+    sim = simulate_plan(SCENARIO, plan, gains, replan=replan, replan_hz=HZ, rest_hold=1.0)
+    kp = np.array([a.kp for a in gains.axes])
+    q = sim.states[:, [0, 2, 4]]
+    integral = sim.extras["u_fb"] - kp * (sim.extras["reference"] - q)
+    held = sim.t >= end + 1e-9
+    moving = (sim.t > plan.duration + 1e-9) & (sim.t < end - 1e-9)
+    assert held.sum() > 100 and moving.sum() > 20
+    assert np.abs(integral[held] - integral[held][0]).max() < 1e-9
+    assert np.abs(np.diff(integral[moving], axis=0)).max() > 1e-6  # not held after the first plan's end

@@ -128,7 +128,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     ``options`` (default :class:`SimulationOptions`): its ``friction_variation`` and ``seed``
     perturb the simulator's friction (the scenario's CM) unless ``friction`` gives the
     simulator's friction laws; ``exact_rope_reaction`` (None: as the plan was made);
-    ``rest_hold`` [m]: the :class:`controller.RestHold` option from the plan's end on (None:
+    ``rest_hold`` [m]: the :class:`controller.RestHold` option from the end of the plan in
+    effect on (the plan's; with replanning the replanned one's) (None:
     the paper's PI with anti-windup). ``planning_scenario`` provides the model the feedforward
     is computed with (default: the plan's embedded scenario). Run it with
     :func:`run_closed_loop`, which drives the feedforward knot by knot and the logger.
@@ -159,7 +160,9 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
         source = builder.AddNamedSystem("feedforward", ScheduledFeedforward())
         replanner = builder.AddNamedSystem("replanning", ReplanningSystem(plan, planning_scenario, era, replanning))
         builder.Connect(replanner.GetOutputPort("plan"), source.GetInputPort("plan"))
-    hold = None if options.rest_hold is None else RestHold(float(options.rest_hold), plan.duration)
+    # The hold starts at the end of the plan in effect: the plan's, or the replanned one's.
+    after = plan.duration if replanner is None else None
+    hold = None if options.rest_hold is None else RestHold(float(options.rest_hold), after)
     controller = builder.AddNamedSystem("pi_controllers", PIController(gains, lower, upper, hold))
     saturation = builder.AddNamedSystem("saturation", Saturation(lower, upper))
     plant = builder.AddNamedSystem("crane", StickSlipCranePlant(scenario.crane, era, initial_payload, options.pushes))
@@ -173,6 +176,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
     if replanner is not None:
         builder.Connect(plant.GetOutputPort("state"), replanner.GetInputPort("state"))
+        if hold is not None and hold.after is None:
+            builder.Connect(replanner.GetOutputPort("plan_end"), controller.GetInputPort("hold_after"))
     visualizer = None
     if meshcat is not None:
         from ..visualization.live import add_visualizer  # Meshcat only when asked for

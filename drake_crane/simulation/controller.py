@@ -146,8 +146,9 @@ def controller_description(gains: PIGains, lower: Sequence[float], upper: Sequen
         "gains": gains.to_dict(),
         "anti_windup": {"scheme": ANTI_WINDUP, "tracking_gain": "kb of each axis [1/s]",
                         "saturation": limits},
-        "rest_hold": None if rest_hold is None else {"tolerance": float(rest_hold.tolerance),
-                                                     "after": float(rest_hold.after)},
+        "rest_hold": None if rest_hold is None else {
+            "tolerance": float(rest_hold.tolerance),
+            "after": None if rest_hold.after is None else float(rest_hold.after)},  # None: the plan in effect's end
         "units": {"kp": "N/m", "ki": "N/(m s)", "kb": "1/s", "saturation": "N"},
     }
 
@@ -162,27 +163,34 @@ class RestHold:
     (C - |f_stuck|) / (ki e0) seconds, and the axis then creeps toward the reference in
     micro-slips (no sign change of e: not a limit cycle, measured in docs/SIMULATION.md).
     With the hold the axis stays stuck within ``tolerance`` of the goal. Outside the band
-    the law is the paper's PI with anti-windup."""
+    the law is the paper's PI with anti-windup.
+
+    ``after=None``: the hold starts at the end of the plan in effect, read from the
+    :class:`IntegratorHold`'s ``after`` input (with replanning, whose plans end elsewhere
+    than the first one)."""
 
     tolerance: float  # [m]
-    after: float  # [s]
+    after: float | None  # [s]
 
 
 class IntegratorHold(LeafSystem):
     """``rate`` (dI/dt of the three PI laws) passed through, or 0 for an axis with
     |``error``| <= tolerance at t >= after (:class:`RestHold`). A kink in I, no event: the
-    hold switches only while the error crosses the band's edge or at ``after`` (a knot)."""
+    hold switches only while the error crosses the band's edge or at ``after`` (a knot).
+    With ``hold.after = None`` a third input port ``after`` (1) gives that time [s]."""
 
     def __init__(self, hold: RestHold):
         super().__init__()
         self.hold = hold
         self.DeclareVectorInputPort("rate", 3)
         self.DeclareVectorInputPort("error", 3)
+        self._after = None if hold.after is not None else self.DeclareVectorInputPort("after", 1)
         self.DeclareVectorOutputPort("held_rate", BasicVector(3), self._calc)
 
     def _calc(self, context, output) -> None:
         rate = self.get_input_port(0).Eval(context)
-        if context.get_time() < self.hold.after:
+        after = self.hold.after if self._after is None else self._after.Eval(context)[0]
+        if context.get_time() < after:
             output.SetFromVector(rate)
             return
         error = self.get_input_port(1).Eval(context)
@@ -202,7 +210,8 @@ class PIController(Diagram):
     ``Saturation`` block after the controller: the controller knows its actuator for the
     anti-windup term), a ``MatrixGain`` giving dI/dt = ki e + kb (sat(u) - u), and an
     ``Integrator`` holding I. With ``rest_hold`` (an option, not the paper's law) an
-    :class:`IntegratorHold` sits between the rate and the integrator.
+    :class:`IntegratorHold` sits between the rate and the integrator; a hold without a fixed
+    start (``RestHold.after = None``) adds the input port ``hold_after`` (1) [s].
     """
 
     def __init__(self, gains: PIGains, lower: Sequence[float], upper: Sequence[float],
@@ -247,6 +256,8 @@ class PIController(Diagram):
             builder.Connect(rate.get_output_port(), hold.GetInputPort("rate"))
             builder.Connect(split.get_output_port(2), hold.GetInputPort("error"))
             builder.Connect(hold.get_output_port(), self.integrator.get_input_port())
+            if rest_hold.after is None:
+                builder.ExportInput(hold.GetInputPort("after"), "hold_after")
         builder.Connect(self.integrator.get_output_port(), inputs.get_input_port(3))
         for i, name in enumerate(("reference", "feedforward", "state")):
             builder.ExportInput(inputs.get_input_port(i), name)

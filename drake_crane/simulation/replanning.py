@@ -136,7 +136,8 @@ class ReplanningSystem(LeafSystem):
     """Samples the crane's state at ``replanning.hz`` and replans (see the module docstring).
 
     Input port ``state`` (the plant's 10-state). Output port ``plan`` (abstract): the
-    :class:`~.feedforward.ScheduledPlan` in effect. State (abstract): the plan in effect,
+    :class:`~.feedforward.ScheduledPlan` in effect; ``plan_end`` (1): its end [s] (where the
+    rest hold starts). State (abstract): the plan in effect,
     the new plan waiting for the next tick and the last tick handled. One periodic
     unrestricted update event at ``k / hz`` (k = 0, 1, ...), declared here.
 
@@ -156,6 +157,8 @@ class ReplanningSystem(LeafSystem):
         self._schedule = self.DeclareAbstractState(AbstractValue.Make(_Schedule(self._first, None, -math.inf)))
         self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(self._first), self._calc_plan,
                                        prerequisites_of_calc={self.abstract_state_ticket(self._schedule)})
+        self.DeclareVectorOutputPort("plan_end", 1, self._calc_end,
+                                     prerequisites_of_calc={self.abstract_state_ticket(self._schedule)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(replanning.period, 0.0, self._on_tick)
         self.records: list[ReplanRecord] = []
         self.switches: list[ScheduledPlan] = [self._first]
@@ -175,6 +178,9 @@ class ReplanningSystem(LeafSystem):
 
     def _calc_plan(self, context, output) -> None:
         output.set_value(self.scheduled(context))
+
+    def _calc_end(self, context, output) -> None:
+        output.SetFromVector([self.scheduled(context).end])
 
     def _on_tick(self, context, state):
         t = float(context.get_time())
