@@ -128,6 +128,29 @@ def test_a_state_with_no_safe_plan_exits_1_before_planning(tmp_path, capsys, no_
     assert not (tmp_path / "p.npz").exists()
 
 
+def test_a_fast_state_heading_into_an_obstacle_exits_1_naming_it(tmp_path, capsys, no_planning):
+    """The payload at the wall's height 4 cm before its margin, moving at it at 1 m/s: the
+    stopping bound finds that no force stops or lifts it in time (exit 1, naming the wall,
+    before any planning). Moving away at the same speed, or at it slowly, there is no such
+    certificate."""
+    from drake_crane.planning.precheck import start_state_violations
+
+    scenario = load_scenario("hoist_over")
+    laws = friction_laws(scenario, "CM")
+
+    def state(v):
+        return np.array([0.15, v, 0.3, 0.0, 0.6, 0.0, math.pi / 2, 0.0, 0.0, 0.0])
+
+    write_state(tmp_path / "state.json", state(1.0))
+    rc, _, err = run_cli(["plan", "hoist_over", "--from-state", tmp_path / "state.json", "-o", tmp_path / "p.npz",
+                          "--quiet"], capsys)
+    assert rc == 1 and "no safe plan from the start state" in err, err
+    assert "runs into obstacle wall" in err and "whatever the forces do" in err, err
+    assert not (tmp_path / "p.npz").exists()
+    for v in (-1.0, 0.3):  # away from the wall; towards it, but within its braking distance
+        assert start_state_violations(scenario, laws, state(v)) == []
+
+
 def test_a_rope_that_does_not_hang_exits_1(tmp_path, capsys, no_planning):
     write_state(tmp_path / "state.json", [0.05, 0, 0.05, 0, 0.4, 0, math.pi / 2, 0, 1.6, 0])
     rc, _, err = run_cli(["plan", "three_obstacles", "--from-state", tmp_path / "state.json", "-o",

@@ -18,7 +18,7 @@ band's worst case (the evaluator's ``dry_factors``).
 A plan from a measured crane state (:mod:`.start_state`) is checked first for a start from
 which no safe plan exists (:func:`check_start_state`): a rope that does not hang, limits
 already exceeded, an obstacle within the margin, or a speed the crane cannot stop from
-before the end of its travel.
+before the end of its travel or before an obstacle it is heading into.
 """
 
 from __future__ import annotations
@@ -150,6 +150,20 @@ def check_feasibility(scenario: Scenario, laws: FrictionLaws, spec: PathSpec,
 STOPPING_SLACK = 1.0
 
 
+def _deceleration(scenario: Scenario, laws: FrictionLaws, state: np.ndarray, a: int) -> float:
+    """The largest acceleration [m/s^2] of the centre of mass of trolley and payload along the
+    horizontal axis ``a`` (0: x, 1: y): (m + m_p) X'' = F - f with |F - f| <= F_max + C_max + D |v|,
+    times :data:`STOPPING_SLACK`."""
+    crane, lim = scenario.crane, scenario.limits
+    mass, travel, force = ((crane.mass_x, lim.trolley_x, lim.force_x), (crane.mass_y, lim.trolley_y, lim.force_y))[a]
+    payload = state_to_flat(state)
+    law = laws.axes[a]
+    grid = np.linspace(*travel, 201)
+    dry = float(max(np.max(law.dry_bounds(grid)[0]), np.max(law.dry_bounds(grid)[1])))
+    viscous = max(law.viscous_pos, law.viscous_neg) * max(abs(state[2 * a + 1]), abs(payload[a, 1]))
+    return STOPPING_SLACK * (max(abs(force[0]), abs(force[1])) + dry + viscous) / (mass + crane.mass_payload)
+
+
 def _stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray) -> list[str]:
     """Trolley travel limits the crane cannot stop before, on a simple bound: along each
     horizontal axis the centre of mass X of trolley (effective mass m) and payload moves as
@@ -167,11 +181,7 @@ def _stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarr
         V = (mass * v + crane.mass_payload * payload[a, 1]) / total
         if V == 0.0:
             continue
-        law = laws.axes[a]
-        grid = np.linspace(*travel, 201)
-        dry = float(max(np.max(law.dry_bounds(grid)[0]), np.max(law.dry_bounds(grid)[1])))
-        viscous = max(law.viscous_pos, law.viscous_neg) * max(abs(v), abs(payload[a, 1]))
-        a_max = STOPPING_SLACK * (max(abs(force[0]), abs(force[1])) + dry + viscous) / total
+        a_max = _deceleration(scenario, laws, state, a)
         reach = X + np.sign(V) * (V * V / (2.0 * a_max) - crane.mass_payload * L_max / total)
         end = travel[1] if V > 0 else travel[0]
         if (reach - end) * np.sign(V) > 0:
@@ -182,11 +192,53 @@ def _stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarr
     return out
 
 
+def _obstacle_stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray,
+                                  reach: float) -> list[str]:
+    """Obstacles the payload runs into whatever the forces do, on a simple bound: each axis of
+    the payload accelerates at most as much as the crane's centre of mass can (horizontally,
+    :func:`_deceleration`; it neglects the swing, as the travel bound) and vertically at most
+    as the whole hoist force, its friction and gravity move the payload alone, so at time s it
+    is inside the box p + v s +- a s^2 / 2. Once that whole box is inside an obstacle grown by
+    ``reach`` [m] (convex: its corners are), no plan avoids it. Checked on a time grid up to
+    twice the time the slowest axis takes to stop."""
+    if not scenario.obstacles:
+        return []
+    crane, lim = scenario.crane, scenario.limits
+    payload = state_to_flat(state)
+    p, v = payload[:, 0], payload[:, 1]
+    hoist = laws.axes[2]
+    viscous = max(hoist.viscous_pos, hoist.viscous_neg)
+    dry = float(np.max(np.abs(hoist.dry_bounds(np.linspace(*lim.rope_length, 21)))))
+    a_z = (max(abs(f) for f in lim.force_hoist) + dry + viscous * abs(state[5])) / crane.mass_payload
+    acc = np.array([_deceleration(scenario, laws, state, 0), _deceleration(scenario, laws, state, 1),
+                    a_z + crane.gravity])
+    horizon = 2.0 * float(np.max(np.abs(v) / acc))
+    if horizon <= 0.0:
+        return []
+    s = np.linspace(0.0, horizon, 101)[1:, None]
+    centre, half = p + v * s, 0.5 * acc * s * s
+    signs = np.array([[i >> k & 1 for k in range(3)] for i in range(8)]) * 2.0 - 1.0
+    corners = centre[:, None, :] + signs[None] * half[:, None, :]  # (times, 8, 3)
+    out = []
+    for k, obstacle in enumerate(scenario.obstacles):
+        dist, _ = segment_distance(obstacle, corners, corners)
+        trapped = np.all(dist < reach, axis=1)
+        if trapped.any():
+            when = float(s[np.argmax(trapped), 0])
+            speed = float(np.linalg.norm(v))
+            out.append(f"moving at {speed:.3g} m/s (payload velocity {[round(float(x), 4) for x in v]} m/s), the "
+                       f"payload runs into obstacle {obstacle.name or f'obstacles[{k}]'} within {when:.3f} s "
+                       f"whatever the forces do (deceleration at most {acc[0]:.2f}, {acc[1]:.2f} m/s^2 "
+                       f"horizontally from force_x, force_y and the friction, {acc[2]:.1f} m/s^2 vertically)")
+    return out
+
+
 def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray) -> list[str]:
     """Why no safe plan exists from the crane ``state`` (10,) (empty: no certificate found):
     the rope does not hang below the trolley, the trolley or the rope length is outside its
     limits, the rope or payload is inside or within the safety margin of an obstacle, or the
-    crane is too fast to stop before the end of its travel (:func:`_stopping_violations`).
+    crane is too fast to stop before the end of its travel (:func:`_stopping_violations`) or
+    before an obstacle it is heading into (:func:`_obstacle_stopping_violations`).
 
     The forces at the first knot are no certificate: with the tension, its rate and the snap
     free there, every force row can be met at t = 0 (the solver then finds out whether the
@@ -213,7 +265,8 @@ def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.nda
             where = "inside" if dist[0] <= 0.0 else "within the safety margin of"
             out.append(f"the rope or payload is {where} obstacle {obstacle.name or f'obstacles[{k}]'} "
                        f"(clearance {dist[0] * 1000:.1f} mm, planner.safety_margin {margin * 1000:g} mm)")
-    return out + _stopping_violations(scenario, laws, state)
+    return (out + _stopping_violations(scenario, laws, state)
+            + _obstacle_stopping_violations(scenario, laws, state, margin - clearance_tol))
 
 
 def check_start_state(scenario: Scenario, laws: FrictionLaws, state: np.ndarray, source: str = "the start state") -> None:
