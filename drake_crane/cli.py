@@ -69,10 +69,26 @@ def _parser() -> argparse.ArgumentParser:
         description="Friction-aware, collision-free time-optimal trajectories for 3D overhead cranes.")
     parser.add_argument("--version", action="version", version=f"drake-crane {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_scenarios(sub)
+    _add_run(sub)
+    _add_plan(sub)
+    _add_simulate(sub)
+    _add_export(sub)
+    _add_view(sub)
+    _add_study(sub)
+    _add_identify(sub)
+    _add_excite(sub)
+    return parser
 
+
+def _add_scenarios(sub) -> None:
+    """``scenarios``: list the built-in scenarios."""
     scenarios = sub.add_parser("scenarios", help="list the built-in scenarios, one line each")
     scenarios.set_defaults(handler="drake_crane.commands.scenarios:run_scenarios")
 
+
+def _add_run(sub) -> None:
+    """``run``: the main job."""
     run = sub.add_parser("run", help="plan CM/SM/NFM on a scenario, simulate, report (the main job)")
     run.add_argument("scenario", nargs="?", default="three_obstacles",
                      help="YAML path or built-in scenario name (default: three_obstacles)")
@@ -82,6 +98,9 @@ def _parser() -> argparse.ArgumentParser:
     _study_options(run)
     run.set_defaults(handler="drake_crane.commands.run:run_main")
 
+
+def _add_plan(sub) -> None:
+    """``plan``: a plan file."""
     plan = sub.add_parser("plan", help="optimize a trajectory and write a plan file")
     plan.add_argument("scenario", help="YAML path or built-in scenario name")
     plan.add_argument("--model", default="CM", type=str.upper, choices=MODELS,
@@ -104,6 +123,9 @@ def _parser() -> argparse.ArgumentParser:
     _planning_options(plan)
     plan.set_defaults(handler="drake_crane.commands.plan:run_plan")
 
+
+def _add_simulate(sub) -> None:
+    """``simulate``: a plan in the closed loop."""
     sim = sub.add_parser("simulate", help="simulate a plan in the closed loop with stick-slip friction")
     sim.add_argument("scenario", help="YAML path or built-in scenario name (the simulated crane)")
     sim.add_argument("plan", help="plan file (.npz) from 'drake-crane plan'")
@@ -148,6 +170,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--replan-enforce-budget", action="store_true",
                      help="with --replan: a replan over its budget keeps the plan in effect (the run then "
                           "depends on this machine's speed)")
+    sim.add_argument("--new-goal", default=None, metavar="T:X:Y:Z",
+                     help="with --replan: the operator moves the goal to (X, Y, Z) m at T s; the replans from "
+                          "the next period on plan to rest there, and the run's goal metrics use it (checked as "
+                          "the scenario's goal: inside the limits, clear of every obstacle by the safety margin; "
+                          "docs/SIMULATION.md, 'Disturbances')")
     sim.add_argument("--force", action="store_true",
                      help="simulate a plan even if it is marked failed or was made for another task")
     sim.add_argument("--check", action="store_true",
@@ -162,6 +189,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="with --meshcat: simulated seconds per wall-clock second (default 1)")
     sim.set_defaults(handler="drake_crane.commands.simulate:run_simulate")
 
+
+def _add_export(sub) -> None:
+    """``export``: a plan as a reference table."""
     export = sub.add_parser("export", help="a plan as a reference table for a controller (.csv, .json, .mat)")
     export.add_argument("plan", help="plan file (.npz) from 'drake-crane plan'")
     export.add_argument("-o", "--output", required=True,
@@ -178,6 +208,9 @@ def _parser() -> argparse.ArgumentParser:
                              "multiple of 1/HZ)")
     export.set_defaults(handler="drake_crane.commands.export:run_export")
 
+
+def _add_view(sub) -> None:
+    """``view``: the Meshcat viewer."""
     view = sub.add_parser("view", help="Meshcat view/replay of a plan and simulations, or of a study's "
                                        "worst runs")
     view.add_argument("plan", metavar="PLAN_OR_STUDY_DIR",
@@ -195,6 +228,9 @@ def _parser() -> argparse.ArgumentParser:
                            "then the largest tracking error; default 3)")
     view.set_defaults(handler="drake_crane.commands.view:run_view")
 
+
+def _add_study(sub) -> None:
+    """``study``: the comparative study."""
     study = sub.add_parser("study", help="the full comparative study: CM vs SM vs NFM, sweep, figures")
     study.add_argument("scenarios", nargs="*", default=["three_obstacles", "hoist_over"],
                        help="scenario paths or names (default: both built-ins)")
@@ -208,11 +244,18 @@ def _parser() -> argparse.ArgumentParser:
                        help="study every value of AXIS (repeat for a cartesian product); axes: "
                             "force_scale, safety_margin, mass_payload, snap_weight, friction_uncertainty "
                             "(see docs/STUDY.md)")
+    study.add_argument("--replan", type=float, default=None, metavar="HZ",
+                       help="also simulate every sweep run replanning HZ times a second (as 'simulate --replan', "
+                            "the same friction draw and seed); the report sets the runs with and without "
+                            "replanning side by side (docs/STUDY.md)")
     study.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the tasks on an existing Dask cluster (e.g. tcp://10.0.0.5:8786) "
                             "instead of a local cluster of --jobs workers")
     study.set_defaults(handler="drake_crane.commands.study:run_study")
 
+
+def _add_identify(sub) -> None:
+    """``identify``: friction from motion logs."""
     ident = sub.add_parser("identify", help="fit the crane's complete friction model to motion logs (CSV)")
     ident.add_argument("scenario", help="YAML path or built-in scenario name (masses, inertias, limits)")
     ident.add_argument("logs", nargs="+", metavar="LOG.csv",
@@ -231,6 +274,9 @@ def _parser() -> argparse.ArgumentParser:
                             "as the planner and the simulator)")
     ident.set_defaults(handler="drake_crane.commands.identify:run_identify")
 
+
+def _add_excite(sub) -> None:
+    """``excite``: an excitation motion."""
     excite = sub.add_parser("excite", help="an excitation motion to log for 'identify'")
     excite.add_argument("scenario", help="YAML path or built-in scenario name (prior friction, limits)")
     excite.add_argument("-o", "--output", required=True,
@@ -245,7 +291,6 @@ def _parser() -> argparse.ArgumentParser:
     excite.add_argument("--margin", type=float, default=0.02, metavar="M",
                         help="distance kept from the ends of every travel [m] (default 0.02)")
     excite.set_defaults(handler="drake_crane.commands.excite:run_excite")
-    return parser
 
 
 @contextlib.contextmanager

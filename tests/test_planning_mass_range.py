@@ -279,13 +279,14 @@ def test_study_draws_records_and_reports_each_runs_payload_mass(tmp_path, open_f
     import json
 
     from drake_crane.study.report import write_study_report
+    from drake_crane.planning.options import PlannerOptions
     from drake_crane.study import MODELS, study_scenario
     from drake_crane.study.runner import payload_draws
 
     plan = open_floor_plans[RANGE].plan  # the CM range plan stands in for all three models (no planning)
     out = tmp_path / "study"
     study = study_scenario(SCENARIO, out, runs=3, seed=4, jobs=1, tune=False, plans={m: plan for m in MODELS},
-                           payload_mass=RANGE, progress=lambda _: None)
+                           options=PlannerOptions(payload_mass=list(RANGE)), progress=lambda _: None)
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     draws = payload_draws(3, 4, RANGE)
     assert len(set(np.round(draws, 9))) == 3 and all(RANGE[0] <= m <= RANGE[1] for m in draws)

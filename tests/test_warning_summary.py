@@ -66,13 +66,14 @@ def test_a_study_of_loads_outside_its_plans_warns_once(tmp_path, planned):
     """A study with --payload-mass on nominal plans (made for 0.5 kg): every sweep run is
     outside, and the study says so once, with the count."""
     from drake_crane.models import MODELS
+    from drake_crane.planning.options import PlannerOptions
     from drake_crane.study import study_scenario
 
     plans = {m: planned("hoist_over", m) for m in MODELS}
     said: list[str] = []
     runs = 2
     study_scenario(SCENARIO, tmp_path / "study", runs=runs, seed=3, jobs=2, tune=False, plans=plans,
-                   progress=said.append, payload_mass=(0.35, 0.45))
+                   progress=said.append, options=PlannerOptions(payload_mass=[0.35, 0.45]))
     warned = [m for m in said if m.startswith("warning: ")]
     assert len(warned) == 1, said
     assert f"{runs * len(MODELS) * 2} in this run" in warned[0]  # runs x models x feedforward modes

@@ -24,8 +24,7 @@ def run_main(args) -> int:
     out = Path(args.output)
     began = time.perf_counter()
     study = study_scenario(scenario, out, runs=0, seed=args.seed, tuning_evaluations=settings.tuning_evaluations,
-                           force_headroom=options.force_headroom, friction_uncertainty=options.friction_uncertainty,
-                           jobs=args.jobs, payload_mass=settings.payload_mass)
+                           options=options, jobs=args.jobs)
     html = write_html_replay(scenario, study.plans, study.nominal, out / "replay.html")
     total = time.perf_counter() - began
     report = write_study_report(out, [study], total_wall_time=total, versions=versions(),

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 import warnings
 
@@ -195,17 +194,14 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def _replanner(args, scenario, plan, options):
-    """``--replan HZ``: the planner's ``Replanner`` of ``plan`` as the run's replan callable
-    (None without it). Its own CPU budget is off unless ``--replan-enforce-budget`` (the run
-    then depends on this machine's speed); the simulator counts misses against the budget."""
+    """``--replan HZ``: the planner's replanner of ``plan`` as the run's replan callable (None
+    without it); its own CPU budget is enforced only with ``--replan-enforce-budget``."""
     if options.replan_hz is None:
         return None
-    from ..planning.replanner import ReplanOptions, Replanner  # the planner only when asked for
+    from ..planning.loop_replanner import loop_replanner  # the planner only when asked for
 
-    period = 1.0 / options.replan_hz
-    budget = options.replan_budget if options.replan_budget is not None else period
-    return Replanner(plan_scenario(plan, scenario), plan,
-                     ReplanOptions(period=period, budget=budget if args.replan_enforce_budget else math.inf))
+    return loop_replanner(plan_scenario(plan, scenario), plan, options.replan_hz, options.replan_budget,
+                          args.replan_enforce_budget)
 
 
 def _replan_line(block: dict, enforced: bool) -> str:

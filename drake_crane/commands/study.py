@@ -12,6 +12,7 @@ from ..files import versions
 from ..models import MODELS
 from ..planning.options import PlannerOptions
 from ..scenario import Scenario, load_scenario
+from ..simulation.options import SimulationOptions
 from ..study import tasks
 from ..study.axes import Variant, make_variants, parse_vary
 from ..study.outputs import write_study_outputs
@@ -31,18 +32,21 @@ def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
     return names
 
 
-def settings_from_args(args, runs: int, options: PlannerOptions, scenarios=()) -> Settings:
+def settings_from_args(args, runs: int, options: PlannerOptions, scenarios=(),
+                       replan_hz: float | None = None) -> Settings:
     """The study settings of ``run`` and ``study`` from their arguments (``--tuning-evaluations``
-    checked) and planner options (checked against every scenario)."""
+    checked), planner options (checked against every scenario) and ``--replan`` (``study``)."""
     evaluations = args.tuning_evaluations
     if evaluations is None or evaluations < 1:
         raise UserInputError(f"must be a positive integer, got {evaluations}", field="--tuning-evaluations")
     for scenario in scenarios:
         with flag_errors():
             options.check_for(scenario)
-    masses = None if options.payload_mass is None else tuple(options.payload_mass)
-    return Settings(runs=runs, seed=args.seed, force_headroom=float(options.force_headroom),
-                    tuning_evaluations=int(evaluations), payload_mass=masses)
+    if replan_hz is not None:
+        with flag_errors():
+            SimulationOptions(replan_hz=replan_hz)  # checks the rate
+    return Settings(runs=runs, seed=args.seed, planner=options, tuning_evaluations=int(evaluations),
+                    replan_hz=None if replan_hz is None else float(replan_hz))
 
 
 def _engine_label(args, jobs: int | None) -> str:
@@ -69,14 +73,13 @@ def run_study(args) -> int:
     for scenario, key in zip(scenarios, _folder_names(scenarios, args.scenarios)):
         for v in make_variants(scenario, key, axes, p):
             variants.append(v)
-    settings = settings_from_args(args, args.runs, options, [v.scenario for v in variants])
+    settings = settings_from_args(args, args.runs, options, [v.scenario for v in variants], args.replan)
     failed: dict[str, str] = {}
     feasible = []
     for v in variants:
         try:
             for model in MODELS:
-                tasks.precheck(v.scenario, model, settings.force_headroom, v.friction_uncertainty,
-                               settings.payload_mass)
+                tasks.precheck(v.scenario, model, settings.plan_options(v.friction_uncertainty))
         except PlanningFailed as e:
             failed[v.folder] = f"{v.folder}: the {model} plan: {e}"
         else:

@@ -12,8 +12,10 @@ from ..errors import PlanningFailed
 from ..files import Plan
 from ..models import MODELS
 from ..notices import WarningSummary
+from ..planning.options import PlannerOptions
 from ..scenario import Scenario
 from ..simulation.controller import PIGains
+from ..simulation.options import SimulationOptions
 from .tuning import TUNING_EVALUATIONS
 from . import tasks
 from .axes import BASE_VARIANT, Variant
@@ -23,10 +25,9 @@ from .runner import ScenarioStudy, Settings, run_variants, say, variation_levels
 
 def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, jobs: int | None = None,
                    tune: bool = True, tuning_evaluations: int = TUNING_EVALUATIONS,
-                   plans: dict[str, Plan] | None = None, force_headroom: float = 0.0,
-                   friction_uncertainty: float = 0.0, scheduler: str | None = None,
-                   progress: Callable[[str], None] = say,
-                   payload_mass: tuple[float, float] | None = None) -> ScenarioStudy:
+                   plans: dict[str, Plan] | None = None, options: PlannerOptions | None = None,
+                   scheduler: str | None = None, progress: Callable[[str], None] = say,
+                   replan_hz: float | None = None) -> ScenarioStudy:
     """The paper's comparison on one scenario, computed afresh into ``out``.
 
     Plans CM, SM and NFM from the same seeded guess, tunes the PI gains on the NFM plan,
@@ -43,28 +44,36 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
         tune: Tune the gains (False: the crane's default gains).
         tuning_evaluations: Closed-loop runs of the tuning after its start.
         plans: Successful CM, SM and NFM plans to use instead of planning.
-        force_headroom: Force headroom of the plans [N].
-        friction_uncertainty: The plans' dry-friction band P (0 <= P < 1.5).
+        options: The plans' :class:`~drake_crane.planning.options.PlannerOptions` (default: its
+            defaults): force headroom, friction band, payload-mass range, ... With a
+            ``payload_mass`` range each sweep run carries a mass drawn uniformly in it,
+            simulated with both feedforward modes.
         scheduler: The address of an existing Dask scheduler (``tcp://host:8786``).
         progress: Called with each progress line.
-        payload_mass: ``(lo, hi)`` [kg]: the plans hold for that range, and each sweep run
-            carries a mass drawn uniformly in it, simulated with both feedforward modes.
+        replan_hz: Also simulate every sweep run replanning at this rate [1/s] (the planner's
+            replanner; the same friction draw, seed and mass), for the report's side-by-side
+            comparison (None: no replanning).
 
     Returns:
-        The plans, tuning, nominal simulations, sweep records and figures.
+        The plans, tuning, nominal simulations, sweep records (``replan_records``: the same
+        runs replanning) and figures.
 
     Raises:
         PlanningFailed: ``plans`` is not a set of successful CM, SM and NFM plans, or a plan
             failed (before any sweep when the pre-check finds it).
+        OptionError: ``replan_hz`` is not a positive rate.
     """
     if plans is not None and (set(plans) != set(MODELS) or not all(p.success for p in plans.values())):
         raise PlanningFailed("the study needs successful CM, SM and NFM plans")
-    variant = Variant(scenario.name, BASE_VARIANT, {}, scenario, float(friction_uncertainty), ".")
+    options = options or PlannerOptions()
+    if replan_hz is not None:
+        SimulationOptions(replan_hz=replan_hz)  # checks the rate
+    variant = Variant(scenario.name, BASE_VARIANT, {}, scenario, options.friction_uncertainty, ".")
     if plans is None:
         for model in MODELS:
-            tasks.precheck(scenario, model, float(force_headroom), float(friction_uncertainty), payload_mass)
-    settings = Settings(runs=runs, seed=seed, force_headroom=float(force_headroom),
-                        tuning_evaluations=tuning_evaluations, tune=tune, payload_mass=payload_mass)
+            tasks.precheck(scenario, model, options)
+    settings = Settings(runs=runs, seed=seed, planner=options, tuning_evaluations=tuning_evaluations, tune=tune,
+                        replan_hz=None if replan_hz is None else float(replan_hz))
     studies, failed = run_variants([variant], Path(out), settings, jobs=jobs, scheduler=scheduler, resume=False,
                                    plans=plans, message=progress, show_bar=progress is say)
     if failed:
@@ -76,7 +85,7 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
 
 def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, runs: int, *,
               seed: int = 0, jobs: int | None = None, log_path: Path | None = None,
-              progress: bool = True, scheduler: str | None = None) -> list[dict]:
+              progress: bool = True, scheduler: str | None = None, replan_hz: float | None = None) -> list[dict]:
     """The robustness sweep alone: ``runs`` friction-perturbed simulations per plan, on Dask.
 
     Args:
@@ -90,6 +99,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
         log_path: A JSON-lines file each finished run is appended to at once.
         progress: Show a progress bar.
         scheduler: The address of an existing Dask scheduler.
+        replan_hz: Replan at this rate [1/s] in every run (None: no replanning).
 
     Returns:
         One record (metrics, variation, seed, ...) per run, sorted by model and run.
@@ -110,7 +120,7 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
                     f.write(json.dumps(row) + "\n")
 
         handlers = {client.submit(tasks.sweep_task, text, plan_f[m], gains_f, labels, i, float(p), seed + i,
-                                  pure=False): done
+                                  None, None, replan_hz, pure=False): done
                     for i, p in enumerate(variation_levels(runs)) for m in plan_paths}
         drain(client, handlers, progress_bar(len(handlers), f"[{scenario.name}] sweep", enabled=progress))
     for line in summary.lines():  # once per sweep, not once per run

@@ -56,7 +56,7 @@ class StudyFiles:
     nominal: dict[str, Simulation]  # by model
     gains: PIGains | None  # None: each run's default gains (default_gains_for_run)
     gains_file: Path | None  # None: the default gains
-    runs: list[dict]  # its rows of runs.jsonl, in file order
+    runs: list[dict]  # its rows of runs.jsonl without replanning, in file order
 
 
 def _require(row: dict, key: str, kind, where: str, finite: bool = True):
@@ -151,6 +151,8 @@ def read_study(path: str | Path) -> StudyFiles:
         raise UserInputError(f"holds the runs of several scenarios or variants ({names}): give one of "
                              "those folders", source=str(given))
     (folder, (runs_file, runs)), = groups.items()
+    # The runs without replanning: the viewer re-simulates a row as the sweep ran it.
+    runs = [r for r in runs if r.get("replan_hz") is None]
     order = {m: k for k, m in enumerate(MODELS)}  # the paper's order; other plan names follow by name
     plan_files = sorted(folder.glob("plan_*.npz"),
                         key=lambda f: (order.get(f.stem.removeprefix("plan_"), len(order)), f.name))

@@ -35,6 +35,9 @@ def scenario_figures(study, out: Path) -> dict[str, list[Path]]:
         figs["friction_profiles"] = figures.friction_profiles(s, profiles, out / "fig_friction_profiles")
         figs["sweep"] = figures.sweep(s.name, records, out / "fig_sweep")
         figs["collision_rate"] = figures.collision_rate(s.name, records, out / "fig_collision_rate")
+    replanned = primary_records(getattr(study, "replan_records", []))
+    if replanned:
+        figs["replanning"] = figures.replanning(s.name, records, replanned, out / "fig_replanning")
     return figs
 
 
@@ -54,7 +57,7 @@ def write_study_outputs(out: Path, studies: list, *, total_wall_time: float, ver
                         engine: str, failed: list | None = None) -> Path:
     """runs.csv, runs.json, claims.csv, fig_claims_map and report.md of a finished study;
     ``failed``: (variant, reason) of the variants that could not be planned (claims n/a)."""
-    records = [r for s in studies for r in s.records]
+    records = [r for s in studies for r in (*s.records, *s.replan_records)]  # replan_hz marks the latter
     write_runs_csv(out / "runs.csv", records)
     write_text_atomic(out / "runs.json", json.dumps(records, indent=1))
     rows = claims_rows(studies, failed or [])

@@ -15,6 +15,7 @@ from ..files import write_text_atomic
 from .claims import (CLAIMS, claims_rows, collision_split, evaluate_claims, feedforward_modes, nominal_rows,
                      primary_records, sweep_summary)
 from ..simulation.default_gains import RULE, default_gains
+from .replanning import replan_section, replan_summary
 from .tuning import describe_gains
 
 
@@ -114,81 +115,99 @@ def write_study_report(out: Path, studies: list, *, total_wall_time: float, vers
         lines += _claims_map_section(studies, claims_map, failed)
     summary_json = {"versions": versions, "total_wall_time": total_wall_time, "scenarios": {}}
     for study in studies:
-        s = study.scenario
-        folder = Path(".") if flat else Path(study.folder or s.name)
-        rows = nominal_rows(study)
-        modes = feedforward_modes(study.records)
-        records = primary_records(study.records)
-        sweep = sweep_summary(records)
-        claims = evaluate_claims(rows, sweep)
-        variant = getattr(study, "variant", None)
-        title = f"## Scenario `{s.name}`" + (f", variant `{variant.name}`" if variant and variant.values else "")
-        lines += ["", title, "",
-                  "Wall time: " + ", ".join(f"{k} {v:.0f} s" for k, v in study.wall_time.items()), ""]
-        if study.tuning:
-            t = study.tuning
-            lines.append(f"PI gains tuned by summed IAE on the NFM plan ({t.evaluations} closed-loop runs, "
-                         f"{t.wall_time:.0f} s): summed IAE {t.initial_iae:.4g} -> {t.iae:.4g} m s. "
-                         f"Gains [N/m, N/(m s)]: {describe_gains(study.gains)} (also in `gains.json`).")
-            if t.at_bounds:
-                lines.append("")
-                lines.append("**The tuning ended at a search bound** (" + ", ".join(t.at_bounds) +
-                             "): the summed IAE may fall further outside the search box "
-                             "(`drake_crane.study.tuning.search_box`, `BOX_FACTOR`).")
-        else:
-            lines.append(f"PI gains: the simulator's defaults, derived from the crane ({RULE}) for the payload "
-                         f"mass each run's controller knows; at the scenario's {s.crane.mass_payload:g} kg "
-                         f"[N/m, N/(m s)]: {describe_gains(default_gains(s))}.")
-        headroom = study.force_headroom
-        lines.append("")
-        lines.append(f"Plans with {headroom:g} N of force headroom: every actuator-force limit tightened by "
-                     "that much when planning (`--force-headroom`)." if headroom > 0 else
-                     "Plans are time-optimal at the actuator-force limits (no `--force-headroom`).")
-        p = variant.friction_uncertainty if variant else 0.0
-        lines.append("")
-        lines.append(f"Plans robust to a dry-friction uncertainty P = {p:g} (`--friction-uncertainty`): "
-                     f"their force limits hold for any real dry friction within +-{p:.0%} of the model's." if p > 0
-                     else "Plans made for the model's nominal friction (friction uncertainty P = 0).")
-        lines += ["", "### Nominal case (CM simulator, no friction perturbation)", "", _nominal_table(rows)]
-        if sweep:
-            lines += ["", f"### Robustness sweep ({sweep['CM']['runs']} runs per model, 2%..150%)", "",
-                      _sweep_table(sweep), "",
-                      "Runs not stopped: some axis still slipping at the end of the run (3 s after the plan). "
-                      "Creeping: slower than 1 mm/s with the error keeping its sign (the PI's integrator "
-                      "pushing a stuck axis's last millimetre against stiction; it comes to rest later); "
-                      "hunting: an axis still moving whose error changed sign twice or more after the plan "
-                      "(docs/SIMULATION.md, \"Coming to rest\")."]
-            if modes:
-                lines += ["", *_random_load_section(study.records, modes)]
-            if p > 0:
-                split = collision_split(records, p)
-                lines += ["", f"Collision rate split at the planned-for uncertainty P = {100 * p:.0f}%:", "",
-                          "| model | collisions, variation <= P | collisions, variation > P |", "|---|---|---|"]
-                for model, (cl, nl, ch, nh) in split.items():
-                    lines.append(f"| {model} | {cl} of {nl} ({_rate(cl, nl)}) | {ch} of {nh} ({_rate(ch, nh)}) |")
-        if claims:
-            lines += ["", "### The paper's claims", ""]
-            for c in claims:
-                lines.append(f"{c['id']}. {c['claim']} {_verdict(c['verdict'])}. {c['numbers']}. "
-                             f"(Test: {c['test']}.)")
-        lines += ["", "### Figures", ""]
-        for name, paths in study.figures.items():
-            png = [p for p in paths if p.suffix == ".png"][0]
-            lines.append(f"![{name}]({(folder / png.name).as_posix()})")
-            lines.append("")
-        lines += ["### Scenario", "", "```yaml", s.source_text.rstrip(), "```"]
-        key = study.folder or s.name
-        summary_json["scenarios"][key] = {"nominal": rows, "sweep": sweep, "claims": claims,
-                                             "wall_time": study.wall_time,
-                                             "gains": (study.gains or default_gains(s)).to_dict(),
-                                             "force_headroom": headroom,
-                                             "friction_uncertainty": p,
-                                             "sweep_by_feedforward": {m: sweep_summary(
-                                                 [r for r in study.records if r.get("feedforward") == m])
-                                                 for m in modes},
-                                             "variant": variant.name if variant else "base",
-                                             "values": variant.values if variant else {},
-                                             "tuning_at_bounds": study.tuning.at_bounds if study.tuning else []}
+        section, summary = _scenario_section(study, Path(".") if flat else Path(study.folder or study.scenario.name))
+        lines += section
+        summary_json["scenarios"][study.folder or study.scenario.name] = summary
     lines += ["", "## Software versions", "", "```json", json.dumps(versions, indent=1), "```", ""]
     write_text_atomic(out / "summary.json", json.dumps(summary_json, indent=1, default=str))
     return write_text_atomic(out / "report.md", "\n".join(lines))
+
+
+def _scenario_section(study, folder: Path) -> tuple[list[str], dict]:
+    """One variant's part of the report (its figures under ``folder``) and of ``summary.json``."""
+    s = study.scenario
+    rows = nominal_rows(study)
+    modes = feedforward_modes(study.records)
+    records = primary_records(study.records)
+    sweep = sweep_summary(records)
+    claims = evaluate_claims(rows, sweep)
+    replanned = replan_summary(records, getattr(study, "replan_records", []))
+    variant = getattr(study, "variant", None)
+    p = variant.friction_uncertainty if variant else 0.0
+    title = f"## Scenario `{s.name}`" + (f", variant `{variant.name}`" if variant and variant.values else "")
+    lines = ["", title, "", "Wall time: " + ", ".join(f"{k} {v:.0f} s" for k, v in study.wall_time.items()), ""]
+    lines += _gains_lines(study) + _plan_lines(study.force_headroom, p)
+    lines += ["", "### Nominal case (CM simulator, no friction perturbation)", "", _nominal_table(rows)]
+    if sweep:
+        lines += _sweep_section(study.records, records, sweep, modes, p)
+    figures = dict(study.figures)
+    comparison = figures.pop("replanning", None)
+    png = [q for q in comparison or [] if q.suffix == ".png"]
+    lines += replan_section(replanned, (folder / png[0].name).as_posix() if png else None)
+    if claims:
+        lines += ["", "### The paper's claims", ""]
+        for c in claims:
+            lines.append(f"{c['id']}. {c['claim']} {_verdict(c['verdict'])}. {c['numbers']}. (Test: {c['test']}.)")
+    lines += ["", "### Figures", ""]
+    for name, paths in figures.items():
+        png = [q for q in paths if q.suffix == ".png"][0]
+        lines += [f"![{name}]({(folder / png.name).as_posix()})", ""]
+    lines += ["### Scenario", "", "```yaml", s.source_text.rstrip(), "```"]
+    summary = {"nominal": rows, "sweep": sweep, "claims": claims, "wall_time": study.wall_time,
+               "gains": (study.gains or default_gains(s)).to_dict(), "force_headroom": study.force_headroom,
+               "friction_uncertainty": p,
+               "sweep_by_feedforward": {m: sweep_summary([r for r in study.records if r.get("feedforward") == m])
+                                        for m in modes},
+               "variant": variant.name if variant else "base", "values": variant.values if variant else {},
+               "tuning_at_bounds": study.tuning.at_bounds if study.tuning else []}
+    if replanned:
+        summary["replanning"] = replanned
+    return lines, summary
+
+
+def _gains_lines(study) -> list[str]:
+    """How the PI gains were chosen: tuned (with the tuning's numbers) or the defaults."""
+    s = study.scenario
+    if not study.tuning:
+        return [f"PI gains: the simulator's defaults, derived from the crane ({RULE}) for the payload "
+                f"mass each run's controller knows; at the scenario's {s.crane.mass_payload:g} kg "
+                f"[N/m, N/(m s)]: {describe_gains(default_gains(s))}."]
+    t = study.tuning
+    lines = [f"PI gains tuned by summed IAE on the NFM plan ({t.evaluations} closed-loop runs, "
+             f"{t.wall_time:.0f} s): summed IAE {t.initial_iae:.4g} -> {t.iae:.4g} m s. "
+             f"Gains [N/m, N/(m s)]: {describe_gains(study.gains)} (also in `gains.json`)."]
+    if t.at_bounds:
+        lines += ["", "**The tuning ended at a search bound** (" + ", ".join(t.at_bounds) +
+                  "): the summed IAE may fall further outside the search box "
+                  "(`drake_crane.study.tuning.search_box`, `BOX_FACTOR`)."]
+    return lines
+
+
+def _plan_lines(headroom: float, p: float) -> list[str]:
+    """What the plans were made for: force headroom and dry-friction band."""
+    return ["", f"Plans with {headroom:g} N of force headroom: every actuator-force limit tightened by "
+            "that much when planning (`--force-headroom`)." if headroom > 0 else
+            "Plans are time-optimal at the actuator-force limits (no `--force-headroom`).", "",
+            f"Plans robust to a dry-friction uncertainty P = {p:g} (`--friction-uncertainty`): "
+            f"their force limits hold for any real dry friction within +-{p:.0%} of the model's." if p > 0
+            else "Plans made for the model's nominal friction (friction uncertainty P = 0)."]
+
+
+def _sweep_section(all_records: list[dict], records: list[dict], sweep: dict, modes: list[str], p: float) -> list[str]:
+    """The robustness sweep's table, by feedforward mode with random loads, and split at P."""
+    lines = ["", f"### Robustness sweep ({sweep['CM']['runs']} runs per model, 2%..150%)", "",
+             _sweep_table(sweep), "",
+             "Runs not stopped: some axis still slipping at the end of the run (3 s after the plan). "
+             "Creeping: slower than 1 mm/s with the error keeping its sign (the PI's integrator "
+             "pushing a stuck axis's last millimetre against stiction; it comes to rest later); "
+             "hunting: an axis still moving whose error changed sign twice or more after the plan "
+             "(docs/SIMULATION.md, \"Coming to rest\")."]
+    if modes:
+        lines += ["", *_random_load_section(all_records, modes)]
+    if p > 0:
+        split = collision_split(records, p)
+        lines += ["", f"Collision rate split at the planned-for uncertainty P = {100 * p:.0f}%:", "",
+                  "| model | collisions, variation <= P | collisions, variation > P |", "|---|---|---|"]
+        for model, (cl, nl, ch, nh) in split.items():
+            lines.append(f"| {model} | {cl} of {nl} ({_rate(cl, nl)}) | {ch} of {nh} ({_rate(ch, nh)}) |")
+    return lines

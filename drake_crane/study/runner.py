@@ -22,6 +22,7 @@ from ..errors import PlanningFailed, UserInputError
 from ..files import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
 from ..models import MODELS
 from ..notices import WarningSummary
+from ..planning.options import PlannerOptions
 from ..scenario import Scenario
 from . import tasks
 from .axes import Variant
@@ -31,7 +32,8 @@ from .files import sim_file
 from .tuning import TUNING_EVALUATIONS, TuningResult, load_tuning, save_gains, save_tuning
 
 VARIATION_RANGE = (0.02, 1.5)
-RUN_KEY = ("scenario", "variant", "model", "run", "feedforward")  # feedforward: None without a mass range
+# feedforward: None without a mass range; replan_hz: None for the runs without replanning
+RUN_KEY = ("scenario", "variant", "model", "run", "feedforward", "replan_hz")
 
 
 def say(message: str) -> None:
@@ -54,20 +56,41 @@ def variation_levels(runs: int) -> np.ndarray:
 
 @dataclass
 class Settings:
-    """What every variant of a study shares (recorded in ``study.json``)."""
+    """What every variant of a study shares (recorded in ``study.json``).
+
+    ``planner``: the plans' options (its ``friction_uncertainty`` is the variants' unless they
+    vary it; with ``payload_mass`` each sweep run carries a mass drawn in that range).
+    ``replan_hz``: every sweep run is also simulated replanning at that rate (None: not)."""
 
     runs: int = 75
     seed: int = 0
-    force_headroom: float = 0.0  # [N]
+    planner: PlannerOptions = field(default_factory=PlannerOptions)
     tuning_evaluations: int = TUNING_EVALUATIONS
     tune: bool = True
-    payload_mass: tuple[float, float] | None = None  # [kg] range the plans hold for, drawn per sweep run
+    replan_hz: float | None = None  # [1/s]
+
+    @property
+    def force_headroom(self) -> float:
+        """The plans' force headroom [N]."""
+        return float(self.planner.force_headroom)
+
+    @property
+    def payload_mass(self) -> tuple[float, float] | None:
+        """The payload-mass range [kg] the plans hold for, drawn per sweep run (None: none)."""
+        masses = self.planner.payload_mass
+        return None if masses is None else (float(masses[0]), float(masses[1]))
+
+    def plan_options(self, friction_uncertainty: float) -> PlannerOptions:
+        """The options of a variant's plans: ``planner`` with its dry-friction band."""
+        return self.planner.replace(friction_uncertainty=float(friction_uncertainty))
 
     def to_dict(self) -> dict:
         out = {"runs": self.runs, "seed": self.seed, "force_headroom": self.force_headroom,
                "tuning_evaluations": self.tuning_evaluations if self.tune else 0}
         if self.payload_mass is not None:
             out["payload_mass"] = list(self.payload_mass)
+        if self.replan_hz is not None:
+            out["replan_hz"] = float(self.replan_hz)
         return out
 
 
@@ -81,6 +104,8 @@ class ScenarioStudy:
     gains: object  # the tuned PIGains, or None: each run's default (default_gains_for_run)
     nominal: dict[str, Simulation]
     records: list[dict] = field(default_factory=list)
+    # The same sweep runs simulated with replanning (``Settings.replan_hz``; empty without).
+    replan_records: list[dict] = field(default_factory=list)
     figures: dict[str, list[Path]] = field(default_factory=dict)
     wall_time: dict[str, float] = field(default_factory=dict)
     folder: str = ""  # output sub-folder in a multi-scenario report ("" = the report's own)
@@ -164,8 +189,8 @@ class _Session:
                                                       "solve_time": given.solve_time,
                                                       "file": path.read_bytes()}])[0]
                 continue
-            future = self.client.submit(tasks.plan_task, text, model, s.seed, s.force_headroom,
-                                        v.friction_uncertainty, s.payload_mass, priority=30, pure=False)
+            future = self.client.submit(tasks.plan_task, text, model, s.seed,
+                                        s.plan_options(v.friction_uncertainty), priority=30, pure=False)
             self._add(future, v, lambda r, v=v, path=path: self._plan_done(v, path, r))
             plan_f[model] = future
         tuning_f = None
@@ -189,15 +214,18 @@ class _Session:
         # feedforward modes (the lift's and the plan's), so the report can compare them pairwise.
         masses = payload_draws(s.runs, s.seed, s.payload_mass) if s.payload_mass and s.runs > 0 else None
         modes = ("lift", "plan") if masses is not None else (None,)
+        # With replanning each run is simulated again, replanning (the primary feedforward
+        # mode only): the same plan, friction draw, seed and mass as its run without.
+        replans = (None,) if s.replan_hz is None else (None, float(s.replan_hz))
         for i, p in enumerate(variation_levels(s.runs) if s.runs > 0 else []):
             for model in MODELS:
-                for mode in modes:
-                    if (v.scenario_key, v.name, model, i, mode) in self.done:
+                for mode, hz in ((m, h) for m in modes for h in replans if h is None or m == modes[0]):
+                    if (v.scenario_key, v.name, model, i, mode, hz) in self.done:
                         continue
                     row_labels = {**labels, "plan": f"{v.folder}/{plan_file(model)}"}
                     mass = None if masses is None else float(masses[i])
                     future = self.client.submit(tasks.sweep_task, text, plan_f[model], tuning_f, row_labels, i,
-                                                float(p), s.seed + i, mass, mode, pure=False)
+                                                float(p), s.seed + i, mass, mode, hz, pure=False)
                     self._add(future, v, lambda r, v=v: self._sweep_done(v, r))
 
     def _add(self, future, v: Variant, callback) -> None:
@@ -262,7 +290,8 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
         write_text_atomic(folder / VARIANT_FILE, json.dumps(
             {"scenario": v.scenario_key, "variant": v.name, "values": v.values,
              "friction_uncertainty": v.friction_uncertainty, "force_headroom": settings.force_headroom,
-             "payload_mass": None if settings.payload_mass is None else list(settings.payload_mass)},
+             "payload_mass": None if settings.payload_mass is None else list(settings.payload_mass),
+             **({} if settings.replan_hz is None else {"replan_hz": float(settings.replan_hz)})},
             indent=1) + "\n")
     with dask_client(jobs, scheduler) as client:
         session = _Session(client, out, settings, resume, message)
@@ -282,7 +311,10 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
         mine = sorted((r for r in rows if (r.get("scenario"), r.get("variant")) == (v.scenario_key, v.name)
                        and r.get("run", -1) < settings.runs),
                       key=lambda r: (r["model"], r["run"], r.get("feedforward") or ""))
-        study = ScenarioStudy(v.scenario, loaded, tuning, gains, nominal, mine,
+        study = ScenarioStudy(v.scenario, loaded, tuning, gains, nominal,
+                              [r for r in mine if r.get("replan_hz") is None],
+                              [r for r in mine if settings.replan_hz is not None
+                               and r.get("replan_hz") == float(settings.replan_hz)],
                               wall_time=session.wall.get(v.folder, {}), folder=v.folder,
                               force_headroom=settings.force_headroom, variant=v)
         t0 = time.perf_counter()

@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import functools
 import time
+from typing import TYPE_CHECKING
 
 from ..errors import PlanningFailed
 from ..files import Plan, Simulation, load_plan, load_simulation, npz_bytes
 from ..notices import recorded_warnings
 from ..scenario import Scenario, scenario_from_text
 from ..simulation.controller import PIGains
+
+if TYPE_CHECKING:  # imported where used: a worker loads the planner only to plan
+    from ..planning.options import PlannerOptions
 
 WARNINGS_KEY = "warnings"  # a sweep row's caught warnings, taken off before the row is written
 
@@ -40,33 +44,27 @@ def _gains(tuning) -> PIGains | None:
     return tuning.gains
 
 
-def precheck(scenario: Scenario, model: str, force_headroom: float, friction_uncertainty: float,
-             payload_mass: tuple[float, float] | None = None) -> None:
+def precheck(scenario: Scenario, model: str, options: PlannerOptions) -> None:
     """Raise :class:`PlanningFailed` now (milliseconds, before any cluster starts) if the limits
     are infeasible for ``model`` at the fixed start/goal knots or for the friction band: the
     same pre-checks :func:`~drake_crane.planning.plan_trajectory` runs before its guess."""
     from ..friction import friction_laws
-    from ..planning.options import PlannerOptions
     from ..planning.planner import path_spec
     from ..planning.precheck import check_feasibility
 
-    options = PlannerOptions(force_headroom=force_headroom, friction_uncertainty=friction_uncertainty,
-                             payload_mass=payload_mass)
     check_feasibility(scenario, friction_laws(scenario, model), path_spec(options, scenario))
 
 
-def plan_task(scenario_text: str, model: str, seed: int, force_headroom: float,
-              friction_uncertainty: float, payload_mass: tuple[float, float] | None = None) -> dict:
-    """Plan with ``model`` (for a payload-mass range, if given); returns ``{"model", "T",
-    "solve_time", "file": plan file bytes}``."""
+def plan_task(scenario_text: str, model: str, seed: int, options: PlannerOptions) -> dict:
+    """Plan with ``model`` and ``options``; returns ``{"model", "T", "solve_time", "file": plan
+    file bytes}``."""
     from ..planning import plan_trajectory
     from ..planning.initial_guess import GuessFailed
 
     began = time.perf_counter()
     scenario = _scenario(scenario_text)
     try:
-        result = plan_trajectory(scenario, model, seed=seed, progress=None, force_headroom=force_headroom,
-                                 friction_uncertainty=friction_uncertainty, payload_mass=payload_mass)
+        result = plan_trajectory(scenario, model, options, seed=seed, progress=None)
     except GuessFailed as e:
         raise PlanningFailed(f"{scenario.name}: no initial guess for the {model} plan: {e}") from None
     if not result.plan.success:
@@ -92,25 +90,44 @@ def nominal_task(scenario_text: str, plan: dict, tuning) -> dict:
 
 
 def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, variation: float,
-               seed: int, payload_mass: float | None = None, feedforward: str | None = None) -> dict:
+               seed: int, payload_mass: float | None = None, feedforward: str | None = None,
+               replan_hz: float | None = None) -> dict:
     """One robustness run: the plan with the simulator's dry friction perturbed by
     ``variation`` (seeded), carrying ``payload_mass`` [kg] with that ``feedforward`` mode if given
-    (``simulate_plan``); returns its :func:`record` with ``labels`` in front."""
+    (``simulate_plan``), replanning at ``replan_hz`` if given (the planner's replanner, its
+    budget counted, not enforced: the run is the same on any machine); returns its
+    :func:`record` with ``labels`` in front."""
     from ..simulation import simulate_plan
 
     began = time.perf_counter()
+    scenario, loaded = _scenario(scenario_text), _plan(plan["file"])
+    replan = None
+    if replan_hz is not None:
+        from ..planning.loop_replanner import loop_replanner
+        from ..simulation.closed_loop import plan_scenario
+
+        replan = loop_replanner(plan_scenario(loaded, scenario), loaded, replan_hz)
     with recorded_warnings() as caught:  # summarized once per study (runner), not per run
-        sim = simulate_plan(_scenario(scenario_text), _plan(plan["file"]), _gains(tuning),
-                            friction_variation=variation, seed=seed, payload_mass=payload_mass,
-                            feedforward=feedforward)
+        sim = simulate_plan(scenario, loaded, _gains(tuning), friction_variation=variation, seed=seed,
+                            payload_mass=payload_mass, feedforward=feedforward, replan=replan, replan_hz=replan_hz)
     row = record(labels, plan["model"], run, variation, seed, sim)
     if caught:
         row[WARNINGS_KEY] = caught
     if payload_mass is not None:
         row["payload_mass"] = float(sim.extras["payload_mass"])
         row["feedforward"] = str(sim.extras["feedforward"])
+    if replan_hz is not None:
+        row.update(replan_fields(sim.metrics["replan"]))
     row["wall_time"] = time.perf_counter() - began
     return row
+
+
+def replan_fields(block: dict) -> dict:
+    """A replanning run's row fields from its ``metrics["replan"]`` (times in seconds)."""
+    return {"replan_hz": float(block["hz"]), "replan_count": int(block["count"]),
+            "replan_solve_time_median": block["solve_time_median"], "replan_solve_time_p99": block["solve_time_p99"],
+            "replan_misses": int(block["misses"]), "replan_failures": int(block["failures"]),
+            "replan_switches": int(block["switches"]), "replan_budget": float(block["budget"])}
 
 
 def simulation_from(result: dict) -> Simulation:

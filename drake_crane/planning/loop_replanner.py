@@ -1,0 +1,22 @@
+"""The planner's :class:`~.replanner.Replanner` as the closed loop's replan callable
+(``simulate --replan HZ``, ``study --replan HZ``), set up the one way both use it."""
+
+from __future__ import annotations
+
+import math
+
+from ..files import Plan
+from ..scenario import Scenario
+from .replanner import ReplanOptions, Replanner
+
+
+def loop_replanner(scenario: Scenario, plan: Plan, hz: float, budget: float | None = None,
+                   enforce_budget: bool = False) -> Replanner:
+    """A :class:`Replanner` of ``plan`` (made for ``scenario``) replanning at ``hz`` [1/s].
+
+    Its own CPU budget (``budget`` [s], default one period) is enforced only with
+    ``enforce_budget`` (the run then depends on the machine's speed); otherwise the
+    simulator counts the misses against the budget and every solved replan is used."""
+    period = 1.0 / float(hz)
+    limit = (period if budget is None else float(budget)) if enforce_budget else math.inf
+    return Replanner(scenario, plan, ReplanOptions(period=period, budget=limit))

@@ -1,0 +1,98 @@
+"""The sweep with and without replanning, side by side (``study --replan HZ``): per model the
+collision rate, stop time and rest of the same runs (same plan, friction draw, seed and mass)
+without and with replanning, and the replans' CPU times."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from ..models import MODELS
+
+
+def _median(values) -> float | None:
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.median(values)) if values else None
+
+
+def _side(rows: Sequence[dict], up_to: float) -> dict:
+    """Collision rates (all, variation <= ``up_to``, above), stop time and rest of some runs."""
+    low = [r for r in rows if r["variation"] <= up_to + 1e-12]
+    high = [r for r in rows if r["variation"] > up_to + 1e-12]
+
+    def rate(rs):
+        return float(np.mean([r["collision"] for r in rs])) if rs else None
+
+    return {"runs": len(rows), "collisions": int(sum(r["collision"] for r in rows)),
+            "collision_rate": rate(rows), "collision_rate_low": rate(low), "collision_rate_high": rate(high),
+            "median_stop_time": _median(r["stop_time"] for r in rows),
+            "not_stopped": int(sum(r["stop_time"] is None for r in rows)),
+            "at_rest": int(sum(r.get("rest_state") == "at rest" for r in rows))}
+
+
+def replan_summary(records: Sequence[dict], replan_records: Sequence[dict], up_to: float = 1.0) -> dict[str, dict]:
+    """Per model: ``without`` and ``with`` (:func:`_side`) over the runs that have both, and
+    ``replan``: replans per run (median), CPU per replan [s] (median of the runs' medians, the
+    largest p99 of a run), misses and failures summed over the runs, the rate [1/s]."""
+    out = {}
+    for model in MODELS:
+        key = lambda r: (r["run"], r.get("feedforward"))  # noqa: E731
+        replanned = {key(r): r for r in replan_records if r["model"] == model}
+        plain = [r for r in records if r["model"] == model and key(r) in replanned]
+        if not plain:
+            continue
+        paired = [replanned[key(r)] for r in plain]
+        p99 = [r["replan_solve_time_p99"] for r in paired if r["replan_solve_time_p99"] is not None]
+        out[model] = {"without": _side(plain, up_to), "with": _side(paired, up_to), "replan": {
+            "hz": paired[0]["replan_hz"], "budget": paired[0]["replan_budget"],
+            "replans_per_run": _median(r["replan_count"] for r in paired),
+            "solve_time_median": _median(r["replan_solve_time_median"] for r in paired),
+            "solve_time_p99": max(p99) if p99 else None,
+            "count": int(sum(r["replan_count"] for r in paired)),
+            "misses": int(sum(r["replan_misses"] for r in paired)),
+            "failures": int(sum(r["replan_failures"] for r in paired)),
+            "switches": int(sum(r["replan_switches"] for r in paired))}}
+    return out
+
+
+def _pct(value) -> str:
+    return "-" if value is None else f"{100 * value:.0f}%"
+
+
+def _sec(value, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _ms(value) -> str:
+    return "-" if value is None else f"{1000 * value:.0f}"
+
+
+def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[str]:
+    """The report's lines of :func:`replan_summary` (empty without replanning runs)."""
+    if not summary:
+        return []
+    first = next(iter(summary.values()))["replan"]
+    lines = ["", f"### With and without replanning ({first['hz']:g} Hz)", "",
+             "The same sweep runs (plan, friction draw, seed, payload) simulated without and with replanning "
+             "(`--replan`: the planner's replanner, each new plan in effect one period after the state it "
+             f"starts from; CPU budget {first['budget'] * 1000:.0f} ms per replan, counted, not enforced). "
+             "Each cell: without -> with.", "",
+             "| model | runs | collision rate all / <=100% / >100% | median stop time [s] | runs at rest at the end | "
+             "runs not stopped | replans per run | CPU per replan median / p99 [ms] | misses / failures |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for model, s in summary.items():
+        a, b, r = s["without"], s["with"], s["replan"]
+        rates = " / ".join(f"{_pct(a[k])} -> {_pct(b[k])}"
+                           for k in ("collision_rate", "collision_rate_low", "collision_rate_high"))
+        lines.append(f"| {model} | {a['runs']} | {rates} | {_sec(a['median_stop_time'])} -> "
+                     f"{_sec(b['median_stop_time'])} | {a['at_rest']} -> {b['at_rest']} | {a['not_stopped']} -> "
+                     f"{b['not_stopped']} | {_sec(r['replans_per_run'], 0)} | {_ms(r['solve_time_median'])} / "
+                     f"{_ms(r['solve_time_p99'])} | {r['misses']} / {r['failures']} of {r['count']} |")
+    lines += ["", "Stop time: when every axis came to rest for good (runs not stopped have none). Misses: replans "
+              "over the budget; failures: replans that kept the plan in effect (not solved, re-check failed, or "
+              "no safe plan from the state). The CPU times are this machine's (`time.process_time`)."]
+    if figure:
+        lines += ["", f"![with and without replanning]({figure})"]
+    return lines
