@@ -31,7 +31,7 @@ _API = {
     "plan_trajectory": "planning", "PlanResult": "planning", "PlannerOptions": "planning",
     "Replanner": "planning", "ReplanOptions": "planning", "ReplanResult": "planning",
     "simulate_plan": "simulation", "PIGains": "simulation", "SimulationOptions": "simulation",
-    "Push": "simulation",
+    "Push": "simulation", "GoalMove": "simulation",
     "export": "simulation.export", "reference_table": "simulation.export",
     "study_scenario": "study.api", "run_sweep": "study.api", "tune_gains": "study.tuning",
     "DrakeCraneError": "errors", "UserInputError": "errors", "PlanningFailed": "errors",

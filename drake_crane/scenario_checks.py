@@ -216,6 +216,13 @@ def _check_planner_ranges(s, source: str) -> None:
                             f"dt at most {period / MIN_SWING_INTERVALS:.3g} s", source)
 
 
+def check_rest_position(s, position, name: str, source: str = "") -> None:
+    """Raise :class:`ScenarioError` (field ``name``) unless ``position`` [m] is a rest position
+    of the payload in scenario ``s``, as its start and goal must be: inside the workspace and
+    clear of every obstacle by the safety margin (payload and rope)."""
+    _check_rest_position(s, position, name, source)
+
+
 def _check_rest_position(s, position, name: str, source: str) -> None:
     """A rest position: inside the workspace and clear of every obstacle (payload and rope)."""
     _check_length(position, 3, name, source)

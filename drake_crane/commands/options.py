@@ -65,9 +65,9 @@ def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, 
 def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
     ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--push``, ``--replan``,
-    ``--replan-budget``, ``--realtime-rate`` with
+    ``--replan-budget``, ``--new-goal``, ``--realtime-rate`` with
     ``--meshcat``; without it the run is not paced)."""
-    from ..simulation.disturbances import parse_push
+    from ..simulation.disturbances import parse_goal_move, parse_push
     from ..simulation.options import SimulationOptions
 
     mass, mode = args.payload_mass, args.feedforward
@@ -83,12 +83,16 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
                             ("--replan-enforce-budget", args.replan_enforce_budget)):
             if given:
                 raise UserInputError("needs --replan HZ", field=flag)
+        if args.new_goal is not None:
+            raise UserInputError("needs --replan HZ: only a replanner can follow a goal that moves during "
+                                 "the run (the plan's own move ends at the scenario's goal)", field="--new-goal")
+    new_goal = None if args.new_goal is None else parse_goal_move(args.new_goal)
     with flag_errors():
         return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
                                  rest_hold=args.rest_hold, settle_tol=args.settle_tol, payload_mass=mass,
                                  feedforward=mode or ("lift" if mass is not None else None),
                                  realtime_rate=rate if args.meshcat else 0.0, pushes=pushes,
-                                 replan_hz=args.replan, replan_budget=args.replan_budget)
+                                 replan_hz=args.replan, replan_budget=args.replan_budget, new_goal=new_goal)
 
 
 def positive(args, name: str, flag: str, upper: float = math.inf) -> float:

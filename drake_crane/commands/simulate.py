@@ -1,6 +1,6 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
 [--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--replan HZ [--replan-budget S]
-[--replan-enforce-budget]] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
+[--replan-enforce-budget] [--new-goal T:X:Y:Z]] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
 closed-loop simulation of a plan, written as a FORMAT.md file (the metrics inside it, and with
 ``--json`` in a JSON file), a summary and one verdict line
 (``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
@@ -148,6 +148,8 @@ def run_simulate(args: argparse.Namespace) -> int:
                   f"{axis.kp * model.damping / model.mass:.4g})", file=sys.stderr)
     p, hold, mass, mode = options.friction_variation, options.rest_hold, options.payload_mass, options.feedforward
     check_push_times(options.pushes, plan.duration + options.settle)
+    if options.new_goal is not None:
+        _check_new_goal(plan_scenario(plan, scenario), options.new_goal, plan.duration + options.settle)
     if mass is not None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)
@@ -173,6 +175,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     if options.pushes:
         print("pushes          " + "; ".join(f"at {p.time:g} s by ({', '.join(f'{v:g}' for v in p.velocity)}) m/s"
                                              for p in options.pushes) + " (payload velocity)")
+    if options.new_goal is not None:
+        print(f"new goal        at {options.new_goal.time:g} s: {options.new_goal.goal} m (the replans from the "
+              "first tick at or after it plan to rest there; the goal metrics use it)")
     if "replan" in sim.metrics:
         print(_replan_line(sim.metrics["replan"], args.replan_enforce_budget))
     print(f"PI gains        {describe(gains)}\n                from: {source}")
@@ -202,6 +207,19 @@ def _replanner(args, scenario, plan, options):
 
     return loop_replanner(plan_scenario(plan, scenario), plan, options.replan_hz, options.replan_budget,
                           args.replan_enforce_budget)
+
+
+def _check_new_goal(scenario, move, end_time: float) -> None:
+    """``--new-goal``: before the end of the run, and a goal as the scenario's must be."""
+    from ..scenario_checks import check_rest_position
+
+    if move.time > end_time:
+        raise UserInputError(f"the goal moves at {move.time:g} s, after the end of the run ({end_time:g} s: the "
+                             "plan's end plus the settling time)", field="--new-goal")
+    try:
+        check_rest_position(scenario, move.goal, "goal")
+    except UserInputError as e:
+        raise UserInputError(f"the new goal {move.goal}: {e.problem}", field="--new-goal") from None
 
 
 def _replan_line(block: dict, enforced: bool) -> str:

@@ -171,6 +171,10 @@ class Replanner:
         self._source: tuple[files.Plan, float, bool] = (plan, self.plan_start, False)
         self.prepare_status = "not prepared"
         self.prepare_time = self.prepare() if prepare else 0.0
+        # While the goal moved and no plan to it is in effect: the plan then, and the options to
+        # restore once there is one (:meth:`set_goal`).
+        self._old_goal_plan: files.Plan | None = None
+        self._goal_options: ReplanOptions | None = None
 
     # -- counters ------------------------------------------------------------------------
     @property
@@ -251,6 +255,7 @@ class Replanner:
         if state.shape != (10,) or not np.all(np.isfinite(state)):
             raise ValueError(f"a crane state is 10 finite values, got {state!r}")
         t = float(t)
+        self._goal_reached()
         times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
         solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget)
         cpu = time.process_time() - cpu0
@@ -272,7 +277,7 @@ class Replanner:
         """SETTLED if ``t`` is within ``end_window`` of the plan's end (or after it) and the
         crane is within ``end_tolerance`` of the plan there, else None."""
         local = t - self.plan_start
-        if self.plan.duration - local >= self.options.end_window:
+        if self.plan.duration - local >= self.options.end_window or self._goal_options is not None:
             return None
         planned = knot_state(self.scenario, self.laws, self.plan, local)
         return SETTLED if np.max(np.abs(planned - state)) <= self.options.end_tolerance else None
@@ -367,9 +372,60 @@ class Replanner:
                           success=True, extras=extras)
 
 
+    # -- the operator moves the goal ------------------------------------------------------
+    def set_goal(self, goal, t: float) -> None:
+        """Plan to rest at ``goal`` (payload x, y, z) [m] from the next replan on: the operator
+        moved the goal at time ``t`` [s] (caller's clock). The goal is checked as the scenario's
+        (:class:`~drake_crane.scenario_checks.ScenarioError` naming ``goal``); the re-check then
+        checks the new goal; the next replans' guess is the current one bent smoothly onto the
+        new goal (:func:`retargeted`), and they run even near the plan's end, with up to
+        :data:`GOAL_MAX_ITER` iterations (their guess is far from the new optimum), until one
+        succeeds."""
+        from ..scenario_checks import check_rest_position
+
+        goal = [float(v) for v in np.asarray(goal, float).reshape(3)]
+        check_rest_position(self.scenario, goal, "goal", "the new goal")
+        self.scenario = dataclasses.replace(self.scenario, goal=goal)
+        source, start, _ = self._source
+        self._source = (retargeted(source, float(t) - start, goal), start, False)
+        self._last = None  # the duals of a move to the old goal
+        self._old_goal_plan = self.plan
+        self._goal_options = self._goal_options or self.options
+        self.options = dataclasses.replace(self._goal_options, max_iter=max(self._goal_options.max_iter, GOAL_MAX_ITER))
+
+    def _goal_reached(self) -> None:
+        """After :meth:`set_goal`: once a plan to the new goal is in effect, the options again."""
+        if self._goal_options is not None and self.plan is not self._old_goal_plan:
+            self.options, self._goal_options, self._old_goal_plan = self._goal_options, None, None
+
+
 def knot_state(scenario: Scenario, laws, plan: files.Plan, t: float) -> np.ndarray:
     """The crane state (10,) ``plan`` passes at its time ``t`` [s] (flat map of its pieces)."""
     return flat_map(scenario.crane, laws, plan.derivatives_at(np.array([t]))).state[0]
+
+
+def retargeted(plan: files.Plan, t: float, goal, extend: float = 1.0) -> files.Plan:
+    """``plan`` bent from its first knot at or after ``t`` [s] to its end onto rest at ``goal``
+    [m]: the offset (goal - end) s(u) added, s(u) = 1 - (1 - u)^4 over u = 0..1 (at rest at u = 1,
+    so the snap stays piecewise constant). A plan with less than ``extend`` [s] left first
+    rests at its end for ``extend`` more (a goal moved after the move)."""
+    t_knots, flat, snap = plan.t, plan.flat.copy(), plan.snap.copy()
+    if plan.duration - t < extend:
+        h = float(t_knots[-1] - t_knots[-2]) if len(t_knots) > 1 else 0.01
+        n = max(1, int(math.ceil((extend - (plan.duration - t)) / h)))
+        rest = np.repeat(flat[-1:], n, axis=0)
+        rest.reshape(n, 3, 4)[:, :, 1:] = 0.0
+        t_knots = np.concatenate([t_knots, t_knots[-1] + h * np.arange(1, n + 1)])
+        flat, snap = np.vstack([flat, rest]), np.vstack([snap, np.zeros((n, 3))])
+    j = min(int(np.searchsorted(t_knots, t - 1e-12)), len(t_knots) - 2)
+    D = float(t_knots[-1] - t_knots[j])
+    u = (t_knots[j:] - t_knots[j]) / D
+    delta = np.asarray(goal, float) - flat[-1].reshape(3, 4)[:, 0]
+    shape = np.stack([1 - (1 - u) ** 4, 4 * (1 - u) ** 3 / D, -12 * (1 - u) ** 2 / D ** 2, 24 * (1 - u) / D ** 3], -1)
+    flat[j:] += (delta[None, :, None] * shape[:, None, :]).reshape(-1, 12)
+    snap[j:] += delta * (-24.0 / D ** 4)
+    return dataclasses.replace(plan, t=t_knots, flat=flat, snap=snap, states=np.zeros((len(t_knots), 10)),
+                               forces=np.zeros((len(t_knots), 3)))
 
 
 def plan_spec(plan: files.Plan, scenario: Scenario) -> PathSpec:
@@ -394,6 +450,7 @@ def replan_spec(spec: PathSpec, options: ReplanOptions) -> PathSpec:
 
 SETTLED = "on the plan near its end"
 PREPARE_MAX_ITER = 500  # the twin's iteration limit (before the move, no budget)
+GOAL_MAX_ITER = 500  # the iteration limit of the replans to a goal that moved, until one succeeds
 # CPU time [s] kept back from IPOPT's share of the budget for the dense re-check.
 RECHECK_RESERVE = 0.015
 # IPOPT options of a replan on top of the fine stages' warm-start ones (and their exact

@@ -22,7 +22,7 @@ from .options import (ACCURACY, MAX_STEP, SAMPLE_PERIOD, SETTLE, WITNESS_ISOLATI
 from .results import simulate_plan
 from .runner import run_closed_loop
 from .controller import AxisGains, PIController, PIGains
-from .disturbances import Push
+from .disturbances import GoalMove, Push
 from .feedforward import FeedforwardSource
 from .metrics import compute_metrics
 from .friction_law import FrictionLawSystem, SimFrictionLaws
@@ -30,7 +30,7 @@ from .stick_slip import StickSlipCranePlant
 from .uncertainty import simulator_friction
 
 __all__ = ["ACCURACY", "MAX_STEP", "SAMPLE_PERIOD", "SETTLE", "WITNESS_ISOLATION", "AxisGains", "ClosedLoop",
-           "FeedforwardSource", "FrictionLawSystem", "PIController", "PIGains", "Push", "SimFrictionLaws",
+           "FeedforwardSource", "FrictionLawSystem", "GoalMove", "PIController", "PIGains", "Push", "SimFrictionLaws",
            "SimulationOptions",
            "StickSlipCranePlant", "build_closed_loop", "compute_metrics", "run_closed_loop",
            "load_simulation_options", "simulate_plan", "simulator_friction"]

@@ -156,7 +156,7 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     if replan is None:
         source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
     else:
-        replanning = Replanning(replan, float(options.replan_hz), options.replan_budget)
+        replanning = Replanning(replan, float(options.replan_hz), options.replan_budget, options.new_goal)
         source = builder.AddNamedSystem("feedforward", ScheduledFeedforward())
         replanner = builder.AddNamedSystem("replanning", ReplanningSystem(plan, planning_scenario, era, replanning))
         builder.Connect(replanner.GetOutputPort("plan"), source.GetInputPort("plan"))

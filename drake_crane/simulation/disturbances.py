@@ -1,4 +1,6 @@
-"""Disturbances of a simulated run: pushes on the payload (``--push T:VX:VY[:VZ]``).
+"""Disturbances of a simulated run: pushes on the payload (``--push T:VX:VY[:VZ]``) and a
+goal the operator moves during the run (``--new-goal T:X:Y:Z``, :class:`GoalMove`; with
+replanning only: the replans from the first tick at or after T plan to rest at the new goal).
 
 A push is an instantaneous change ``dv`` [m/s] of the payload's velocity at time ``T`` [s].
 How it maps onto the crane's state (:func:`pushed_state`):
@@ -66,6 +68,49 @@ class Push:
         if len(self.velocity) != 3 or not all(math.isfinite(float(v)) for v in self.velocity):
             return f"a push's velocity must be three finite numbers (m/s), got {self.velocity}"
         return None
+
+
+@dataclass
+class GoalMove:
+    """The operator moves the goal (``simulate --new-goal``; in YAML ``{time: 2.0, goal: [0.4,
+    0.3, -0.5]}``): from ``time`` [s] on the replans plan to rest at ``goal`` (payload x, y, z)
+    [m], and the run's goal metrics (final error, settling) use it.
+
+    Raises:
+        ValueError: a negative or non-finite time, or not three finite coordinates.
+    """
+
+    time: float = 0.0
+    goal: typing.List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def __post_init__(self) -> None:
+        self.goal = [float(v) for v in self.goal]
+        problem = self.problem()
+        if problem:
+            raise ValueError(problem)
+
+    def problem(self) -> str | None:
+        """What is wrong with this goal move (None: nothing)."""
+        if not (math.isfinite(self.time) and self.time >= 0.0):
+            return f"the new goal's time must be a finite time >= 0 s, got {self.time}"
+        if len(self.goal) != 3 or not all(math.isfinite(float(v)) for v in self.goal):
+            return f"the new goal must be three finite coordinates (m), got {self.goal}"
+        return None
+
+
+def parse_goal_move(text: str, field: str = "--new-goal") -> GoalMove:
+    """``T:X:Y:Z`` as a :class:`GoalMove`, else a :class:`UserInputError` naming ``field``."""
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 4:
+            raise ValueError
+        values = [float(v) for v in parts]
+    except ValueError:
+        raise UserInputError(f"must be T:X:Y:Z (the time in s and the new goal in m, e.g. 2.0:0.4:0.3:-0.5), "
+                             f"got {text!r}", field=field) from None
+    if not all(math.isfinite(v) for v in values) or values[0] < 0.0:
+        raise UserInputError(f"must be a time >= 0 s and three finite coordinates, got {text!r}", field=field)
+    return GoalMove(values[0], values[1:])
 
 
 def parse_push(text: str, field: str = "--push") -> Push:

@@ -20,7 +20,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from ..errors import OptionError, replace_fields
-from .disturbances import Push
+from .disturbances import GoalMove, Push
 from .feedforward import FEEDFORWARD_MODES
 from .settling import DEFAULT_SETTLE_TOL
 from .uncertainty import MAX_VARIATION
@@ -61,6 +61,11 @@ class SimulationOptions:
             ``settling``, the verdict).
         gains_source: Where the gains came from, recorded in the simulation file (None: said
             from the gains).
+        pushes: Pushes on the payload (:class:`~.disturbances.Push`).
+        replan_hz: Replan at this rate [1/s] (None: no replanning) ...
+        replan_budget: ... counting a replan over this CPU time [s] as a miss (None: one period).
+        new_goal: The operator moves the goal during the run (:class:`~.disturbances.GoalMove`;
+            needs ``replan_hz``): the replans plan to it, the goal metrics use it.
 
     Every value is checked on construction (:meth:`validate`).
     """
@@ -87,6 +92,8 @@ class SimulationOptions:
     # replan counts as a miss (None: one period; counted, not enforced).
     replan_hz: typing.Optional[float] = None
     replan_budget: typing.Optional[float] = None
+    # The operator moves the goal during the run (replanning only; disturbances.GoalMove).
+    new_goal: typing.Optional[GoalMove] = None
 
     def __post_init__(self):
         self.validate()
@@ -123,6 +130,13 @@ class SimulationOptions:
             value = getattr(self, name)
             if value is not None and not (math.isfinite(_number(value)) and _number(value) > 0.0):
                 raise OptionError(name, f"must be {what}, got {value}")
+        if self.new_goal is not None:
+            problem = (self.new_goal.problem() if isinstance(self.new_goal, GoalMove)
+                       else f"must be a GoalMove, got {self.new_goal!r}")
+            if problem is None and self.replan_hz is None:
+                problem = "needs replanning (replan_hz): only a replanner can follow a moved goal"
+            if problem:
+                raise OptionError("new_goal", problem)
         return self
 
     def replace(self, **changes) -> "SimulationOptions":

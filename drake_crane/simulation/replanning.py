@@ -19,7 +19,9 @@ period), the swing angles' errors as the free linearized pendulum, ``e'' = -w^2 
 at 10 Hz: a constant-rate swing error would overshoot the turn). At ``t_k+1`` the new plan takes effect: the feedforward source
 (:class:`~.feedforward.ScheduledFeedforward`) follows it with its time 0 at ``t_k+1`` (the
 reference jumps by the prediction's error). Replans stop once the plan in effect ends
-within the next period; the PI then holds the goal.
+within the next period; the PI then holds the goal. A goal the operator moves
+(``GoalMove``) is handed to the replanner (``set_goal``) at the first tick at or after the
+move, and the ticks replan (also after the plan's end) until a plan to it is handed over.
 
 Reproducible on any machine: a new plan takes effect exactly one period later in simulated
 time whatever the CPU took. The CPU time of each call (``time.process_time``, this process)
@@ -44,12 +46,15 @@ from ..errors import PlanningFailed
 from ..files import Plan
 from ..flatness import trolley_coordinates
 from ..scenario import Scenario
+from .disturbances import GoalMove
 from .feedforward import FeedforwardTable, ScheduledPlan
 
 
 class Replan(Protocol):
     """What the simulator calls to replan (``simulate_plan(..., replan=...)``): any callable
-    ``replan(state, t) -> Plan | None``, e.g. the planner's replanner."""
+    ``replan(state, t) -> Plan | None``, e.g. the planner's replanner. A run whose goal moves
+    (:class:`~.disturbances.GoalMove`) also calls its ``set_goal(goal, t)`` once, at the first
+    tick at or after the move, before that tick's replan."""
 
     def __call__(self, state: np.ndarray, t: float) -> Plan | None:
         """The rest of the move from a crane state.
@@ -72,6 +77,7 @@ class Replanning:
     replan: Replan
     hz: float
     budget: float | None = None
+    goal_move: GoalMove | None = None  # the operator moves the goal (``replan.set_goal``)
 
     @property
     def period(self) -> float:
@@ -100,6 +106,7 @@ class _Schedule:
     active: ScheduledPlan
     pending: ScheduledPlan | None
     last_tick: float
+    goal_open: bool = False  # the goal moved and no plan to it has been handed over yet
 
     def __deepcopy__(self, memo):  # immutable: Drake's state copies need not copy the plans
         return self
@@ -150,6 +157,8 @@ class ReplanningSystem(LeafSystem):
     def __init__(self, plan: Plan, scenario: Scenario, exact_rope_reaction: bool, replanning: Replanning):
         super().__init__()
         self.replanning = replanning
+        if replanning.goal_move is not None and not callable(getattr(replanning.replan, "set_goal", None)):
+            raise ValueError("a moved goal needs a replan callable with a set_goal(goal, t) method")
         self._scenario, self._era = scenario, bool(exact_rope_reaction)
         self._gravity = float(scenario.crane.gravity)
         self._first = ScheduledPlan(plan, 0.0, FeedforwardTable.of(plan, scenario, self._era))
@@ -193,7 +202,12 @@ class ReplanningSystem(LeafSystem):
             self.switches.append(active)
         period = self.replanning.period
         t_next = (round(t / period) + 1) * period
-        if t_next < active.end:
+        goal_open = schedule.goal_open
+        move = self.replanning.goal_move
+        if move is not None and schedule.last_tick < move.time - 1e-9 <= t:  # the first tick since the move
+            self.replanning.replan.set_goal(np.asarray(move.goal, float), t)
+            goal_open = True
+        if t_next < active.end or goal_open:
             measured = self._state.Eval(context)
             predicted = predicted_state(active, measured, t, t_next, self._gravity)
             cpu = time.process_time()
@@ -205,5 +219,6 @@ class ReplanningSystem(LeafSystem):
             self.records.append(ReplanRecord(t, t_next, cpu, plan is not None))
             if plan is not None:
                 pending = ScheduledPlan(plan, t_next, FeedforwardTable.of(plan, self._scenario, self._era))
-        state.get_mutable_abstract_state(self._schedule).set_value(_Schedule(active, pending, t))
+                goal_open = False
+        state.get_mutable_abstract_state(self._schedule).set_value(_Schedule(active, pending, t, goal_open))
         return EventStatus.Succeeded()

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -64,6 +65,11 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     payload's velocity (``disturbances.py``), listed in ``extras["pushes"]`` as rows
     (T, dv_x, dv_y, dv_z).
 
+    A goal the operator moves (``options.new_goal``, :class:`~.disturbances.GoalMove`, with
+    replanning): ``replan.set_goal(goal, t)`` at the first tick at or after its time; the goal
+    metrics (``final``, ``settling``) are against the new goal; ``extras["new_goal"]`` is
+    (T, x, y, z).
+
     Replanning (``replan`` with ``options.replan_hz``, ``replanning.py``): each new plan takes
     effect one period after the state it was planned from was measured; ``replan_budget`` [s]
     of CPU per call (default one period) is counted, not enforced. Adds ``metrics["replan"]``,
@@ -93,7 +99,10 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     data["command"] = data["feedforward"] + data["feedback"]
     planned, move_end = planned_payload(plan, loop, t)
     events = loop.plant.events
-    metrics = compute_metrics(scenario, t, data["state"], data["payload"], planned, data["applied"],
+    judged = scenario  # the goal metrics: against a goal the operator moved, if any
+    if options.new_goal is not None:
+        judged = dataclasses.replace(scenario, goal=list(options.new_goal.goal))
+    metrics = compute_metrics(judged, t, data["state"], data["payload"], planned, data["applied"],
                               data["command"], data["error"], move_end, events,
                               final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"],
                               settle_tolerance=float(options.settle_tol))
@@ -143,6 +152,8 @@ def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, da
         "payload_mass": np.array(float(scenario.crane.mass_payload)),
         "feedforward": np.array(mode or "plan"),
     }
+    if options.new_goal is not None:
+        extras["new_goal"] = np.array([options.new_goal.time, *options.new_goal.goal], dtype=float)
     if options.pushes:
         extras["pushes"] = np.array([[p.time, *p.velocity] for p in options.pushes], dtype=float).reshape(-1, 4)
     if plan.payload_mass is not None:
