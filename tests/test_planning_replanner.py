@@ -108,3 +108,61 @@ def test_near_the_plans_end_a_state_near_the_plan_keeps_it(hoist_over):
     before = plan_state(scenario, plan, plan.duration - 0.8)
     before[1] += 0.02
     assert Replanner(scenario, plan, options, prepare=False).replan(before, plan.duration - 0.8).status != "settled"
+
+
+def test_a_plan_retargeted_to_a_new_goal_rests_there_and_keeps_its_past():
+    """``retargeted``: from the first knot at or after t the plan is bent onto rest at the new
+    goal (its pieces still continuous: each quartic piece ends at the next knot's values); before
+    that knot it is unchanged. A goal moved after the plan's end extends it first."""
+    from crane_test_data import make_plan
+
+    from drake_crane.planning.replanner import retargeted
+
+    scenario = load_scenario("hoist_over")
+    plan = make_plan(scenario, duration=3.0, dt=0.012, lift=0.3)
+    goal = [0.40, 0.35, -0.55]
+    for t in (1.0, 2.9, 4.0):
+        new = retargeted(plan, t, goal)
+        j = int(np.searchsorted(new.t, t - 1e-12))
+        assert new.duration >= t + 1.0 - 1e-9 if t > plan.duration - 1.0 else new.duration == plan.duration
+        end = new.flat[-1].reshape(3, 4)  # the last knot: position, velocity, acceleration, jerk
+        np.testing.assert_allclose(end[:, 0], goal, atol=1e-12)
+        np.testing.assert_allclose(end[:, 1:], 0.0, atol=1e-12)
+        k = np.arange(len(new.snap))
+        ends = new.piece_derivatives(k, np.diff(new.t))[..., :4].reshape(len(k), 12)
+        gaps = np.abs(ends - new.flat[1:]).max(axis=1)
+        own = np.abs(plan.piece_derivatives(np.arange(len(plan.snap)), np.diff(plan.t))[..., :4].reshape(-1, 12)
+                     - plan.flat[1:]).max()  # make_plan's pieces, to their rounding
+        assert np.delete(gaps, j - 1).max() <= own + 1e-9  # the piece into knot j is where the bend starts
+        before = np.linspace(0.0, min(t, plan.duration) - 0.02, 50)
+        np.testing.assert_allclose(new.derivatives_at(before), plan.derivatives_at(before), atol=1e-12)
+
+
+def test_set_goal_checks_the_goal_as_the_scenarios(hoist_over):
+    from drake_crane.errors import UserInputError
+
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, prepare=False)
+    with pytest.raises(UserInputError, match="inside box 'wall'"):
+        replanner.set_goal([0.24, 0.3, -0.6], 1.0)
+    assert replanner.scenario.goal == scenario.goal
+
+
+@pytest.mark.slow
+def test_replans_after_set_goal_end_at_rest_at_the_new_goal_and_pass_the_recheck(hoist_over):
+    """After ``set_goal`` the replans plan to the new goal (the re-check checks it), even near
+    the old plan's end."""
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, ReplanOptions(period=0.1, budget=math.inf))
+    goal = [0.40, 0.35, -0.55]
+    replanner.set_goal(goal, 1.5)
+    assert replanner.scenario.goal == goal
+    result = replanner.replan(plan_state(scenario, plan, 1.6), 1.6)
+    assert result.replanned, result.reason
+    end = result.plan.derivatives_at(np.array([result.plan.duration]))[0]
+    np.testing.assert_allclose(end[:, 0], goal, atol=1e-6)
+    from drake_crane.planning.mesh import Trajectory
+
+    new = result.plan
+    report = replanner.check(Trajectory(new.t, new.flat, new.snap), plan_state(scenario, plan, 1.6), len(new.snap))
+    assert report.passed and report.worst("rest_goal").ok

@@ -226,3 +226,95 @@ def test_the_rest_hold_starts_at_the_end_of_the_plan_in_effect(plan):
     assert held.sum() > 100 and moving.sum() > 20
     assert np.abs(integral[held] - integral[held][0]).max() < 1e-9
     assert np.abs(np.diff(integral[moving], axis=0)).max() > 1e-6  # not held after the first plan's end
+
+
+class ToNewGoal:
+    """A replanner that keeps the plan until it is told of a new goal, then hands over a plan
+    from rest at the plan's position then to rest at that goal."""
+
+    def __init__(self, plan):
+        self.plan, self.goals, self.new = plan, [], None
+
+    def set_goal(self, goal, t):
+        self.goals.append((t, list(goal)))
+        self.new = make_plan(SCENARIO, duration=3.0, dt=0.012, model="CM", start=self.plan.derivatives_at(t + 0.1)[:, 0],
+                             goal=list(goal))
+
+    def __call__(self, state, t):
+        new, self.new = self.new, None
+        return new
+
+
+def test_a_moved_goal_is_handed_to_the_replanner_at_the_next_tick_and_judged_against(plan):
+    from drake_crane.simulation import GoalMove
+
+    goal = [0.40, 0.35, -0.55]
+    replanner = ToNewGoal(plan)
+    sim = simulate_plan(SCENARIO, plan, replan=replanner, replan_hz=HZ, new_goal=GoalMove(1.45, goal))
+    assert replanner.goals == [(pytest.approx(1.5, abs=1e-12), goal)]  # once, at the first tick after 1.45 s
+    assert sim.extras["replan_switches"].tolist() == [pytest.approx(1.6, abs=1e-12)]
+    assert sim.metrics["plan_duration"] == pytest.approx(1.6 + 3.0)
+    np.testing.assert_allclose(sim.extras["new_goal"], [1.45, *goal])
+    final = np.array(sim.metrics["final"]["rest_point"])
+    assert np.linalg.norm(final - goal) == pytest.approx(sim.metrics["final"]["goal_error"])
+    assert sim.metrics["final"]["goal_error"] < 2e-3  # at the new goal, not the scenario's
+    assert np.linalg.norm(final - np.array(SCENARIO.goal)) > 0.05
+
+
+def test_a_goal_moved_after_the_move_ended_is_still_replanned_to(plan):
+    from drake_crane.simulation import GoalMove
+
+    goal = [0.40, 0.35, -0.55]
+    replanner = ToNewGoal(plan)
+    sim = simulate_plan(SCENARIO, plan, replan=replanner, replan_hz=HZ, new_goal=GoalMove(plan.duration + 1.0, goal))
+    assert len(replanner.goals) == 1 and len(sim.extras["replan_switches"]) == 1
+    assert sim.metrics["final"]["goal_error"] < 2e-3
+
+
+def test_a_moved_goal_needs_replanning_and_a_replanner_that_takes_goals(plan):
+    from drake_crane.simulation import GoalMove
+
+    with pytest.raises(Exception, match="needs replanning"):
+        simulate_plan(SCENARIO, plan, new_goal=GoalMove(1.0, [0.4, 0.3, -0.6]))
+    with pytest.raises(ValueError, match="set_goal"):
+        simulate_plan(SCENARIO, plan, replan=Keep(), replan_hz=HZ, new_goal=GoalMove(1.0, [0.4, 0.3, -0.6]))
+
+
+@pytest.mark.parametrize("extra, problem", [
+    (["--new-goal", "1:0.4:0.3:-0.6"], "needs --replan HZ"),
+    (["--replan", "10", "--new-goal", "1:0.4:0.3"], "must be T:X:Y:Z"),
+    (["--replan", "10", "--new-goal", "1:0.24:0.3:-0.6"], "inside box 'wall'"),
+    (["--replan", "10", "--new-goal", "1:0.285:0.3:-0.6"], "mm from box 'wall'"),  # within the margin
+    (["--replan", "10", "--new-goal", "1:0.6:0.3:-0.6"], "outside the trolley travel"),
+    (["--replan", "10", "--new-goal", "99:0.4:0.3:-0.6"], "after the end of the run"),
+])
+def test_bad_new_goals_exit_2_naming_the_flag(plan, tmp_path, capsys, extra, problem):
+    from drake_crane.cli import main
+    from drake_crane.files import save_plan
+
+    path, out = tmp_path / "plan.npz", tmp_path / "s.npz"
+    save_plan(path, plan)
+    assert main(["simulate", "hoist_over", str(path), "-o", str(out), *extra]) == 2
+    err = capsys.readouterr().err
+    assert "--new-goal" in err and problem in err, err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_simulate_with_the_planner_follows_a_moved_goal(planned, tmp_path, capsys):
+    """``simulate --replan 10 --new-goal``: the planner's replanner takes the crane to rest at the
+    new goal (behind the wall, elsewhere than the scenario's), collision-free."""
+    from drake_crane.cli import main
+    from drake_crane.files import load_simulation, save_plan
+
+    plan = planned("hoist_over", "CM")
+    path, out = tmp_path / "plan.npz", tmp_path / "sim.npz"
+    save_plan(path, plan)
+    goal = [0.40, 0.35, -0.55]
+    assert main(["simulate", "hoist_over", str(path), "-o", str(out), "--replan", "10",
+                 "--new-goal", "1.5:" + ":".join(map(str, goal))]) == 0
+    assert "new goal        at 1.5 s" in capsys.readouterr().out
+    sim = load_simulation(out)
+    assert not sim.metrics["collisions"]["any"]
+    assert np.linalg.norm(np.array(sim.metrics["final"]["rest_point"]) - goal) < 1e-3
+    assert sim.metrics["final"]["goal_error"] < 1e-3 and sim.extras["replan_switches"].size >= 1
