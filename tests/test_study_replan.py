@@ -32,7 +32,7 @@ def test_the_side_by_side_pairs_each_run_with_its_replanned_twin():
     twins = [_row("CM", i, v, c, s, replan_hz=10.0, replan_budget=0.1, replan_count=n, replan_solve_time_median=m,
                   replan_solve_time_p99=p, replan_misses=k, replan_failures=f, replan_switches=n - f)
              for i, v, c, s, n, m, p, k, f in ((0, 0.2, False, 3.1, 30, 0.05, 0.09, 0, 1),
-                                               (1, 1.2, False, 3.5, 35, 0.07, 0.30, 4, 2))]  # run 2 not replanned
+                                               (1, 1.2, False, 3.5, 35, 0.07, 0.30, 4, 2))]  # the third run has no twin
     summary = replan_summary(plain, twins)
     assert set(summary) == {"CM"}
     s = summary["CM"]

@@ -73,8 +73,12 @@ class Push:
 @dataclass
 class GoalMove:
     """The operator moves the goal (``simulate --new-goal``; in YAML ``{time: 2.0, goal: [0.4,
-    0.3, -0.5]}``): from ``time`` [s] on the replans plan to rest at ``goal`` (payload x, y, z)
-    [m], and the run's goal metrics (final error, settling) use it.
+    0.3, -0.5]}``): from ``time`` on the replans plan to rest at ``goal``, and the run's goal
+    metrics (final error, settling) use it.
+
+    Attributes:
+        time: When [s] (simulated time, >= 0).
+        goal: The new goal, the payload's position at rest (x, y, z) [m].
 
     Raises:
         ValueError: a negative or non-finite time, or not three finite coordinates.
