@@ -376,11 +376,10 @@ class Replanner:
     def set_goal(self, goal, t: float) -> None:
         """Plan to rest at ``goal`` (payload x, y, z) [m] from the next replan on: the operator
         moved the goal at time ``t`` [s] (caller's clock). The goal is checked as the scenario's
-        (:class:`~drake_crane.scenario_checks.ScenarioError` naming ``goal``); the re-check then
-        checks the new goal; the next replans' guess is the current one bent smoothly onto the
-        new goal (:func:`retargeted`), and they run even near the plan's end, with up to
-        :data:`GOAL_MAX_ITER` iterations (their guess is far from the new optimum), until one
-        succeeds."""
+        (:class:`~drake_crane.errors.ScenarioError` naming ``goal``); the re-check then checks
+        the new goal; the next replans' guess is the current one bent smoothly onto the new goal
+        (``retargeted``), and they run even near the plan's end, with up to ``GOAL_MAX_ITER``
+        iterations (their guess is far from the new optimum), until one succeeds."""
         from ..scenario_checks import check_rest_position
 
         goal = [float(v) for v in np.asarray(goal, float).reshape(3)]
