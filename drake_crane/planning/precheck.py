@@ -29,7 +29,8 @@ from ..errors import PlanningFailed
 from ..flatness import state_to_flat
 from ..friction import DEFAULT_V_EPS, FrictionLaws
 from ..scenario import Scenario
-from ..shapes import segment_distance
+from ..shapes import point_distance, segment_distance
+from ..shapes.broad import lower_bounds
 from .evaluator import PathEvaluator, PathSpec
 from .start_state import StartState
 
@@ -220,9 +221,12 @@ def _obstacle_stopping_violations(scenario: Scenario, laws: FrictionLaws, state:
     signs = np.array([[i >> k & 1 for k in range(3)] for i in range(8)]) * 2.0 - 1.0
     corners = centre[:, None, :] + signs[None] * half[:, None, :]  # (times, 8, 3)
     out = []
+    # Only obstacles whose bounds come within ``reach`` of every corner box can trap it.
+    near = lower_bounds(scenario.obstacles, corners.min(axis=(0, 1))[None], corners.max(axis=(0, 1))[None]) < reach
     for k, obstacle in enumerate(scenario.obstacles):
-        dist, _ = segment_distance(obstacle, corners, corners)
-        trapped = np.all(dist < reach, axis=1)
+        if not near[k]:
+            continue
+        trapped = np.all(point_distance(obstacle, corners) < reach, axis=1)
         if trapped.any():
             when = float(s[np.argmax(trapped), 0])
             speed = float(np.linalg.norm(v))
