@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -64,6 +65,11 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     payload's velocity (``disturbances.py``), listed in ``extras["pushes"]`` as rows
     (T, dv_x, dv_y, dv_z).
 
+    A goal the operator moves (``options.new_goal``, :class:`~.disturbances.GoalMove`, with
+    replanning): ``replan.set_goal(goal, t)`` at the first tick at or after its time; the goal
+    metrics (``final``, ``settling``) are against the new goal; ``extras["new_goal"]`` is
+    (T, x, y, z).
+
     Replanning (``replan`` with ``options.replan_hz``, ``replanning.py``): each new plan takes
     effect one period after the state it was planned from was measured; ``replan_budget`` [s]
     of CPU per call (default one period) is counted, not enforced. Adds ``metrics["replan"]``,
@@ -93,9 +99,12 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     data["command"] = data["feedforward"] + data["feedback"]
     planned, move_end = planned_payload(plan, loop, t)
     events = loop.plant.events
+    judged = scenario  # the goal metrics: against a goal the operator moved, if any
+    if options.new_goal is not None:
+        judged = dataclasses.replace(scenario, goal=list(options.new_goal.goal))
     run = RunSignals(t, data["state"], data["payload"], planned, data["applied"], data["command"], data["error"],
                      events, final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
-    metrics = compute_metrics(scenario, run, move_end, settle_tolerance=float(options.settle_tol))
+    metrics = compute_metrics(judged, run, move_end, settle_tolerance=float(options.settle_tol))
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
     metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits
     extras = _extras(scenario, plan, loop, options, data, planned, move_end, events, gains_source, mode)
@@ -142,6 +151,8 @@ def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, da
         "payload_mass": np.array(float(scenario.crane.mass_payload)),
         "feedforward": np.array(mode or "plan"),
     }
+    if options.new_goal is not None:
+        extras["new_goal"] = np.array([options.new_goal.time, *options.new_goal.goal], dtype=float)
     if options.pushes:
         extras["pushes"] = np.array([[p.time, *p.velocity] for p in options.pushes], dtype=float).reshape(-1, 4)
     if plan.payload_mass is not None:
