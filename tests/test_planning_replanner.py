@@ -108,3 +108,24 @@ def test_near_the_plans_end_a_state_near_the_plan_keeps_it(hoist_over):
     before = plan_state(scenario, plan, plan.duration - 0.8)
     before[1] += 0.02
     assert Replanner(scenario, plan, options, prepare=False).replan(before, plan.duration - 0.8).status != "settled"
+
+
+def test_a_replan_with_headroom_leaves_the_pi_force_after_its_ramp(hoist_over):
+    """``ReplanOptions.headroom``: from a state on the time-optimal plan (at a force limit) the
+    replan still succeeds (no headroom at its start), and from the end of the ramp on its
+    forces, evaluated densely by the flat map, stay ``headroom`` inside the limits (to the
+    tolerance of the force rows between their samples)."""
+    scenario, plan = hoist_over
+    headroom, ramp = 0.5, 0.3
+    replanner = Replanner(scenario, plan, ReplanOptions(budget=30.0, max_iter=300, headroom=headroom,
+                                                        headroom_ramp=ramp), prepare=False)
+    t = 0.5
+    result = replanner.replan(plan_state(scenario, plan, t), t)
+    assert result.replanned, result.reason
+    new = result.plan
+    laws = friction_laws(scenario, new.model)
+    tau = np.linspace(ramp + 0.05, new.duration, 400)
+    forces = flat_map(scenario.crane, laws, new.derivatives_at(tau)).forces
+    lower, upper = scenario.limits.force_bounds()
+    slack = np.minimum(upper - forces, forces - lower)
+    assert slack.min() > headroom - 0.05, slack.min()

@@ -73,10 +73,13 @@ class TrajectoryProblem:
 
     def __init__(self, scenario: Scenario, laws: FrictionLaws, mesh: Mesh, *, v_eps: float,
                  scales: np.ndarray, spec: PathSpec | None = None,
-                 row_mask: np.ndarray | None = None, initial_state: StartState | None = None):
+                 row_mask: np.ndarray | None = None, initial_state: StartState | None = None,
+                 force_margin: np.ndarray | None = None):
         """``row_mask`` (N, R) bool keeps only some path rows per interval (screening of rows
         that are far from active; ``None`` keeps all). ``initial_state``: start from that crane
-        state instead of rest at the scenario's start (:mod:`.start_state`)."""
+        state instead of rest at the scenario's start (:mod:`.start_state`). ``force_margin``
+        (N,) [N]: each interval's force limits tightened by this much more (a replan's headroom
+        for the PI, growing from 0 at its start; ``None``: none)."""
         self.scenario = scenario
         self.mesh = mesh
         self.scales = np.asarray(scales, dtype=float)  # per derivative order 0..4
@@ -92,6 +95,15 @@ class TrajectoryProblem:
         self.initial_state = None if initial_state is None or initial_state.at_rest else initial_state
         self.start_rows: StartRows | None = None
         self.start_binding = None
+        # Each interval's path-row bounds (N, R): the evaluator's, the force rows tightened by
+        # ``force_margin``.
+        self.row_lower = np.tile(self.evaluator.lower, (mesh.N, 1))
+        self.row_upper = np.tile(self.evaluator.upper, (mesh.N, 1))
+        if force_margin is not None:
+            margin = np.asarray(force_margin, float).reshape(mesh.N, 1)
+            output = self.evaluator.row_output
+            self.row_upper[:, output < 3] -= margin
+            self.row_lower[:, (output >= 3) & (output < 6)] += margin
         self._build()
 
     # -- construction --------------------------------------------------------------------
@@ -188,7 +200,7 @@ class TrajectoryProblem:
         for k in range(N):
             own = list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
             mask = self.row_mask[k]
-            b = prog.AddConstraint(self._binding(mask), ev.lower[mask], ev.upper[mask], np.array(own))
+            b = prog.AddConstraint(self._binding(mask), self.row_lower[k, mask], self.row_upper[k, mask], np.array(own))
             b.evaluator().set_description(f"path[{k}]")
             self.path_bindings.append(b)
         if self.initial_state is not None:

@@ -73,11 +73,10 @@ class ProgramArrays:
             self.grad_linear[np.array(prog.FindDecisionVariableIndices(b.variables()))] += b.evaluator().a()
             self.f0 += b.evaluator().b()
         self.k_cost = lam * problem.mesh.h0 * problem.sw ** 2 if lam > 0 else 0.0
-        ev = problem.evaluator
         self.kk, self.rr = np.nonzero(problem.row_mask)  # kept path rows, interval-major
         self.m_path = len(self.kk)
-        g_lower = np.concatenate(lo + [ev.lower[self.rr], np.zeros(n_start)])
-        g_upper = np.concatenate(hi + [ev.upper[self.rr], np.zeros(n_start)])
+        g_lower = np.concatenate(lo + [problem.row_lower[self.kk, self.rr], np.zeros(n_start)])
+        g_upper = np.concatenate(hi + [problem.row_upper[self.kk, self.rr], np.zeros(n_start)])
         A = self.A.tocoo()
         path_rows = self.m_eq + np.arange(self.m_path)
         start_rows = self.m_eq + self.m_path + np.arange(n_start)

@@ -81,6 +81,11 @@ class ReplanOptions:
         obstacle_sigmas: the same for the clearance rows (None: the plan's).
         force_backoff: the force limits of a replan tightened by this much more than the
             plan's [N] (a margin for the force between the samples).
+        headroom: force headroom left to the PI by a replan [N]: its force limits tightened
+            by ``headroom`` times min(1, t / ``headroom_ramp``) at its time t [s], none at its
+            start (a crane on a time-optimal plan is at a force limit there) and all of it
+            from ``headroom_ramp`` on, so that the PI keeps the authority to pull the crane
+            onto the new plan.
     """
 
     spacing: float = 0.04
@@ -100,6 +105,8 @@ class ReplanOptions:
     force_sigmas: tuple[float, ...] | None = None
     obstacle_sigmas: tuple[float, ...] | None = None
     force_backoff: float = 0.0
+    headroom: float = 0.0
+    headroom_ramp: float = 0.3
     ipopt_options: dict = field(default_factory=dict)
 
 
@@ -304,7 +311,7 @@ class Replanner:
         guess = blended_start(source, local, T0, N, start, min(opt.blend, 0.5 * T0))
         mask = screen_rows(self.evaluator, guess, mesh) if opt.screen else None
         problem = TrajectoryProblem(scenario, self.laws, mesh, v_eps=self.v_eps, scales=SCALES, spec=self.spec,
-                                    row_mask=mask, initial_state=start)
+                                    row_mask=mask, initial_state=start, force_margin=self._margin(mesh))
         multipliers = None
         if opt.dual_start and self._last is not None:
             multipliers = shift_multipliers(*self._last, problem.row_mask, mesh, t,
@@ -336,6 +343,14 @@ class Replanner:
             return "re-check failed: " + "; ".join(c.line().strip() for c in report.failures)
         self._last = (out.details["multipliers"], problem.row_mask, mesh, t, out.trajectory.T)
         return out, report, N
+
+    def _margin(self, mesh: Mesh) -> np.ndarray | None:
+        """Each interval's force headroom [N] (``ReplanOptions.headroom``, ramped in), or None."""
+        opt = self.options
+        if opt.headroom <= 0.0:
+            return None
+        mid = (np.arange(mesh.N) + 0.5) * mesh.h0
+        return opt.headroom * np.clip(mid / max(opt.headroom_ramp, 1e-9), 0.0, 1.0)
 
     def _spacing(self, t: float) -> float:
         """The knot spacing of a replan at ``t`` [s]: ``spacing``, or the nearest one that divides
