@@ -195,12 +195,12 @@ class TrajectoryProblem:
         # evaluated by the compiled evaluator (tens of microseconds per interval). Measured
         # against the former leader/follower chunks of 40 intervals with the numpy evaluator:
         # see docs/PLANNING.md.
-        ev = self.evaluator
         self.path_bindings = []
         for k in range(N):
             own = list(self.vy[k]) + list(self.vw[k]) + [self.vc[k]]
             mask = self.row_mask[k]
-            b = prog.AddConstraint(self._binding(mask), self.row_lower[k, mask], self.row_upper[k, mask], np.array(own))
+            b = prog.AddConstraint(self._binding(mask), self.row_lower[k, mask], self.row_upper[k, mask],
+                                   np.array(own))
             b.evaluator().set_description(f"path[{k}]")
             self.path_bindings.append(b)
         if self.initial_state is not None:
