@@ -39,6 +39,15 @@ import numpy as np
 from ..errors import UserInputError
 
 
+def _timed_vector_problem(time: float, values: Sequence[float], whose: str, what: str, kind: str) -> str | None:
+    """What is wrong with a disturbance at ``time`` [s] carrying three ``values`` (None: nothing)."""
+    if not (math.isfinite(time) and time >= 0.0):
+        return f"{whose} time must be a finite time >= 0 s, got {time}"
+    if len(values) != 3 or not all(math.isfinite(float(v)) for v in values):
+        return f"{whose} {what} must be three finite {kind}, got {list(values)}"
+    return None
+
+
 @dataclass
 class Push:
     """A push on the payload: an instantaneous change of its velocity (``simulate --push``;
@@ -63,11 +72,7 @@ class Push:
 
     def problem(self) -> str | None:
         """What is wrong with this push (None: nothing)."""
-        if not (math.isfinite(self.time) and self.time >= 0.0):
-            return f"a push's time must be a finite time >= 0 s, got {self.time}"
-        if len(self.velocity) != 3 or not all(math.isfinite(float(v)) for v in self.velocity):
-            return f"a push's velocity must be three finite numbers (m/s), got {self.velocity}"
-        return None
+        return _timed_vector_problem(self.time, self.velocity, "a push's", "velocity", "numbers (m/s)")
 
 
 @dataclass
@@ -95,11 +100,7 @@ class GoalMove:
 
     def problem(self) -> str | None:
         """What is wrong with this goal move (None: nothing)."""
-        if not (math.isfinite(self.time) and self.time >= 0.0):
-            return f"the new goal's time must be a finite time >= 0 s, got {self.time}"
-        if len(self.goal) != 3 or not all(math.isfinite(float(v)) for v in self.goal):
-            return f"the new goal must be three finite coordinates (m), got {self.goal}"
-        return None
+        return _timed_vector_problem(self.time, self.goal, "the new goal's", "position", "coordinates (m)")
 
 
 def parse_goal_move(text: str, field: str = "--new-goal") -> GoalMove:
