@@ -170,6 +170,11 @@ def _add_simulate(sub) -> None:
     sim.add_argument("--replan-enforce-budget", action="store_true",
                      help="with --replan: a replan over its budget keeps the plan in effect (the run then "
                           "depends on this machine's speed)")
+    sim.add_argument("--replan-learn-friction", action="store_true",
+                     help="with --replan: estimate each axis's dry friction from the run (a scale of the "
+                          "model's, least squares over the measured slip phases) and plan, re-check and "
+                          "compute the feedforward of each replan with it; docs/SIMULATION.md, 'Replanning in "
+                          "the loop'")
     sim.add_argument("--new-goal", default=None, metavar="T:X:Y:Z",
                      help="with --replan: the operator moves the goal to (X, Y, Z) m at T s; the replans from "
                           "the next period on plan to rest there, and the run's goal metrics use it (checked as "

@@ -56,6 +56,27 @@ def rope_reaction(crane: Crane, P, L_ddot, exact_rope_reaction: bool = False):
     return P - crane.inertia_hoist * L_ddot if exact_rope_reaction else P
 
 
+def friction_forces(crane: Crane, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, angles: np.ndarray,
+                    rates: np.ndarray, forces: np.ndarray, exact_rope_reaction: bool = False) -> np.ndarray:
+    """Friction (f_x, f_y, f_l) (M, 3) [N] from eqs. (1)-(3) solved for it, given the positions
+    ``q``, rates ``qd`` and accelerations ``qdd`` (M, 3) of (x_t, y_t, L), the swing angles and
+    their rates (M, 2) and the applied forces (M, 3): eq. (3) gives the net hoist force
+    P = F_l - f_l, so f_l = F_l - P; eqs. (1)-(2) give f_x = F_x - M_x x_t'' - R sin(a) sin(b) and
+    f_y = F_y - M_y y_t'' - R cos(a), with R the rope reaction (:func:`rope_reaction`). Used by
+    the identification and by the replanning's online friction estimate."""
+    a, b = angles[:, 0], angles[:, 1]
+    ad, bd = rates[:, 0], rates[:, 1]
+    sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
+    xdd, ydd, Ldd = qdd[:, 0], qdd[:, 1], qdd[:, 2]
+    L = q[:, 2]
+    P = net_hoist_force(crane, L, Ldd, xdd, ydd, ad, bd, sa, ca, sb, cb)  # eq. (3): F_l - f_l
+    R = rope_reaction(crane, P, Ldd, exact_rope_reaction)
+    f_x = forces[:, 0] - crane.mass_x * xdd - R * sa * sb
+    f_y = forces[:, 1] - crane.mass_y * ydd - R * ca
+    f_l = forces[:, 2] - P
+    return np.column_stack([f_x, f_y, f_l])
+
+
 def swing_accelerations(g: float, L, L_dot, alpha_dot, beta_dot, sa, ca, sb, cb, x_t_ddot, y_t_ddot):
     """(alpha'', beta'') [rad/s^2] of eqs. (4)-(5), which do not involve friction; ``sa`` ...
     ``cb``: sin/cos of alpha and beta. Scalar-generic like the rest of this module."""

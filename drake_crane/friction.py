@@ -160,3 +160,17 @@ def friction_laws(scenario: Scenario, model: "str | FrictionModel") -> FrictionL
     keep = model is FrictionModel.SM
     hoist = cm.hoist if keep else replace(cm.hoist, dry_pos=_constant(0.0), dry_neg=_constant(0.0))
     return FrictionLaws(model, simplified(cm.x, "x", keep), simplified(cm.y, "y", keep), hoist)
+
+
+def scaled_dry_friction(scenario: Scenario, scales) -> Scenario:
+    """A copy of ``scenario`` with each axis's dry friction scaled: C_pos, C_neg of x and y and
+    C_l of the hoist multiplied by ``scales`` = (s_x, s_y, s_l) (the viscous parts kept), e.g.
+    the dry friction a running crane shows (the replanning's online friction estimate)."""
+    s_x, s_y, s_l = (float(s) for s in scales)
+    f = scenario.crane.friction
+
+    def axis(a, s: float):
+        return replace(a, dry_pos=[s * float(c) for c in a.dry_pos], dry_neg=[s * float(c) for c in a.dry_neg])
+
+    friction = replace(f, x=axis(f.x, s_x), y=axis(f.y, s_y), hoist=replace(f.hoist, dry=s_l * float(f.hoist.dry)))
+    return replace(scenario, crane=replace(scenario.crane, friction=friction))

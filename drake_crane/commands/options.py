@@ -80,7 +80,8 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     pushes = [parse_push(text) for text in args.push or []]
     if args.replan is None:
         for flag, given in (("--replan-budget", args.replan_budget is not None),
-                            ("--replan-enforce-budget", args.replan_enforce_budget)):
+                            ("--replan-enforce-budget", args.replan_enforce_budget),
+                            ("--replan-learn-friction", getattr(args, "replan_learn_friction", False))):
             if given:
                 raise UserInputError("needs --replan HZ", field=flag)
         if args.new_goal is not None:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from ..dynamics import REST_ALPHA, net_hoist_force, rope_reaction, swing_accelerations
+from ..dynamics import REST_ALPHA, friction_forces, swing_accelerations
 from ..scenario import Crane
 from .log import LogError, MotionLog
 
@@ -113,22 +113,6 @@ def reconstruct_angles(crane: Crane, t: np.ndarray, q: np.ndarray, qd: np.ndarra
         k4 = rates(u1, tuple(v + h * k for v, k in zip(y, k3)))
         y = tuple(v + h / 6.0 * (a + 2.0 * b + 2.0 * c + d) for v, a, b, c, d in zip(y, k1, k2, k3, k4))
     return out[:, [0, 2]], out[:, [1, 3]], acc
-
-
-def friction_forces(crane: Crane, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, angles: np.ndarray,
-                    rates: np.ndarray, forces: np.ndarray, exact_rope_reaction: bool = False) -> np.ndarray:
-    """Friction (f_x, f_y, f_l) (M, 3) [N] from eqs. (1)-(3) solved for it (module docstring)."""
-    a, b = angles[:, 0], angles[:, 1]
-    ad, bd = rates[:, 0], rates[:, 1]
-    sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
-    xdd, ydd, Ldd = qdd[:, 0], qdd[:, 1], qdd[:, 2]
-    L = q[:, 2]
-    P = net_hoist_force(crane, L, Ldd, xdd, ydd, ad, bd, sa, ca, sb, cb)  # eq. (3): F_l - f_l
-    R = rope_reaction(crane, P, Ldd, exact_rope_reaction)
-    f_x = forces[:, 0] - crane.mass_x * xdd - R * sa * sb
-    f_y = forces[:, 1] - crane.mass_y * ydd - R * ca
-    f_l = forces[:, 2] - P
-    return np.column_stack([f_x, f_y, f_l])
 
 
 def friction_samples(crane: Crane, log: MotionLog, window: float = DEFAULT_WINDOW,

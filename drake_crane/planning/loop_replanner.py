@@ -11,12 +11,15 @@ from .replanner import ReplanOptions, Replanner
 
 
 def loop_replanner(scenario: Scenario, plan: Plan, hz: float, budget: float | None = None,
-                   enforce_budget: bool = False) -> Replanner:
+                   enforce_budget: bool = False, learn_friction: bool = False) -> Replanner:
     """A :class:`Replanner` of ``plan`` (made for ``scenario``) replanning at ``hz`` [1/s].
 
     Its own CPU budget (``budget`` [s], default one period) is enforced only with
     ``enforce_budget`` (the run then depends on the machine's speed); otherwise the
-    simulator counts the misses against the budget and every solved replan is used."""
+    simulator counts the misses against the budget and every solved replan is used.
+    ``learn_friction``: the replans plan with the dry friction estimated from the run
+    (``ReplanOptions.learn_friction``)."""
     period = 1.0 / float(hz)
     limit = (period if budget is None else float(budget)) if enforce_budget else math.inf
-    return Replanner(scenario, plan, ReplanOptions(period=period, budget=limit))
+    return Replanner(scenario, plan, ReplanOptions(period=period, budget=limit,
+                                                         learn_friction=bool(learn_friction)))

@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import files
 from ..flatness import flat_map
-from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
+from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws, scaled_dry_friction
 from ..scenario import Scenario
 from .compiled import CompiledPathEvaluator
 from .evaluator import N_LOCAL, PathEvaluator, PathSpec
@@ -86,6 +86,10 @@ class ReplanOptions:
             start (a crane on a time-optimal plan is at a force limit there) and all of it
             from ``headroom_ramp`` on, so that the PI keeps the authority to pull the crane
             onto the new plan.
+        learn_friction: plan and re-check with the dry friction the crane shows: in the closed
+            loop the simulator estimates a scale of each axis's dry friction from the run
+            (``simulation/friction_estimate.py``) and hands it over before each replan
+            (:meth:`Replanner.set_friction_scale`); off, every replan plans with the scenario's.
     """
 
     spacing: float = 0.04
@@ -107,6 +111,7 @@ class ReplanOptions:
     force_backoff: float = 0.0
     headroom: float = 0.0
     headroom_ramp: float = 0.3
+    learn_friction: bool = False
     ipopt_options: dict = field(default_factory=dict)
 
 
@@ -182,6 +187,9 @@ class Replanner:
         # restore once there is one (:meth:`set_goal`).
         self._old_goal_plan: files.Plan | None = None
         self._goal_options: ReplanOptions | None = None
+        # The scenario's own friction and the dry-friction scales planned with (learn_friction).
+        self._nominal_friction = scenario.crane.friction
+        self.friction_scale = np.ones(3)
 
     # -- counters ------------------------------------------------------------------------
     @property
@@ -406,6 +414,28 @@ class Replanner:
         self._old_goal_plan = self.plan
         self._goal_options = self._goal_options or self.options
         self.options = dataclasses.replace(self._goal_options, max_iter=max(self._goal_options.max_iter, GOAL_MAX_ITER))
+
+    # -- the friction the crane shows ---------------------------------------------------------
+    @property
+    def learns_friction(self) -> bool:
+        """Whether the closed loop should estimate the friction for this replanner
+        (``ReplanOptions.learn_friction``)."""
+        return bool(self.options.learn_friction)
+
+    def set_friction_scale(self, scales, t: float) -> None:
+        """Plan and re-check from the next replan on with the scenario's dry friction scaled by
+        ``scales`` = (s_x, s_y, s_l) (:func:`~drake_crane.friction.scaled_dry_friction`; the
+        viscous parts and everything else kept): the estimate at time ``t`` [s] of the friction
+        the crane shows. Ignored unless ``ReplanOptions.learn_friction``."""
+        scales = np.asarray(scales, float).reshape(3)
+        if not self.options.learn_friction or np.array_equal(scales, self.friction_scale):
+            return
+        nominal = dataclasses.replace(self.scenario, crane=dataclasses.replace(self.scenario.crane,
+                                                                                friction=self._nominal_friction))
+        self.scenario = scaled_dry_friction(nominal, scales)
+        self.laws = friction_laws(self.scenario, self.model)
+        self.evaluator = PathEvaluator(self.scenario, self.laws, self.v_eps, self.spec)
+        self.friction_scale = scales.copy()
 
     def _goal_reached(self) -> None:
         """After :meth:`set_goal`: once a plan to the new goal is in effect, the options again."""

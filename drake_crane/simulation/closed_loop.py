@@ -139,7 +139,9 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     velocity that the plant applies at their times (``disturbances.py``). ``replan`` (a
     :class:`~.replanning.Replan` callable, with ``options.replan_hz``): a
     :class:`~.replanning.ReplanningSystem` samples the plant's state at that rate, calls it
-    and hands new plans to a :class:`~.feedforward.ScheduledFeedforward` (``replanning.py``).
+    and hands new plans to a :class:`~.feedforward.ScheduledFeedforward` (``replanning.py``);
+    a callable whose ``learns_friction`` is true also gets the applied forces, for the online
+    friction estimate it is handed before each replan (``set_friction_scale``).
     """
     options = options or SimulationOptions()
     if (replan is None) != (options.replan_hz is None):
@@ -156,7 +158,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     if replan is None:
         source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
     else:
-        replanning = Replanning(replan, float(options.replan_hz), options.replan_budget, options.new_goal)
+        replanning = Replanning(replan, float(options.replan_hz), options.replan_budget, options.new_goal,
+                                learn_friction=bool(getattr(replan, "learns_friction", False)))
         source = builder.AddNamedSystem("feedforward", ScheduledFeedforward())
         replanner = builder.AddNamedSystem("replanning", ReplanningSystem(plan, planning_scenario, era, replanning))
         builder.Connect(replanner.GetOutputPort("plan"), source.GetInputPort("plan"))
@@ -176,6 +179,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     builder.Connect(law.GetOutputPort("friction_law"), plant.GetInputPort("friction_law"))
     if replanner is not None:
         builder.Connect(plant.GetOutputPort("state"), replanner.GetInputPort("state"))
+        if replanning.learn_friction:
+            builder.Connect(saturation.get_output_port(), replanner.GetInputPort("applied"))
         if hold is not None and hold.after is None:
             builder.Connect(replanner.GetOutputPort("plan_end"), controller.GetInputPort("hold_after"))
     visualizer = None

@@ -29,6 +29,13 @@ is recorded and compared with the budget (default: one period): over it counts a
 reported (``metrics["replan"]``) but not enforced here. A replanner that enforces its own
 budget returns None for a miss (a failure here too), which makes the run depend on the
 machine's speed: only when asked for.
+
+Learning the friction (``Replanning.learn_friction``): the system also samples the plant's
+state and the applied forces (input port ``applied``) every
+:data:`~.friction_estimate.SAMPLE_PERIOD` and keeps a running estimate of each axis's dry
+friction scale (:mod:`.friction_estimate`); before each replan it hands the scales to the
+replanner (``replan.set_friction_scale(scales, t)``), which plans and re-checks with them, and
+the new plan's feedforward is computed with the same scaled friction.
 """
 
 from __future__ import annotations
@@ -45,16 +52,20 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 from ..errors import PlanningFailed
 from ..files import Plan
 from ..flatness import trolley_coordinates
+from ..friction import friction_laws, scaled_dry_friction
 from ..scenario import Scenario
 from .disturbances import GoalMove
 from .feedforward import FeedforwardTable, ScheduledPlan
+from .friction_estimate import SAMPLE_PERIOD, FrictionEstimate
 
 
 class Replan(Protocol):
     """What the simulator calls to replan (``simulate_plan(..., replan=...)``): any callable
     ``replan(state, t) -> Plan | None``, e.g. the planner's replanner. A run whose goal moves
     (:class:`~.disturbances.GoalMove`) also calls its ``set_goal(goal, t)`` once, at the first
-    tick at or after the move, before that tick's replan."""
+    tick at or after the move, before that tick's replan. With ``Replanning.learn_friction`` it
+    also gets ``set_friction_scale(scales, t)`` before every replan: the dry friction scales
+    (s_x, s_y, s_l) estimated from the run so far, to plan and re-check with."""
 
     def __call__(self, state: np.ndarray, t: float) -> Plan | None:
         """The rest of the move from a crane state.
@@ -78,6 +89,7 @@ class Replanning:
     hz: float
     budget: float | None = None
     goal_move: GoalMove | None = None  # the operator moves the goal (``replan.set_goal``)
+    learn_friction: bool = False  # estimate the dry friction online (``replan.set_friction_scale``)
 
     @property
     def period(self) -> float:
@@ -142,16 +154,20 @@ def predicted_state(scheduled: ScheduledPlan, measured: np.ndarray, t: float, t_
 class ReplanningSystem(LeafSystem):
     """Samples the crane's state at ``replanning.hz`` and replans (see the module docstring).
 
-    Input port ``state`` (the plant's 10-state). Output port ``plan`` (abstract): the
+    Input port ``state`` (the plant's 10-state); with ``learn_friction`` also ``applied`` (3):
+    the applied forces [N]. Output port ``plan`` (abstract): the
     :class:`~.feedforward.ScheduledPlan` in effect; ``plan_end`` (1): its end [s] (where the
     rest hold starts). State (abstract): the plan in effect,
     the new plan waiting for the next tick and the last tick handled. One periodic
-    unrestricted update event at ``k / hz`` (k = 0, 1, ...), declared here.
+    unrestricted update event at ``k / hz`` (k = 0, 1, ...), declared here; with
+    ``learn_friction`` a second abstract state, the :class:`~.friction_estimate.FrictionEstimate`,
+    updated by a periodic event every ``SAMPLE_PERIOD``.
 
     ``scenario``: the model of the feedforward (the plan's scenario); ``exact_rope_reaction``
     as the plant. Records of the last run (kept on the system, as the plant's switch record;
     the runner clears them): :attr:`records` (one :class:`ReplanRecord` per call) and
-    :attr:`switches` (the plans in effect, in order, the first one included).
+    :attr:`switches` (the plans in effect, in order, the first one included); with
+    ``learn_friction`` :attr:`friction_scales`: (tick [s], scales (3,)) handed to each replan.
     """
 
     def __init__(self, plan: Plan, scenario: Scenario, exact_rope_reaction: bool, replanning: Replanning):
@@ -159,6 +175,8 @@ class ReplanningSystem(LeafSystem):
         self.replanning = replanning
         if replanning.goal_move is not None and not callable(getattr(replanning.replan, "set_goal", None)):
             raise ValueError("a moved goal needs a replan callable with a set_goal(goal, t) method")
+        if replanning.learn_friction and not callable(getattr(replanning.replan, "set_friction_scale", None)):
+            raise ValueError("learning the friction needs a replan callable with a set_friction_scale(scales, t) method")
         self._scenario, self._era = scenario, bool(exact_rope_reaction)
         self._gravity = float(scenario.crane.gravity)
         self._first = ScheduledPlan(plan, 0.0, FeedforwardTable.of(plan, scenario, self._era))
@@ -171,10 +189,16 @@ class ReplanningSystem(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(replanning.period, 0.0, self._on_tick)
         self.records: list[ReplanRecord] = []
         self.switches: list[ScheduledPlan] = [self._first]
+        self.friction_scales: list[tuple[float, np.ndarray]] = []
+        if replanning.learn_friction:
+            self._applied = self.DeclareVectorInputPort("applied", 3)
+            self._laws = friction_laws(scenario, "CM")  # the model the scales multiply
+            self._estimate = self.DeclareAbstractState(AbstractValue.Make(FrictionEstimate()))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(SAMPLE_PERIOD, 0.0, self._on_sample)
 
     def ClearRecords(self) -> None:
         """Forget the last run's records (call before a new simulation)."""
-        self.records, self.switches = [], [self._first]
+        self.records, self.switches, self.friction_scales = [], [self._first], []
 
     def tick_times(self, end_time: float) -> list[float]:
         """The ticks k / hz up to ``end_time`` [s], as Drake times the event (k * period)."""
@@ -210,6 +234,12 @@ class ReplanningSystem(LeafSystem):
         if t_next < active.end or goal_open:
             measured = self._state.Eval(context)
             predicted = predicted_state(active, measured, t, t_next, self._gravity)
+            scenario = self._scenario
+            if self.replanning.learn_friction:
+                scales = context.get_abstract_state(self._estimate).get_value().scales()
+                self.replanning.replan.set_friction_scale(scales, t)
+                self.friction_scales.append((t, scales))
+                scenario = scaled_dry_friction(scenario, scales)
             cpu = time.process_time()
             try:
                 plan = self.replanning.replan(predicted, t_next)
@@ -218,7 +248,17 @@ class ReplanningSystem(LeafSystem):
             cpu = time.process_time() - cpu
             self.records.append(ReplanRecord(t, t_next, cpu, plan is not None))
             if plan is not None:
-                pending = ScheduledPlan(plan, t_next, FeedforwardTable.of(plan, self._scenario, self._era))
+                pending = ScheduledPlan(plan, t_next, FeedforwardTable.of(plan, scenario, self._era))
                 goal_open = False
         state.get_mutable_abstract_state(self._schedule).set_value(_Schedule(active, pending, t, goal_open))
+        return EventStatus.Succeeded()
+
+    def _on_sample(self, context, state):
+        t = float(context.get_time())
+        estimate = context.get_abstract_state(self._estimate).get_value()
+        if estimate.last is not None and t <= estimate.last[0]:  # again after a re-initialization
+            return EventStatus.DidNothing()
+        estimate = estimate.sampled(t, self._state.Eval(context), self._applied.Eval(context),
+                                    self._scenario.crane, self._laws, self._era)
+        state.get_mutable_abstract_state(self._estimate).set_value(estimate)
         return EventStatus.Succeeded()
