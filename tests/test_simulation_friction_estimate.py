@@ -85,6 +85,11 @@ def test_the_replanner_plans_with_the_scaled_friction_only_when_asked(plan):
     assert on.evaluator.laws is on.laws
     on.set_friction_scale([1.0, 1.0, 1.0], 0.0)  # back to the scenario's
     np.testing.assert_allclose(on.laws.x.dry_pos, nominal.x.dry_pos)
+    stepped = Replanner(SCENARIO, plan, ReplanOptions(learn_friction=True, friction_step=0.1), prepare=False)
+    stepped.set_friction_scale([1.05, 0.95, 1.08], 0.0)  # within the step of the scales in use
+    assert stepped.scenario is SCENARIO and np.array_equal(stepped.friction_scale, np.ones(3))
+    stepped.set_friction_scale([1.15, 1.0, 1.0], 0.0)
+    np.testing.assert_allclose(stepped.laws.x.dry_pos, 1.15 * np.asarray(nominal.x.dry_pos))
 
 
 def test_off_the_replanning_system_has_no_force_input_and_one_event(plan):

@@ -90,6 +90,12 @@ class ReplanOptions:
             loop the simulator estimates a scale of each axis's dry friction from the run
             (``simulation/friction_estimate.py``) and hands it over before each replan
             (:meth:`Replanner.set_friction_scale`); off, every replan plans with the scenario's.
+        friction_step: with ``learn_friction``, a new estimate replaces the scales planned with
+            only once some axis's differs from them by more than this (a changed friction
+            moves the optimum away from the warm start, so the scales change in steps).
+        friction_max_iter: with ``learn_friction``, the iteration limit of the replans after
+            the scales changed, until one succeeds (their warm start was planned with the old
+            friction; 0: ``max_iter``).
     """
 
     spacing: float = 0.04
@@ -112,6 +118,8 @@ class ReplanOptions:
     headroom: float = 0.0
     headroom_ramp: float = 0.3
     learn_friction: bool = False
+    friction_step: float = 0.0
+    friction_max_iter: int = 0
     ipopt_options: dict = field(default_factory=dict)
 
 
@@ -190,6 +198,7 @@ class Replanner:
         # The scenario's own friction and the dry-friction scales planned with (learn_friction).
         self._nominal_friction = scenario.crane.friction
         self.friction_scale = np.ones(3)
+        self._friction_changed = False  # no replan succeeded since the scales changed
 
     # -- counters ------------------------------------------------------------------------
     @property
@@ -272,7 +281,8 @@ class Replanner:
         t = float(t)
         self._goal_reached()
         times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
-        solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget)
+        max_iter = max(self.options.max_iter, self.options.friction_max_iter) if self._friction_changed else None
+        solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget, max_iter)
         cpu = time.process_time() - cpu0
         if isinstance(solved, str):
             status = "settled" if solved == SETTLED else "failed"
@@ -284,6 +294,7 @@ class Replanner:
             out, report, N = solved
             new = self._plan(out, report, state, N)
             self.plan, self.plan_start, self._source = new, t, (new, t, True)
+            self._friction_changed = False
             result = ReplanResult(new, True, "replanned", "replanned", cpu, times, out.iterations, t)
         self.results.append(result)
         return result
@@ -428,7 +439,8 @@ class Replanner:
         viscous parts and everything else kept): the estimate at time ``t`` [s] of the friction
         the crane shows. Ignored unless ``ReplanOptions.learn_friction``."""
         scales = np.asarray(scales, float).reshape(3)
-        if not self.options.learn_friction or np.array_equal(scales, self.friction_scale):
+        change = float(np.max(np.abs(scales - self.friction_scale)))
+        if not self.options.learn_friction or change == 0.0 or change <= self.options.friction_step:
             return
         nominal = dataclasses.replace(self.scenario, crane=dataclasses.replace(self.scenario.crane,
                                                                                 friction=self._nominal_friction))
@@ -436,6 +448,7 @@ class Replanner:
         self.laws = friction_laws(self.scenario, self.model)
         self.evaluator = PathEvaluator(self.scenario, self.laws, self.v_eps, self.spec)
         self.friction_scale = scales.copy()
+        self._friction_changed = True
 
     def _goal_reached(self) -> None:
         """After :meth:`set_goal`: once a plan to the new goal is in effect, the options again."""
