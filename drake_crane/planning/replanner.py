@@ -118,8 +118,8 @@ class ReplanOptions:
     headroom: float = 0.0
     headroom_ramp: float = 0.3
     learn_friction: bool = False
-    friction_step: float = 0.0
-    friction_max_iter: int = 0
+    friction_step: float = 0.1
+    friction_max_iter: int = 200
     ipopt_options: dict = field(default_factory=dict)
 
 
