@@ -5,6 +5,8 @@ replanning system has no extra port or event."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -101,3 +103,14 @@ def test_off_the_replanning_system_has_no_force_input_and_one_event(plan):
     assert loop.replanning.num_input_ports() == 1 and not loop.replanning.replanning.learn_friction
     learning = build_closed_loop(SCENARIO, plan, options=options, replan=KeepAndLearn())
     assert learning.replanning.num_input_ports() == 2 and learning.replanning.replanning.learn_friction
+
+
+def test_a_plan_planned_with_scaled_friction_gets_its_feedforward_with_it(plan):
+    loop = build_closed_loop(SCENARIO, plan, options=SimulationOptions(replan_hz=HZ), replan=KeepAndLearn())
+    system = loop.replanning
+    assert system._feedforward_model(plan) is SCENARIO  # no scales recorded: the plan's scenario
+    scaled = dataclasses.replace(plan, extras={**plan.extras, "friction_scale": np.array([1.3, 1.0, 0.5])})
+    model = system._feedforward_model(scaled)
+    np.testing.assert_allclose(model.crane.friction.x.dry_neg, 1.3 * np.asarray(SCENARIO.crane.friction.x.dry_neg))
+    assert model.crane.friction.hoist.dry == 0.5 * SCENARIO.crane.friction.hoist.dry
+    assert model.crane.friction.y == SCENARIO.crane.friction.y

@@ -21,5 +21,5 @@ def loop_replanner(scenario: Scenario, plan: Plan, hz: float, budget: float | No
     (``ReplanOptions.learn_friction``)."""
     period = 1.0 / float(hz)
     limit = (period if budget is None else float(budget)) if enforce_budget else math.inf
-    return Replanner(scenario, plan, ReplanOptions(period=period, budget=limit,
-                                                         learn_friction=bool(learn_friction)))
+    options = ReplanOptions(period=period, budget=limit, learn_friction=bool(learn_friction))
+    return Replanner(scenario, plan, options)

@@ -95,7 +95,7 @@ class ReplanOptions:
             moves the optimum away from the warm start, so the scales change in steps).
         friction_max_iter: with ``learn_friction``, the iteration limit of the replans after
             the scales changed, until one succeeds (their warm start was planned with the old
-            friction; 0: ``max_iter``).
+            friction; at most ``max_iter``: ``max_iter``).
     """
 
     spacing: float = 0.04
@@ -401,6 +401,8 @@ class Replanner:
                        "v_eps": np.array(self.v_eps), "iterations": np.array(int(out.iterations)),
                        "solver_status": np.array(out.status), "solver": np.array("ipopt-mumps"),
                        "recheck": np.array(report.to_json())})
+        if self.options.learn_friction:  # the dry-friction scales it was planned with
+            extras["friction_scale"] = self.friction_scale.copy()
         return files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
                           model=self.model.value, scenario=self.plan.scenario, solve_time=out.solve_time,
                           success=True, extras=extras)
@@ -440,7 +442,7 @@ class Replanner:
         the crane shows. Ignored unless ``ReplanOptions.learn_friction``."""
         scales = np.asarray(scales, float).reshape(3)
         change = float(np.max(np.abs(scales - self.friction_scale)))
-        if not self.options.learn_friction or change == 0.0 or change <= self.options.friction_step:
+        if not self.options.learn_friction or change <= self.options.friction_step:
             return
         nominal = dataclasses.replace(self.scenario, crane=dataclasses.replace(self.scenario.crane,
                                                                                 friction=self._nominal_friction))

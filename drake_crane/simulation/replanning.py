@@ -34,8 +34,9 @@ Learning the friction (``Replanning.learn_friction``): the system also samples t
 state and the applied forces (input port ``applied``) every
 :data:`~.friction_estimate.SAMPLE_PERIOD` and keeps a running estimate of each axis's dry
 friction scale (:mod:`.friction_estimate`); before each replan it hands the scales to the
-replanner (``replan.set_friction_scale(scales, t)``), which plans and re-checks with them, and
-the new plan's feedforward is computed with the same scaled friction.
+replanner (``replan.set_friction_scale(scales, t)``), which plans and re-checks with them. A
+new plan that records the scales it was planned with (``extras["friction_scale"]``) gets its
+feedforward computed with that scaled friction.
 """
 
 from __future__ import annotations
@@ -234,12 +235,10 @@ class ReplanningSystem(LeafSystem):
         if t_next < active.end or goal_open:
             measured = self._state.Eval(context)
             predicted = predicted_state(active, measured, t, t_next, self._gravity)
-            scenario = self._scenario
             if self.replanning.learn_friction:
                 scales = context.get_abstract_state(self._estimate).get_value().scales()
                 self.replanning.replan.set_friction_scale(scales, t)
                 self.friction_scales.append((t, scales))
-                scenario = scaled_dry_friction(scenario, scales)
             cpu = time.process_time()
             try:
                 plan = self.replanning.replan(predicted, t_next)
@@ -248,10 +247,16 @@ class ReplanningSystem(LeafSystem):
             cpu = time.process_time() - cpu
             self.records.append(ReplanRecord(t, t_next, cpu, plan is not None))
             if plan is not None:
-                pending = ScheduledPlan(plan, t_next, FeedforwardTable.of(plan, scenario, self._era))
+                pending = ScheduledPlan(plan, t_next, FeedforwardTable.of(plan, self._feedforward_model(plan), self._era))
                 goal_open = False
         state.get_mutable_abstract_state(self._schedule).set_value(_Schedule(active, pending, t, goal_open))
         return EventStatus.Succeeded()
+
+    def _feedforward_model(self, plan: Plan) -> Scenario:
+        """The scenario a new plan's feedforward is computed with: the plan's scenario, its dry
+        friction scaled as the plan was planned with (``extras["friction_scale"]``, if any)."""
+        scales = plan.extras.get("friction_scale")
+        return self._scenario if scales is None else scaled_dry_friction(self._scenario, scales)
 
     def _on_sample(self, context, state):
         t = float(context.get_time())
