@@ -189,16 +189,16 @@ class Replanner:
         # Where the guess comes from: (plan, its start on the caller's clock, whether it is a
         # solution on a replan's mesh).
         self._source: tuple[files.Plan, float, bool] = (plan, self.plan_start, False)
+        # The scenario's own friction and the dry-friction scales planned with (learn_friction).
+        self._nominal_friction = scenario.crane.friction
+        self.friction_scale = np.ones(3)
+        self._friction_changed = False  # no replan succeeded since the scales changed
         self.prepare_status = "not prepared"
         self.prepare_time = self.prepare() if prepare else 0.0
         # While the goal moved and no plan to it is in effect: the plan then, and the options to
         # restore once there is one (:meth:`set_goal`).
         self._old_goal_plan: files.Plan | None = None
         self._goal_options: ReplanOptions | None = None
-        # The scenario's own friction and the dry-friction scales planned with (learn_friction).
-        self._nominal_friction = scenario.crane.friction
-        self.friction_scale = np.ones(3)
-        self._friction_changed = False  # no replan succeeded since the scales changed
 
     # -- counters ------------------------------------------------------------------------
     @property
