@@ -114,3 +114,33 @@ def test_a_plan_planned_with_scaled_friction_gets_its_feedforward_with_it(plan):
     np.testing.assert_allclose(model.crane.friction.x.dry_neg, 1.3 * np.asarray(SCENARIO.crane.friction.x.dry_neg))
     assert model.crane.friction.hoist.dry == 0.5 * SCENARIO.crane.friction.hoist.dry
     assert model.crane.friction.y == SCENARIO.crane.friction.y
+
+
+@pytest.mark.slow
+def test_the_planner_replans_with_the_learned_friction(planned):
+    """The planner's replanner in the loop on a crane with 30 % more dry friction on x than the
+    model: the plans that took effect after the estimate settled were planned with it, and
+    each one's recorded scales are the ones its feedforward was computed with."""
+    from drake_crane.planning.loop_replanner import loop_replanner
+
+    plan = planned("hoist_over", "CM")
+    truth = (1.3, 1.0, 1.0)
+    crane_friction = SimFrictionLaws.from_laws(friction_laws(scaled_dry_friction(SCENARIO, truth), "CM"))
+    replanner = loop_replanner(SCENARIO, plan, HZ, learn_friction=True)
+    loop = build_closed_loop(SCENARIO, plan, options=SimulationOptions(replan_hz=HZ), friction=crane_friction,
+                             replan=replanner)
+    from drake_crane.simulation.runner import run_closed_loop
+
+    run_closed_loop(loop, plan.duration + 1.0)
+    learned = [s.plan.extras["friction_scale"] for s in loop.replanning.switches[1:]]
+    assert learned, "no replan took effect"
+    assert abs(learned[-1][0] - 1.3) < 0.1 and np.allclose(learned[-1][1:], 1.0, atol=0.1)
+    from drake_crane.simulation.feedforward import FeedforwardTable
+
+    last = loop.replanning.switches[-1]
+    times = 0.5 * (last.plan.t[1:] + last.plan.t[:-1])
+    values = np.array([last.table.values(t) for t in times])
+    scaled = FeedforwardTable.of(last.plan, scaled_dry_friction(SCENARIO, learned[-1]), False)
+    nominal = FeedforwardTable.of(last.plan, SCENARIO, False)
+    np.testing.assert_array_equal(values, [scaled.values(t) for t in times])
+    assert np.max(np.abs(values[:, 3] - [nominal.values(t)[3] for t in times])) > 0.5  # F_x [N]
