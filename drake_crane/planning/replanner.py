@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import files
 from ..flatness import flat_map
-from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws
+from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws, scaled_dry_friction
 from ..scenario import Scenario
 from .compiled import CompiledPathEvaluator
 from .evaluator import N_LOCAL, PathEvaluator, PathSpec
@@ -86,6 +86,16 @@ class ReplanOptions:
             start (a crane on a time-optimal plan is at a force limit there) and all of it
             from ``headroom_ramp`` on, so that the PI keeps the authority to pull the crane
             onto the new plan.
+        learn_friction: plan and re-check with the dry friction the crane shows: in the closed
+            loop the simulator estimates a scale of each axis's dry friction from the run
+            (``simulation/friction_estimate.py``) and hands it over before each replan
+            (:meth:`Replanner.set_friction_scale`); off, every replan plans with the scenario's.
+        friction_step: with ``learn_friction``, a new estimate replaces the scales planned with
+            only once some axis's differs from them by more than this (a changed friction
+            moves the optimum away from the warm start, so the scales change in steps).
+        friction_max_iter: with ``learn_friction``, the iteration limit of the replans after
+            the scales changed, until one succeeds (their warm start was planned with the old
+            friction; at most ``max_iter``: ``max_iter``).
     """
 
     spacing: float = 0.04
@@ -107,6 +117,9 @@ class ReplanOptions:
     force_backoff: float = 0.0
     headroom: float = 0.0
     headroom_ramp: float = 0.3
+    learn_friction: bool = False
+    friction_step: float = 0.1
+    friction_max_iter: int = 200
     ipopt_options: dict = field(default_factory=dict)
 
 
@@ -176,6 +189,10 @@ class Replanner:
         # Where the guess comes from: (plan, its start on the caller's clock, whether it is a
         # solution on a replan's mesh).
         self._source: tuple[files.Plan, float, bool] = (plan, self.plan_start, False)
+        # The scenario's own friction and the dry-friction scales planned with (learn_friction).
+        self._nominal_friction = scenario.crane.friction
+        self.friction_scale = np.ones(3)
+        self._friction_changed = False  # no replan succeeded since the scales changed
         self.prepare_status = "not prepared"
         self.prepare_time = self.prepare() if prepare else 0.0
         # While the goal moved and no plan to it is in effect: the plan then, and the options to
@@ -264,7 +281,8 @@ class Replanner:
         t = float(t)
         self._goal_reached()
         times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
-        solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget)
+        max_iter = max(self.options.max_iter, self.options.friction_max_iter) if self._friction_changed else None
+        solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget, max_iter)
         cpu = time.process_time() - cpu0
         if isinstance(solved, str):
             status = "settled" if solved == SETTLED else "failed"
@@ -276,6 +294,7 @@ class Replanner:
             out, report, N = solved
             new = self._plan(out, report, state, N)
             self.plan, self.plan_start, self._source = new, t, (new, t, True)
+            self._friction_changed = False
             result = ReplanResult(new, True, "replanned", "replanned", cpu, times, out.iterations, t)
         self.results.append(result)
         return result
@@ -382,6 +401,8 @@ class Replanner:
                        "v_eps": np.array(self.v_eps), "iterations": np.array(int(out.iterations)),
                        "solver_status": np.array(out.status), "solver": np.array("ipopt-mumps"),
                        "recheck": np.array(report.to_json())})
+        if self.options.learn_friction:  # the dry-friction scales it was planned with
+            extras["friction_scale"] = self.friction_scale.copy()
         return files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
                           model=self.model.value, scenario=self.plan.scenario, solve_time=out.solve_time,
                           success=True, extras=extras)
@@ -406,6 +427,30 @@ class Replanner:
         self._old_goal_plan = self.plan
         self._goal_options = self._goal_options or self.options
         self.options = dataclasses.replace(self._goal_options, max_iter=max(self._goal_options.max_iter, GOAL_MAX_ITER))
+
+    # -- the friction the crane shows ---------------------------------------------------------
+    @property
+    def learns_friction(self) -> bool:
+        """Whether the closed loop should estimate the friction for this replanner
+        (``ReplanOptions.learn_friction``)."""
+        return bool(self.options.learn_friction)
+
+    def set_friction_scale(self, scales, t: float) -> None:
+        """Plan and re-check from the next replan on with the scenario's dry friction scaled by
+        ``scales`` = (s_x, s_y, s_l) (:func:`~drake_crane.friction.scaled_dry_friction`; the
+        viscous parts and everything else kept): the estimate at time ``t`` [s] of the friction
+        the crane shows. Ignored unless ``ReplanOptions.learn_friction``."""
+        scales = np.asarray(scales, float).reshape(3)
+        change = float(np.max(np.abs(scales - self.friction_scale)))
+        if not self.options.learn_friction or change <= self.options.friction_step:
+            return
+        nominal = dataclasses.replace(self.scenario, crane=dataclasses.replace(self.scenario.crane,
+                                                                                friction=self._nominal_friction))
+        self.scenario = scaled_dry_friction(nominal, scales)
+        self.laws = friction_laws(self.scenario, self.model)
+        self.evaluator = PathEvaluator(self.scenario, self.laws, self.v_eps, self.spec)
+        self.friction_scale = scales.copy()
+        self._friction_changed = True
 
     def _goal_reached(self) -> None:
         """After :meth:`set_goal`: once a plan to the new goal is in effect, the options again."""
