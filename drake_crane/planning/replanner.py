@@ -437,7 +437,7 @@ class Replanner:
 
     def set_friction_scale(self, scales, t: float) -> None:
         """Plan and re-check from the next replan on with the scenario's dry friction scaled by
-        ``scales`` = (s_x, s_y, s_l) (:func:`~drake_crane.friction.scaled_dry_friction`; the
+        ``scales`` = (s_x, s_y, s_l) (``drake_crane.friction.scaled_dry_friction``; the
         viscous parts and everything else kept): the estimate at time ``t`` [s] of the friction
         the crane shows. Ignored unless ``ReplanOptions.learn_friction``."""
         scales = np.asarray(scales, float).reshape(3)

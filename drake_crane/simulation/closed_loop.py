@@ -193,26 +193,32 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
              "feedforward": source.GetOutputPort("feedforward"),
              "friction": plant.GetOutputPort("resolved_dynamics"),
              "mode": plant.GetOutputPort("mode"), "error": controller.GetOutputPort("error")}
+    logger, layout = _add_logger(builder, ports)
+    diagram = builder.Build()
+    diagram.set_name("closed_loop")
+    return ClosedLoop(diagram=diagram, plant=plant, friction=law, controller=controller,
+                      feedforward=source, saturation=saturation, logger=logger, layout=layout,
+                      initial_payload=initial_payload,
+                      publishers=(logger,) if visualizer is None else (logger, visualizer),
+                      replanning=replanner)
+
+
+def _add_logger(builder: DiagramBuilder, ports: dict):
+    """One logger of the :data:`LOGGED` signals (a Multiplexer in front: one publish event per
+    sample), and the layout ``{name: (first, end)}`` of their columns in its log."""
     # The applied friction is logged from the plant's resolved dynamics (its entries 10-12):
     # that port's cached value (witnesses, mode checks and the forecast evaluate it at the
     # stops) serves the logger without another Python callback.
     columns = {"friction": (10, 13)}
-    # One logger of all signals (a Multiplexer in front): one publish event per sample.
     sizes = [ports[name].size() for name in LOGGED]
     signals = builder.AddNamedSystem("logged_signals", Multiplexer(sizes))
     for i, name in enumerate(LOGGED):
         builder.Connect(ports[name], signals.get_input_port(i))
     logger = LogVectorOutput(signals.get_output_port(), builder, {TriggerType.kForced})
     logger.set_name("logger")
-    diagram = builder.Build()
-    diagram.set_name("closed_loop")
     bounds = np.cumsum([0] + sizes)
     layout = {}
     for i, name in enumerate(LOGGED):
         first, end = columns.get(name, (0, sizes[i]))  # the logged columns of that port
         layout[name] = (int(bounds[i]) + first, int(bounds[i]) + end)
-    return ClosedLoop(diagram=diagram, plant=plant, friction=law, controller=controller,
-                      feedforward=source, saturation=saturation, logger=logger, layout=layout,
-                      initial_payload=initial_payload,
-                      publishers=(logger,) if visualizer is None else (logger, visualizer),
-                      replanning=replanner)
+    return logger, layout
