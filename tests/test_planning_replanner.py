@@ -12,7 +12,7 @@ import pytest
 from drake_crane.files import Plan
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
-from drake_crane.planning.replanner import Replanner, ReplanOptions
+from drake_crane.planning.replanner import Replanner, ReplanOptions, knot_state
 from drake_crane.scenario import load_scenario
 
 
@@ -104,7 +104,14 @@ def test_near_the_plans_end_a_state_near_the_plan_keeps_it(hoist_over):
     assert result.iterations == 0 and replanner.failures == 0 and replanner.plan is plan
     far = plan_state(scenario, plan, t)
     far[7] += 0.2  # a swing 0.2 rad/s off the plan: beyond the tolerance
-    assert Replanner(scenario, plan, options, prepare=False).replan(far, t).status != "settled"
+    solving = Replanner(scenario, plan, options, prepare=False)
+    solved = solving.replan(far, t)
+    assert solved.status != "settled" and solved.iterations > 0
+    # A settled call after a solve reports no iterations of its own (not the last solve's).
+    later = solving.plan_start + solving.plan.duration - 0.2
+    near = knot_state(solving.scenario, solving.laws, solving.plan, later - solving.plan_start)
+    kept = solving.replan(near, later)
+    assert kept.status == "settled" and kept.iterations == 0, kept.reason
     before = plan_state(scenario, plan, plan.duration - 0.8)
     before[1] += 0.02
     assert Replanner(scenario, plan, options, prepare=False).replan(before, plan.duration - 0.8).status != "settled"

@@ -280,6 +280,7 @@ class Replanner:
             raise ValueError(f"a crane state is 10 finite values, got {state!r}")
         t = float(t)
         self._goal_reached()
+        self._iterations = 0  # this call's IPOPT iterations (none when it keeps a settled plan)
         times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
         max_iter = max(self.options.max_iter, self.options.friction_max_iter) if self._friction_changed else None
         solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget, max_iter)
