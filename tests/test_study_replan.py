@@ -28,7 +28,8 @@ def _row(model, run, variation, collision, stop, **more):
 
 
 def test_the_side_by_side_pairs_each_run_with_its_replanned_twin():
-    plain = [_row("CM", 0, 0.2, False, 3.0), _row("CM", 1, 1.2, True, None), _row("CM", 2, 1.4, True, 4.0)]
+    plain = [_row("CM", 0, 0.2, False, 3.0), _row("CM", 1, 1.2, True, None, goal_error=0.0004),
+             _row("CM", 2, 1.4, True, 4.0)]
     twins = [_row("CM", i, v, c, s, replan_hz=10.0, replan_budget=0.1, replan_count=n, replan_solve_time_median=m,
                   replan_solve_time_p99=p, replan_misses=k, replan_failures=f, replan_switches=n - f)
              for i, v, c, s, n, m, p, k, f in ((0, 0.2, False, 3.1, 30, 0.05, 0.09, 0, 1),
@@ -40,12 +41,16 @@ def test_the_side_by_side_pairs_each_run_with_its_replanned_twin():
     assert (s["without"]["collisions"], s["with"]["collisions"]) == (1, 0)
     assert s["without"]["collision_rate_high"] == 1.0 and s["with"]["collision_rate_high"] == 0.0
     assert (s["without"]["not_stopped"], s["with"]["not_stopped"]) == (1, 0)
+    # Run 1 never stops without replanning but ends 0.4 mm from the goal: it ends at the goal.
+    assert (s["without"]["at_rest"], s["without"]["at_goal"]) == (1, 2)
+    assert s["split"] == 0.3
     assert s["with"]["median_stop_time"] == pytest.approx(3.3)
     r = s["replan"]
     assert (r["count"], r["misses"], r["failures"], r["switches"]) == (65, 4, 3, 62)
     assert r["solve_time_median"] == pytest.approx(0.06) and r["solve_time_p99"] == 0.30
     lines = "\n".join(replan_section(summary, "fig_replanning.png"))
     assert "| CM | 2 | 50% -> 0% /" in lines and "4 / 3 of 65" in lines and "fig_replanning.png" in lines
+    assert "<=30% / >30%" in lines and "| 1 -> 2 | 2 -> 2 | 1 -> 0 |" in lines
     assert replan_section({}) == []
 
 

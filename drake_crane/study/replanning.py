@@ -17,8 +17,23 @@ def _median(values) -> float | None:
     return float(np.median(values)) if values else None
 
 
+# Where the side-by-side table splits the sweep [fraction of the friction]: up to 30 % off, a
+# time-optimal plan is tracked without collisions in most runs (and a plan robust to a 30 %
+# band in all); beyond it the runs that collide are the ones replanning is for.
+SPLIT = 0.3
+# A run "ends at the goal" when it comes to rest or its final rest point is this close [m].
+GOAL_TOLERANCE = 1e-3
+
+
+def _ends_at_goal(row: dict) -> bool:
+    error = row.get("goal_error")
+    return row.get("rest_state") == "at rest" or (error is not None and error <= GOAL_TOLERANCE)
+
+
 def _side(rows: Sequence[dict], up_to: float) -> dict:
-    """Collision rates (all, variation <= ``up_to``, above), stop time and rest of some runs."""
+    """Collision rates (all, variation <= ``up_to``, above), stop time and how some runs end
+    (``at_goal``: at rest, or within :data:`GOAL_TOLERANCE` of the goal; rows without a
+    ``goal_error`` count only when at rest)."""
     low = [r for r in rows if r["variation"] <= up_to + 1e-12]
     high = [r for r in rows if r["variation"] > up_to + 1e-12]
 
@@ -29,10 +44,11 @@ def _side(rows: Sequence[dict], up_to: float) -> dict:
             "collision_rate": rate(rows), "collision_rate_low": rate(low), "collision_rate_high": rate(high),
             "median_stop_time": _median(r["stop_time"] for r in rows),
             "not_stopped": int(sum(r["stop_time"] is None for r in rows)),
-            "at_rest": int(sum(r.get("rest_state") == "at rest" for r in rows))}
+            "at_rest": int(sum(r.get("rest_state") == "at rest" for r in rows)),
+            "at_goal": int(sum(_ends_at_goal(r) for r in rows))}
 
 
-def replan_summary(records: Sequence[dict], replan_records: Sequence[dict], up_to: float = 1.0) -> dict[str, dict]:
+def replan_summary(records: Sequence[dict], replan_records: Sequence[dict], up_to: float = SPLIT) -> dict[str, dict]:
     """Per model: ``without`` and ``with`` (:func:`_side`) over the runs that have both, and
     ``replan``: replans per run (median), CPU per replan [s] (median of the runs' medians, the
     largest p99 of a run), misses and failures summed over the runs, the rate [1/s]."""
@@ -53,7 +69,7 @@ def replan_summary(records: Sequence[dict], replan_records: Sequence[dict], up_t
             "count": int(sum(r["replan_count"] for r in paired)),
             "misses": int(sum(r["replan_misses"] for r in paired)),
             "failures": int(sum(r["replan_failures"] for r in paired)),
-            "switches": int(sum(r["replan_switches"] for r in paired))}}
+            "switches": int(sum(r["replan_switches"] for r in paired))}, "split": float(up_to)}
     return out
 
 
@@ -74,21 +90,24 @@ def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[
     if not summary:
         return []
     first = next(iter(summary.values()))["replan"]
+    split = f"{100 * next(iter(summary.values())).get('split', SPLIT):.0f}%"
     lines = ["", f"### With and without replanning ({first['hz']:g} Hz)", "",
              "The same sweep runs (plan, friction draw, seed, payload) simulated without and with replanning "
              "(`--replan`: the planner's replanner, each new plan in effect one period after the state it "
              f"starts from; CPU budget {first['budget'] * 1000:.0f} ms per replan, counted, not enforced). "
              "Each cell: without -> with.", "",
-             "| model | runs | collision rate all / <=100% / >100% | median stop time [s] | runs at rest at the end | "
-             "runs not stopped | replans per run | CPU per replan median / p99 [ms] | misses / failures |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"| model | runs | collision rate all / <={split} / >{split} | median stop time [s] | runs at rest at the end | "
+             "runs at rest or within 1 mm of the goal | runs not stopped | replans per run | "
+             "CPU per replan median / p99 [ms] | misses / failures |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for model, s in summary.items():
         a, b, r = s["without"], s["with"], s["replan"]
         rates = " / ".join(f"{_pct(a[k])} -> {_pct(b[k])}"
                            for k in ("collision_rate", "collision_rate_low", "collision_rate_high"))
+        ends = " | ".join(f"{a[k]} -> {b[k]}" for k in ("at_rest", "at_goal", "not_stopped"))
         lines.append(f"| {model} | {a['runs']} | {rates} | {_sec(a['median_stop_time'])} -> "
-                     f"{_sec(b['median_stop_time'])} | {a['at_rest']} -> {b['at_rest']} | {a['not_stopped']} -> "
-                     f"{b['not_stopped']} | {_sec(r['replans_per_run'], 0)} | {_ms(r['solve_time_median'])} / "
+                     f"{_sec(b['median_stop_time'])} | {ends} | {_sec(r['replans_per_run'], 0)} | "
+                     f"{_ms(r['solve_time_median'])} / "
                      f"{_ms(r['solve_time_p99'])} | {r['misses']} / {r['failures']} of {r['count']} |")
     lines += ["", "Stop time: when every axis came to rest for good (runs not stopped have none). Misses: replans "
               "over the budget; failures: replans that kept the plan in effect (not solved, re-check failed, or "

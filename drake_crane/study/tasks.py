@@ -147,6 +147,7 @@ def record(labels: dict, model: str, run: int, variation: float, seed: int, sim:
         "max_penetration": max(col["payload"]["max_depth"], col["rope"]["max_depth"]),
         "stop_time": stop["crane"], "stop_time_trolley": stop["trolley"], "stop_time_rope": stop["rope"],
         "rest_state": m.get("rest", {}).get("state"),  # at rest / creeping / hunting / moving
+        "goal_error": m["final"]["goal_error"],  # the final rest point's distance to the goal [m]
         "residual_oscillation": m["residual_oscillation"],
         "max_tracking_error": m["tracking"]["max"], "rms_tracking_error": m["tracking"]["rms"],
         "saturation_x": m["saturation_time"]["x"], "saturation_y": m["saturation_time"]["y"],
