@@ -73,30 +73,38 @@ def test_a_state_at_rest_is_todays_problem():
     np.testing.assert_allclose(rest.constraints(x), today.constraints(x))
 
 
-def test_the_start_rows_in_the_mumps_arrays_match_the_program():
-    """A moving start: the arrays' rows equal Drake's evaluation of the bindings (the start
-    binding included), and their Jacobian entries and Hessian block are the start rows' own
-    (checked by finite differences in test_planning_start_state.py), on interval 0's locals."""
+@pytest.mark.parametrize("pins", ["state", "tension", "force"])
+def test_the_start_rows_in_the_mumps_arrays_match_the_program(pins):
+    """A moving start, with the tension (and the snap) pinned or not: the arrays' rows equal
+    Drake's evaluation of the bindings (the start binding included), and their Jacobian
+    entries and Hessian block are the start rows' own (checked by finite differences in
+    test_planning_start_state.py), on interval 0's locals."""
     scenario = load_scenario("hoist_over")
     laws = friction_laws(scenario, "CM")
     state = np.array([0.12, 0.15, 0.3, 0.02, 0.45, -0.26, 1.55, -0.1, -0.02, -0.05])
+    start = StartState.from_state(state, scenario.crane.gravity)
+    if pins != "state":
+        moving = np.array([[0.1, 0.2, 0.3, -1.0, 5.0], [0.3, 0.0, -0.2, 0.5, -3.0], [-0.4, 0.1, 0.4, 0.2, 2.0]])
+        start = start.pinned(moving, snap=pins == "force")
     problem = TrajectoryProblem(scenario, laws, Mesh(10, 2.0), v_eps=1e-3, scales=SCALES, spec=PathSpec(),
-                                initial_state=StartState.from_state(state, scenario.crane.gravity))
+                                initial_state=start)
+    count = {"state": 7, "tension": 9, "force": 12}[pins]
+    assert problem.start_rows.count == count
     arrays = ProgramArrays(problem)
     rng = np.random.default_rng(1)
     x = rng.normal(0, 0.3, arrays.n)
     x[15::16] = 1.1
     arrays.check(x)  # raises unless the arrays equal the program's bindings
     first = arrays.m_eq + arrays.m_path  # the start rows come last
-    assert len(arrays.nlp.g_lower) == first + 7
+    assert len(arrays.nlp.g_lower) == first + count
     np.testing.assert_allclose(arrays.constraints(x)[first:], problem.start_rows.values(x[:16]))
     entries = arrays.nlp.jac_rows >= first
-    J = np.zeros((7, arrays.n))
+    J = np.zeros((count, arrays.n))
     J[arrays.nlp.jac_rows[entries] - first, arrays.nlp.jac_cols[entries]] = arrays.jacobian(x)[entries]
     np.testing.assert_allclose(J[:, :16], problem.start_rows.jacobian(x[:16]))
     assert not J[:, 16:].any()
     mult = np.zeros(len(arrays.nlp.g_lower))
-    mult[first:] = rng.normal(0, 1, 7)
+    mult[first:] = rng.normal(0, 1, count)
     H = arrays.hessian_blocks(x, 0.0, mult)  # path-row multipliers zero: the start rows' alone
     np.testing.assert_allclose(H[0], problem.start_rows.hessian(x[:16], mult[first:]), atol=1e-12)
     assert not H[1:].any()

@@ -194,3 +194,58 @@ def test_a_replan_with_headroom_leaves_the_pi_force_after_its_ramp(hoist_over):
     lower, upper = scenario.limits.force_bounds()
     slack = np.minimum(upper - forces, forces - lower)
     assert slack.min() > headroom - 0.05, slack.min()
+
+
+def rope_tension(scenario, plan: Plan, times) -> np.ndarray:
+    """The rope tension [N] of ``plan`` at ``times`` [s] (its flat map)."""
+    laws = friction_laws(scenario, plan.model)
+    return flat_map(scenario.crane, laws, plan.derivatives_at(np.asarray(times, float))).tension
+
+
+@pytest.mark.parametrize("continuity", ["tension", "force"])
+def test_a_replan_with_continuity_starts_with_the_tension_of_the_plan_in_effect(hoist_over, continuity):
+    """``ReplanOptions.continuity``: from a moving state off the plan (swinging faster than
+    planned) the new plan starts at that state (1e-6), with the rope tension (1e-6 N) and its
+    rate of the plan in effect at that instant, and passes its re-check (it is used)."""
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, ReplanOptions(budget=30.0, max_iter=300, continuity=continuity),
+                          prepare=False)
+    t = 0.5
+    state = plan_state(scenario, plan, t)
+    state[7] += 0.05
+    result = replanner.replan(state, t)
+    assert result.replanned and result.status == "replanned", result.reason
+    new = result.plan
+    np.testing.assert_allclose(plan_state(scenario, new, 0.0), state, atol=1e-6)
+    assert rope_tension(scenario, new, [0.0])[0] == pytest.approx(rope_tension(scenario, plan, [t])[0], abs=1e-6)
+    h = 1e-4  # the rates by differences: one-sided (second order) on the new plan, central on the old
+    ours = rope_tension(scenario, new, [0.0, h, 2 * h])
+    theirs = rope_tension(scenario, plan, [t - h, t + h])
+    assert (4 * ours[1] - 3 * ours[0] - ours[2]) / (2 * h) == pytest.approx((theirs[1] - theirs[0]) / (2 * h),
+                                                                           abs=1e-4)
+
+
+def test_force_continuous_replans_from_the_plan_continue_its_feedforward(hoist_over):
+    """``continuity="force"`` from the state the plan passes, twice (the second from the first
+    replan's own state a period later, as in the closed loop): the feedforward force of each
+    new plan at its start is the plan's in effect at that instant (no jump at the switch,
+    1e-5 N), and each passes its re-check."""
+    from drake_crane.simulation.feedforward import exact_feedforward
+
+    scenario, plan = hoist_over
+    replanner = Replanner(scenario, plan, ReplanOptions(budget=30.0, max_iter=300, continuity="force"),
+                          prepare=False)
+    laws = friction_laws(scenario, plan.model)
+    old, local = plan, 0.5
+    for t in (0.5, 0.6):
+        result = replanner.replan(knot_state(scenario, laws, old, local), t)
+        assert result.replanned, result.reason
+        _, before = exact_feedforward(old, scenario.crane, scenario, np.array([local]))
+        _, after = exact_feedforward(result.plan, scenario.crane, scenario, np.array([0.0]))
+        np.testing.assert_allclose(after, before, atol=1e-5)
+        old, local = result.plan, 0.1
+
+
+def test_an_unknown_continuity_is_refused():
+    with pytest.raises(ValueError, match="continuity must be one of state, tension, force"):
+        ReplanOptions(continuity="torque")

@@ -101,3 +101,58 @@ def test_parse_state_names_the_field():
                        ({**good, "x_t": "0.1"}, "x_t")):
         with pytest.raises(UserInputError, match=f"s.json: field '{field}'"):
             parse_state(bad, "s.json")
+
+
+def pinned_start(rng: np.random.Generator, snap: bool) -> StartState:
+    """A swinging start whose tension, rate (and snap) are pinned to a random payload motion."""
+    d = rng.normal(0, 1, (3, 5))
+    d[2, 2] += 1.0
+    return StartState.from_state(swinging_state(rng), 9.81).pinned(d, snap=snap)
+
+
+@pytest.mark.parametrize("snap", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_pinned_rows_jacobian_and_hessian_match_finite_differences(seed, snap):
+    """The pinned tension's 2 rows (and the snap's 3) after the state's 7: exact derivatives."""
+    rng = np.random.default_rng(20 + seed)
+    rows = StartRows(pinned_start(rng, snap), COL_SCALE)
+    assert rows.count == N_START_ROWS + 2 + 3 * snap
+    V = rng.normal(0, 1, 16)
+    V[15] = rng.uniform(0.5, 2.0)
+    step = 1e-6
+    J = rows.jacobian(V)
+    assert J.shape == (rows.count, 16)
+    J_fd = np.stack([(rows.values(V + step * e) - rows.values(V - step * e)) / (2 * step) for e in np.eye(16)], 1)
+    np.testing.assert_allclose(J, J_fd, atol=1e-7 * max(1.0, np.abs(J).max()))
+    mult = rng.normal(0, 1, rows.count)
+    H = rows.hessian(V, mult)
+    H_fd = np.stack([(mult @ rows.jacobian(V + step * e) - mult @ rows.jacobian(V - step * e)) / (2 * step)
+                     for e in np.eye(16)], 1)
+    np.testing.assert_allclose(H, H_fd, atol=1e-6 * max(1.0, np.abs(H).max()))
+    np.testing.assert_allclose(H, H.T)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_start_that_meets_the_pins_has_their_tension_rate_and_snap(seed):
+    """Rows zero exactly for the pinned tension, rate and snap (any c), and the flat map of that
+    start is the state with the pinned tension m_p s0; another tension, rate or snap is not."""
+    rng = np.random.default_rng(30 + seed)
+    scenario = load_scenario("three_obstacles")
+    laws = friction_laws(scenario, "CM")
+    d = rng.normal(0, 1, (3, 5))
+    d[2, 2] += 1.0
+    start = StartState.from_state(swinging_state(rng), scenario.crane.gravity).pinned(d, snap=True)
+    s0, s1 = start.tension
+    pull = d[:, 2] + [0.0, 0.0, scenario.crane.gravity]
+    assert s0 == pytest.approx(np.linalg.norm(pull)) and s1 == pytest.approx(pull @ d[:, 3] / np.linalg.norm(pull))
+    rows = StartRows(start, COL_SCALE)
+    for c in (0.7, 1.0, 1.6):
+        V = locals_meeting(start, c, s0, s1, start.snap)
+        assert np.max(np.abs(rows.values(V))) < 1e-12
+        u = V * COL_SCALE
+        derivatives = np.concatenate([(u[:12].reshape(3, 4) / c ** np.arange(4.0)), u[12:15, None] / c ** 4], 1)
+        fm = flat_map(scenario.crane, laws, derivatives)
+        np.testing.assert_allclose(fm.state, start.state, atol=1e-9)
+        assert fm.tension == pytest.approx(scenario.crane.mass_payload * s0, rel=1e-9)
+    for other in ((s0 + 0.1, s1, start.snap), (s0, s1 + 0.1, start.snap), (s0, s1, start.snap + 0.1)):
+        assert np.max(np.abs(rows.values(locals_meeting(start, 1.0, *other)))) > 1e-4

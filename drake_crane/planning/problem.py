@@ -28,7 +28,8 @@ sign feasibility), trolley x/y, rope length, z_p'' + g >= q_min and rope/payload
 at 2 sub-samples. Boundary conditions: rest at start and goal (all 12 flat states), zero snap
 in the last interval. From a given crane state (``initial_state``) the start knot's positions
 are bounds and its velocity, acceleration and jerk one binding of 7 rows over interval 0's
-locals (:mod:`.start_state`: the rope tension and its rate at t = 0 stay free). The
+locals (:mod:`.start_state`: the rope tension and its rate at t = 0 stay free, unless the
+start pins them, and then also the snap of interval 0, if asked, in up to 5 more rows). The
 scenario's optional payload bounds (``limits.payload_x/y/z``) bound the payload position at
 the inner knots (variable bounds; the dense re-check checks them between the knots).
 """
@@ -54,7 +55,7 @@ from .ipopt import IPOPT_OPTIONS, MUMPS_OPTIONS, _constraint_violation, _NoItera
 from .live import IpoptLogTail, LiveProgress
 from .mesh import Mesh, SolveOutput, Trajectory, _normalize
 from .program_arrays import ProgramArrays
-from .start_state import N_START_ROWS, StartRows, StartState
+from .start_state import StartRows, StartState
 
 
 def _values(x: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -226,7 +227,7 @@ class TrajectoryProblem:
         if self.initial_state is not None:
             self.start_rows = StartRows(self.initial_state, self.col_scale)
             own = list(self.vy[0]) + list(self.vw[0]) + [self.vc[0]]
-            zero = np.zeros(N_START_ROWS)
+            zero = np.zeros(self.start_rows.count)
             self.start_binding = prog.AddConstraint(self._start_binding(), zero, zero, np.array(own))
             self.start_binding.evaluator().set_description("start_state")
 
@@ -254,7 +255,7 @@ class TrajectoryProblem:
         def f(x):
             v, ad = _values(x)
             values = rows.values(v)
-            return _output(values, rows.jacobian(v) if ad else None, np.ones(N_START_ROWS, bool))
+            return _output(values, rows.jacobian(v) if ad else None, np.ones(rows.count, bool))
 
         return f
 

@@ -16,7 +16,8 @@ why convexified on band and range plans).
 Variable order: the program's (interleaved per interval ``[y_k, w_k, c_k]``, then y_N).
 Constraint rows: the linear equalities, then the kept path rows, interval-major (the
 bindings' order), then the start rows of a plan from a crane state (:mod:`.start_state`:
-7 rows over interval 0's locals, their Hessian added to interval 0's block).
+7 rows, or with a pinned tension up to 12, over interval 0's locals, their Hessian added to
+interval 0's block).
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ import scipy.sparse as sp
 from .evaluator import N_LOCAL
 from .ipopt_c import NLP
 from .path_hessian import PathHessian
-from .start_state import N_START_ROWS
 
 
 def psd_part(H: np.ndarray) -> np.ndarray:
@@ -49,7 +49,7 @@ class ProgramArrays:
         lam = problem.scenario.planner.snap_weight
         expected_costs = N if lam > 0 else 0
         self.start = problem.start_rows  # None: rest at the start (bounds only)
-        n_start = 0 if self.start is None else N_START_ROWS
+        n_start = 0 if self.start is None else self.start.count
         if (len(prog.generic_costs()) != expected_costs or len(prog.generic_constraints()) != N + (n_start > 0)
                 or prog.quadratic_costs() or prog.linear_constraints() or prog.lorentz_cone_constraints()
                 or prog.rotated_lorentz_cone_constraints() or prog.linear_complementarity_constraints()):

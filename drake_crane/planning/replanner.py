@@ -39,8 +39,8 @@ from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
 from .precheck import start_state_violations
 from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
-from .start_state import N_START_ROWS, StartState
-from .start_guess import blended_start, shift_multipliers
+from .start_state import StartState
+from .start_guess import blended_start, on_the_dynamics, shift_multipliers
 
 # Scales of the decision variables by derivative order (the planner's).
 SCALES = DEFAULT_SCALES
@@ -96,6 +96,16 @@ class ReplanOptions:
         friction_max_iter: with ``learn_friction``, the iteration limit of the replans after
             the scales changed, until one succeeds (their warm start was planned with the old
             friction; at most ``max_iter``: ``max_iter``).
+        continuity: what a replan's start takes over beyond the crane state: ``"state"`` only
+            the state (the rope tension at the switch is the replan's to choose, so the
+            feedforward force may jump there); ``"tension"`` also the rope tension per payload
+            mass and its rate of the plan in effect at the instant the new plan takes over;
+            ``"force"`` also that plan's snap there, which with the tension decides the trolley
+            accelerations: on the plan, the feedforward force then continues without a jump.
+            A replan that cannot meet the pins within the force limits fails and keeps the plan.
+        guess_on_dynamics: move the guess onto the NLP's exact dynamics first
+            (``start_guess.on_the_dynamics``): the plan's rest resampled on the replan's
+            knots meets them only where its own knots fall on the new ones.
     """
 
     spacing: float = 0.04
@@ -120,7 +130,13 @@ class ReplanOptions:
     learn_friction: bool = False
     friction_step: float = 0.1
     friction_max_iter: int = 200
+    continuity: str = "state"
+    guess_on_dynamics: bool = False
     ipopt_options: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.continuity not in CONTINUITY:
+            raise ValueError(f"continuity must be one of {', '.join(CONTINUITY)}, got {self.continuity!r}")
 
 
 @dataclass
@@ -319,7 +335,7 @@ class Replanner:
         problems = start_state_violations(scenario, self.laws, state)
         if problems:
             return "no safe plan from this state: " + "; ".join(problems)
-        start = StartState.from_state(state, scenario.crane.gravity)
+        start = self._continued(StartState.from_state(state, scenario.crane.gravity), t)
         source, source_start, coarse = self._source
         local = t - source_start
         remaining = source.duration - local
@@ -334,13 +350,15 @@ class Replanner:
             N = max(opt.min_intervals, int(round(T0 / self._spacing(t))))
         mesh = Mesh(N, T0)
         guess = blended_start(source, local, T0, N, start, min(opt.blend, 0.5 * T0))
+        if opt.guess_on_dynamics:
+            guess = on_the_dynamics(guess, SCALES, keep_first_snap=start.snap is not None)
         mask = screen_rows(self.evaluator, guess, mesh) if opt.screen else None
         problem = TrajectoryProblem(scenario, self.laws, mesh, v_eps=self.v_eps, scales=SCALES, spec=self.spec,
                                     row_mask=mask, initial_state=start, force_margin=self._margin(mesh))
         multipliers = None
         if opt.dual_start and self._last is not None:
             multipliers = shift_multipliers(*self._last, problem.row_mask, mesh, t,
-                                            0 if problem.start_rows is None else N_START_ROWS)
+                                            0 if problem.start_rows is None else problem.start_rows.count)
         times["setup"] = time.process_time() - cpu0
         # IPOPT gets what is left of the budget, less a re-check's worth.
         cpu_left = budget - times["setup"] - RECHECK_RESERVE
@@ -368,6 +386,14 @@ class Replanner:
             return "re-check failed: " + "; ".join(c.line().strip() for c in report.failures)
         self._last = (out.details["multipliers"], problem.row_mask, mesh, t, out.trajectory.T)
         return out, report, N
+
+    def _continued(self, start: StartState, t: float) -> StartState:
+        """``start`` with what ``ReplanOptions.continuity`` pins taken from the plan in effect at
+        ``t`` (the instant the new plan takes over)."""
+        mode = self.options.continuity
+        if mode == "state":
+            return start
+        return start.pinned(self.plan.derivatives_at(np.array(t - self.plan_start)), snap=mode == "force")
 
     def _margin(self, mesh: Mesh) -> np.ndarray | None:
         """Each interval's force headroom [N] (``ReplanOptions.headroom``, ramped in), or None."""
@@ -509,6 +535,7 @@ def replan_spec(spec: PathSpec, options: ReplanOptions) -> PathSpec:
 
 
 SETTLED = "on the plan near its end"
+CONTINUITY = ("state", "tension", "force")  # ReplanOptions.continuity
 PREPARE_MAX_ITER = 500  # the twin's iteration limit (before the move, no budget)
 GOAL_MAX_ITER = 500  # the iteration limit of the replans to a goal that moved, until one succeeds
 # CPU time [s] kept back from IPOPT's share of the budget for the dense re-check.

@@ -71,8 +71,11 @@ def remaining_derivatives(plan: files.Plan, t0: float, T0: float):
 
 
 def start_tension(start: StartState, d0: np.ndarray) -> tuple[float, float]:
-    """(s, s') for the guess's start: the plan's own rope pull at that instant, n . (p'' - g_vec)
-    and n . p''', where it pulls at least half of g / n_z, else (g / n_z, 0)."""
+    """(s, s') for the guess's start: the start's pinned ones if it pins them
+    (:meth:`~.start_state.StartState.pinned`), else the plan's own rope pull at that instant,
+    n . (p'' - g_vec) and n . p''', where it pulls at least half of g / n_z, else (g / n_z, 0)."""
+    if start.tension is not None:
+        return start.tension
     g_vec = np.array([0.0, 0.0, -start.gravity])
     s = float(start.n @ (d0[:, 2] - g_vec))
     hold = start.gravity / start.n[2]
@@ -84,7 +87,8 @@ def start_tension(start: StartState, d0: np.ndarray) -> tuple[float, float]:
 def blended_start(plan: files.Plan, t0: float, T0: float, N: int, start: StartState, blend: float) -> Trajectory:
     """The guess on N equal intervals of [0, T0]: the rest of ``plan`` from its time ``t0`` [s]
     (:func:`remaining_derivatives`) with its start blended over ``blend`` [s] into ``start``
-    (module docstring). The snap of each interval is its midpoint value; the last one zero."""
+    (module docstring). The snap of each interval is its midpoint value (the first one the
+    start's pinned snap, if it pins one); the last one zero."""
     d = remaining_derivatives(plan, t0, T0)
     d0 = d(np.array(0.0))
     delta = start.flat(*start_tension(start, d0)) - d0[:, :4]  # (3, 4)
@@ -96,6 +100,8 @@ def blended_start(plan: files.Plan, t0: float, T0: float, N: int, start: StartSt
     t = np.linspace(0.0, T0, N + 1)
     knots = derivatives(t)
     snap = derivatives(0.5 * (t[1:] + t[:-1]))[..., 4]
+    if start.snap is not None:
+        snap[0] = start.snap
     snap[-1] = 0.0
     return Trajectory(t=t, flat=knots[..., :4].reshape(N + 1, 12), snap=snap)
 
@@ -148,3 +154,45 @@ def guess_from_state(guess: Guess, start: StartState) -> StateGuess:
 def scenario_from_state(scenario: Scenario, start: StartState) -> Scenario:
     """``scenario`` with its start moved to ``start``'s payload position (the guess stage's task)."""
     return dataclasses.replace(scenario, start=[float(v) for v in start.position])
+
+
+def on_the_dynamics(traj: Trajectory, scales: np.ndarray, keep_first_snap: bool = False) -> Trajectory:
+    """``traj`` (equal knot intervals) moved onto the exact dynamics of piecewise-constant snap:
+    per axis the knots (orders 0..3) and snaps closest to ``traj``'s in the NLP's scaled units
+    (``scales`` per derivative order 0..4), with the first and last knots kept (and with
+    ``keep_first_snap`` the first snap: a pinned start's), the last snap zero, such that each knot follows from the one before and its interval's snap. A
+    guess sampled from a plan on other knots (or blended) violates those linear rows by its
+    snap's jumps inside an interval; IPOPT, whose steps from a point near the force limits are
+    short, would remove that violation only slowly."""
+    from scipy.sparse import coo_matrix, bmat, diags
+    from scipy.sparse.linalg import spsolve
+
+    N = len(traj.snap)
+    h = float(traj.t[1] - traj.t[0])
+    Phi = np.array([[h ** (j - i) / math.factorial(j - i) if j >= i else 0.0 for j in range(4)] for i in range(4)])
+    Gam = np.array([h ** (4 - i) / math.factorial(4 - i) for i in range(4)])
+    n = 5 * N + 4  # per axis [z_0 (4), w_0, z_1, w_1, ..., z_N (4)]
+    rows, cols, vals = [], [], []
+    for k in range(N):
+        for i in range(4):
+            r = 4 * k + i
+            rows.append(r), cols.append(5 * (k + 1) + i), vals.append(1.0)
+            for j in range(i, 4):
+                rows.append(r), cols.append(5 * k + j), vals.append(-Phi[i, j])
+            rows.append(r), cols.append(5 * k + 4), vals.append(-Gam[i])
+    fixed = list(range(4)) + list(range(5 * N, 5 * N + 4)) + [5 * N - 1] + ([4] if keep_first_snap else [])
+    for r, c in enumerate(fixed):
+        rows.append(4 * N + r), cols.append(c), vals.append(1.0)
+    A = coo_matrix((vals, (rows, cols)), shape=(4 * N + len(fixed), n)).tocsc()
+    weight = np.tile(1.0 / np.asarray(scales, float) ** 2, N + 1)[:n]
+    K = bmat([[diags(weight), A.T], [A, None]], format="csc")
+    flat, snap = traj.flat.reshape(N + 1, 3, 4).copy(), traj.snap.copy()
+    for a in range(3):
+        target = np.concatenate([np.concatenate([flat[:N, a], snap[:, a, None]], 1).ravel(), flat[N, a]])
+        target[5 * N - 1] = 0.0
+        rhs = np.concatenate([weight * target, np.zeros(4 * N), target[fixed]])
+        x = spsolve(K, rhs)[:n]
+        flat[:N, a] = x[:5 * N].reshape(N, 5)[:, :4]
+        flat[N, a] = x[5 * N:]
+        snap[:, a] = x[4:5 * N:5]
+    return Trajectory(t=traj.t, flat=flat.reshape(N + 1, 12), snap=snap)

@@ -21,11 +21,21 @@ c^i r^(i), :mod:`.problem`) with k_j = e_j . n' these rows read
 at knot 0; the positions are bounds. :class:`StartRows` gives the 7 non-position rows, their
 Jacobian and their multiplier-weighted Hessian w.r.t. interval 0's 16 scaled locals, exactly.
 
+Pinned tension (:meth:`StartState.pinned`, a replan's force continuity): the tension per
+payload mass s0 and its rate s0' at t = 0 can be fixed too, and with them p''(0) and p'''(0);
+the snap of interval 0, r0^(4), which with them decides the trolley accelerations and so the
+forces at t = 0, can be fixed as well. With n . n' = 0 the extra rows read
+
+    n . y_2 + g n_z c^2 - s0 c^2                 = 0   (1)
+    n . y_3 - s0' c^3                            = 0   (1)
+    (w_0 - c^4 r0^(4)) / (scale of w)            = 0   (3, with the snap)
+
 Units: m, s, rad.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,6 +73,9 @@ class StartState:
     n_dot: np.ndarray  # (3,) [1/s]
     e: np.ndarray  # (2, 3) orthonormal to n
     gravity: float  # [m/s^2]
+    # Pinned (module docstring, :meth:`pinned`): (s0 [m/s^2], s0' [m/s^3]) and the snap (3,) [m/s^4].
+    tension: tuple[float, float] | None = None
+    snap: np.ndarray | None = None
 
     @classmethod
     def from_state(cls, state: np.ndarray, gravity: float) -> "StartState":
@@ -87,6 +100,13 @@ class StartState:
         """Whether every rate is zero and the rope hangs vertically (the state of a crane at rest)."""
         return bool(np.all(self.state[1::2] == 0.0) and self.state[6] == 0.5 * np.pi and self.state[8] == 0.0)
 
+    def pinned(self, derivatives: np.ndarray, snap: bool = False) -> "StartState":
+        """This start with the tension per payload mass and its rate pinned to those of the payload
+        ``derivatives`` (3, 5) [orders 0..4] (:func:`tension_of`; e.g. the plan in effect at
+        that instant), and with ``snap`` its snap too."""
+        d = np.asarray(derivatives, float)
+        return dataclasses.replace(self, tension=tension_of(d, self.gravity), snap=d[:, 4].copy() if snap else None)
+
     def flat(self, tension: float | None = None, tension_rate: float = 0.0) -> np.ndarray:
         """A flat start (3, 4) [axis, order 0..3] that meets the rows, with s = ``tension`` /
         m_p [m/s^2] (default: g / n_z, which keeps z_p'' = 0) and its rate ``tension_rate``
@@ -97,36 +117,58 @@ class StartState:
                          tension_rate * self.n + s * self.n_dot], axis=1)
 
 
+def tension_of(derivatives: np.ndarray, gravity: float) -> tuple[float, float]:
+    """(s, s'): the rope's pull per payload mass |p'' - g_vec| [m/s^2] and its rate [m/s^3] of
+    payload ``derivatives`` (3, >= 4) [orders 0..3]."""
+    d = np.asarray(derivatives, float)
+    pull = d[:, 2] + np.array([0.0, 0.0, gravity])
+    s = float(np.linalg.norm(pull))
+    return s, float(pull @ d[:, 3]) / s
+
+
 class StartRows:
-    """The 7 start rows of :mod:`.start_state`'s docstring as functions of interval 0's 16
+    """The start rows of :mod:`.start_state`'s docstring as functions of interval 0's 16
     scaled locals ``V`` (the NLP's ``[y_0 (12, axis-major orders 0..3), w_0 (3), c_0]`` divided
-    by ``col_scale``): values, Jacobian (7, 16) and the Hessian of ``mult . rows`` (16, 16)."""
+    by ``col_scale``): values, Jacobian (count, 16) and the Hessian of ``mult . rows`` (16, 16).
+    ``count`` rows: the 7 of the state, then the pinned tension's 2 and the pinned snap's 3
+    (:meth:`StartState.pinned`)."""
 
     def __init__(self, start: StartState, col_scale: np.ndarray):
         self.start = start
         self.col_scale = np.asarray(col_scale, float)
         self.k = start.e @ start.n_dot  # (2,) k_j = e_j . n'
         self.g = start.gravity
+        self.count = N_START_ROWS + (0 if start.tension is None else 2) + (0 if start.snap is None else 3)
 
     def _unscaled(self, V: np.ndarray):
         u = np.asarray(V, float) * self.col_scale
         Y = u[:12].reshape(3, 4)  # axis by order
-        return Y[:, 1], Y[:, 2], Y[:, 3], float(u[15])
+        return Y[:, 1], Y[:, 2], Y[:, 3], u[12:15], float(u[15])
+
+    def _pins(self) -> tuple[int | None, int | None]:
+        """The first row of the pinned tension's and of the pinned snap's rows (None: not pinned)."""
+        tension = None if self.start.tension is None else N_START_ROWS
+        snap = None if self.start.snap is None else N_START_ROWS + (0 if tension is None else 2)
+        return tension, snap
 
     def values(self, V: np.ndarray) -> np.ndarray:
-        """The 7 rows at ``V`` (zero when the start meets the state)."""
+        """The ``count`` rows at ``V`` (zero when the start meets the state and the pins)."""
         st, g, k = self.start, self.g, self.k
-        y1, y2, y3, c = self._unscaled(V)
-        vel = y1 - c * st.velocity
-        acc = st.e @ y2 + g * c * c * st.e[:, 2]
-        jerk = st.e @ y3 - k * (c * (st.n @ y2) + g * st.n[2] * c ** 3)
-        return np.concatenate([vel, acc, jerk])
+        y1, y2, y3, w, c = self._unscaled(V)
+        rows = [y1 - c * st.velocity, st.e @ y2 + g * c * c * st.e[:, 2],
+                st.e @ y3 - k * (c * (st.n @ y2) + g * st.n[2] * c ** 3)]
+        if st.tension is not None:
+            s0, s1 = st.tension
+            rows.append([st.n @ y2 + (g * st.n[2] - s0) * c * c, st.n @ y3 - s1 * c ** 3])
+        if st.snap is not None:
+            rows.append((w - c ** 4 * st.snap) / self.col_scale[12])
+        return np.concatenate(rows)
 
     def jacobian(self, V: np.ndarray) -> np.ndarray:
-        """(7, 16) d rows / d V."""
+        """(count, 16) d rows / d V."""
         st, g, k = self.start, self.g, self.k
-        _, y2, _, c = self._unscaled(V)
-        J = np.zeros((N_START_ROWS, N_LOCAL))
+        _, y2, _, _, c = self._unscaled(V)
+        J = np.zeros((self.count, N_LOCAL))
         for a in range(3):
             J[a, 4 * a + 1] = 1.0
             J[3:5, 4 * a + 2] = st.e[:, a]
@@ -135,18 +177,35 @@ class StartRows:
         J[0:3, 15] = -st.velocity
         J[3:5, 15] = 2.0 * g * c * st.e[:, 2]
         J[5:7, 15] = -k * (st.n @ y2 + 3.0 * g * st.n[2] * c * c)
+        tension, snap = self._pins()
+        if tension is not None:
+            s0, s1 = st.tension
+            J[tension, 2:12:4] = st.n
+            J[tension + 1, 3:12:4] = st.n
+            J[tension, 15] = 2.0 * (g * st.n[2] - s0) * c
+            J[tension + 1, 15] = -3.0 * s1 * c * c
+        if snap is not None:
+            sw = self.col_scale[12]
+            J[snap:snap + 3, 12:15] = np.eye(3) / sw
+            J[snap:snap + 3, 15] = -4.0 * c ** 3 * st.snap / sw
         return J * self.col_scale
 
     def hessian(self, V: np.ndarray, mult: np.ndarray) -> np.ndarray:
         """(16, 16) sum_r mult_r d2 row_r / dV2 (the velocity rows are linear)."""
         st, g, k = self.start, self.g, self.k
-        _, _, _, c = self._unscaled(V)
+        _, _, _, _, c = self._unscaled(V)
         mult = np.asarray(mult, float)
         H = np.zeros((N_LOCAL, N_LOCAL))
         weight = mult[5:7] @ k  # sum_j mult_j k_j of the jerk rows
         for a in range(3):
             H[4 * a + 2, 15] = H[15, 4 * a + 2] = -weight * st.n[a]
         H[15, 15] = 2.0 * g * (mult[3:5] @ st.e[:, 2]) - 6.0 * weight * g * st.n[2] * c
+        tension, snap = self._pins()
+        if tension is not None:
+            s0, s1 = st.tension
+            H[15, 15] += 2.0 * (g * st.n[2] - s0) * mult[tension] - 6.0 * s1 * c * mult[tension + 1]
+        if snap is not None:
+            H[15, 15] -= 12.0 * c * c * (mult[snap:snap + 3] @ st.snap) / self.col_scale[12]
         return H * np.outer(self.col_scale, self.col_scale)
 
 
