@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from scipy.sparse import bmat, coo_matrix, diags
+from scipy.sparse.linalg import spsolve
 
 from .. import files
 from ..scenario import Scenario
@@ -160,13 +162,11 @@ def on_the_dynamics(traj: Trajectory, scales: np.ndarray, keep_first_snap: bool 
     """``traj`` (equal knot intervals) moved onto the exact dynamics of piecewise-constant snap:
     per axis the knots (orders 0..3) and snaps closest to ``traj``'s in the NLP's scaled units
     (``scales`` per derivative order 0..4), with the first and last knots kept (and with
-    ``keep_first_snap`` the first snap: a pinned start's), the last snap zero, such that each knot follows from the one before and its interval's snap. A
-    guess sampled from a plan on other knots (or blended) violates those linear rows by its
-    snap's jumps inside an interval; IPOPT, whose steps from a point near the force limits are
-    short, would remove that violation only slowly."""
-    from scipy.sparse import coo_matrix, bmat, diags
-    from scipy.sparse.linalg import spsolve
-
+    ``keep_first_snap`` the first snap: a pinned start's) and the last snap zero, such that
+    each knot follows from the one before and its interval's snap. A guess sampled from a
+    plan on other knots (or blended) violates those linear rows by its snap's jumps inside
+    an interval; IPOPT, whose steps from a point near the force limits are short, would
+    remove that violation only slowly. One sparse least-squares (KKT) solve per axis."""
     N = len(traj.snap)
     h = float(traj.t[1] - traj.t[0])
     Phi = np.array([[h ** (j - i) / math.factorial(j - i) if j >= i else 0.0 for j in range(4)] for i in range(4)])

@@ -103,7 +103,8 @@ class StartState:
     def pinned(self, derivatives: np.ndarray, snap: bool = False) -> "StartState":
         """This start with the tension per payload mass and its rate pinned to those of the payload
         ``derivatives`` (3, 5) [orders 0..4] (:func:`tension_of`; e.g. the plan in effect at
-        that instant), and with ``snap`` its snap too."""
+        that instant), and with ``snap`` its snap too. A start at rest fixes all its flat
+        values anyway (:mod:`.problem`) and leaves the pins unused."""
         d = np.asarray(derivatives, float)
         return dataclasses.replace(self, tension=tension_of(d, self.gravity), snap=d[:, 4].copy() if snap else None)
 
