@@ -41,7 +41,7 @@ def test_the_side_by_side_pairs_each_run_with_its_replanned_twin():
     assert (s["without"]["collisions"], s["with"]["collisions"]) == (1, 0)
     assert s["without"]["collision_rate_high"] == 1.0 and s["with"]["collision_rate_high"] == 0.0
     assert (s["without"]["not_stopped"], s["with"]["not_stopped"]) == (1, 0)
-    # Run 1 never stops without replanning but ends 0.4 mm from the goal: it ends at the goal.
+    # The second run never stops without replanning but ends 0.4 mm from the goal: it ends at the goal.
     assert (s["without"]["at_rest"], s["without"]["at_goal"]) == (1, 2)
     assert s["split"] == 0.3
     assert s["with"]["median_stop_time"] == pytest.approx(3.3)
