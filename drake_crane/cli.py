@@ -175,6 +175,10 @@ def _add_simulate(sub) -> None:
                           "model's, least squares over the measured slip phases) and plan, re-check and "
                           "compute the feedforward of each replan with it; docs/SIMULATION.md, 'Replanning in "
                           "the loop'")
+    sim.add_argument("--replan-force-bias", action="store_true",
+                     help="with --replan: hand each replan the PI's integrator force and plan with each axis's "
+                          "force limits shifted by it, so that the planned force plus the PI's stays within the "
+                          "limits; docs/SIMULATION.md, 'Replanning in the loop'")
     sim.add_argument("--new-goal", default=None, metavar="T:X:Y:Z",
                      help="with --replan: the operator moves the goal to (X, Y, Z) m at T s; the replans from "
                           "the next period on plan to rest there, and the run's goal metrics use it (checked as "

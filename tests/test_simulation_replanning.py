@@ -191,6 +191,7 @@ def test_simulate_command_replans_with_the_planner_and_stays_close_to_the_plan_r
     (["--replan-budget", "0.1"], "--replan-budget"),
     (["--replan-enforce-budget"], "--replan-enforce-budget"),
     (["--replan-learn-friction"], "--replan-learn-friction"),
+    (["--replan-force-bias"], "--replan-force-bias"),
     (["--replan", "10", "--replan-budget", "-1"], "--replan-budget"),
 ])
 def test_bad_replanning_options_exit_2(plan, tmp_path, capsys, extra, flag):

@@ -81,7 +81,8 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     if args.replan is None:
         for flag, given in (("--replan-budget", args.replan_budget is not None),
                             ("--replan-enforce-budget", args.replan_enforce_budget),
-                            ("--replan-learn-friction", getattr(args, "replan_learn_friction", False))):
+                            ("--replan-learn-friction", getattr(args, "replan_learn_friction", False)),
+                            ("--replan-force-bias", getattr(args, "replan_force_bias", False))):
             if given:
                 raise UserInputError("needs --replan HZ", field=flag)
         if args.new_goal is not None:

@@ -1,6 +1,6 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
 [--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--replan HZ [--replan-budget S]
-[--replan-enforce-budget] [--replan-learn-friction] [--new-goal T:X:Y:Z]] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
+[--replan-enforce-budget] [--replan-learn-friction] [--replan-force-bias] [--new-goal T:X:Y:Z]] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
 closed-loop simulation of a plan, written as a FORMAT.md file (the metrics inside it, and with
 ``--json`` in a JSON file), a summary and one verdict line
 (``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
@@ -201,13 +201,15 @@ def run_simulate(args: argparse.Namespace) -> int:
 def _replanner(args, scenario, plan, options):
     """``--replan HZ``: the planner's replanner of ``plan`` as the run's replan callable (None
     without it); its own CPU budget is enforced only with ``--replan-enforce-budget``; with
-    ``--replan-learn-friction`` it plans with the dry friction estimated from the run."""
+    ``--replan-learn-friction`` it plans with the dry friction estimated from the run; with
+    ``--replan-force-bias`` it leaves the PI the force it adds."""
     if options.replan_hz is None:
         return None
     from ..planning.loop_replanner import loop_replanner  # the planner only when asked for
 
     return loop_replanner(plan_scenario(plan, scenario), plan, options.replan_hz, options.replan_budget,
-                          args.replan_enforce_budget, args.replan_learn_friction)
+                          args.replan_enforce_budget, args.replan_learn_friction,
+                          getattr(args, "replan_force_bias", False))
 
 
 def _check_new_goal(scenario, move, end_time: float) -> None:

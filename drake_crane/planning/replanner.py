@@ -37,6 +37,7 @@ from .planner import knot_forces, path_spec
 from .stages import DUAL_START_OPTIONS, EXACT_HESSIAN_OPTIONS, WARM_START_OPTIONS
 from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
 from .precheck import start_state_violations
+from .force_bias import clipped_bias, shifted_limits
 from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
 from .start_state import N_START_ROWS, StartState
@@ -96,6 +97,19 @@ class ReplanOptions:
         friction_max_iter: with ``learn_friction``, the iteration limit of the replans after
             the scales changed, until one succeeds (their warm start was planned with the old
             friction; at most ``max_iter``: ``max_iter``).
+        force_bias: leave the PI the force it adds: in the closed loop the simulator hands the
+            PI's integrator force over before each replan (:meth:`Replanner.set_force_bias`), and
+            the replan plans and re-checks with each axis's force limits shifted by it, so that
+            the planned force plus the PI's stays within the limits (:mod:`.force_bias`); off,
+            every replan plans with the whole limits.
+        bias_keep: with ``force_bias``, the fraction (0..1) of the room between the force that
+            holds the crane at rest at the goal and each limit that the shifted limits keep
+            (the bias is clipped to leave it).
+        bias_step: with ``force_bias``, a new bias replaces the one planned with only once some
+            axis's differs from it by more than this [N] (a changed bias moves the optimum away
+            from the warm start, so the bias changes in steps).
+        bias_max_iter: with ``force_bias``, the iteration limit of the replans after the bias
+            changed, until one succeeds (at least ``max_iter``).
     """
 
     spacing: float = 0.04
@@ -120,6 +134,10 @@ class ReplanOptions:
     learn_friction: bool = False
     friction_step: float = 0.1
     friction_max_iter: int = 200
+    force_bias: bool = False
+    bias_keep: float = 0.5
+    bias_step: float = 0.0
+    bias_max_iter: int = 40
     ipopt_options: dict = field(default_factory=dict)
 
 
@@ -193,6 +211,8 @@ class Replanner:
         self._nominal_friction = scenario.crane.friction
         self.friction_scale = np.ones(3)
         self._friction_changed = False  # no replan succeeded since the scales changed
+        self.force_bias = np.zeros(3)  # the PI's force [N] the replans leave room for (force_bias)
+        self._bias_changed = False  # no replan succeeded since the bias changed
         self.prepare_status = "not prepared"
         self.prepare_time = self.prepare() if prepare else 0.0
         # While the goal moved and no plan to it is in effect: the plan then, and the options to
@@ -283,6 +303,8 @@ class Replanner:
         self._iterations = 0  # this call's IPOPT iterations (none when it keeps a settled plan)
         times = dict.fromkeys(("setup", "arrays", "solve", "recheck"), 0.0)
         max_iter = max(self.options.max_iter, self.options.friction_max_iter) if self._friction_changed else None
+        if self._bias_changed:
+            max_iter = max(max_iter or self.options.max_iter, self.options.bias_max_iter)
         solved = self._settled(state, t) or self._solve(state, t, times, cpu0, self.options.budget, max_iter)
         cpu = time.process_time() - cpu0
         if isinstance(solved, str):
@@ -295,7 +317,7 @@ class Replanner:
             out, report, N = solved
             new = self._plan(out, report, state, N)
             self.plan, self.plan_start, self._source = new, t, (new, t, True)
-            self._friction_changed = False
+            self._friction_changed = self._bias_changed = False
             result = ReplanResult(new, True, "replanned", "replanned", cpu, times, out.iterations, t)
         self.results.append(result)
         return result
@@ -314,7 +336,7 @@ class Replanner:
         """(solve output, re-check report, N) of the rest of the move from ``state`` at ``t``,
         or why not (a string). ``guess_only``: a solution that fails the re-check is still
         returned (it is only ever a guess for later replans, each re-checked on its own)."""
-        opt, scenario = self.options, self.scenario
+        opt, scenario = self.options, self.limited_scenario()
         self._iterations = 0
         problems = start_state_violations(scenario, self.laws, state)
         if problems:
@@ -334,7 +356,9 @@ class Replanner:
             N = max(opt.min_intervals, int(round(T0 / self._spacing(t))))
         mesh = Mesh(N, T0)
         guess = blended_start(source, local, T0, N, start, min(opt.blend, 0.5 * T0))
-        mask = screen_rows(self.evaluator, guess, mesh) if opt.screen else None
+        evaluator = self.evaluator if scenario is self.scenario else PathEvaluator(scenario, self.laws, self.v_eps,
+                                                                                     self.spec)
+        mask = screen_rows(evaluator, guess, mesh) if opt.screen else None
         problem = TrajectoryProblem(scenario, self.laws, mesh, v_eps=self.v_eps, scales=SCALES, spec=self.spec,
                                     row_mask=mask, initial_state=start, force_margin=self._margin(mesh))
         multipliers = None
@@ -389,8 +413,9 @@ class Replanner:
         return period / max(1, math.ceil(period / opt.spacing - 1e-9))
 
     def check(self, traj: Trajectory, state: np.ndarray, N: int) -> RecheckReport:
-        """The dense re-check of a replan (``N`` knot intervals) from ``state``."""
-        return recheck(self.scenario, self.model.value, traj.t, traj.flat, traj.snap,
+        """The dense re-check of a replan (``N`` knot intervals) from ``state`` (with the force
+        limits a replan plans with, :meth:`limited_scenario`)."""
+        return recheck(self.limited_scenario(), self.model.value, traj.t, traj.flat, traj.snap,
                        q_min_fraction=self.spec.q_min_fraction, friction_uncertainty=self.spec.friction_uncertainty,
                        payload_mass=self.spec.payload_mass, max_intervals=N, initial_state=state)
 
@@ -404,6 +429,8 @@ class Replanner:
                        "recheck": np.array(report.to_json())})
         if self.options.learn_friction:  # the dry-friction scales it was planned with
             extras["friction_scale"] = self.friction_scale.copy()
+        if self.options.force_bias:  # the PI's force it left room for
+            extras["force_bias"] = self.force_bias.copy()
         return files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces,
                           model=self.model.value, scenario=self.plan.scenario, solve_time=out.solve_time,
                           success=True, extras=extras)
@@ -452,6 +479,34 @@ class Replanner:
         self.evaluator = PathEvaluator(self.scenario, self.laws, self.v_eps, self.spec)
         self.friction_scale = scales.copy()
         self._friction_changed = True
+
+    # -- the force the PI adds --------------------------------------------------------------
+    @property
+    def uses_force_bias(self) -> bool:
+        """Whether the closed loop should hand this replanner the PI's integrator force
+        (``ReplanOptions.force_bias``)."""
+        return bool(self.options.force_bias)
+
+    def set_force_bias(self, bias, t: float) -> None:
+        """Plan and re-check from the next replan on with each axis's force limits shifted by
+        -``bias`` = (b_x, b_y, b_l) [N]: the force the PI adds to the feedforward at time ``t``
+        [s], for which a replan leaves room (F_plan + bias within the limits). Clipped to keep
+        ``bias_keep`` of the room between the holding force at the goal and each limit
+        (:func:`~.force_bias.clipped_bias`). Ignored unless ``ReplanOptions.force_bias``."""
+        if not self.options.force_bias:
+            return
+        lower, upper = self.scenario.limits.force_bounds()
+        new = clipped_bias(bias, lower, upper, self.plan.forces[-1], self.options.bias_keep)
+        if np.max(np.abs(new - self.force_bias)) > self.options.bias_step:
+            self.force_bias = new
+            self._bias_changed = True
+
+    def limited_scenario(self) -> Scenario:
+        """The scenario a replan plans and re-checks with: the replanner's, its force limits
+        shifted by the force bias if there is one (:meth:`set_force_bias`)."""
+        if not np.any(self.force_bias):
+            return self.scenario
+        return shifted_limits(self.scenario, self.force_bias)
 
     def _goal_reached(self) -> None:
         """After :meth:`set_goal`: once a plan to the new goal is in effect, the options again."""

@@ -141,7 +141,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     :class:`~.replanning.ReplanningSystem` samples the plant's state at that rate, calls it
     and hands new plans to a :class:`~.feedforward.ScheduledFeedforward` (``replanning.py``);
     a callable whose ``learns_friction`` is true also gets the applied forces, for the online
-    friction estimate it is handed before each replan (``set_friction_scale``).
+    friction estimate it is handed before each replan (``set_friction_scale``); one whose
+    ``uses_force_bias`` is true the PI's integrator force before each replan (``set_force_bias``).
     """
     options = options or SimulationOptions()
     if (replan is None) != (options.replan_hz is None):
@@ -159,7 +160,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
         source = builder.AddNamedSystem("feedforward", FeedforwardSource(plan, planning_scenario, era))
     else:
         replanning = Replanning(replan, float(options.replan_hz), options.replan_budget, options.new_goal,
-                                learn_friction=bool(getattr(replan, "learns_friction", False)))
+                                learn_friction=bool(getattr(replan, "learns_friction", False)),
+                                force_bias=bool(getattr(replan, "uses_force_bias", False)))
         source = builder.AddNamedSystem("feedforward", ScheduledFeedforward())
         replanner = builder.AddNamedSystem("replanning", ReplanningSystem(plan, planning_scenario, era, replanning))
         builder.Connect(replanner.GetOutputPort("plan"), source.GetInputPort("plan"))
@@ -181,6 +183,8 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
         builder.Connect(plant.GetOutputPort("state"), replanner.GetInputPort("state"))
         if replanning.learn_friction:
             builder.Connect(saturation.get_output_port(), replanner.GetInputPort("applied"))
+        if replanning.force_bias:
+            builder.Connect(controller.GetOutputPort("integral"), replanner.GetInputPort("integral"))
         if hold is not None and hold.after is None:
             builder.Connect(replanner.GetOutputPort("plan_end"), controller.GetInputPort("hold_after"))
     visualizer = None

@@ -37,6 +37,14 @@ friction scale (:mod:`.friction_estimate`); before each replan it hands the scal
 replanner (``replan.set_friction_scale(scales, t)``), which plans and re-checks with them. A
 new plan that records the scales it was planned with (``extras["friction_scale"]``) gets its
 feedforward computed with that scaled friction.
+
+Leaving the PI its force (``Replanning.force_bias``): the system also reads the PI's
+integrator force I (input port ``integral``) and hands it to the replanner before each
+replan (``replan.set_force_bias(I, t)``), which then plans with each axis's force limits
+shifted by it: the planned force plus the PI's stays within the limits, so that a replan
+does not take the force the PI adds to hold the crane on the plan. (The integrator, not the
+whole feedback: a new plan starts at the crane's predicted state, where the proportional
+part restarts near zero and the PI adds its integrator's force.)
 """
 
 from __future__ import annotations
@@ -66,7 +74,9 @@ class Replan(Protocol):
     (:class:`~.disturbances.GoalMove`) also calls its ``set_goal(goal, t)`` once, at the first
     tick at or after the move, before that tick's replan. With ``Replanning.learn_friction`` it
     also gets ``set_friction_scale(scales, t)`` before every replan: the dry friction scales
-    (s_x, s_y, s_l) estimated from the run so far, to plan and re-check with."""
+    (s_x, s_y, s_l) estimated from the run so far, to plan and re-check with; with
+    ``Replanning.force_bias`` ``set_force_bias(bias, t)``: the PI's integrator force [N] at
+    the tick, for which the replan leaves room within the force limits."""
 
     def __call__(self, state: np.ndarray, t: float) -> Plan | None:
         """The rest of the move from a crane state.
@@ -91,6 +101,7 @@ class Replanning:
     budget: float | None = None
     goal_move: GoalMove | None = None  # the operator moves the goal (``replan.set_goal``)
     learn_friction: bool = False  # estimate the dry friction online (``replan.set_friction_scale``)
+    force_bias: bool = False  # hand over the PI's integrator force (``replan.set_force_bias``)
 
     @property
     def period(self) -> float:
@@ -156,7 +167,8 @@ class ReplanningSystem(LeafSystem):
     """Samples the crane's state at ``replanning.hz`` and replans (see the module docstring).
 
     Input port ``state`` (the plant's 10-state); with ``learn_friction`` also ``applied`` (3):
-    the applied forces [N]. Output port ``plan`` (abstract): the
+    the applied forces [N]; with ``force_bias`` also ``integral`` (3): the PI's integrator
+    force I [N]. Output port ``plan`` (abstract): the
     :class:`~.feedforward.ScheduledPlan` in effect; ``plan_end`` (1): its end [s] (where the
     rest hold starts). State (abstract): the plan in effect,
     the new plan waiting for the next tick and the last tick handled. One periodic
@@ -168,7 +180,8 @@ class ReplanningSystem(LeafSystem):
     as the plant. Records of the last run (kept on the system, as the plant's switch record;
     the runner clears them): :attr:`records` (one :class:`ReplanRecord` per call) and
     :attr:`switches` (the plans in effect, in order, the first one included); with
-    ``learn_friction`` :attr:`friction_scales`: (tick [s], scales (3,)) handed to each replan.
+    ``learn_friction`` :attr:`friction_scales`: (tick [s], scales (3,)) handed to each replan;
+    with ``force_bias`` :attr:`force_biases`: (tick [s], I (3,) [N]) handed to each replan.
     """
 
     def __init__(self, plan: Plan, scenario: Scenario, exact_rope_reaction: bool, replanning: Replanning):
@@ -178,6 +191,8 @@ class ReplanningSystem(LeafSystem):
             raise ValueError("a moved goal needs a replan callable with a set_goal(goal, t) method")
         if replanning.learn_friction and not callable(getattr(replanning.replan, "set_friction_scale", None)):
             raise ValueError("learning the friction needs a replan callable with a set_friction_scale(scales, t) method")
+        if replanning.force_bias and not callable(getattr(replanning.replan, "set_force_bias", None)):
+            raise ValueError("a force bias needs a replan callable with a set_force_bias(bias, t) method")
         self._scenario, self._era = scenario, bool(exact_rope_reaction)
         self._gravity = float(scenario.crane.gravity)
         self._first = ScheduledPlan(plan, 0.0, FeedforwardTable.of(plan, scenario, self._era))
@@ -191,6 +206,9 @@ class ReplanningSystem(LeafSystem):
         self.records: list[ReplanRecord] = []
         self.switches: list[ScheduledPlan] = [self._first]
         self.friction_scales: list[tuple[float, np.ndarray]] = []
+        self.force_biases: list[tuple[float, np.ndarray]] = []
+        if replanning.force_bias:
+            self._integral = self.DeclareVectorInputPort("integral", 3)
         if replanning.learn_friction:
             self._applied = self.DeclareVectorInputPort("applied", 3)
             self._laws = friction_laws(scenario, "CM")  # the model the scales multiply
@@ -199,7 +217,7 @@ class ReplanningSystem(LeafSystem):
 
     def ClearRecords(self) -> None:
         """Forget the last run's records (call before a new simulation)."""
-        self.records, self.switches, self.friction_scales = [], [self._first], []
+        self.records, self.switches, self.friction_scales, self.force_biases = [], [self._first], [], []
 
     def tick_times(self, end_time: float) -> list[float]:
         """The ticks k / hz up to ``end_time`` [s], as Drake times the event (k * period)."""
@@ -239,6 +257,10 @@ class ReplanningSystem(LeafSystem):
                 scales = context.get_abstract_state(self._estimate).get_value().scales()
                 self.replanning.replan.set_friction_scale(scales, t)
                 self.friction_scales.append((t, scales))
+            if self.replanning.force_bias:
+                bias = np.array(self._integral.Eval(context), float)
+                self.replanning.replan.set_force_bias(bias, t)
+                self.force_biases.append((t, bias))
             cpu = time.process_time()
             try:
                 plan = self.replanning.replan(predicted, t_next)
