@@ -136,8 +136,8 @@ class ReplanOptions:
     friction_max_iter: int = 200
     force_bias: bool = False
     bias_keep: float = 0.5
-    bias_step: float = 0.0
-    bias_max_iter: int = 40
+    bias_step: float = 0.5
+    bias_max_iter: int = 200
     ipopt_options: dict = field(default_factory=dict)
 
 
