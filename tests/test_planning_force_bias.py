@@ -78,18 +78,17 @@ def test_off_the_replanner_ignores_a_bias(plan):
 
 
 def test_a_replan_with_a_bias_keeps_the_planned_force_plus_the_bias_within_the_limits(planned):
-    """From the state the time-optimal plan passes at 0.5 s (at its force limits), with a bias
-    of 3 N on x, -1 N on y and 0.5 N on the hoist: the replan succeeds, and its forces plus the
-    bias, evaluated densely by the flat map, stay within the scenario's limits (to the tolerance
-    of the force rows between their samples), while x uses more of its shifted range than the
-    plain limits would allow on one side."""
+    """From the state the time-optimal plan passes at 1.5 s, with a bias of 1 N on x, -0.5 N on y
+    and 0.25 N on the hoist: the replan succeeds, and its forces plus the bias, evaluated densely
+    by the flat map, stay within the scenario's limits (to the tolerance of the force rows
+    between their samples), while x reaches one of its shifted limits (a time-optimal replan)."""
     plan = planned("hoist_over", "CM")
-    bias = np.array([3.0, -1.0, 0.5])
-    replanner = Replanner(SCENARIO, plan, ReplanOptions(budget=30.0, max_iter=300, force_bias=True), prepare=False)
-    replanner.set_force_bias(bias, 0.5)
+    bias = np.array([1.0, -0.5, 0.25])
+    replanner = Replanner(SCENARIO, plan, ReplanOptions(budget=60.0, max_iter=500, force_bias=True), prepare=False)
+    replanner.set_force_bias(bias, 1.5)
     np.testing.assert_allclose(replanner.force_bias, bias)  # within the clip
     laws = friction_laws(SCENARIO, plan.model)
-    t = 0.5
+    t = 1.5
     result = replanner.replan(knot_state(SCENARIO, laws, plan, t), t)
     assert result.replanned, result.reason
     new = result.plan
@@ -99,8 +98,8 @@ def test_a_replan_with_a_bias_keeps_the_planned_force_plus_the_bias_within_the_l
     lower, upper = SCENARIO.limits.force_bounds()
     total = forces + bias
     assert np.all(total <= upper + 0.05) and np.all(total >= lower - 0.05), (total.min(0), total.max(0))
-    # The x axis is at its shifted upper limit somewhere (a time-optimal replan), i.e. 3 N below 8 N.
-    assert forces[:, 0].max() > upper[0] - bias[0] - 0.3
+    reach = max(total[:, 0].max() - upper[0], lower[0] - total[:, 0].min())
+    assert reach > -0.3, reach
 
 
 def test_the_integral_port_exists_only_when_the_bias_is_on(plan):

@@ -100,7 +100,7 @@ class ReplanOptions:
         force_bias: leave the PI the force it adds: in the closed loop the simulator hands the
             PI's integrator force over before each replan (:meth:`Replanner.set_force_bias`), and
             the replan plans and re-checks with each axis's force limits shifted by it, so that
-            the planned force plus the PI's stays within the limits (:mod:`.force_bias`); off,
+            the planned force plus the PI's stays within the limits (:func:`~.force_bias.shifted_limits`); off,
             every replan plans with the whole limits.
         bias_keep: with ``force_bias``, the fraction (0..1) of the room between the force that
             holds the crane at rest at the goal and each limit that the shifted limits keep
