@@ -208,8 +208,8 @@ def _replanner(args, scenario, plan, options):
     from ..planning.loop_replanner import loop_replanner  # the planner only when asked for
 
     return loop_replanner(plan_scenario(plan, scenario), plan, options.replan_hz, options.replan_budget,
-                          args.replan_enforce_budget, args.replan_learn_friction,
-                          getattr(args, "replan_force_bias", False))
+                          enforce_budget=args.replan_enforce_budget, learn_friction=args.replan_learn_friction,
+                          force_bias=getattr(args, "replan_force_bias", False))
 
 
 def _check_new_goal(scenario, move, end_time: float) -> None:

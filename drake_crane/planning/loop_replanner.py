@@ -10,7 +10,7 @@ from ..scenario import Scenario
 from .replanner import ReplanOptions, Replanner
 
 
-def loop_replanner(scenario: Scenario, plan: Plan, hz: float, budget: float | None = None,
+def loop_replanner(scenario: Scenario, plan: Plan, hz: float, budget: float | None = None, *,
                    enforce_budget: bool = False, learn_friction: bool = False,
                    continuity: str = "state", force_bias: bool = False) -> Replanner:
     """A :class:`Replanner` of ``plan`` (made for ``scenario``) replanning at ``hz`` [1/s].
