@@ -209,7 +209,7 @@ def _replanner(args, scenario, plan, options):
 
     return loop_replanner(plan_scenario(plan, scenario), plan, options.replan_hz, options.replan_budget,
                           enforce_budget=args.replan_enforce_budget, learn_friction=args.replan_learn_friction,
-                          force_bias=getattr(args, "replan_force_bias", False))
+                          force_bias=args.replan_force_bias)
 
 
 def _check_new_goal(scenario, move, end_time: float) -> None:

@@ -187,12 +187,13 @@ def on_the_dynamics(traj: Trajectory, scales: np.ndarray, keep_first_snap: bool 
     weight = np.tile(1.0 / np.asarray(scales, float) ** 2, N + 1)[:n]
     K = bmat([[diags(weight), A.T], [A, None]], format="csc")
     flat, snap = traj.flat.reshape(N + 1, 3, 4).copy(), traj.snap.copy()
-    for a in range(3):
-        target = np.concatenate([np.concatenate([flat[:N, a], snap[:, a, None]], 1).ravel(), flat[N, a]])
-        target[5 * N - 1] = 0.0
-        rhs = np.concatenate([weight * target, np.zeros(4 * N), target[fixed]])
-        x = spsolve(K, rhs)[:n]
-        flat[:N, a] = x[:5 * N].reshape(N, 5)[:, :4]
-        flat[N, a] = x[5 * N:]
-        snap[:, a] = x[4:5 * N:5]
+    # The same KKT matrix for every axis: one factorization, the three axes as its right-hand sides.
+    target = np.concatenate([np.concatenate([flat[:N], snap[:, :, None]], 2).transpose(0, 2, 1).reshape(5 * N, 3),
+                             flat[N].T])  # (n, 3) per axis [z_0, w_0, z_1, ..., z_N]
+    target[5 * N - 1] = 0.0
+    rhs = np.concatenate([weight[:, None] * target, np.zeros((4 * N, 3)), target[fixed]])
+    x = np.asarray(spsolve(K, rhs)).reshape(-1, 3)[:n]
+    flat[:N] = x[:5 * N].reshape(N, 5, 3)[:, :4].transpose(0, 2, 1)
+    flat[N] = x[5 * N:].T
+    snap[:] = x[4:5 * N:5]
     return Trajectory(t=traj.t, flat=flat.reshape(N + 1, 12), snap=snap)

@@ -89,8 +89,8 @@ def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[
     """The report's lines of :func:`replan_summary` (empty without replanning runs)."""
     if not summary:
         return []
-    first = next(iter(summary.values()))["replan"]
-    split = f"{100 * next(iter(summary.values())).get('split', SPLIT):.0f}%"
+    head = next(iter(summary.values()))
+    first, split = head["replan"], f"{100 * head.get('split', SPLIT):.0f}%"
     lines = ["", f"### With and without replanning ({first['hz']:g} Hz)", "",
              "The same sweep runs (plan, friction draw, seed, payload) simulated without and with replanning "
              "(`--replan`: the planner's replanner, each new plan in effect one period after the state it "
