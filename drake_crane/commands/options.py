@@ -24,12 +24,13 @@ _FLAGS = {"ipopt_options.max_iter": "--max-iterations", "initial_state": "--from
 
 
 @contextlib.contextmanager
-def flag_errors() -> Iterator[None]:
-    """An :class:`OptionError` inside the block as a :class:`UserInputError` naming the flag."""
+def flag_errors(flags: dict | None = None) -> Iterator[None]:
+    """An :class:`OptionError` inside the block as a :class:`UserInputError` naming the flag
+    (``flags``: field -> flag, for fields set by another flag than usual)."""
     try:
         yield
     except OptionError as e:
-        flag = _FLAGS.get(e.field, "--" + str(e.field).replace("_", "-"))
+        flag = {**_FLAGS, **(flags or {})}.get(e.field, "--" + str(e.field).replace("_", "-"))
         raise UserInputError(e.problem, field=flag) from None
 
 
@@ -65,7 +66,7 @@ def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, 
 def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
     ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--push``, ``--replan``,
-    ``--replan-budget``, ``--new-goal``, ``--realtime-rate`` with
+    ``--replan-budget``, ``--retime``, ``--new-goal``, ``--realtime-rate`` with
     ``--meshcat``; without it the run is not paced)."""
     from ..simulation.disturbances import parse_goal_move, parse_push
     from ..simulation.options import SimulationOptions
@@ -78,6 +79,10 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     if args.meshcat and not (math.isfinite(rate) and rate > 0.0):
         raise UserInputError(f"must be a positive number, got {args.realtime_rate}", field="--realtime-rate")
     pushes = [parse_push(text) for text in args.push or []]
+    retime = getattr(args, "retime", None)
+    if retime is not None and args.replan is not None:
+        raise UserInputError("give either --replan HZ (replan the rest of the move) or --retime HZ (slow the "
+                             "plan down along its path), not both", field="--retime")
     if args.replan is None:
         for flag, given in (("--replan-budget", args.replan_budget is not None),
                             ("--replan-enforce-budget", args.replan_enforce_budget),
@@ -89,12 +94,13 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
             raise UserInputError("needs --replan HZ: only a replanner can follow a goal that moves during "
                                  "the run (the plan's own move ends at the scenario's goal)", field="--new-goal")
     new_goal = None if args.new_goal is None else parse_goal_move(args.new_goal)
-    with flag_errors():
+    with flag_errors(None if retime is None else {"replan_hz": "--retime"}):
         return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
                                  rest_hold=args.rest_hold, settle_tol=args.settle_tol, payload_mass=mass,
                                  feedforward=mode or ("lift" if mass is not None else None),
                                  realtime_rate=rate if args.meshcat else 0.0, pushes=pushes,
-                                 replan_hz=args.replan, replan_budget=args.replan_budget, new_goal=new_goal)
+                                 replan_hz=args.replan if retime is None else retime,
+                                 replan_budget=args.replan_budget, new_goal=new_goal)
 
 
 def positive(args, name: str, flag: str, upper: float = math.inf) -> float:

@@ -1,6 +1,6 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
 [--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--replan HZ [--replan-budget S]
-[--replan-enforce-budget] [--replan-learn-friction] [--replan-force-bias] [--new-goal T:X:Y:Z]] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
+[--replan-enforce-budget] [--replan-learn-friction] [--replan-force-bias] [--new-goal T:X:Y:Z]] [--retime HZ] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
 closed-loop simulation of a plan, written as a FORMAT.md file (the metrics inside it, and with
 ``--json`` in a JSON file), a summary and one verdict line
 (``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
@@ -159,8 +159,11 @@ def run_simulate(args: argparse.Namespace) -> int:
     meshcat = _start_live_view(args, plan, options.realtime_rate) if args.meshcat else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above
+        replan = _replanner(args, scenario, plan, options)
+        if replan is not None and args.replan is None:  # --retime: the run covers the slowest move's settling
+            options = options.replace(settle=options.settle + replan.longest_extension)
         sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat,
-                            replan=_replanner(args, scenario, plan, options))
+                            replan=replan)
     sim.extras["plan_file"] = str(args.plan)
     save_simulation(args.output, sim)
     band = plan.friction_uncertainty
@@ -178,7 +181,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     if options.new_goal is not None:
         print(f"new goal        at {options.new_goal.time:g} s: {options.new_goal.goal} m (the replans from the "
               "first tick at or after it plan to rest there; the goal metrics use it)")
-    if "replan" in sim.metrics:
+    if "replan" in sim.metrics and options.replan_hz is not None and args.replan is None:
+        print(_retime_line(sim.metrics["replan"], replan))
+    elif "replan" in sim.metrics:
         print(_replan_line(sim.metrics["replan"], args.replan_enforce_budget))
     print(f"PI gains        {describe(gains)}\n                from: {source}")
     if hold is not None:
@@ -205,6 +210,10 @@ def _replanner(args, scenario, plan, options):
     ``--replan-force-bias`` it leaves the PI the force it adds."""
     if options.replan_hz is None:
         return None
+    if args.replan is None:  # --retime HZ
+        from ..planning.retimer import Retimer
+
+        return Retimer(plan_scenario(plan, scenario), plan)
     from ..planning.loop_replanner import loop_replanner  # the planner only when asked for
 
     return loop_replanner(plan_scenario(plan, scenario), plan, options.replan_hz, options.replan_budget,
@@ -223,6 +232,15 @@ def _check_new_goal(scenario, move, end_time: float) -> None:
         check_rest_position(scenario, move.goal, "goal")
     except UserInputError as e:
         raise UserInputError(f"the new goal {move.goal}: {e.problem}", field="--new-goal") from None
+
+
+def _retime_line(block: dict, retimer) -> str:
+    """The summary of a run's retiming (``--retime``)."""
+    rates = [r.rho for r in retimer.results]
+    slowest = f", slowest rate {min(rates):.2f}, last {rates[-1]:.2f}" if rates else ""
+    return (f"retiming        {block['hz']:g} Hz: {block['count']} calls, {block['switches']} retimed plans took "
+            f"effect{slowest}, {retimer.failures} failed the re-check; CPU per call median "
+            f"{block['solve_time_median'] * 1000:.1f} ms, p99 {block['solve_time_p99'] * 1000:.1f} ms")
 
 
 def _replan_line(block: dict, enforced: bool) -> str:

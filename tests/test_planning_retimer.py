@@ -1,0 +1,179 @@
+"""Path-velocity retiming (``planning/retimer.py``, ``planning/rate_ramp.py``): a retimed plan is
+the base plan's path at the new rate (positions equal, derivatives scaled by rho^k) and
+passes the dense re-check; a rate ramp starts on the reference in effect and ends exactly on
+the retimed base plan; the retimer keeps full speed without a bias and slows down with one
+until the planned force plus the bias fits the limits; in the closed loop the retimed run
+stays within the limits and ends at the goal."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drake_crane.flatness import flat_map
+from drake_crane.friction import friction_laws
+from drake_crane.planning.rate_ramp import RateRamp, ramp_trajectory
+from drake_crane.planning.retimer import (RetimeOptions, Retimer, check_retimed, plan_of, retimed_arrays,
+                                          retimed_plan)
+from drake_crane.planning.recheck import dense_samples
+from drake_crane.scenario import load_scenario
+
+SCENARIO = load_scenario("hoist_over")
+
+
+@pytest.fixture(scope="module")
+def base(planned):
+    return planned("hoist_over", "CM")
+
+
+def _scaled(base, tau0, rho, t):
+    """The base plan's derivatives at tau0 + rho t, each order k times rho^k."""
+    return base.derivatives_at(tau0 + rho * t) * rho ** np.arange(5)
+
+
+def _relative_error(plan, base, tau0, rho, t0=0.0):
+    """The largest relative difference of ``plan``'s derivatives from t0 on (position to jerk
+    on a dense grid, the snap, which jumps at knots, at its pieces' midpoints) from the base's
+    at tau0 + rho (t - t0) scaled by rho^k."""
+    t = np.linspace(t0, plan.duration, 1001)
+    got, want = plan.derivatives_at(t)[..., :4], _scaled(base, tau0, rho, t - t0)[..., :4]
+    mid = 0.5 * (plan.t[1:] + plan.t[:-1])
+    mid = mid[mid > t0]
+    got_s, want_s = plan.derivatives_at(mid)[..., 4], _scaled(base, tau0, rho, mid - t0)[..., 4]
+    return max(np.max(np.abs(got - want) / np.maximum(1.0, np.abs(want))),
+               np.max(np.abs(got_s - want_s) / np.maximum(1.0, np.abs(want_s))))
+
+
+@pytest.mark.parametrize("rho", [1.0, 0.7, 0.5])
+def test_a_retimed_plan_is_the_base_path_at_the_rate(base, rho):
+    for tau0 in (0.0, float(base.t[37]), 1.2345):  # at the start, on a knot, inside a piece
+        plan = retimed_plan(SCENARIO, base, tau0, rho)
+        t = np.linspace(0.0, plan.duration, 1001)
+        assert np.max(np.abs(plan.derivatives_at(t)[..., 0] - _scaled(base, tau0, rho, t)[..., 0])) < 1e-9
+        assert _relative_error(plan, base, tau0, rho) < 1e-9
+        assert plan.duration == pytest.approx((base.duration - tau0) / rho, abs=1e-12)
+
+
+@pytest.mark.parametrize("rho", [0.9, 0.6])
+def test_a_retimed_plan_passes_the_dense_recheck_from_its_own_start(base, rho):
+    plan = retimed_plan(SCENARIO, base, 1.2345, rho)
+    spacing = float(np.max(np.diff(base.t)))
+    report = check_retimed(SCENARIO, plan, spacing / 0.5)
+    assert report.passed, report.summary()
+    start = report.worst("start_state")
+    assert start.ok and np.allclose(plan.states[0], flat_map(SCENARIO.crane, friction_laws(SCENARIO, "CM"),
+                                                           plan.derivatives_at(np.array([0.0]))).state[0])
+    # The spacing row is a real verdict: pieces longer than allowed fail it.
+    assert not check_retimed(SCENARIO, plan, 0.9 * spacing / rho).worst("knot_spacing").ok
+
+
+def test_a_rate_ramp_starts_on_the_reference_and_ends_on_the_retimed_base(base):
+    tau0, W = 0.8, 1.0
+    ramp = RateRamp(2.0, tau0, 1.0, 0.9, W)
+    # The clock's derivatives are those of its own position (central differences).
+    dt, e = np.linspace(0.05, 0.95, 7), 1e-5
+    d = ramp.derivatives(dt)
+    for k in range(3):
+        numeric = (ramp.derivatives(dt + e)[k] - ramp.derivatives(dt - e)[k]) / (2 * e)
+        assert np.allclose(numeric, d[k + 1], rtol=1e-5, atol=1e-6)
+    s_end, rate_end = ramp.at(2.0 + W)
+    assert rate_end == 0.9 and s_end == pytest.approx(tau0 + W * (1.0 + 0.9) / 2, abs=1e-12)
+    start = base.derivatives_at(np.array(tau0))[:, :4]
+    spacing = float(np.max(np.diff(base.t)))
+    traj = ramp_trajectory(base, ramp, start, int(np.ceil(W / spacing)), retimed_arrays(base, s_end, 0.9))
+    plan = plan_of(SCENARIO, base, traj)
+    assert np.max(np.abs(plan.flat[0].reshape(3, 4) - start)) < 1e-12
+    assert _relative_error(plan, base, s_end, 0.9, t0=W) < 1e-9
+    # In the ramp the payload stays near the composed path r(s(t)).
+    t = np.linspace(0.0, W, 200)
+    assert np.max(np.abs(plan.derivatives_at(t)[..., 0] - base.derivatives_at(ramp.derivatives(t)[0])[..., 0])) < 1e-3
+    report = check_retimed(SCENARIO, plan, spacing / 0.5)
+    assert report.worst("knot_continuity").ok and report.worst("rest_goal").ok
+
+
+def test_without_a_bias_the_retimer_keeps_full_speed(base):
+    retimer = Retimer(SCENARIO, base)
+    for t in np.arange(0.1, base.duration - 0.1, 0.1):
+        retimer.set_force_bias(np.zeros(3), t - 0.1)
+        assert retimer(base.states[0], t) is None
+    assert retimer.rho == 1.0 and retimer.retimes == 0 and retimer.failures == 0
+    assert all(r.status == "kept" for r in retimer.results)
+    assert retimer.tau_at(1.5) == pytest.approx(1.5)
+
+
+def test_with_a_bias_the_retimer_slows_until_the_force_plus_bias_fits(base):
+    """A bias of 1.1 N on x (the PI holds the crane against more friction than the model's):
+    the retimer steps the rate down, at most ``max_step`` a call, until the rest of the base
+    plan retimed by it plus the bias (and the backoff) is within the force limits on the dense
+    flat map; then it stays."""
+    options = RetimeOptions(transitions=())
+    retimer = Retimer(SCENARIO, base, options)
+    bias = np.array([1.1, 0.0, 0.0])
+    rates, plans = [], []
+    for k in range(1, 12):
+        t = 0.1 * k
+        retimer.set_force_bias(bias, t - 0.1)
+        plan = retimer(base.states[0], t)
+        rates.append(retimer.rho)
+        if plan is not None:
+            plans.append((t, plan))
+    assert np.all(np.diff([1.0] + rates) >= -options.max_step - 1e-12) and rates[-1] < 1.0
+    assert rates[-1] == rates[-2]  # it settled
+    t, plan = plans[-1]
+    assert plan.extras["initial_state"] is not None
+    lower, upper = SCENARIO.limits.force_bounds()
+    _, _, d = dense_samples(plan.t, plan.flat, plan.snap, 10)
+    forces = flat_map(SCENARIO.crane, friction_laws(SCENARIO, "CM"), d, smooth=False).forces
+    tol = 1e-3 * np.maximum(np.abs(lower), np.abs(upper))
+    assert np.all(forces + bias <= upper + tol) and np.all(forces + bias >= lower - tol)
+    # One grid step faster would not fit.
+    faster = retimed_plan(SCENARIO, base, retimer.results[-1].tau0, rates[-1] + options.grid)
+    _, _, d = dense_samples(faster.t, faster.flat, faster.snap, 10)
+    forces = flat_map(SCENARIO.crane, friction_laws(SCENARIO, "CM"), d, smooth=False).forces
+    assert np.max(forces[..., 0] + bias[0] + options.backoff - upper[0]) > 0.0
+
+
+def test_retime_options_are_checked():
+    with pytest.raises(ValueError, match="rho_min"):
+        RetimeOptions(rho_min=0.0)
+    with pytest.raises(ValueError, match="evaluate"):
+        RetimeOptions(evaluate="psychic")
+
+
+def test_retime_and_replan_together_exit_2(tmp_path, capsys):
+    from crane_test_data import make_plan
+
+    from drake_crane.cli import main
+    from drake_crane.files import save_plan
+
+    path, out = tmp_path / "plan.npz", tmp_path / "s.npz"
+    save_plan(path, make_plan(SCENARIO, duration=5.004, dt=0.012, model="CM", lift=0.3))
+    assert main(["simulate", "hoist_over", str(path), "-o", str(out), "--retime", "10", "--replan", "10"]) == 2
+    assert "--retime" in capsys.readouterr().err and not out.exists()
+    assert main(["simulate", "hoist_over", str(path), "-o", str(out), "--retime", "0"]) == 2
+    assert "--retime" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.slow
+def test_a_retimed_closed_loop_run_stays_in_the_limits_and_ends_at_the_goal(base, tmp_path, capsys):
+    """``simulate --retime 10`` on hoist_over with the dry friction off by up to 60 %: every plan
+    that took effect has its feedforward within the force limits, the run ends at rest at the
+    goal, and the retiming slowed the move down (its plan ends after the base plan's)."""
+    import json
+
+    from drake_crane.cli import main
+    from drake_crane.files import load_simulation, save_plan
+
+    path, out, metrics = tmp_path / "plan.npz", tmp_path / "sim.npz", tmp_path / "m.json"
+    save_plan(path, base)
+    assert main(["simulate", "hoist_over", str(path), "-o", str(out), "--retime", "10", "--friction-variation",
+                 "0.6", "--seed", "30", "--json", str(metrics)]) == 0
+    assert "retiming        10 Hz:" in capsys.readouterr().out
+    m = json.loads(metrics.read_text())
+    sim = load_simulation(out)
+    lower, upper = SCENARIO.limits.force_bounds()
+    ff = sim.extras["u_ff"]
+    tol = 1e-3 * np.maximum(np.abs(lower), np.abs(upper)) + 1e-9
+    assert np.all(ff <= upper + tol) and np.all(ff >= lower - tol)
+    assert m["replan"]["switches"] >= 1 and m["plan_duration"] > base.duration
+    assert m["rest"]["state"] == "at rest" and m["final"]["goal_error"] < 2e-3
