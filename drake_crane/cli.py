@@ -180,13 +180,13 @@ def _add_simulate(sub) -> None:
                           "force limits shifted by it, so that the planned force plus the PI's stays within the "
                           "limits; docs/SIMULATION.md, 'Replanning in the loop'")
     sim.add_argument("--retime", type=float, default=None, metavar="HZ",
-                     help="path-velocity control: HZ times a second, slow the plan down along its own path "
-                          "(rate 0.5..1 of its speed, changed by at most 0.1 a call) just enough that its "
-                          "rest plus the PI's integrator force stays within the force limits, and speed it up "
-                          "again when it fits; every retimed plan is dense re-checked. For a crane whose "
-                          "friction differs from the model's; costs the time spent below full speed (the run "
-                          "lasts until 3 s after the slowest retimed move would end). Not with --replan; "
-                          "docs/SIMULATION.md, 'Path-velocity retiming in the loop'")
+                     help="path-velocity control: HZ times a second, run the plan's own path slower (0.5 to 1 "
+                          "times its speed) just as much as its rest plus the PI's integrator force needs to fit "
+                          "the force limits, and faster again when it fits; a change of speed is ramped in "
+                          "smoothly where that fits the limits, and every retimed plan is dense re-checked. For "
+                          "a crane whose friction is off the model's; costs the time spent below full speed "
+                          "(the run lasts until the settling time after the slowest retimed move would end). "
+                          "Not with --replan; docs/SIMULATION.md, 'Path-velocity retiming in the loop'")
     sim.add_argument("--new-goal", default=None, metavar="T:X:Y:Z",
                      help="with --replan: the operator moves the goal to (X, Y, Z) m at T s; the replans from "
                           "the next period on plan to rest there, and the run's goal metrics use it (checked as "

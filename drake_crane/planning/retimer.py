@@ -22,19 +22,29 @@ At each replan tick (``replan(state, t_next)``) the retimer
    moves) or, with ``RetimeOptions.evaluate = "friction"``, the online estimate of each axis's
    dry-friction scale (``set_friction_scale``);
 3. chooses the new rate: the largest rho on a grid of step ``grid`` within ``max_step`` of
-   the rate in effect (so the reference's velocity jumps by at most that fraction) and
-   within [``rho_min``, 1] for which the rest of the base plan from tau0, retimed by rho,
-   needs forces within the limits on its dense samples: F_rho + b (each axis's bias b if it
-   exceeds ``deadband``, with ``backoff`` added) or F_rho under the scaled friction. If no rate in
-   the window suffices, the lowest one (the crane needs all the slowing it can get);
-4. builds that retimed plan exactly, dense re-checks it (:func:`check_retimed`) and returns
-   it; it takes effect at ``t_next``. When the rate does not change, or the re-check fails,
-   it returns None and the plan in effect stays (and with it the clock).
+   the present rate and within [``rho_min``, 1] for which the rest of the base plan from
+   tau0, retimed by rho, needs forces within the limits on its dense samples: F_rho + b
+   (each axis's bias b if it exceeds ``deadband``, with ``backoff`` added) or F_rho under the
+   scaled friction. If no rate in the window suffices, the lowest one (the crane needs all
+   the slowing it can get);
+4. builds the plan exactly: the rate ramped in from the reference in effect over the first
+   of ``transitions`` whose plan passes the dense re-check (:mod:`.rate_ramp`, no jump of
+   the references; :func:`check_retimed`), or with ``at_once`` (or no transitions) the new
+   rate at once (:func:`retimed_arrays`, the references jump; re-checked too), and returns
+   it; it takes effect at ``t_next``.
+   When the rate stays (or the ramp in progress already goes there), or no plan passes the
+   re-check, it returns None and the plan in effect stays (and with it the clock).
 
-Cost: the move takes longer by the time spent below rho = 1 (a tick at rate rho costs
-(1 - rho) / HZ of the path); on a crane whose friction matches the model the bias stays
-small and the plan runs at full speed. A call evaluates the flat map on the remaining
-samples once per candidate rate and re-checks one plan: milliseconds, no solver.
+Why the integrator and not the friction estimate by default: the integrator shows the
+missing force within a few tenths of a second of motion, in the direction the crane moves;
+the estimate (``simulation/friction_estimate.py``) needs a fifth of a second of slip per
+axis before it is used at all, and one scale per axis; the sweep measured the integrator
+the better signal (docs/BENCHMARKS.md, "Path-velocity retiming in the loop").
+
+Cost: the move takes longer by the time spent below rho = 1; on a crane whose friction
+matches the model the bias stays within the deadband and the plan runs at full speed. A
+call evaluates the flat map on the remaining samples once per candidate rate and re-checks
+a plan per ramp tried: milliseconds, no solver.
 
 Limits: the bias is the missing force in the crane's current direction of motion; a move
 that reverses an axis later sees it applied with the same sign there. The retimer does not
@@ -83,12 +93,14 @@ class RetimeOptions:
             reference in effect (the payload's position and first three derivatives
             continuous, so the trolley's and the swing's references do not jump) and is the
             base path at the new rate from the ramp's end on; a short ramp costs force (about
-            (change of rate) / duration^3), a long one reacts late. Empty: the new rate from
-            ``t_next`` on at once (the references jump with it).
+            (change of rate) / duration^3), a long one reacts late. Empty: every change at
+            once, from ``t_next`` on (the references jump with it).
+        at_once: where no ramp passes the re-check, change the rate at once instead of
+            keeping it (faster to slow down, at the price of a jump of the references).
     """
 
     rho_min: float = 0.5
-    max_step: float = 0.1
+    max_step: float = 0.5
     grid: float = 0.02
     evaluate: str = "bias"
     deadband: float = 0.3
@@ -96,6 +108,7 @@ class RetimeOptions:
     sub: int = 4
     min_remaining: float = 0.05
     transitions: tuple[float, ...] = (0.5, 1.0, 1.5)
+    at_once: bool = False
 
     def __post_init__(self):
         if not 0.0 < self.rho_min <= 1.0:
@@ -287,12 +300,9 @@ class Retimer:
     def _retimed(self, t_next: float, tau0: float, rate: float, rho: float):
         """(plan, its clock, "") of the rate change to ``rho`` at ``t_next`` [s] from base time
         ``tau0`` [s] at the clock's rate ``rate``: ramped over the first of ``transitions`` whose
-        plan passes the re-check, at once without them; (None, None, why) if none does."""
+        plan passes the re-check; at once without them (or with ``at_once`` if none passes);
+        (None, None, why) if no plan passes."""
         longest = self.spacing / self.options.rho_min
-        if not self.options.transitions:
-            plan = plan_of(self.scenario, self.base, retimed_arrays(self.base, tau0, rho), self.v_eps)
-            report = check_retimed(self.scenario, plan, longest)
-            return (plan, RateRamp(t_next, tau0, rho, rho, 0.0), "") if report.passed else (None, None, _why(report))
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = "too close to the end of the move for a rate ramp"
         for W in self.options.transitions:
@@ -307,7 +317,11 @@ class Retimer:
             if report.passed:
                 return plan, ramp, ""
             why = _why(report)
-        return None, None, why
+        if self.options.transitions and not self.options.at_once:
+            return None, None, why
+        plan = plan_of(self.scenario, self.base, retimed_arrays(self.base, tau0, rho), self.v_eps)
+        report = check_retimed(self.scenario, plan, longest)
+        return (plan, RateRamp(t_next, tau0, rho, rho, 0.0), "") if report.passed else (None, None, _why(report))
 
     def choose_rate(self, tau0: float, rate: float | None = None) -> float:
         """The largest rate on the grid within ``max_step`` of ``rate`` (default: the clock's)
