@@ -70,6 +70,7 @@ from .recheck import RecheckReport, dense_samples, recheck
 from .replanner import plan_spec
 
 EVALUATE = ("bias", "friction")  # RetimeOptions.evaluate
+TOO_LATE = "too close to the end of the move for a rate ramp"  # the rate stays
 
 
 @dataclass(frozen=True)
@@ -122,7 +123,8 @@ class RetimeOptions:
 @dataclass(frozen=True)
 class RetimeResult:
     """One call: ``status`` ``"retimed"`` (a new plan at rate ``rho``), ``"kept"`` (the rate
-    stays), ``"failed"`` (the retimed plan failed the re-check: the plan in effect stays) or
+    stays, also when a ramp would not end before the move does), ``"failed"`` (no retimed plan
+    passed the re-check: the plan in effect stays) or
     ``"ended"`` (the move is over); the call's instant ``t`` [s], the base time ``tau0`` [s]
     there, the rate ``rho`` in effect after the call, its CPU time [s] and why."""
 
@@ -293,7 +295,7 @@ class Retimer:
                 if plan is not None:
                     status, self.clock, self.current, self.current_start = "retimed", ramp, plan, t_next
                 else:
-                    status = "failed"
+                    status = "kept" if reason == TOO_LATE else "failed"
         self.results.append(RetimeResult(status, t_next, tau0, self.rho, time.process_time() - cpu0, reason))
         return plan
 
@@ -304,7 +306,7 @@ class Retimer:
         (None, None, why) if no plan passes."""
         longest = self.spacing / self.options.rho_min
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
-        why = "too close to the end of the move for a rate ramp"
+        why = TOO_LATE
         for W in self.options.transitions:
             ramp = RateRamp(t_next, tau0, rate, rho, float(W))
             s_end = ramp.at(t_next + W)[0]
