@@ -160,7 +160,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above
         replan = _replanner(args, scenario, plan, options)
-        if replan is not None and args.replan is None:  # --retime: the run covers the slowest move's settling
+        if args.retime is not None:  # the run covers the slowest retimed move and its settling
             options = options.replace(settle=options.settle + replan.longest_extension)
         sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat,
                             replan=replan)
@@ -181,7 +181,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     if options.new_goal is not None:
         print(f"new goal        at {options.new_goal.time:g} s: {options.new_goal.goal} m (the replans from the "
               "first tick at or after it plan to rest there; the goal metrics use it)")
-    if "replan" in sim.metrics and options.replan_hz is not None and args.replan is None:
+    if "replan" in sim.metrics and args.retime is not None:
         print(_retime_line(sim.metrics["replan"], replan))
     elif "replan" in sim.metrics:
         print(_replan_line(sim.metrics["replan"], args.replan_enforce_budget))
@@ -207,10 +207,11 @@ def _replanner(args, scenario, plan, options):
     """``--replan HZ``: the planner's replanner of ``plan`` as the run's replan callable (None
     without it); its own CPU budget is enforced only with ``--replan-enforce-budget``; with
     ``--replan-learn-friction`` it plans with the dry friction estimated from the run; with
-    ``--replan-force-bias`` it leaves the PI the force it adds."""
+    ``--replan-force-bias`` it leaves the PI the force it adds. ``--retime HZ``: the planner's
+    retimer of ``plan`` instead (the path slowed where the PI needs the force)."""
     if options.replan_hz is None:
         return None
-    if args.replan is None:  # --retime HZ
+    if args.retime is not None:
         from ..planning.retimer import Retimer
 
         return Retimer(plan_scenario(plan, scenario), plan)
@@ -236,6 +237,8 @@ def _check_new_goal(scenario, move, end_time: float) -> None:
 
 def _retime_line(block: dict, retimer) -> str:
     """The summary of a run's retiming (``--retime``)."""
+    if not block["count"]:
+        return f"retiming        {block['hz']:g} Hz: no call (the move ended within the first period)"
     rates = [r.rho for r in retimer.results]
     slowest = f", slowest rate {min(rates):.2f}, last {rates[-1]:.2f}" if rates else ""
     return (f"retiming        {block['hz']:g} Hz: {block['count']} calls, {block['switches']} retimed plans took "
