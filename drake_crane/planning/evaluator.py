@@ -161,6 +161,9 @@ class PathEvaluator:
         self.upper = np.array([r[3] for r in rows])
         self.row_mass = np.array([r[4] for r in rows], dtype=int)
         self.n_rows = len(rows)
+        # The clearance rows and the obstacle (index in scenario.obstacles) of each.
+        self.clearance_rows = np.flatnonzero(self.row_output >= 10)
+        self.clearance_obstacle = (self.row_output[self.clearance_rows] - 10) // n_pts
 
     # -- flat map pieces on float arrays ------------------------------------------------
     def _flat_outputs(self, D: np.ndarray, mass: float | None = None) -> np.ndarray:

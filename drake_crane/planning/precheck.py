@@ -18,7 +18,9 @@ band's worst case (the evaluator's ``dry_factors``).
 A plan from a measured crane state (:mod:`.start_state`) is checked first for a start from
 which no safe plan exists (:func:`check_start_state`): a rope that does not hang, limits
 already exceeded, an obstacle within the margin, or a speed the crane cannot stop from
-before the end of its travel or before an obstacle it is heading into.
+before the end of its travel or before an obstacle it is heading into. A replan may start
+within the margin (``within_margin``): only a rope inside an obstacle, or one that runs into
+the obstacle itself whatever the forces do, is refused then.
 """
 
 from __future__ import annotations
@@ -194,14 +196,14 @@ def _stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarr
 
 
 def _obstacle_stopping_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray,
-                                  reach: float) -> list[str]:
+                                  reach: np.ndarray) -> list[str]:
     """Obstacles the payload runs into whatever the forces do, on a simple bound: each axis of
     the payload accelerates at most as much as the crane's centre of mass can (horizontally,
     :func:`_deceleration`; it neglects the swing, as the travel bound) and vertically at most
     as the whole hoist force, its friction and gravity move the payload alone, so at time s it
     is inside the box p + v s +- a s^2 / 2. Once that whole box is inside an obstacle grown by
-    ``reach`` [m] (convex: its corners are), no plan avoids it. Checked on a time grid up to
-    twice the time the slowest axis takes to stop."""
+    its ``reach`` [m] (one per obstacle; convex: its corners are), no plan avoids it. Checked
+    on a time grid up to twice the time the slowest axis takes to stop."""
     if not scenario.obstacles:
         return []
     crane, lim = scenario.crane, scenario.limits
@@ -226,7 +228,7 @@ def _obstacle_stopping_violations(scenario: Scenario, laws: FrictionLaws, state:
     for k, obstacle in enumerate(scenario.obstacles):
         if not near[k]:
             continue
-        trapped = np.all(point_distance(obstacle, corners) < reach, axis=1)
+        trapped = np.all(point_distance(obstacle, corners) < reach[k], axis=1)
         if trapped.any():
             when = float(s[np.argmax(trapped), 0])
             speed = float(np.linalg.norm(v))
@@ -237,19 +239,39 @@ def _obstacle_stopping_violations(scenario: Scenario, laws: FrictionLaws, state:
     return out
 
 
-def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray) -> list[str]:
+# The stopping bound's reach [m] for the obstacle itself: a distance (0 inside) below it is on
+# or inside the obstacle.
+ON_OBSTACLE = 1e-9
+
+
+def start_clearances(scenario: Scenario, state: np.ndarray) -> np.ndarray:
+    """The clearance [m] of the rope segment (trolley -> payload) of the crane ``state`` (10,)
+    from each obstacle (exact segment distance; <= 0: inside)."""
+    start = StartState.from_state(np.asarray(state, float).reshape(-1), scenario.crane.gravity)
+    trolley = np.array([state[0], state[2], 0.0])
+    return np.array([float(segment_distance(obstacle, trolley[None], start.position[None])[0][0])
+                     for obstacle in scenario.obstacles])
+
+
+def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.ndarray, *,
+                           within_margin: bool = False) -> list[str]:
     """Why no safe plan exists from the crane ``state`` (10,) (empty: no certificate found):
     the rope does not hang below the trolley, the trolley or the rope length is outside its
     limits, the rope or payload is inside or within the safety margin of an obstacle, or the
     crane is too fast to stop before the end of its travel (:func:`_stopping_violations`) or
     before an obstacle it is heading into (:func:`_obstacle_stopping_violations`).
 
+    ``within_margin``: a start within the safety margin of an obstacle (but outside it) is
+    allowed, for a plan that takes the crane back out of the margin (a replan's ramped margin,
+    ``ReplanOptions.margin_ramp``); the stopping bound then checks that obstacle itself
+    instead of the obstacle grown by the margin.
+
     The forces at the first knot are no certificate: with the tension, its rate and the snap
     free there, every force row can be met at t = 0 (the solver then finds out whether the
     first interval can hold them)."""
     state = np.asarray(state, float).reshape(-1)
     try:
-        start = StartState.from_state(state, scenario.crane.gravity)
+        StartState.from_state(state, scenario.crane.gravity)  # a rope that hangs below the trolley
     except ValueError as e:
         return [str(e)]
     lim = scenario.limits
@@ -262,15 +284,18 @@ def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.nda
             out.append(f"{name} = {value:.4f} {unit} is outside limits.{name} = {[lo, hi]}")
     margin = scenario.planner.safety_margin
     clearance_tol = 1e-3  # as the dense re-check's
-    trolley = np.array([state[0], state[2], 0.0])
+    clearance = start_clearances(scenario, state)
+    reach = np.full(len(clearance), margin - clearance_tol)
     for k, obstacle in enumerate(scenario.obstacles):
-        dist, _ = segment_distance(obstacle, trolley[None], start.position[None])
-        if dist[0] < margin - clearance_tol:
-            where = "inside" if dist[0] <= 0.0 else "within the safety margin of"
+        dist = clearance[k]
+        if dist < margin - clearance_tol and (dist <= 0.0 or not within_margin):
+            where = "inside" if dist <= 0.0 else "within the safety margin of"
             out.append(f"the rope or payload is {where} obstacle {obstacle.name or f'obstacles[{k}]'} "
-                       f"(clearance {dist[0] * 1000:.1f} mm, planner.safety_margin {margin * 1000:g} mm)")
+                       f"(clearance {dist * 1000:.1f} mm, planner.safety_margin {margin * 1000:g} mm)")
+        elif dist < margin - clearance_tol:
+            reach[k] = ON_OBSTACLE
     return (out + _stopping_violations(scenario, laws, state)
-            + _obstacle_stopping_violations(scenario, laws, state, margin - clearance_tol))
+            + _obstacle_stopping_violations(scenario, laws, state, reach))
 
 
 def check_start_state(scenario: Scenario, laws: FrictionLaws, state: np.ndarray, source: str = "the start state") -> None:

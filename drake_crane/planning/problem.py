@@ -75,12 +75,15 @@ class TrajectoryProblem:
     def __init__(self, scenario: Scenario, laws: FrictionLaws, mesh: Mesh, *, v_eps: float,
                  scales: np.ndarray, spec: PathSpec | None = None,
                  row_mask: np.ndarray | None = None, initial_state: StartState | None = None,
-                 force_margin: np.ndarray | None = None):
+                 force_margin: np.ndarray | None = None, clearance_margin: np.ndarray | None = None):
         """``row_mask`` (N, R) bool keeps only some path rows per interval (screening of rows
         that are far from active; ``None`` keeps all). ``initial_state``: start from that crane
         state instead of rest at the scenario's start (:mod:`.start_state`). ``force_margin``
         (N,) [N]: each interval's force limits tightened by this much more (a replan's headroom
-        for the PI, growing from 0 at its start; ``None``: none)."""
+        for the PI, growing from 0 at its start; ``None``: none). ``clearance_margin``
+        (N, obstacles) [m]: the clearance each interval's rows require from each obstacle
+        instead of ``planner.safety_margin`` (plus the spec's ``clearance_extra`` either way; a
+        replan from within the margin, rising to it; ``None``: the safety margin)."""
         self.scenario = scenario
         self.mesh = mesh
         self.scales = np.asarray(scales, dtype=float)  # per derivative order 0..4
@@ -97,7 +100,7 @@ class TrajectoryProblem:
         self.start_rows: StartRows | None = None
         self.start_binding = None
         # Each interval's path-row bounds (N, R): the evaluator's, the force rows tightened by
-        # ``force_margin``.
+        # ``force_margin``, the clearance rows' from ``clearance_margin``.
         self.row_lower = np.tile(self.evaluator.lower, (mesh.N, 1))
         self.row_upper = np.tile(self.evaluator.upper, (mesh.N, 1))
         if force_margin is not None:
@@ -105,6 +108,10 @@ class TrajectoryProblem:
             output = self.evaluator.row_output
             self.row_upper[:, output < 3] -= margin
             self.row_lower[:, (output >= 3) & (output < 6)] += margin
+        if clearance_margin is not None:
+            self.row_lower[:, self.evaluator.clearance_rows] = (
+                np.asarray(clearance_margin, float).reshape(mesh.N, -1)[:, self.evaluator.clearance_obstacle]
+                + self.evaluator.spec.clearance_extra)
         self._build()
 
     # -- construction --------------------------------------------------------------------

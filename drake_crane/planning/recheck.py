@@ -191,10 +191,13 @@ def band_forces(laws: FrictionLaws, state: np.ndarray, forces_without_friction: 
 
 
 def clearance_checks(scenario: Scenario, trolley: np.ndarray, payload: np.ndarray, times: np.ndarray,
-                     intervals: np.ndarray, clearance_tol: float) -> list[CheckResult]:
+                     intervals: np.ndarray, clearance_tol: float,
+                     clearance_margin: np.ndarray | None = None) -> list[CheckResult]:
     """The rope segment's clearance rows at the samples (trolley, payload (..., 3) [m] at
     ``times`` [s] of ``intervals``): one per obstacle within ``FAR`` beyond the margin of the
-    rope's chunk boxes (exact distance), one for all the others (their bounds' gap)."""
+    rope's chunk boxes (exact distance), one for all the others (their bounds' gap).
+    ``clearance_margin`` (intervals, obstacles) [m]: the clearance required in each knot
+    interval from each obstacle (None: the safety margin throughout)."""
     margin = scenario.planner.safety_margin
     checks = []
     bound = lower_bounds(scenario.obstacles, *rope_boxes(trolley.reshape(-1, 3), payload.reshape(-1, 3)))
@@ -207,10 +210,12 @@ def clearance_checks(scenario: Scenario, trolley: np.ndarray, payload: np.ndarra
         if far[k]:
             continue
         dist, _ = segment_distance(obstacle, trolley, payload)
-        i = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        need = (np.full(dist.shape, margin) if clearance_margin is None
+                else np.asarray(clearance_margin, float)[intervals, k])
+        i = np.unravel_index(int(np.argmax(need - dist)), dist.shape)
         label = obstacle.name or f"obstacles[{k}]"
-        checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= margin - clearance_tol),
-                                  float(margin - dist[i]), clearance_tol, float(dist[i]), margin,
+        checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= need[i] - clearance_tol),
+                                  float(need[i] - dist[i]), clearance_tol, float(dist[i]), float(need[i]),
                                   float(times[i]), int(intervals[i]), "m"))
     return checks
 
@@ -228,6 +233,9 @@ class RecheckOptions:
     payload_mass: tuple[float, float] | None = None  # (lo, hi) [kg] of the range rows
     max_intervals: int = MAX_INTERVALS  # the knot-spacing check's longest mesh
     initial_state: np.ndarray | None = None  # (10,) the state the plan must start from
+    # (N, obstacles) [m]: the clearance required per knot interval and obstacle (None: the
+    # safety margin throughout; a replan from within the margin ramps it up)
+    clearance_margin: np.ndarray | None = None
 
 
 class _Checks:
@@ -358,7 +366,8 @@ def recheck(scenario: Scenario, model: str, t: np.ndarray, flat: np.ndarray, sna
     rows.append(CheckResult("rope_tension", bool(tension[i] > 0), float(-tension[i]), 0.0,
                             float(tension[i]), 0.0, float(times[i]), int(intervals[i]), "N"))
     trolley = np.stack([st[..., 0], st[..., 2], np.zeros_like(st[..., 0])], axis=-1)
-    rows += clearance_checks(scenario, trolley, d[..., 0], times, intervals, opt.clearance_tol)
+    rows += clearance_checks(scenario, trolley, d[..., 0], times, intervals, opt.clearance_tol,
+                             opt.clearance_margin)
     rows += _end_checks(scenario, np.asarray(t), np.asarray(flat), np.asarray(snap), st, d, opt)
     return RecheckReport(passed=all(c.ok for c in rows), checks=rows, samples=int(times.size),
                          model=laws.model.value, friction_uncertainty=float(opt.friction_uncertainty),

@@ -36,7 +36,7 @@ from .options import DEFAULT_SCALES, PlannerOptions
 from .planner import knot_forces, path_spec
 from .stages import DUAL_START_OPTIONS, EXACT_HESSIAN_OPTIONS, WARM_START_OPTIONS
 from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
-from .precheck import start_state_violations
+from .precheck import start_clearances, start_state_violations
 from .force_bias import clipped_bias, shifted_limits
 from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
@@ -82,6 +82,18 @@ class ReplanOptions:
         obstacle_sigmas: the same for the clearance rows (None: the plan's).
         force_backoff: the force limits of a replan tightened by this much more than the
             plan's [N] (a margin for the force between the samples).
+        clearance_extra: the clearance rows of a replan require this much more than the
+            plan's [m] (a margin for the clearance between the samples; the re-check checks
+            the safety margin).
+        margin_ramp: a replan from a state within the safety margin of an obstacle (outside
+            it), with clearance c0 from it, requires min(margin, c0 - ``margin_slack``) (at
+            least c0 / 2) from that obstacle at its start, rising linearly to the whole
+            ``planner.safety_margin`` over its first ``margin_ramp`` seconds (per knot
+            interval, at the interval's start), and its re-check checks that ramped margin: a
+            crane inside the margin needs a plan that takes it back out. 0: no replan from within
+            the margin (the pre-check refuses the state, as ``plan --from-state``).
+        margin_slack: how much closer than its start [m] a replan from within the margin may
+            take the rope at first (a crane moving towards the obstacle cannot turn at once).
         headroom: force headroom left to the PI by a replan [N]: its force limits tightened
             by ``headroom`` times min(1, t / ``headroom_ramp``) at its time t [s], none at its
             start (a crane on a time-optimal plan is at a force limit there) and all of it
@@ -139,6 +151,9 @@ class ReplanOptions:
     force_sigmas: tuple[float, ...] | None = None
     obstacle_sigmas: tuple[float, ...] | None = None
     force_backoff: float = 0.0
+    clearance_extra: float = 0.0
+    margin_ramp: float = 0.3
+    margin_slack: float = 0.002
     headroom: float = 0.0
     headroom_ramp: float = 0.3
     learn_friction: bool = False
@@ -354,7 +369,7 @@ class Replanner:
         returned (it is only ever a guess for later replans, each re-checked on its own)."""
         opt, scenario = self.options, self.limited_scenario()
         self._iterations = 0
-        problems = start_state_violations(scenario, self.laws, state)
+        problems = start_state_violations(scenario, self.laws, state, within_margin=opt.margin_ramp > 0.0)
         if problems:
             return "no safe plan from this state: " + "; ".join(problems)
         start = self._continued(StartState.from_state(state, scenario.crane.gravity), t)
@@ -377,8 +392,10 @@ class Replanner:
         evaluator = self.evaluator if scenario is self.scenario else PathEvaluator(scenario, self.laws, self.v_eps,
                                                                                      self.spec)
         mask = screen_rows(evaluator, guess, mesh) if opt.screen else None
+        clearance = self._clearance_margin(state, mesh)
         problem = TrajectoryProblem(scenario, self.laws, mesh, v_eps=self.v_eps, scales=SCALES, spec=self.spec,
-                                    row_mask=mask, initial_state=start, force_margin=self._margin(mesh))
+                                    row_mask=mask, initial_state=start, force_margin=self._margin(mesh),
+                                    clearance_margin=clearance)
         multipliers = None
         if opt.dual_start and self._last is not None:
             multipliers = shift_multipliers(*self._last, problem.row_mask, mesh, t,
@@ -404,7 +421,7 @@ class Replanner:
         if not out.converged:
             return f"not solved: {out.status}"
         c2 = time.process_time()
-        report = self.check(out.trajectory, state, N)
+        report = self.check(out.trajectory, state, N, clearance)
         times["recheck"] = time.process_time() - c2
         if not (report.passed or guess_only):
             return "re-check failed: " + "; ".join(c.line().strip() for c in report.failures)
@@ -427,6 +444,20 @@ class Replanner:
         mid = (np.arange(mesh.N) + 0.5) * mesh.h0
         return opt.headroom * np.clip(mid / max(opt.headroom_ramp, 1e-9), 0.0, 1.0)
 
+    def _clearance_margin(self, state: np.ndarray, mesh: Mesh) -> np.ndarray | None:
+        """The clearance [m] each interval requires from each obstacle (N, obstacles), ramped
+        from the start's clearance up to the safety margin (``ReplanOptions.margin_ramp``), or
+        None if the start is outside every obstacle's margin."""
+        opt, margin = self.options, self.scenario.planner.safety_margin
+        if opt.margin_ramp <= 0.0 or not self.scenario.obstacles:
+            return None
+        c0 = start_clearances(self.scenario, state)
+        if np.all(c0 >= margin):
+            return None
+        first = np.minimum(margin, np.maximum(c0 - opt.margin_slack, 0.5 * c0))
+        ramp = np.clip(np.arange(mesh.N) * mesh.h0 / opt.margin_ramp, 0.0, 1.0)
+        return first[None, :] + (margin - first)[None, :] * ramp[:, None]
+
     def _spacing(self, t: float) -> float:
         """The knot spacing of a replan at ``t`` [s]: ``spacing``, or the nearest one that divides
         the replan period (given, or the time since the last replan)."""
@@ -438,12 +469,15 @@ class Replanner:
             return opt.spacing
         return period / max(1, math.ceil(period / opt.spacing - 1e-9))
 
-    def check(self, traj: Trajectory, state: np.ndarray, N: int) -> RecheckReport:
+    def check(self, traj: Trajectory, state: np.ndarray, N: int,
+              clearance_margin: np.ndarray | None = None) -> RecheckReport:
         """The dense re-check of a replan (``N`` knot intervals) from ``state`` (with the force
-        limits a replan plans with, :meth:`limited_scenario`)."""
+        limits a replan plans with, :meth:`limited_scenario`, and the clearance it requires per
+        interval and obstacle [m], ``clearance_margin``; None: the safety margin)."""
         return recheck(self.limited_scenario(), self.model.value, traj.t, traj.flat, traj.snap,
                        q_min_fraction=self.spec.q_min_fraction, friction_uncertainty=self.spec.friction_uncertainty,
-                       payload_mass=self.spec.payload_mass, max_intervals=N, initial_state=state)
+                       payload_mass=self.spec.payload_mass, max_intervals=N, initial_state=state,
+                       clearance_margin=clearance_margin)
 
     def _plan(self, out: SolveOutput, report: RecheckReport, state: np.ndarray, N: int) -> files.Plan:
         traj = out.trajectory
@@ -580,8 +614,10 @@ def plan_spec(plan: files.Plan, scenario: Scenario) -> PathSpec:
 
 
 def replan_spec(spec: PathSpec, options: ReplanOptions) -> PathSpec:
-    """``spec`` with a replan's sampling of the force and clearance rows and its force back-off."""
-    changes: dict = {"force_backoff": spec.force_backoff + float(options.force_backoff)}
+    """``spec`` with a replan's sampling of the force and clearance rows, its force back-off and
+    its clearance extra."""
+    changes: dict = {"force_backoff": spec.force_backoff + float(options.force_backoff),
+                     "clearance_extra": spec.clearance_extra + float(options.clearance_extra)}
     if options.force_sigmas is not None:
         changes["force_sigmas"] = tuple(float(s) for s in options.force_sigmas)
     if options.obstacle_sigmas is not None:
