@@ -78,7 +78,7 @@ def test_a_replan_from_within_the_margin_takes_the_crane_back_out(hoist_over):
     scenario, plan = hoist_over
     margin = scenario.planner.safety_margin
     ramp, slack = 0.3, 0.002
-    options = ReplanOptions(budget=30.0, max_iter=300, margin_ramp=ramp, margin_slack=slack)
+    options = ReplanOptions(budget=30.0, max_iter=300, margin_ramp=ramp, margin_slack=slack, clearance_extra=0.0)
     replanner = Replanner(scenario, plan, options, prepare=False)
     state = nudged_state(scenario, plan, T_CORNER, 0.005, 0.02)
     c0 = state_clearance(scenario, state)
@@ -118,7 +118,8 @@ def test_a_state_inside_the_wall_or_running_into_it_is_refused(hoist_over):
     assert state_clearance(scenario, inside) <= 0.0  # the rope crosses the wall
     problems = start_state_violations(scenario, laws, inside, within_margin=True)
     assert any("inside obstacle wall" in p for p in problems), problems
-    fast = nudged_state(scenario, plan, T_CORNER, 0.005, 2.0)
+    fast = nudged_state(scenario, plan, 1.6, 0.012, 1.5)  # over the wall, lowered onto it fast
+    assert 0.0 < state_clearance(scenario, fast) < scenario.planner.safety_margin
     problems = start_state_violations(scenario, laws, fast, within_margin=True)
     assert any("runs into obstacle wall" in p for p in problems), problems
     replanner = Replanner(scenario, plan, ReplanOptions(budget=30.0), prepare=False)
@@ -132,16 +133,19 @@ def test_outside_the_margin_the_replan_nlp_is_the_default(hoist_over):
     whole margin throughout gives the default rows' bounds and the default re-check."""
     scenario, plan = hoist_over
     laws = friction_laws(scenario, plan.model)
-    replanner = Replanner(scenario, plan, ReplanOptions(), prepare=False)
+    replanner = Replanner(scenario, plan, ReplanOptions(clearance_extra=0.002), prepare=False)
+    margin = scenario.planner.safety_margin
     on_plan = flat_map(scenario.crane, laws, plan.derivatives_at(np.array([1.0]))).state[0]
     mesh = Mesh(12, 1.0)
     assert replanner._clearance_margin(on_plan, mesh) is None
     within = nudged_state(scenario, plan, T_CORNER, 0.005, 0.0)
-    ramped = replanner._clearance_margin(within, mesh)
-    assert ramped.shape == (12, 1) and np.all(np.diff(ramped[:, 0]) >= 0.0)
-    assert ramped[0, 0] < state_clearance(scenario, within) and ramped[-1, 0] == scenario.planner.safety_margin
+    rows, checked = replanner._clearance_margin(within, mesh)
+    assert rows.shape == checked.shape == (12, 1) and np.all(np.diff(rows[:, 0]) >= 0.0)
+    assert rows[0, 0] == checked[0, 0] < state_clearance(scenario, within)
+    assert rows[-1, 0] == pytest.approx(margin + 0.002) and checked[-1, 0] == margin
+    assert np.all(checked <= rows)
     spec = PathSpec(clearance_extra=0.001)
-    full = np.full((mesh.N, 1), scenario.planner.safety_margin)
+    full = np.full((mesh.N, 1), scenario.planner.safety_margin + 0.001)
     plain = TrajectoryProblem(scenario, laws, mesh, v_eps=1e-3, scales=SCALES, spec=spec)
     same = TrajectoryProblem(scenario, laws, mesh, v_eps=1e-3, scales=SCALES, spec=spec, clearance_margin=full)
     np.testing.assert_array_equal(plain.row_lower, same.row_lower)

@@ -82,8 +82,8 @@ class TrajectoryProblem:
         (N,) [N]: each interval's force limits tightened by this much more (a replan's headroom
         for the PI, growing from 0 at its start; ``None``: none). ``clearance_margin``
         (N, obstacles) [m]: the clearance each interval's rows require from each obstacle
-        instead of ``planner.safety_margin`` (plus the spec's ``clearance_extra`` either way; a
-        replan from within the margin, rising to it; ``None``: the safety margin)."""
+        instead of ``planner.safety_margin`` plus the spec's ``clearance_extra`` (a replan
+        from within the margin, rising to it; ``None``: that)."""
         self.scenario = scenario
         self.mesh = mesh
         self.scales = np.asarray(scales, dtype=float)  # per derivative order 0..4
@@ -110,8 +110,7 @@ class TrajectoryProblem:
             self.row_lower[:, (output >= 3) & (output < 6)] += margin
         if clearance_margin is not None:
             self.row_lower[:, self.evaluator.clearance_rows] = (
-                np.asarray(clearance_margin, float).reshape(mesh.N, -1)[:, self.evaluator.clearance_obstacle]
-                + self.evaluator.spec.clearance_extra)
+                np.asarray(clearance_margin, float).reshape(mesh.N, -1)[:, self.evaluator.clearance_obstacle])
         self._build()
 
     # -- construction --------------------------------------------------------------------

@@ -83,15 +83,18 @@ class ReplanOptions:
         force_backoff: the force limits of a replan tightened by this much more than the
             plan's [N] (a margin for the force between the samples).
         clearance_extra: the clearance rows of a replan require this much more than the
-            plan's [m] (a margin for the clearance between the samples; the re-check checks
-            the safety margin).
-        margin_ramp: a replan from a state within the safety margin of an obstacle (outside
-            it), with clearance c0 from it, requires min(margin, c0 - ``margin_slack``) (at
-            least c0 / 2) from that obstacle at its start, rising linearly to the whole
-            ``planner.safety_margin`` over its first ``margin_ramp`` seconds (per knot
-            interval, at the interval's start), and its re-check checks that ramped margin: a
-            crane inside the margin needs a plan that takes it back out. 0: no replan from within
-            the margin (the pre-check refuses the state, as ``plan --from-state``).
+            plan's [m]: a margin for the clearance between the samples of a replan's coarser
+            mesh, where a solve along an obstacle would otherwise fail the re-check by a hair
+            (the re-check checks the safety margin; from a start closer than the rows' margin,
+            ramped in as ``margin_ramp`` says).
+        margin_ramp: a replan from a state within the rows' margin M (``planner.safety_margin``
+            plus ``clearance_extra``) of an obstacle (outside it), with clearance c0 from it,
+            requires min(M, c0 - ``margin_slack``) (at least c0 / 2) from that obstacle at its
+            start, rising linearly to M over its first ``margin_ramp`` seconds (per knot
+            interval, at the interval's start), and its re-check checks that ramped margin (at
+            most the safety margin): a crane inside the margin needs a plan that takes it back
+            out. 0: no replan from within the safety margin (the pre-check refuses the state,
+            as ``plan --from-state``).
         margin_slack: how much closer than its start [m] a replan from within the margin may
             take the rope at first (a crane moving towards the obstacle cannot turn at once).
         headroom: force headroom left to the PI by a replan [N]: its force limits tightened
@@ -151,7 +154,7 @@ class ReplanOptions:
     force_sigmas: tuple[float, ...] | None = None
     obstacle_sigmas: tuple[float, ...] | None = None
     force_backoff: float = 0.0
-    clearance_extra: float = 0.0
+    clearance_extra: float = 0.002
     margin_ramp: float = 0.3
     margin_slack: float = 0.002
     headroom: float = 0.0
@@ -392,10 +395,10 @@ class Replanner:
         evaluator = self.evaluator if scenario is self.scenario else PathEvaluator(scenario, self.laws, self.v_eps,
                                                                                      self.spec)
         mask = screen_rows(evaluator, guess, mesh) if opt.screen else None
-        clearance = self._clearance_margin(state, mesh)
+        rows, checked = self._clearance_margin(state, mesh) or (None, None)
         problem = TrajectoryProblem(scenario, self.laws, mesh, v_eps=self.v_eps, scales=SCALES, spec=self.spec,
                                     row_mask=mask, initial_state=start, force_margin=self._margin(mesh),
-                                    clearance_margin=clearance)
+                                    clearance_margin=rows)
         multipliers = None
         if opt.dual_start and self._last is not None:
             multipliers = shift_multipliers(*self._last, problem.row_mask, mesh, t,
@@ -421,7 +424,7 @@ class Replanner:
         if not out.converged:
             return f"not solved: {out.status}"
         c2 = time.process_time()
-        report = self.check(out.trajectory, state, N, clearance)
+        report = self.check(out.trajectory, state, N, checked)
         times["recheck"] = time.process_time() - c2
         if not (report.passed or guess_only):
             return "re-check failed: " + "; ".join(c.line().strip() for c in report.failures)
@@ -444,19 +447,24 @@ class Replanner:
         mid = (np.arange(mesh.N) + 0.5) * mesh.h0
         return opt.headroom * np.clip(mid / max(opt.headroom_ramp, 1e-9), 0.0, 1.0)
 
-    def _clearance_margin(self, state: np.ndarray, mesh: Mesh) -> np.ndarray | None:
-        """The clearance [m] each interval requires from each obstacle (N, obstacles), ramped
-        from the start's clearance up to the safety margin (``ReplanOptions.margin_ramp``), or
-        None if the start is outside every obstacle's margin."""
+    def _clearance_margin(self, state: np.ndarray, mesh: Mesh) -> tuple[np.ndarray, np.ndarray] | None:
+        """The clearance [m] each interval of a replan from ``state`` requires from each
+        obstacle (N, obstacles), in its rows and in its re-check, or None (the defaults: the
+        start is farther than the rows' margin from every obstacle). The rows' (the safety
+        margin plus ``clearance_extra``) ramp from the start's clearance less ``margin_slack``
+        (at least half of it) over ``margin_ramp``; the re-check's are those, at most the
+        safety margin."""
         opt, margin = self.options, self.scenario.planner.safety_margin
+        full = margin + self.spec.clearance_extra
         if opt.margin_ramp <= 0.0 or not self.scenario.obstacles:
             return None
         c0 = start_clearances(self.scenario, state)
-        if np.all(c0 >= margin):
+        if np.all(c0 >= full):
             return None
-        first = np.minimum(margin, np.maximum(c0 - opt.margin_slack, 0.5 * c0))
-        ramp = np.clip(np.arange(mesh.N) * mesh.h0 / opt.margin_ramp, 0.0, 1.0)
-        return first[None, :] + (margin - first)[None, :] * ramp[:, None]
+        first = np.minimum(full, np.maximum(c0 - opt.margin_slack, 0.5 * c0))
+        ramp = np.clip(np.arange(mesh.N) * mesh.h0 / opt.margin_ramp, 0.0, 1.0)[:, None]
+        rows = first[None, :] + (full - first)[None, :] * ramp
+        return rows, np.minimum(rows, margin)
 
     def _spacing(self, t: float) -> float:
         """The knot spacing of a replan at ``t`` [s]: ``spacing``, or the nearest one that divides
