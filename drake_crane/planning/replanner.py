@@ -83,10 +83,9 @@ class ReplanOptions:
         force_backoff: the force limits of a replan tightened by this much more than the
             plan's [N] (a margin for the force between the samples).
         clearance_extra: the clearance rows of a replan require this much more than the
-            plan's [m]: a margin for the clearance between the samples of a replan's coarser
-            mesh, where a solve along an obstacle would otherwise fail the re-check by a hair
-            (the re-check checks the safety margin; from a start closer than the rows' margin,
-            ramped in as ``margin_ramp`` says).
+            plan's [m] (a margin for the clearance between the samples; the re-check checks
+            the safety margin; from a start closer than the rows' margin, ramped in as
+            ``margin_ramp`` says).
         margin_ramp: a replan from a state within the rows' margin M (``planner.safety_margin``
             plus ``clearance_extra``) of an obstacle (outside it), with clearance c0 from it,
             requires min(M, c0 - ``margin_slack``) (at least c0 / 2) from that obstacle at its
@@ -154,7 +153,7 @@ class ReplanOptions:
     force_sigmas: tuple[float, ...] | None = None
     obstacle_sigmas: tuple[float, ...] | None = None
     force_backoff: float = 0.0
-    clearance_extra: float = 0.002
+    clearance_extra: float = 0.0
     margin_ramp: float = 0.3
     margin_slack: float = 0.002
     headroom: float = 0.0
