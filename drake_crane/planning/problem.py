@@ -83,7 +83,7 @@ class TrajectoryProblem:
         for the PI, growing from 0 at its start; ``None``: none). ``clearance_margin``
         (N, obstacles) [m]: the clearance each interval's rows require from each obstacle
         instead of ``planner.safety_margin`` plus the spec's ``clearance_extra`` (a replan
-        from within the margin, rising to it; ``None``: that)."""
+        from within the margin, rising to it; ``None``: the margin plus the extra)."""
         self.scenario = scenario
         self.mesh = mesh
         self.scales = np.asarray(scales, dtype=float)  # per derivative order 0..4
