@@ -105,9 +105,10 @@ def test_a_replan_from_within_the_margin_takes_the_crane_back_out(hoist_over):
 
 
 def test_a_state_inside_the_wall_or_running_into_it_is_refused(hoist_over):
-    """Within the margin is allowed for a replan, inside the wall is not (the message names the
-    wall), nor a state that runs into the wall itself whatever the forces do; ``plan
-    --from-state``'s pre-check (no ``within_margin``) still refuses the state within the margin."""
+    """Within the margin, or heading into it, is allowed for a replan, inside the wall is not
+    (the message names the wall), nor a state that runs into the wall itself whatever the
+    forces do; ``plan --from-state``'s pre-check (no ``within_margin``) still refuses the state
+    within the margin and the one heading into it."""
     scenario, plan = hoist_over
     laws = friction_laws(scenario, plan.model)
     within = nudged_state(scenario, plan, T_CORNER, 0.005, 0.02)
@@ -122,7 +123,16 @@ def test_a_state_inside_the_wall_or_running_into_it_is_refused(hoist_over):
     assert 0.0 < state_clearance(scenario, fast) < scenario.planner.safety_margin
     problems = start_state_violations(scenario, laws, fast, within_margin=True)
     assert any("runs into obstacle wall" in p for p in problems), problems
+    # Outside the margin, but heading into it faster than the crane can turn: refused by
+    # ``plan --from-state``'s stopping bound (the wall grown by the margin), allowed for a
+    # replan, whose bound then ramps from below the clearance the crane comes to.
+    heading = nudged_state(scenario, plan, 1.6, 0.01, 0.3)
+    assert state_clearance(scenario, heading) > scenario.planner.safety_margin
+    assert any("runs into obstacle wall" in p for p in start_state_violations(scenario, laws, heading))
+    assert start_state_violations(scenario, laws, heading, within_margin=True) == []
     replanner = Replanner(scenario, plan, ReplanOptions(budget=30.0), prepare=False)
+    rows, checked = replanner._clearance_margin(heading, Mesh(12, 1.0))
+    assert rows[0, 0] < scenario.planner.safety_margin - 0.002 and rows[-1, 0] == scenario.planner.safety_margin
     result = replanner.replan(inside, T_CORNER)
     assert result.status == "failed" and "inside obstacle wall" in result.reason, result.reason
     assert replanner.plan is plan

@@ -19,8 +19,8 @@ A plan from a measured crane state (:mod:`.start_state`) is checked first for a 
 which no safe plan exists (:func:`check_start_state`): a rope that does not hang, limits
 already exceeded, an obstacle within the margin, or a speed the crane cannot stop from
 before the end of its travel or before an obstacle it is heading into. A replan may start
-within the margin (``within_margin``): only a rope inside an obstacle, or one that runs into
-the obstacle itself whatever the forces do, is refused then.
+within the margin, or heading into it (``within_margin``): only a rope inside an obstacle, or
+one that runs into the obstacle itself whatever the forces do, is refused then.
 """
 
 from __future__ import annotations
@@ -244,6 +244,28 @@ def _obstacle_stopping_violations(scenario: Scenario, laws: FrictionLaws, state:
 ON_OBSTACLE = 1e-9
 
 
+def stopping_reach(scenario: Scenario, laws: FrictionLaws, state: np.ndarray, upto: float,
+                   resolution: float = 1e-4) -> np.ndarray:
+    """Per obstacle, about the largest reach [m] up to ``upto`` that the stopping bound of
+    :func:`_obstacle_stopping_violations` does not trap the crane ``state`` within (bisection
+    to ``resolution``): whatever the forces do, its payload comes closer to the obstacle than a
+    reach beyond it."""
+    state = np.asarray(state, float).reshape(-1)
+    n = len(scenario.obstacles)
+    out = np.full(n, float(upto))
+    for k in range(n):
+        reach = np.full(n, ON_OBSTACLE)
+        reach[k] = upto
+        if not _obstacle_stopping_violations(scenario, laws, state, reach):
+            continue
+        lo, hi = 0.0, float(upto)
+        while hi - lo > resolution:
+            reach[k] = 0.5 * (lo + hi)
+            lo, hi = (reach[k], hi) if not _obstacle_stopping_violations(scenario, laws, state, reach) else (lo, reach[k])
+        out[k] = lo
+    return out
+
+
 def start_clearances(scenario: Scenario, state: np.ndarray) -> np.ndarray:
     """The clearance [m] of the rope segment (trolley -> payload) of the crane ``state`` (10,)
     from each obstacle (exact segment distance; <= 0: inside)."""
@@ -261,10 +283,11 @@ def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.nda
     crane is too fast to stop before the end of its travel (:func:`_stopping_violations`) or
     before an obstacle it is heading into (:func:`_obstacle_stopping_violations`).
 
-    ``within_margin``: a start within the safety margin of an obstacle (but outside it) is
-    allowed, for a plan that takes the crane back out of the margin (a replan's ramped margin,
-    ``ReplanOptions.margin_ramp``); the stopping bound then checks that obstacle itself
-    instead of the obstacle grown by the margin.
+    ``within_margin``: a start within the safety margin of an obstacle (but outside it), or one
+    that will enter it whatever the forces do, is allowed, for a plan that takes the crane
+    back out of the margin (a replan's ramped margin, ``ReplanOptions.margin_ramp``); the
+    stopping bound then checks the obstacles themselves instead of the obstacles grown by the
+    margin.
 
     The forces at the first knot are no certificate: with the tension, its rate and the snap
     free there, every force row can be met at t = 0 (the solver then finds out whether the
@@ -292,7 +315,7 @@ def start_state_violations(scenario: Scenario, laws: FrictionLaws, state: np.nda
             where = "inside" if dist <= 0.0 else "within the safety margin of"
             out.append(f"the rope or payload is {where} obstacle {obstacle.name or f'obstacles[{k}]'} "
                        f"(clearance {dist * 1000:.1f} mm, planner.safety_margin {margin * 1000:g} mm)")
-        elif dist < margin - clearance_tol:
+        elif within_margin:
             reach[k] = ON_OBSTACLE
     return (out + _stopping_violations(scenario, laws, state)
             + _obstacle_stopping_violations(scenario, laws, state, reach))

@@ -36,7 +36,7 @@ from .options import DEFAULT_SCALES, PlannerOptions
 from .planner import knot_forces, path_spec
 from .stages import DUAL_START_OPTIONS, EXACT_HESSIAN_OPTIONS, WARM_START_OPTIONS
 from .mesh import Mesh, SolveOutput, Trajectory, screen_rows
-from .precheck import start_clearances, start_state_violations
+from .precheck import start_clearances, start_state_violations, stopping_reach
 from .force_bias import clipped_bias, shifted_limits
 from .problem import TrajectoryProblem
 from .recheck import RecheckReport, recheck
@@ -87,7 +87,9 @@ class ReplanOptions:
             the safety margin; from a start closer than the rows' margin, ramped in as
             ``margin_ramp`` says).
         margin_ramp: a replan from a state within the rows' margin M (``planner.safety_margin``
-            plus ``clearance_extra``) of an obstacle (outside it), with clearance c0 from it,
+            plus ``clearance_extra``) of an obstacle (outside it), with clearance c0 from it
+            (or heading into the margin: c0 the clearance the pre-check's stopping bound says
+            it comes to whatever the forces do, :func:`~.precheck.stopping_reach`),
             requires min(M, c0 - ``margin_slack``) (at least c0 / 2) from that obstacle at its
             start, rising linearly to M over its first ``margin_ramp`` seconds (per knot
             interval, at the interval's start), and its re-check checks that ramped margin (at
@@ -457,7 +459,9 @@ class Replanner:
         full = margin + self.spec.clearance_extra
         if opt.margin_ramp <= 0.0 or not self.scenario.obstacles:
             return None
-        c0 = start_clearances(self.scenario, state)
+        # The start's clearance, or the one the crane comes to whatever the forces do (the
+        # pre-check's stopping bound), if that is less.
+        c0 = np.minimum(start_clearances(self.scenario, state), stopping_reach(self.scenario, self.laws, state, full))
         if np.all(c0 >= full):
             return None
         first = np.minimum(full, np.maximum(c0 - opt.margin_slack, 0.5 * c0))
