@@ -210,9 +210,12 @@ def clearance_checks(scenario: Scenario, trolley: np.ndarray, payload: np.ndarra
         if far[k]:
             continue
         dist, _ = segment_distance(obstacle, trolley, payload)
-        need = (np.full(dist.shape, margin) if clearance_margin is None
-                else np.asarray(clearance_margin, float)[intervals, k])
-        i = np.unravel_index(int(np.argmax(need - dist)), dist.shape)
+        if clearance_margin is None:
+            need = np.full(dist.shape, margin)
+            i = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        else:
+            need = np.asarray(clearance_margin, float)[intervals, k]
+            i = np.unravel_index(int(np.argmax(need - dist)), dist.shape)
         label = obstacle.name or f"obstacles[{k}]"
         checks.append(CheckResult(f"clearance[{label}]", bool(dist[i] >= need[i] - clearance_tol),
                                   float(need[i] - dist[i]), clearance_tol, float(dist[i]), float(need[i]),
