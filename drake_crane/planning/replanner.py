@@ -89,7 +89,7 @@ class ReplanOptions:
         margin_ramp: a replan from a state within the rows' margin M (``planner.safety_margin``
             plus ``clearance_extra``) of an obstacle (outside it), with clearance c0 from it
             (or heading into the margin: c0 the clearance the pre-check's stopping bound says
-            it comes to whatever the forces do, :func:`~.precheck.stopping_reach`),
+            it comes to whatever the forces do, ``precheck.stopping_reach``),
             requires min(M, c0 - ``margin_slack``) (at least c0 / 2) from that obstacle at its
             start, rising linearly to M over its first ``margin_ramp`` seconds (per knot
             interval, at the interval's start), and its re-check checks that ramped margin (at
