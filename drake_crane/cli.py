@@ -183,7 +183,8 @@ def _add_simulate(sub) -> None:
                      help="path-velocity control: HZ times a second, run the plan's own path slower (0.5 to 1 "
                           "times its speed) just as much as its rest plus the PI's integrator force needs to fit "
                           "the force limits, and faster again when it fits; a change of speed is ramped in "
-                          "smoothly where that fits the limits, and every retimed plan is dense re-checked. For "
+                          "smoothly where that fits the limits (at once when it must slow down for a force error "
+                          "over 2 N), and every retimed plan is dense re-checked. For "
                           "a crane whose friction is off the model's; costs the time spent below full speed "
                           "(the run lasts until the settling time after the slowest retimed move would end). "
                           "Not with --replan; docs/SIMULATION.md, 'Path-velocity retiming in the loop'")

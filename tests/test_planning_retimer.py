@@ -133,6 +133,26 @@ def test_with_a_bias_the_retimer_slows_until_the_force_plus_bias_fits(base):
     assert np.max(forces[..., 0] + bias[0] + options.backoff - upper[0]) > 0.0
 
 
+@pytest.mark.parametrize("bias_x, jump_bias, jumps", [(3.0, 2.0, True), (1.5, 2.0, False), (3.0, float("inf"), False)])
+def test_a_large_bias_slows_down_at_once_where_no_ramp_fits(base, bias_x, jump_bias, jumps):
+    """Ramps too short to pass the re-check (0.02 s for a change of rate of up to 0.5): with a
+    bias over ``jump_bias`` the retimer takes the slower rate at once (the plan starts at the
+    base's position there with its velocity times rho, and passes the re-check); below it, or
+    with ``jump_bias`` infinite, the plan in effect stays."""
+    retimer = Retimer(SCENARIO, base, RetimeOptions(transitions=(0.02,), jump_bias=jump_bias))
+    retimer.set_force_bias(np.array([bias_x, 0.0, 0.0]), 0.4)
+    plan = retimer(base.states[0], 0.5)
+    if not jumps:
+        assert plan is None and retimer.rho == 1.0 and retimer.results[-1].status == "failed"
+        return
+    rho = retimer.rho
+    assert plan is not None and rho < 1.0 and retimer.results[-1].status == "retimed"
+    want = base.derivatives_at(np.array(0.5))[:, :2] * np.array([1.0, rho])
+    assert np.max(np.abs(plan.derivatives_at(np.array(0.0))[:, :2] - want)) < 1e-9
+    assert check_retimed(SCENARIO, plan, float(np.max(np.diff(base.t))) / retimer.options.rho_min).passed
+    assert retimer.tau_at(0.5 + 1.0) == pytest.approx(0.5 + rho * 1.0)
+
+
 def test_retime_options_are_checked():
     with pytest.raises(ValueError, match="rho_min"):
         RetimeOptions(rho_min=0.0)

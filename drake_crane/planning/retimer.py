@@ -31,7 +31,8 @@ At each replan tick (``replan(state, t_next)``) the retimer
    of ``transitions`` whose plan passes the dense re-check (:mod:`.rate_ramp`, no jump of
    the references; :func:`check_retimed`), or with ``at_once`` (or no transitions) the new
    rate at once (:func:`retimed_arrays`, the references jump; re-checked too), and returns
-   it; it takes effect at ``t_next``.
+   it; it takes effect at ``t_next``. Where no ramp passes and the crane must slow down for
+   a bias above ``jump_bias``, the new rate is taken at once too.
    When the rate stays (or the ramp in progress already goes there), or no plan passes the
    re-check, it returns None and the plan in effect stays (and with it the clock).
 
@@ -98,6 +99,12 @@ class RetimeOptions:
             once, from ``t_next`` on (the references jump with it).
         at_once: where no ramp passes the re-check, change the rate at once instead of
             keeping it (faster to slow down, at the price of a jump of the references).
+        jump_bias: with ``"bias"``, slow down at once where no ramp passes the re-check if
+            some axis's bias exceeds this [N]: a model error that large cannot wait for a
+            ramp (a time-optimal plan rides a force limit, and a ramp that slows it costs
+            force, so it often fails there), while the smaller biases of a crane near its
+            model are left to the ramps, whose smooth references do not disturb the swing
+            (infinite: never, unless ``at_once``).
     """
 
     rho_min: float = 0.5
@@ -110,6 +117,7 @@ class RetimeOptions:
     min_remaining: float = 0.05
     transitions: tuple[float, ...] = (0.5, 1.0, 1.5)
     at_once: bool = False
+    jump_bias: float = 2.0
 
     def __post_init__(self):
         if not 0.0 < self.rho_min <= 1.0:
@@ -302,8 +310,8 @@ class Retimer:
     def _retimed(self, t_next: float, tau0: float, rate: float, rho: float):
         """(plan, its clock, "") of the rate change to ``rho`` at ``t_next`` [s] from base time
         ``tau0`` [s] at the clock's rate ``rate``: ramped over the first of ``transitions`` whose
-        plan passes the re-check; at once without them (or with ``at_once`` if none passes);
-        (None, None, why) if no plan passes."""
+        plan passes the re-check; at once without them (or, if none passes, with ``at_once`` or
+        a slow-down for a bias above ``jump_bias``); (None, None, why) if no plan passes."""
         longest = self.spacing / self.options.rho_min
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = TOO_LATE
@@ -319,11 +327,17 @@ class Retimer:
             if report.passed:
                 return plan, ramp, ""
             why = _why(report)
-        if self.options.transitions and not self.options.at_once:
+        if self.options.transitions and not (self.options.at_once or self._jump(rate, rho)):
             return None, None, why
         plan = plan_of(self.scenario, self.base, retimed_arrays(self.base, tau0, rho), self.v_eps)
         report = check_retimed(self.scenario, plan, longest)
         return (plan, RateRamp(t_next, tau0, rho, rho, 0.0), "") if report.passed else (None, None, _why(report))
+
+    def _jump(self, rate: float, rho: float) -> bool:
+        """Whether a slow-down from ``rate`` to ``rho`` that no ramp fits is made at once
+        (``RetimeOptions.jump_bias``)."""
+        opt = self.options
+        return rho < rate and opt.evaluate == "bias" and float(np.max(np.abs(self.force_bias))) > opt.jump_bias
 
     def choose_rate(self, tau0: float, rate: float | None = None) -> float:
         """The largest rate on the grid within ``max_step`` of ``rate`` (default: the clock's)
