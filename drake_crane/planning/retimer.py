@@ -68,7 +68,7 @@ from .mesh import Trajectory
 from .planner import knot_forces
 from .rate_ramp import RateRamp, ramp_trajectory
 from .recheck import RecheckReport, dense_samples, recheck
-from .replanner import plan_spec
+from .replan_plans import plan_spec
 
 EVALUATE = ("bias", "friction")  # RetimeOptions.evaluate
 TOO_LATE = "too close to the end of the move for a rate ramp"  # the rate stays
