@@ -67,7 +67,7 @@ from ..scenario import Scenario
 from .mesh import Trajectory
 from .planner import knot_forces
 from .rate_ramp import RateRamp, ramp_trajectory
-from .recheck import RecheckReport, dense_samples, recheck
+from .recheck import RecheckOptions, RecheckReport, dense_samples, recheck
 from .replan_plans import plan_spec
 
 EVALUATE = ("bias", "friction")  # RetimeOptions.evaluate
@@ -228,7 +228,8 @@ class Retimer:
         self.v_eps = float(plan.extras.get("v_eps", DEFAULT_V_EPS))
         self._laws = friction_laws(scenario, self.model)
         self.lower, self.upper = scenario.limits.force_bounds()
-        self.tolerance = 1e-3 * np.maximum(np.abs(self.lower), np.abs(self.upper))  # the re-check's
+        # The re-check's tolerance on the force limits [N] per axis.
+        self.tolerance = RecheckOptions().rel_tol * np.maximum(np.abs(self.lower), np.abs(self.upper))
         self.clock = RateRamp(0.0, 0.0, 1.0, 1.0, 0.0)  # the path clock: s(t), s'(t)
         self.current, self.current_start = plan, 0.0  # the plan in effect and its time 0 [s]
         self.spacing = float(np.max(np.diff(plan.t)))  # the base's longest piece [s]
