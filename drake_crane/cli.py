@@ -180,14 +180,16 @@ def _add_simulate(sub) -> None:
                           "force limits shifted by it, so that the planned force plus the PI's stays within the "
                           "limits; docs/SIMULATION.md, 'Replanning in the loop'")
     sim.add_argument("--retime", type=float, default=None, metavar="HZ",
-                     help="path-velocity control: HZ times a second, run the plan's own path slower (0.5 to 1 "
-                          "times its speed) just as much as its rest plus the PI's integrator force needs to fit "
-                          "the force limits, and faster again when it fits; a change of speed is ramped in "
-                          "smoothly where that fits the limits (at once when it must slow down for a force error "
-                          "over 2 N), and every retimed plan is dense re-checked. For "
-                          "a crane whose friction is off the model's; costs the time spent below full speed "
-                          "(the run lasts until the settling time after the slowest retimed move would end). "
-                          "Not with --replan; docs/SIMULATION.md, 'Path-velocity retiming in the loop'")
+                     help="path-velocity control: HZ times a second, run the plan's own path slower (down to "
+                          "0.1 times its speed) just as much as its rest plus the PI's integrator force needs to "
+                          "fit the force limits, and as much as the crane is behind: the payload trailing the "
+                          "path clock by over 0.05 s, or an axis over 10 mm from its reference; an axis over "
+                          "30 mm off stops the clock until it catches up, and one stuck for 10 s in all stops "
+                          "the move on its path. Changes of speed are ramped in smoothly where that fits the "
+                          "limits, and every retimed plan is dense re-checked. For a crane whose friction is "
+                          "off the model's; costs the time spent below full speed (the run lasts until the "
+                          "settling time after the slowest retimed move would end). Not with --replan; "
+                          "docs/SIMULATION.md, 'Path-velocity retiming in the loop'")
     sim.add_argument("--new-goal", default=None, metavar="T:X:Y:Z",
                      help="with --replan: the operator moves the goal to (X, Y, Z) m at T s; the replans from "
                           "the next period on plan to rest there, and the run's goal metrics use it (checked as "

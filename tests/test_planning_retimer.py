@@ -12,6 +12,7 @@ import pytest
 
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
+from drake_crane.planning.path_lag import PathLag, axis_deviation, rate_cap
 from drake_crane.planning.rate_ramp import RateRamp, ramp_trajectory
 from drake_crane.planning.retimer import (RetimeOptions, Retimer, check_retimed, plan_of, retimed_arrays,
                                           retimed_plan)
@@ -91,11 +92,17 @@ def test_a_rate_ramp_starts_on_the_reference_and_ends_on_the_retimed_base(base):
     assert report.worst("knot_continuity").ok and report.worst("rest_goal").ok
 
 
+def _on_plan(plan, t):
+    """The crane state on ``plan`` at its time ``t`` [s] (the flat map of its payload there)."""
+    return flat_map(SCENARIO.crane, friction_laws(SCENARIO, "CM"), plan.derivatives_at(np.array(float(t))),
+                    smooth=False).state
+
+
 def test_without_a_bias_the_retimer_keeps_full_speed(base):
     retimer = Retimer(SCENARIO, base)
     for t in np.arange(0.1, base.duration - 0.1, 0.1):
         retimer.set_force_bias(np.zeros(3), t - 0.1)
-        assert retimer(base.states[0], t) is None
+        assert retimer(_on_plan(base, t), t) is None
     assert retimer.rho == 1.0 and retimer.retimes == 0 and retimer.failures == 0
     assert all(r.status == "kept" for r in retimer.results)
     assert retimer.tau_at(1.5) == pytest.approx(1.5)
@@ -113,7 +120,7 @@ def test_with_a_bias_the_retimer_slows_until_the_force_plus_bias_fits(base):
     for k in range(1, 12):
         t = 0.1 * k
         retimer.set_force_bias(bias, t - 0.1)
-        plan = retimer(base.states[0], t)
+        plan = retimer(_on_plan(retimer.current, t - retimer.current_start), t)
         rates.append(retimer.rho)
         if plan is not None:
             plans.append((t, plan))
@@ -141,7 +148,7 @@ def test_a_large_bias_slows_down_at_once_where_no_ramp_fits(base, bias_x, jump_b
     with ``jump_bias`` infinite, the plan in effect stays."""
     retimer = Retimer(SCENARIO, base, RetimeOptions(transitions=(0.02,), jump_bias=jump_bias))
     retimer.set_force_bias(np.array([bias_x, 0.0, 0.0]), 0.4)
-    plan = retimer(base.states[0], 0.5)
+    plan = retimer(_on_plan(base, 0.5), 0.5)
     if not jumps:
         assert plan is None and retimer.rho == 1.0 and retimer.results[-1].status == "failed"
         return
@@ -151,6 +158,82 @@ def test_a_large_bias_slows_down_at_once_where_no_ramp_fits(base, bias_x, jump_b
     assert np.max(np.abs(plan.derivatives_at(np.array(0.0))[:, :2] - want)) < 1e-9
     assert check_retimed(SCENARIO, plan, float(np.max(np.diff(base.t))) / retimer.options.rho_min).passed
     assert retimer.tau_at(0.5 + 1.0) == pytest.approx(0.5 + rho * 1.0)
+
+
+def test_the_path_lag_is_how_far_back_on_the_path_the_payload_is(base):
+    """A crane on the plan 0.3 s behind the clock trails it by 0.3 s (to the path's sampling);
+    on the clock's point, or within ``distance`` of it, by nothing; beyond the window the lag
+    is the window's."""
+    lag = PathLag(base, window=2.0, distance=0.005)
+    assert lag(_on_plan(base, 1.2), 1.5) == pytest.approx(0.3, abs=0.011)
+    assert lag(_on_plan(base, 1.5), 1.5) == 0.0
+    assert PathLag(base, window=0.2)(_on_plan(base, 0.9), 1.5) == pytest.approx(0.2, abs=0.011)
+    assert rate_cap(0.01, 0.02, 0.1, 0.1) == 1.0 and rate_cap(0.07, 0.02, 0.1, 0.1) == pytest.approx(0.55)
+    assert rate_cap(1.0, 0.02, 0.1, 0.1) == 0.1 and rate_cap(5.0, float("inf"), 0.1, 0.1) == 1.0
+    state = _on_plan(base, 1.5)
+    state[2] += 0.04  # y_t 40 mm off its reference
+    assert axis_deviation(SCENARIO, friction_laws(SCENARIO, "CM"), base, 1.5, state) == pytest.approx(0.04)
+
+
+def test_a_crane_behind_its_clock_slows_the_path_down(base):
+    """No force bias, the payload on the plan 0.07 s behind the clock: the lag caps the rate at
+    1 - (1 - ``rho_min``) (lag - ``lag_on``) / ``lag_span``; the slower plan starts on the
+    reference in effect (a ramp) and passes the re-check; a crane that has caught up lets the
+    path speed up again (the axis deviation, which also caps the rate, left out here)."""
+    options = RetimeOptions(deviation_on=float("inf"))
+    retimer = Retimer(SCENARIO, base, options)
+    plan = retimer(_on_plan(base, 1.43), 1.5)
+    lag = retimer.results[-1].lag
+    assert lag == pytest.approx(0.07, abs=0.011)
+    cap = 1.0 - (lag - options.lag_on) / options.lag_span * (1.0 - options.rho_min)
+    assert plan is not None and retimer.rho <= cap + 1e-12 and retimer.rho > cap - options.grid - 1e-12
+    want = base.derivatives_at(np.array(1.5))[:, :4]
+    assert np.max(np.abs(plan.derivatives_at(np.array(0.0))[:, :4] - want)) < 1e-9
+    assert check_retimed(SCENARIO, plan, float(np.max(np.diff(base.t))) / options.rho_min).passed
+    slow = retimer.rho
+    for t in np.arange(1.6, 2.55, 0.1):  # on the reference from here on
+        retimer(_on_plan(retimer.current, t - retimer.current_start), t)
+    assert retimer.rho > slow
+
+
+def test_a_stuck_axis_holds_the_path_and_then_stops_the_move(base):
+    """y_t 50 mm behind its reference: the retimer first slows to ``rho_min`` at once, then
+    stops the clock (a hold: the payload at rest at the path's point for ``hold_time``, then
+    the rate ramped back up; the plan passes the re-check and ends at the goal), keeps the hold
+    while it lasts, and once the clock has stood still for ``max_standstill`` stops the move
+    for good: a plan at rest where the payload is on the path, and no plan after it."""
+    options = RetimeOptions(max_standstill=1.5)
+    retimer = Retimer(SCENARIO, base, options)
+    laws = friction_laws(SCENARIO, "CM")
+
+    def stuck(t):
+        state = _on_plan(retimer.current, t - retimer.current_start)
+        state[2] -= 0.05
+        return state
+
+    assert retimer(stuck(1.0), 1.0) is not None and retimer.rho == options.rho_min
+    hold = retimer(stuck(1.1), 1.1)
+    assert hold is not None and retimer.results[-1].reason == "hold" and retimer.holds == 1
+    tau = retimer.results[-1].tau0
+    still = hold.derivatives_at(np.linspace(0.0, options.hold_time, 21)[:-1])  # the snap jumps at its end
+    assert np.max(np.abs(still[..., 0] - base.derivatives_at(np.array(tau))[:, 0])) < 1e-12
+    assert np.max(np.abs(still[..., 1:])) < 1e-12
+    assert check_retimed(SCENARIO, hold, float(np.max(np.diff(base.t))) / options.rho_min).passed
+    assert np.max(np.abs(hold.derivatives_at(np.array(hold.duration))[:, 0] - SCENARIO.goal)) < 1e-6
+    assert retimer(stuck(1.2), 1.2) is None and retimer.results[-1].reason == "holding"
+    assert retimer.tau_at(1.2) == pytest.approx(tau, abs=1e-12)
+    t, stop = 1.2, None
+    while stop is None and t < 4.0:
+        t = round(t + 0.1, 10)
+        stop = retimer(stuck(t), t)
+        if retimer.results[-1].status == "stopped":
+            break
+        stop = None
+    assert retimer.results[-1].status == "stopped" and retimer.standstill >= options.max_standstill
+    end = stop.derivatives_at(np.linspace(0.0, stop.duration, 11))
+    assert np.max(np.abs(end[..., 1:])) < 1e-12
+    assert flat_map(SCENARIO.crane, laws, end, smooth=False).forces.shape == (11, 3)
+    assert retimer(stuck(t + 0.1), t + 0.1) is None and retimer.results[-1].status == "ended"
 
 
 def test_retime_options_are_checked():

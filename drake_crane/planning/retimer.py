@@ -21,18 +21,26 @@ At each replan tick (``replan(state, t_next)``) the retimer
    (``set_force_bias``, which settles at the force the model is missing while the crane
    moves) or, with ``RetimeOptions.evaluate = "friction"``, the online estimate of each axis's
    dry-friction scale (``set_friction_scale``);
-3. chooses the new rate: the largest rho on a grid of step ``grid`` within ``max_step`` of
-   the present rate and within [``rho_min``, 1] for which the rest of the base plan from
+3. measures how far the crane is behind the clock (:mod:`.path_lag`): the path lag [s] of
+   the predicted payload behind the clock's point of the path, and the largest deviation
+   [m] of x_t, y_t or L from the reference in effect; each above its threshold
+   (``lag_on``, ``deviation_on``) caps the rate, falling linearly to ``rho_min`` over its
+   span (``lag_span``, ``deviation_span``); a deviation beyond its span stops the clock
+   (``hold``): the path is restarted from standstill where the clock stands, the rate
+   ramped from 0 back to ``rho_min``;
+4. chooses the new rate: the largest rho, at most that cap, on a grid of step ``grid``
+   within ``max_step`` of the present rate and within [``rho_min``, 1] for which the rest of the base plan from
    tau0, retimed by rho, needs forces within the limits on its dense samples: F_rho + b
    (each axis's bias b if it exceeds ``deadband``, with ``backoff`` added) or F_rho under the
    scaled friction. If no rate in the window suffices, the lowest one (the crane needs all
    the slowing it can get);
-4. builds the plan exactly: the rate ramped in from the reference in effect over the first
+5. builds the plan exactly: the rate ramped in from the reference in effect over the first
    of ``transitions`` whose plan passes the dense re-check (:mod:`.rate_ramp`, no jump of
    the references; :func:`check_retimed`), or with ``at_once`` (or no transitions) the new
    rate at once (:func:`retimed_arrays`, the references jump; re-checked too), and returns
    it; it takes effect at ``t_next``. Where no ramp passes and the crane must slow down for
-   a bias above ``jump_bias``, the new rate is taken at once too.
+   a bias above ``jump_bias``, or for a crane behind its clock (a cap from step 3), the new
+   rate is taken at once too.
    When the rate stays (or the ramp in progress already goes there), or no plan passes the
    re-check, it returns None and the plan in effect stays (and with it the clock).
 
@@ -46,6 +54,13 @@ Cost: the move takes longer by the time spent below rho = 1; on a crane whose fr
 matches the model the bias stays within the deadband and the plan runs at full speed. A
 call evaluates the flat map on the remaining samples once per candidate rate and re-checks
 a plan per ramp tried: milliseconds, no solver.
+
+Why the lag as well as the bias: where an axis's friction comes near its force limit the PI
+saturates and its anti-windup caps the integrator, so the bias stops growing just when the
+crane stops keeping up; the lag and the deviation then still grow, and the reference waits
+for the crane (a path clock that follows the crane, as in path-velocity control). The
+slowest rate ``rho_min`` (0.1) is low because a crane stuck on one axis must let the
+others wait for it.
 
 Limits: the bias is the missing force in the crane's current direction of motion; a move
 that reverses an axis later sees it applied with the same sign there. The retimer does not
@@ -64,77 +79,28 @@ from .. import files
 from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws, scaled_dry_friction
 from ..scenario import Scenario
+from .hold import held_trajectory, hold_clock, resting_point, still_trajectory
 from .mesh import Trajectory
+from .path_lag import PathLag, axis_deviation, rate_cap
 from .planner import knot_forces
 from .rate_ramp import RateRamp, ramp_trajectory
 from .recheck import RecheckOptions, RecheckReport, dense_samples, recheck
 from .replan_plans import plan_spec
+from .retime_options import RetimeOptions
 
-EVALUATE = ("bias", "friction")  # RetimeOptions.evaluate
 TOO_LATE = "too close to the end of the move for a rate ramp"  # the rate stays
-
-
-@dataclass(frozen=True)
-class RetimeOptions:
-    """How the retimer chooses the path rate.
-
-    Attributes:
-        rho_min: the slowest rate of the path clock (0 < rho_min <= 1).
-        max_step: the largest change of the rate per call (up or down).
-        grid: the rates tried: multiples of this within the window.
-        evaluate: what the forces are judged with: ``"bias"``, the planned force plus the
-            PI's integrator force (``set_force_bias``); ``"friction"``, the force under the dry
-            friction scaled by the online estimate (``set_friction_scale``).
-        deadband: with ``"bias"``, an axis's bias [N] up to this is ignored (the integrator's
-            force while the crane tracks the plan, not a model error); a larger one counts in full.
-        backoff: with ``"bias"``, a margin [N] added to each counted bias, in its direction.
-        sub: dense samples per knot interval of the rate search (the re-check samples 10).
-        min_remaining: no retiming with less than this base time [s] left of the move.
-        transitions: the new rate is ramped into over the first of these durations [s] whose
-            plan passes the re-check (:mod:`.rate_ramp`): the retimed plan starts at the
-            reference in effect (the payload's position and first three derivatives
-            continuous, so the trolley's and the swing's references do not jump) and is the
-            base path at the new rate from the ramp's end on; a short ramp costs force (about
-            (change of rate) / duration^3), a long one reacts late. Empty: every change at
-            once, from ``t_next`` on (the references jump with it).
-        at_once: where no ramp passes the re-check, change the rate at once instead of
-            keeping it (faster to slow down, at the price of a jump of the references).
-        jump_bias: with ``"bias"``, slow down at once where no ramp passes the re-check if
-            some axis's bias exceeds this [N]: a model error that large cannot wait for a
-            ramp (a time-optimal plan rides a force limit, and a ramp that slows it costs
-            force, so it often fails there), while the smaller biases of a crane near its
-            model are left to the ramps, whose smooth references do not disturb the swing
-            (infinite: never, unless ``at_once``).
-    """
-
-    rho_min: float = 0.5
-    max_step: float = 0.5
-    grid: float = 0.02
-    evaluate: str = "bias"
-    deadband: float = 0.3
-    backoff: float = 0.2
-    sub: int = 4
-    min_remaining: float = 0.05
-    transitions: tuple[float, ...] = (0.5, 1.0, 1.5)
-    at_once: bool = False
-    jump_bias: float = 2.0
-
-    def __post_init__(self):
-        if not 0.0 < self.rho_min <= 1.0:
-            raise ValueError(f"rho_min must be in (0, 1], got {self.rho_min}")
-        if not (self.max_step > 0.0 and self.grid > 0.0):
-            raise ValueError("max_step and grid must be positive")
-        if self.evaluate not in EVALUATE:
-            raise ValueError(f"evaluate must be one of {', '.join(EVALUATE)}, got {self.evaluate!r}")
+STOPPED = "an axis has not followed its reference for max_standstill: the move is stopped on its path"
 
 
 @dataclass(frozen=True)
 class RetimeResult:
-    """One call: ``status`` ``"retimed"`` (a new plan at rate ``rho``), ``"kept"`` (the rate
-    stays, also when a ramp would not end before the move does), ``"failed"`` (no retimed plan
-    passed the re-check: the plan in effect stays) or
-    ``"ended"`` (the move is over); the call's instant ``t`` [s], the base time ``tau0`` [s]
-    there, the rate ``rho`` in effect after the call, its CPU time [s] and why."""
+    """One call: ``status`` ``"retimed"`` (a new plan at rate ``rho``, or a hold), ``"kept"``
+    (the rate stays, also when a ramp would not end before the move does), ``"failed"`` (no
+    retimed plan passed the re-check: the plan in effect stays), ``"stopped"`` (the move is
+    abandoned for a stuck axis: the plan holds the payload where it is) or ``"ended"`` (the
+    move is over, or was stopped); the call's instant ``t`` [s], the base time ``tau0`` [s]
+    there, the rate ``rho`` in effect after the call, its CPU time [s], why, and what the
+    predicted state showed: the path ``lag`` [s] and the axis ``deviation`` [m]."""
 
     status: str
     t: float
@@ -142,10 +108,13 @@ class RetimeResult:
     rho: float
     cpu_time: float
     reason: str = ""
+    lag: float = 0.0
+    deviation: float = 0.0
 
     @property
     def replanned(self) -> bool:
-        return self.status == "retimed"
+        """Whether the call returned a plan (a retimed one, or the stop)."""
+        return self.status in ("retimed", "stopped")
 
 
 def retimed_arrays(plan: files.Plan, tau0: float, rho: float) -> Trajectory:
@@ -233,6 +202,10 @@ class Retimer:
         self.clock = RateRamp(0.0, 0.0, 1.0, 1.0, 0.0)  # the path clock: s(t), s'(t)
         self.current, self.current_start = plan, 0.0  # the plan in effect and its time 0 [s]
         self.spacing = float(np.max(np.diff(plan.t)))  # the base's longest piece [s]
+        self.path_lag = PathLag(plan, self.options.lag_window, self.options.lag_distance)
+        self.standstill, self.stopped = 0.0, False  # [s] the clock stood still; the move abandoned
+        self._last_call = 0.0
+        self.lag, self.deviation = 0.0, 0.0  # what the last call's state showed [s], [m]
         self.force_bias = np.zeros(3)
         self.friction_scale = np.ones(3)
         self.results: list[RetimeResult] = []
@@ -268,6 +241,11 @@ class Retimer:
         return sum(r.replanned for r in self.results)
 
     @property
+    def holds(self) -> int:
+        """Calls that stopped the clock for a stuck axis (``RetimeOptions.hold``)."""
+        return sum(r.replanned and r.reason == "hold" for r in self.results)
+
+    @property
     def failures(self) -> int:
         """Calls whose retimed plan failed the re-check."""
         return sum(r.status == "failed" for r in self.results)
@@ -289,23 +267,41 @@ class Retimer:
     # -- one call ---------------------------------------------------------------------------
     def __call__(self, state: np.ndarray, t_next: float) -> files.Plan | None:
         """The base plan's rest retimed from ``t_next`` [s] on, or None to keep the plan in effect.
-        (``state``, the crane's predicted state, is not used: the retimed plan continues the
-        reference, not the crane.)"""
+        ``state`` (the crane's predicted state at ``t_next``) gives the path lag and the axis
+        deviation; the retimed plan continues the reference, not the crane."""
         cpu0 = time.process_time()
         t_next = float(t_next)
         tau0, rate = self.clock.at(t_next)
+        self.measure(state, t_next, tau0)
+        if self.holding(t_next):
+            self.standstill += t_next - self._last_call
+        self._last_call = t_next
         plan, status, reason = None, "kept", ""
-        if self.base.duration - tau0 < self.options.min_remaining:
+        if self.stopped:
+            status, reason = "ended", "the move was stopped"
+        elif self.base.duration - tau0 < self.options.min_remaining:
             status, reason = "ended", "the move is over"
+        elif self.stuck() and self.standstill >= self.options.max_standstill:
+            plan, reason = self._stop(tau0), STOPPED
+            status = "stopped" if plan is not None else "failed"
+            if plan is not None:
+                self.stopped, self.clock = True, RateRamp(t_next, tau0, 0.0, 0.0, 0.0)
+                self.current, self.current_start = plan, t_next
         else:
-            rho = self.choose_rate(tau0, rate)
-            if abs(rho - self.clock.rho_to) > 1e-12:
-                plan, ramp, reason = self._retimed(t_next, tau0, rate, rho)
+            held = (self.stuck() and rate <= self.options.rho_min + 1e-9  # slowest first, then a hold
+                    and self.base.duration - tau0 > self.options.hold_ramp)
+            if held and self.holding(t_next + self.options.min_hold):
+                held, rho, reason = False, self.clock.rho_to, "holding"  # the hold in effect goes on
+            else:
+                rho = self.options.rho_min if held else self.choose_rate(tau0, rate)
+            if held or abs(rho - self.clock.rho_to) > 1e-12:
+                plan, ramp, reason = (self._held(t_next, tau0) if held else self._retimed(t_next, tau0, rate, rho))
                 if plan is not None:
                     status, self.clock, self.current, self.current_start = "retimed", ramp, plan, t_next
                 else:
                     status = "kept" if reason == TOO_LATE else "failed"
-        self.results.append(RetimeResult(status, t_next, tau0, self.rho, time.process_time() - cpu0, reason))
+        self.results.append(RetimeResult(status, t_next, tau0, self.rho, time.process_time() - cpu0, reason,
+                                         self.lag, self.deviation))
         return plan
 
     def _retimed(self, t_next: float, tau0: float, rate: float, rho: float):
@@ -316,7 +312,7 @@ class Retimer:
         longest = self.spacing / self.options.rho_min
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = TOO_LATE
-        for W in self.options.transitions:
+        for W in () if self.stuck() else self.options.transitions:  # a stuck axis cannot wait for a ramp
             ramp = RateRamp(t_next, tau0, rate, rho, float(W))
             s_end = ramp.at(t_next + W)[0]
             if self.base.duration - s_end < self.options.min_remaining:
@@ -328,7 +324,7 @@ class Retimer:
             if report.passed:
                 return plan, ramp, ""
             why = _why(report)
-        if self.options.transitions and not (self.options.at_once or self._jump(rate, rho)):
+        if self.options.transitions and not (self.options.at_once or self._jump(rate, rho) or self.stuck()):
             return None, None, why
         plan = plan_of(self.scenario, self.base, retimed_arrays(self.base, tau0, rho), self.v_eps)
         report = check_retimed(self.scenario, plan, longest)
@@ -336,17 +332,66 @@ class Retimer:
 
     def _jump(self, rate: float, rho: float) -> bool:
         """Whether a slow-down from ``rate`` to ``rho`` that no ramp fits is made at once
-        (``RetimeOptions.jump_bias``)."""
+        (``RetimeOptions.jump_bias``, or a crane behind its clock)."""
         opt = self.options
-        return rho < rate and opt.evaluate == "bias" and float(np.max(np.abs(self.force_bias))) > opt.jump_bias
+        big_bias = opt.evaluate == "bias" and float(np.max(np.abs(self.force_bias))) > opt.jump_bias
+        return rho < rate and (big_bias or self.cap() < 1.0)
+
+    def stuck(self) -> bool:
+        """Whether the last measured axis deviation is beyond ``deviation_on + deviation_span``
+        (``RetimeOptions.hold``): an axis the crane cannot move along its reference."""
+        opt = self.options
+        return opt.hold and self.deviation > opt.deviation_on + opt.deviation_span
+
+    def holding(self, t: float) -> bool:
+        """Whether the clock stands still at ``t`` [s] (a hold in effect, before its ramp)."""
+        return self.clock.rho_from == 0.0 and t < self.clock.start
+
+    def _held(self, t_next: float, tau0: float):
+        """(plan, its clock, "hold") of the path stopped at base time ``tau0`` [s] from
+        ``t_next`` [s] for ``hold_time``, then ramped back to ``rho_min`` over ``hold_ramp``
+        (:mod:`.hold`); re-checked; (None, None, why) if it fails."""
+        opt = self.options
+        clock = hold_clock(t_next, tau0, opt.rho_min, opt.hold_time, opt.hold_ramp)
+        after = retimed_arrays(self.base, clock.at(clock.start + opt.hold_ramp)[0], opt.rho_min)
+        traj = held_trajectory(self.base, clock, t_next, self.spacing, after)
+        plan = plan_of(self.scenario, self.base, traj, self.v_eps)
+        report = check_retimed(self.scenario, plan, self.spacing / opt.rho_min)
+        return (plan, clock, "hold") if report.passed else (None, None, _why(report))
+
+    def _stop(self, tau0: float) -> files.Plan | None:
+        """The plan that ends the move where the clock stands, base time ``tau0`` [s]: the payload
+        at rest at the path's point there for ``hold_time`` (re-checked with that point as its
+        goal), or None if it fails."""
+        start = resting_point(self.base, tau0)
+        traj = still_trajectory(start, self.options.hold_time, self.spacing)
+        here = dataclasses.replace(self.scenario, goal=[float(v) for v in start[:, 0]])
+        plan = plan_of(here, self.base, traj, self.v_eps)
+        return plan if check_retimed(here, plan, self.spacing / self.options.rho_min).passed else None
+
+    def measure(self, state: np.ndarray, t: float, tau0: float) -> None:
+        """Record the path lag and the axis deviation of the predicted ``state`` at ``t`` [s],
+        the clock at base time ``tau0`` [s] (:mod:`.path_lag`)."""
+        opt = self.options
+        self.lag = self.path_lag(state, tau0) if np.isfinite(opt.lag_on) else 0.0
+        self.deviation = (axis_deviation(self.scenario, self._laws, self.current, t - self.current_start, state)
+                          if np.isfinite(opt.deviation_on) else 0.0)
+
+    def cap(self) -> float:
+        """The rate the last measured lag and deviation allow (1: the crane keeps up)."""
+        opt = self.options
+        return min(rate_cap(self.lag, opt.lag_on, opt.lag_span, opt.rho_min),
+                   rate_cap(self.deviation, opt.deviation_on, opt.deviation_span, opt.rho_min))
 
     def choose_rate(self, tau0: float, rate: float | None = None) -> float:
         """The largest rate on the grid within ``max_step`` of ``rate`` (default: the clock's)
-        and within [``rho_min``, 1] whose retimed rest of the base plan from ``tau0`` needs
-        forces within the limits (module docstring, step 3); the lowest of them if none does."""
+        and within [``rho_min``, :meth:`cap`] whose retimed rest of the base plan from ``tau0``
+        needs forces within the limits (module docstring, step 4); the lowest of them if none
+        does."""
         opt = self.options
         rate = self.rho if rate is None else float(rate)
-        lo, hi = max(opt.rho_min, rate - opt.max_step), min(1.0, rate + opt.max_step)
+        top = max(opt.rho_min, np.floor(self.cap() / opt.grid + 1e-9) * opt.grid)
+        lo, hi = max(opt.rho_min, min(rate - opt.max_step, top)), min(1.0, rate + opt.max_step, top)
         ks = np.arange(np.floor(hi / opt.grid + 1e-9), np.ceil(lo / opt.grid - 1e-9) - 1, -1)
         candidates = np.round(ks * opt.grid, 12) if len(ks) else np.array([lo])
         d = self._samples(tau0)

@@ -10,8 +10,9 @@ plan alone) and/or ``retime`` (:class:`~drake_crane.planning.retimer.Retimer` at
 run lasts until the default settling time after the slowest retimed move could end, as
 ``simulate --retime``). Each line: collision, the smallest clearance [m], the rest state, goal
 error [m], the crane's stop time and the settling time [s], the end of the last plan in effect
-[s], and for ``retime`` the calls, retimed plans, re-check failures, slowest rate and the CPU
-time per call [s] (median, max).
+[s], and for ``retime`` the calls, retimed plans, holds, whether the move was stopped for a
+stuck axis, re-check failures, slowest rate, the largest path lag [s] and axis deviation [m]
+the retimer saw, and the CPU time per call [s] (median, p99, max).
 """
 
 from __future__ import annotations
@@ -32,7 +33,9 @@ from drake_crane.study.runner import variation_levels
 
 
 def _value(default, text: str):
-    """``text`` as a value of the type of ``default`` (a tuple: comma-separated floats)."""
+    """``text`` as a value of the type of ``default`` (a tuple: comma-separated floats; a bool: 1/true/yes/on)."""
+    if isinstance(default, bool):
+        return text.strip().lower() in ("1", "true", "yes", "on")
     if isinstance(default, tuple):
         return tuple(float(x) for x in text.split(",") if x)
     return text if isinstance(default, str) else type(default)(text)
@@ -73,9 +76,14 @@ def main() -> None:
                        "plan_duration": m["plan_duration"], "wall": time.time() - t0}
                 if retimer is not None:
                     cpu = [r.cpu_time for r in retimer.results]
-                    row.update(calls=retimer.count, retimes=retimer.retimes, failures=retimer.failures,
-                               slowest=min([r.rho for r in retimer.results] or [1.0]),
+                    results = retimer.results
+                    row.update(calls=retimer.count, retimes=retimer.retimes, holds=retimer.holds,
+                               stopped=any(r.status == "stopped" for r in results), failures=retimer.failures,
+                               slowest=min([r.rho for r in results] or [1.0]),
+                               max_lag=max([r.lag for r in results] or [0.0]),
+                               max_deviation=max([r.deviation for r in results] or [0.0]),
                                cpu_median=float(np.median(cpu)) if cpu else None,
+                               cpu_p99=float(np.percentile(cpu, 99)) if cpu else None,
                                cpu_max=max(cpu) if cpu else None)
                 fh.write(json.dumps(row) + "\n")
                 fh.flush()
