@@ -279,4 +279,8 @@ def test_a_retimed_closed_loop_run_stays_in_the_limits_and_ends_at_the_goal(base
     tol = 1e-3 * np.maximum(np.abs(lower), np.abs(upper)) + 1e-9
     assert np.all(ff <= upper + tol) and np.all(ff >= lower - tol)
     assert m["replan"]["switches"] >= 1 and m["plan_duration"] > base.duration
+    retime = m["retime"]
+    assert retime["calls"] == m["replan"]["count"] and retime["retimes"] == m["replan"]["switches"]
+    assert retime["slowest_rate"] < 1.0 and retime["stopped_at"] is None
+    assert sim.metrics["retime"] == retime  # the simulation file carries it too
     assert m["rest"]["state"] == "at rest" and m["final"]["goal_error"] < 2e-3

@@ -165,6 +165,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat,
                             replan=replan)
     sim.extras["plan_file"] = str(args.plan)
+    if args.retime is not None:
+        sim.metrics["retime"] = replan.summary()
     save_simulation(args.output, sim)
     band = plan.friction_uncertainty
     robust = (f"; the plan is robust to dry friction within +-{band:.0%} of its model's" if band > 0

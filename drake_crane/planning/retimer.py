@@ -255,6 +255,20 @@ class Retimer:
         """How much longer [s] than the base plan the move lasts at worst (all of it at ``rho_min``)."""
         return self.base.duration * (1.0 / self.options.rho_min - 1.0)
 
+    def summary(self) -> dict:
+        """What the retiming did along a run, for the simulation's metrics (``metrics["retime"]``):
+        calls, retimed plans, holds, the time [s] the clock stood still, when the move was
+        stopped [s] (None: not), the slowest rate, the largest path lag [s] and axis
+        deviation [m] seen, and re-check failures."""
+        results = self.results
+        stop = next((r.t for r in results if r.status == "stopped"), None)
+        return {"calls": self.count, "retimes": self.retimes, "holds": self.holds,
+                "standstill": float(self.standstill), "stopped_at": stop,
+                "slowest_rate": float(min([r.rho for r in results] or [1.0])),
+                "max_lag": float(max([r.lag for r in results] or [0.0])),
+                "max_deviation": float(max([r.deviation for r in results] or [0.0])),
+                "failures": self.failures}
+
     def tau_at(self, t: float) -> float:
         """The base plan's time the path clock shows at the caller's time ``t`` [s]."""
         return self.clock.at(t)[0]
