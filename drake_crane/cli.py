@@ -268,6 +268,12 @@ def _add_study(sub) -> None:
                        help="also simulate every sweep run replanning HZ times a second (as 'simulate --replan', "
                             "the same friction draw and seed); the report sets the runs with and without "
                             "replanning side by side (docs/STUDY.md)")
+    study.add_argument("--retime", type=float, default=None, metavar="HZ",
+                       help="also simulate every sweep run with path-velocity retiming HZ times a second (as "
+                            "'simulate --retime': the plan's own path run slower where the PI needs the force or "
+                            "the crane is behind; the same friction draw and seed, each run lasting until the "
+                            "settling time after the slowest retimed move would end); the report sets the runs "
+                            "with and without retiming side by side (docs/STUDY.md). Not with --replan")
     study.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the tasks on an existing Dask cluster (e.g. tcp://10.0.0.5:8786) "
                             "instead of a local cluster of --jobs workers")

@@ -12,11 +12,10 @@ from ..files import versions
 from ..models import MODELS
 from ..planning.options import PlannerOptions
 from ..scenario import Scenario, load_scenario
-from ..simulation.options import SimulationOptions
 from ..study import tasks
 from ..study.axes import Variant, make_variants, parse_vary
 from ..study.outputs import write_study_outputs
-from ..study.runner import Settings, check_manifest, check_variant_folders, run_variants, say
+from ..study.runner import Settings, check_manifest, check_variant_folders, run_variants, say, sweep_loop
 from .options import flag_errors, planner_options
 
 
@@ -33,20 +32,23 @@ def _folder_names(scenarios: list[Scenario], sources: list[str]) -> list[str]:
 
 
 def settings_from_args(args, runs: int, options: PlannerOptions, scenarios=(),
-                       replan_hz: float | None = None) -> Settings:
+                       replan_hz: float | None = None, retime_hz: float | None = None) -> Settings:
     """The study settings of ``run`` and ``study`` from their arguments (``--tuning-evaluations``
-    checked), planner options (checked against every scenario) and ``--replan`` (``study``)."""
+    checked), planner options (checked against every scenario) and ``--replan`` or ``--retime``
+    (``study``)."""
     evaluations = args.tuning_evaluations
     if evaluations is None or evaluations < 1:
         raise UserInputError(f"must be a positive integer, got {evaluations}", field="--tuning-evaluations")
     for scenario in scenarios:
         with flag_errors():
             options.check_for(scenario)
-    if replan_hz is not None:
-        with flag_errors():
-            SimulationOptions(replan_hz=replan_hz)  # checks the rate
+    if replan_hz is not None and retime_hz is not None:
+        raise UserInputError("give either --replan HZ (replan the rest of the move) or --retime HZ (slow the "
+                             "plan down along its path), not both", field="--retime")
+    with flag_errors({"retime_hz": "--retime"}):
+        hz, loop = sweep_loop(replan_hz, retime_hz)  # checks the rate
     return Settings(runs=runs, seed=args.seed, planner=options, tuning_evaluations=int(evaluations),
-                    replan_hz=None if replan_hz is None else float(replan_hz))
+                    replan_hz=hz, loop=loop)
 
 
 def _engine_label(args, jobs: int | None) -> str:
@@ -73,7 +75,8 @@ def run_study(args) -> int:
     for scenario, key in zip(scenarios, _folder_names(scenarios, args.scenarios)):
         for v in make_variants(scenario, key, axes, p):
             variants.append(v)
-    settings = settings_from_args(args, args.runs, options, [v.scenario for v in variants], args.replan)
+    settings = settings_from_args(args, args.runs, options, [v.scenario for v in variants], args.replan,
+                                  args.retime)
     failed: dict[str, str] = {}
     feasible = []
     for v in variants:

@@ -15,19 +15,18 @@ from ..notices import WarningSummary
 from ..planning.options import PlannerOptions
 from ..scenario import Scenario
 from ..simulation.controller import PIGains
-from ..simulation.options import SimulationOptions
 from .tuning import TUNING_EVALUATIONS
 from . import tasks
 from .axes import BASE_VARIANT, Variant
 from .engine import dask_client, drain, progress_bar
-from .runner import ScenarioStudy, Settings, run_variants, say, variation_levels
+from .runner import ScenarioStudy, Settings, run_variants, say, sweep_loop, variation_levels
 
 
 def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, jobs: int | None = None,
                    tune: bool = True, tuning_evaluations: int = TUNING_EVALUATIONS,
                    plans: dict[str, Plan] | None = None, options: PlannerOptions | None = None,
                    scheduler: str | None = None, progress: Callable[[str], None] = say,
-                   replan_hz: float | None = None) -> ScenarioStudy:
+                   replan_hz: float | None = None, retime_hz: float | None = None) -> ScenarioStudy:
     """The paper's comparison on one scenario, computed afresh into ``out``.
 
     Plans CM, SM and NFM from the same seeded guess, tunes the PI gains on the NFM plan,
@@ -53,27 +52,31 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
         replan_hz: Also simulate every sweep run replanning at this rate [1/s] (the planner's
             replanner; the same friction draw, seed and mass), for the report's side-by-side
             comparison (None: no replanning).
+        retime_hz: Also simulate every sweep run with path-velocity retiming at this rate
+            [1/s] (the planner's retimer, as ``simulate --retime``; the same friction draw,
+            seed and mass), side by side the same way (None: no retiming; not with
+            ``replan_hz``).
 
     Returns:
         The plans, tuning, nominal simulations, sweep records (``replan_records``: the same
-        runs replanning) and figures.
+        runs replanning or retimed, the retimed rows with ``loop: "retime"``, docs/FORMAT.md)
+        and figures.
 
     Raises:
         PlanningFailed: ``plans`` is not a set of successful CM, SM and NFM plans, or a plan
             failed (before any sweep when the pre-check finds it).
-        OptionError: ``replan_hz`` is not a positive rate.
+        OptionError: ``replan_hz`` or ``retime_hz`` is not a positive rate, or both are given.
     """
     if plans is not None and (set(plans) != set(MODELS) or not all(p.success for p in plans.values())):
         raise PlanningFailed("the study needs successful CM, SM and NFM plans")
     options = options or PlannerOptions()
-    if replan_hz is not None:
-        SimulationOptions(replan_hz=replan_hz)  # checks the rate
+    hz, loop = sweep_loop(replan_hz, retime_hz)
     variant = Variant(scenario.name, BASE_VARIANT, {}, scenario, options.friction_uncertainty, ".")
     if plans is None:
         for model in MODELS:
             tasks.precheck(scenario, model, options)
     settings = Settings(runs=runs, seed=seed, planner=options, tuning_evaluations=tuning_evaluations, tune=tune,
-                        replan_hz=None if replan_hz is None else float(replan_hz))
+                        replan_hz=hz, loop=loop)
     studies, failed = run_variants([variant], Path(out), settings, jobs=jobs, scheduler=scheduler, resume=False,
                                    plans=plans, message=progress, show_bar=progress is say)
     if failed:
@@ -85,7 +88,8 @@ def study_scenario(scenario: Scenario, out: Path, *, runs: int, seed: int = 0, j
 
 def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, runs: int, *,
               seed: int = 0, jobs: int | None = None, log_path: Path | None = None,
-              progress: bool = True, scheduler: str | None = None, replan_hz: float | None = None) -> list[dict]:
+              progress: bool = True, scheduler: str | None = None, replan_hz: float | None = None,
+              retime_hz: float | None = None) -> list[dict]:
     """The robustness sweep alone: ``runs`` friction-perturbed simulations per plan, on Dask.
 
     Args:
@@ -100,10 +104,13 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
         progress: Show a progress bar.
         scheduler: The address of an existing Dask scheduler.
         replan_hz: Replan at this rate [1/s] in every run (None: no replanning).
+        retime_hz: Retime the plan at this rate [1/s] in every run (None: no retiming; not
+            with ``replan_hz``).
 
     Returns:
         One record (metrics, variation, seed, ...) per run, sorted by model and run.
     """
+    hz, loop = sweep_loop(replan_hz, retime_hz)
     rows: list[dict] = []
     summary = WarningSummary()
     text = scenario.source_text
@@ -120,10 +127,11 @@ def run_sweep(scenario: Scenario, plan_paths: dict[str, Path], gains: PIGains, r
                     f.write(json.dumps(row) + "\n")
 
         handlers = {client.submit(tasks.sweep_task, text, plan_f[m], gains_f, labels, i, float(p), seed + i,
-                                  None, None, replan_hz, pure=False): done
+                                  None, None, hz, loop, pure=False): done
                     for i, p in enumerate(variation_levels(runs)) for m in plan_paths}
         drain(client, handlers, progress_bar(len(handlers), f"[{scenario.name}] sweep", enabled=progress))
     for line in summary.lines():  # once per sweep, not once per run
         warnings.warn(line, UserWarning, stacklevel=2)
     rows.sort(key=lambda r: (r["model"], r["run"]))
     return rows
+

@@ -261,17 +261,17 @@ def collision_rate(scenario_name: str, records: Sequence[dict], path: Path, bins
 
 
 def replanning(scenario_name: str, records: Sequence[dict], replan_records: Sequence[dict], path: Path,
-               bins: int = 6) -> list[Path]:
-    """The same sweep runs without (dashed, open) and with replanning (solid, filled), per model:
-    the collision rate per variation bin, and each run's stop time (runs that never stopped
-    at the top, at the end of the run)."""
+               bins: int = 6, loop: str = "replanning") -> list[Path]:
+    """The same sweep runs without (dashed, open) and with a loop (solid, filled; ``loop``:
+    its name, "replanning" or "retiming"), per model: the collision rate per variation bin,
+    and each run's stop time (runs that never stopped at the top, at the end of the run)."""
     fig, (ax, stop_ax) = plt.subplots(1, 2, figsize=(7.0, 2.6))
     every = [r["variation"] for r in records] or [0.0, 1.5]
     edges = np.linspace(min(every), max(every) + 1e-9, bins + 1)
     centers = 0.5 * (edges[1:] + edges[:-1])
     end = max([r["stop_time"] for r in [*records, *replan_records] if r["stop_time"] is not None] or [1.0])
     for m in MODELS:
-        for rows, style, label in ((records, "--o", "without"), (replan_records, "-o", "replanning")):
+        for rows, style, label in ((records, "--o", "without"), (replan_records, "-o", loop)):
             mine = [r for r in rows if r["model"] == m]
             if not mine:
                 continue
@@ -279,7 +279,7 @@ def replanning(scenario_name: str, records: Sequence[dict], replan_records: Sequ
             hit = np.array([bool(r["collision"]) for r in mine])
             rate = [hit[(p >= a) & (p < b)].mean() if np.any((p >= a) & (p < b)) else np.nan
                     for a, b in zip(edges[:-1], edges[1:])]
-            filled = MODEL_COLORS[m] if label == "replanning" else "none"
+            filled = MODEL_COLORS[m] if label == loop else "none"
             ax.plot(100 * centers, 100 * np.array(rate), style, ms=3, lw=0.8, color=MODEL_COLORS[m],
                     mfc=filled, label=f"{m} {label}")
             stops = np.array([end * 1.05 if r["stop_time"] is None else r["stop_time"] for r in mine])
@@ -291,7 +291,7 @@ def replanning(scenario_name: str, records: Sequence[dict], replan_records: Sequ
     stop_ax.axhline(end * 1.05, color="0.6", lw=0.6, ls=":")
     stop_ax.set_xlabel("dry-friction variation [%]")
     stop_ax.set_ylabel("stop time [s] (top line: never)")
-    fig.suptitle(f"{scenario_name}: without (open) and with replanning (filled)", fontsize=8)
+    fig.suptitle(f"{scenario_name}: without (open) and with {loop} (filled)", fontsize=8)
     return _save(fig, path)
 
 

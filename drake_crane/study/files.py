@@ -28,6 +28,9 @@ from ..scenario import Scenario, load_scenario, scenario_from_text
 from ..simulation.controller import PIGains
 
 RUNS_LOG = "runs.jsonl"  # one JSON object per finished sweep run
+# The closed loops a sweep run may be simulated with besides the PI alone (``study --replan``,
+# ``study --retime``), and what the report calls each.
+LOOPS = {"replan": "replanning", "retime": "retiming"}
 MANIFEST = "study.json"  # the settings every variant shares
 GAINS_FILE = "gains.json"  # the tuned PI gains
 TUNING_FILE = "tuning.json"  # the tuning's record (gains, IAE, evaluations)
@@ -68,6 +71,15 @@ def _require(row: dict, key: str, kind, where: str, finite: bool = True):
     if not ok:
         raise UserInputError(f"must be a {kind.__name__}, got {value!r}", field=key, source=where)
     return value
+
+
+def loop_of(row: dict) -> str | None:
+    """Which loop a sweep row ran: ``"retime"``, ``"replan"`` or None (the PI alone). Retimed
+    rows say so in ``loop``; replanning rows carry only their ``replan_hz``."""
+    loop = row.get("loop")
+    if loop is not None:
+        return str(loop)
+    return None if row.get("replan_hz") is None else "replan"
 
 
 def read_runs(path: str | Path, strict: bool = False) -> list[dict]:
@@ -151,7 +163,7 @@ def read_study(path: str | Path) -> StudyFiles:
         raise UserInputError(f"holds the runs of several scenarios or variants ({names}): give one of "
                              "those folders", source=str(given))
     (folder, (runs_file, runs)), = groups.items()
-    # The runs without replanning: the viewer re-simulates a row as the sweep ran it.
+    # The runs of the PI alone (no replanning or retiming): the viewer re-simulates a row as the sweep ran it.
     runs = [r for r in runs if r.get("replan_hz") is None]
     order = {m: k for k, m in enumerate(MODELS)}  # the paper's order; other plan names follow by name
     plan_files = sorted(folder.glob("plan_*.npz"),

@@ -13,6 +13,7 @@ from ..files import write_text_atomic
 from .claims import claims_rows, write_claims_csv
 from .report import write_study_report
 from .claims import primary_records
+from .files import LOOPS, loop_of
 from ..simulation.uncertainty import dry_profiles, simulator_friction
 
 
@@ -35,9 +36,10 @@ def scenario_figures(study, out: Path) -> dict[str, list[Path]]:
         figs["friction_profiles"] = figures.friction_profiles(s, profiles, out / "fig_friction_profiles")
         figs["sweep"] = figures.sweep(s.name, records, out / "fig_sweep")
         figs["collision_rate"] = figures.collision_rate(s.name, records, out / "fig_collision_rate")
-    replanned = primary_records(getattr(study, "replan_records", []))
-    if replanned:
-        figs["replanning"] = figures.replanning(s.name, records, replanned, out / "fig_replanning")
+    looped = primary_records(getattr(study, "replan_records", []))
+    if looped:  # "replanning" or "retiming"
+        name = LOOPS[loop_of(looped[0])]
+        figs[name] = figures.replanning(s.name, records, looped, out / f"fig_{name}", loop=name)
     return figs
 
 
@@ -57,7 +59,7 @@ def write_study_outputs(out: Path, studies: list, *, total_wall_time: float, ver
                         engine: str, failed: list | None = None) -> Path:
     """runs.csv, runs.json, claims.csv, fig_claims_map and report.md of a finished study;
     ``failed``: (variant, reason) of the variants that could not be planned (claims n/a)."""
-    records = [r for s in studies for r in (*s.records, *s.replan_records)]  # replan_hz marks the latter
+    records = [r for s in studies for r in (*s.records, *s.replan_records)]  # loop_of marks the latter
     write_runs_csv(out / "runs.csv", records)
     write_text_atomic(out / "runs.json", json.dumps(records, indent=1))
     rows = claims_rows(studies, failed or [])

@@ -15,7 +15,8 @@ from ..files import write_text_atomic
 from .claims import (CLAIMS, claims_rows, collision_split, evaluate_claims, feedforward_modes, nominal_rows,
                      primary_records, sweep_summary)
 from ..simulation.default_gains import RULE, default_gains
-from .replanning import replan_section, replan_summary
+from .files import LOOPS
+from .replanning import replan_section, replan_summary, summary_loop
 from .tuning import describe_gains
 
 
@@ -141,7 +142,7 @@ def _scenario_section(study, folder: Path) -> tuple[list[str], dict]:
     if sweep:
         lines += _sweep_section(study.records, records, sweep, modes, p)
     figures = dict(study.figures)
-    comparison = figures.pop("replanning", None)
+    comparison = next((figures.pop(name) for name in LOOPS.values() if name in figures), None)
     png = [q for q in comparison or [] if q.suffix == ".png"]
     lines += replan_section(replanned, (folder / png[0].name).as_posix() if png else None)
     if claims:
@@ -160,8 +161,8 @@ def _scenario_section(study, folder: Path) -> tuple[list[str], dict]:
                                         for m in modes},
                "variant": variant.name if variant else "base", "values": variant.values if variant else {},
                "tuning_at_bounds": study.tuning.at_bounds if study.tuning else []}
-    if replanned:
-        summary["replanning"] = replanned
+    if replanned:  # "replanning" or "retiming"
+        summary[LOOPS[summary_loop(replanned)]] = replanned
     return lines, summary
 
 

@@ -18,22 +18,24 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import PlanningFailed, UserInputError
+from ..errors import OptionError, PlanningFailed, UserInputError
 from ..files import Plan, Simulation, load_plan, load_simulation, write_bytes_atomic, write_text_atomic
 from ..models import MODELS
 from ..notices import WarningSummary
 from ..planning.options import PlannerOptions
 from ..scenario import Scenario
+from ..simulation.options import SimulationOptions
 from . import tasks
 from .axes import Variant
 from .engine import dask_client, drain, progress_bar
-from .files import GAINS_FILE, MANIFEST, RUNS_LOG, SCENARIO_FILE, TUNING_FILE, VARIANT_FILE, plan_file, read_runs
-from .files import sim_file
+from .files import GAINS_FILE, LOOPS, MANIFEST, RUNS_LOG, SCENARIO_FILE, TUNING_FILE, VARIANT_FILE
+from .files import loop_of, plan_file, read_runs, sim_file
 from .tuning import TUNING_EVALUATIONS, TuningResult, load_tuning, save_gains, save_tuning
 
 VARIATION_RANGE = (0.02, 1.5)
-# feedforward: None without a mass range; replan_hz: None for the runs without replanning
-RUN_KEY = ("scenario", "variant", "model", "run", "feedforward", "replan_hz")
+# feedforward: None without a mass range; loop (files.loop_of) and replan_hz, the loop's rate:
+# None for the runs of the PI alone
+RUN_KEY = ("scenario", "variant", "model", "run", "feedforward", "loop", "replan_hz")
 
 
 def say(message: str) -> None:
@@ -54,13 +56,31 @@ def variation_levels(runs: int) -> np.ndarray:
     return np.linspace(*VARIATION_RANGE, runs)
 
 
+def sweep_loop(replan_hz: float | None, retime_hz: float | None) -> tuple[float | None, str]:
+    """The sweep's second loop: its rate [1/s] (None: none) and ``"replan"`` or ``"retime"``;
+    each rate checked (:class:`OptionError`), and not both."""
+    if replan_hz is not None and retime_hz is not None:
+        raise OptionError("retime_hz", "give either replan_hz (replan the rest of the move) or retime_hz "
+                                       "(slow the plan down along its path), not both")
+    if retime_hz is not None:
+        try:
+            SimulationOptions(replan_hz=retime_hz)  # checks the rate
+        except OptionError as e:
+            raise OptionError("retime_hz", e.problem) from None
+        return float(retime_hz), "retime"
+    if replan_hz is not None:
+        SimulationOptions(replan_hz=replan_hz)  # checks the rate
+    return (None if replan_hz is None else float(replan_hz)), "replan"
+
+
 @dataclass
 class Settings:
     """What every variant of a study shares (recorded in ``study.json``).
 
     ``planner``: the plans' options (its ``friction_uncertainty`` is the variants' unless they
     vary it; with ``payload_mass`` each sweep run carries a mass drawn in that range).
-    ``replan_hz``: every sweep run is also simulated replanning at that rate (None: not)."""
+    ``replan_hz``: every sweep run is also simulated with ``loop`` calling at that rate (None:
+    not): ``"replan"``, the planner's replanner, or ``"retime"``, the path-velocity retimer."""
 
     runs: int = 75
     seed: int = 0
@@ -68,6 +88,18 @@ class Settings:
     tuning_evaluations: int = TUNING_EVALUATIONS
     tune: bool = True
     replan_hz: float | None = None  # [1/s]
+    loop: str = "replan"  # a key of files.LOOPS
+
+    def __post_init__(self):
+        if self.loop not in LOOPS:
+            raise ValueError(f"loop must be one of {', '.join(LOOPS)}, got {self.loop!r}")
+
+    def loop_fields(self) -> dict:
+        """The sweep's loop as ``study.json`` and ``variant.json`` record it: ``{"replan_hz": HZ}``
+        or ``{"retime_hz": HZ}`` (empty without)."""
+        if self.replan_hz is None:
+            return {}
+        return {f"{self.loop}_hz": float(self.replan_hz)}
 
     @property
     def force_headroom(self) -> float:
@@ -89,8 +121,7 @@ class Settings:
                "tuning_evaluations": self.tuning_evaluations if self.tune else 0}
         if self.payload_mass is not None:
             out["payload_mass"] = list(self.payload_mass)
-        if self.replan_hz is not None:
-            out["replan_hz"] = float(self.replan_hz)
+        out.update(self.loop_fields())
         return out
 
 
@@ -104,7 +135,8 @@ class ScenarioStudy:
     gains: object  # the tuned PIGains, or None: each run's default (default_gains_for_run)
     nominal: dict[str, Simulation]
     records: list[dict] = field(default_factory=list)
-    # The same sweep runs simulated with replanning (``Settings.replan_hz``; empty without).
+    # The same sweep runs simulated with the loop (``Settings.replan_hz``, ``Settings.loop``;
+    # empty without); each row names its loop (files.loop_of).
     replan_records: list[dict] = field(default_factory=list)
     figures: dict[str, list[Path]] = field(default_factory=dict)
     wall_time: dict[str, float] = field(default_factory=dict)
@@ -114,7 +146,7 @@ class ScenarioStudy:
 
 
 def run_key(row: dict) -> tuple:
-    return tuple(row.get(k) for k in RUN_KEY)
+    return tuple(loop_of(row) if k == "loop" else row.get(k) for k in RUN_KEY)
 
 
 def check_manifest(out: Path, settings: Settings) -> None:
@@ -214,18 +246,18 @@ class _Session:
         # feedforward modes (the lift's and the plan's), so the report can compare them pairwise.
         masses = payload_draws(s.runs, s.seed, s.payload_mass) if s.payload_mass and s.runs > 0 else None
         modes = ("lift", "plan") if masses is not None else (None,)
-        # With replanning each run is simulated again, replanning (the primary feedforward
-        # mode only): the same plan, friction draw, seed and mass as its run without.
+        # With a loop (replanning or retiming) each run is simulated again with it (the primary
+        # feedforward mode only): the same plan, friction draw, seed and mass as its run without.
         replans = (None,) if s.replan_hz is None else (None, float(s.replan_hz))
         for i, p in enumerate(variation_levels(s.runs) if s.runs > 0 else []):
             for model in MODELS:
                 for mode, hz in ((m, h) for m in modes for h in replans if h is None or m == modes[0]):
-                    if (v.scenario_key, v.name, model, i, mode, hz) in self.done:
+                    if (v.scenario_key, v.name, model, i, mode, None if hz is None else s.loop, hz) in self.done:
                         continue
                     row_labels = {**labels, "plan": f"{v.folder}/{plan_file(model)}"}
                     mass = None if masses is None else float(masses[i])
                     future = self.client.submit(tasks.sweep_task, text, plan_f[model], tuning_f, row_labels, i,
-                                                float(p), s.seed + i, mass, mode, hz, pure=False)
+                                                float(p), s.seed + i, mass, mode, hz, s.loop, pure=False)
                     self._add(future, v, lambda r, v=v: self._sweep_done(v, r))
 
     def _add(self, future, v: Variant, callback) -> None:
@@ -291,7 +323,7 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
             {"scenario": v.scenario_key, "variant": v.name, "values": v.values,
              "friction_uncertainty": v.friction_uncertainty, "force_headroom": settings.force_headroom,
              "payload_mass": None if settings.payload_mass is None else list(settings.payload_mass),
-             **({} if settings.replan_hz is None else {"replan_hz": float(settings.replan_hz)})},
+             **settings.loop_fields()},
             indent=1) + "\n")
     with dask_client(jobs, scheduler) as client:
         session = _Session(client, out, settings, resume, message)
@@ -312,8 +344,8 @@ def run_variants(variants: list[Variant], out: Path, settings: Settings, *, jobs
                        and r.get("run", -1) < settings.runs),
                       key=lambda r: (r["model"], r["run"], r.get("feedforward") or ""))
         study = ScenarioStudy(v.scenario, loaded, tuning, gains, nominal,
-                              [r for r in mine if r.get("replan_hz") is None],
-                              [r for r in mine if settings.replan_hz is not None
+                              [r for r in mine if loop_of(r) is None],
+                              [r for r in mine if settings.replan_hz is not None and loop_of(r) == settings.loop
                                and r.get("replan_hz") == float(settings.replan_hz)],
                               wall_time=session.wall.get(v.folder, {}), folder=v.folder,
                               force_headroom=settings.force_headroom, variant=v)

@@ -91,35 +91,52 @@ def nominal_task(scenario_text: str, plan: dict, tuning) -> dict:
 
 def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, variation: float,
                seed: int, payload_mass: float | None = None, feedforward: str | None = None,
-               replan_hz: float | None = None) -> dict:
+               replan_hz: float | None = None, loop: str = "replan") -> dict:
     """One robustness run: the plan with the simulator's dry friction perturbed by
     ``variation`` (seeded), carrying ``payload_mass`` [kg] with that ``feedforward`` mode if given
-    (``simulate_plan``), replanning at ``replan_hz`` if given (the planner's replanner, its
-    budget counted, not enforced: the run is the same on any machine); returns its
+    (``simulate_plan``), with ``loop`` called at ``replan_hz`` if given: ``"replan"``, the
+    planner's replanner (its budget counted, not enforced: the run is the same on any
+    machine), or ``"retime"``, the path-velocity retimer (the run lasting the settling time
+    after the slowest retimed move would end, as ``simulate --retime``); returns its
     :func:`record` with ``labels`` in front."""
     from ..simulation import simulate_plan
 
     began = time.perf_counter()
     scenario, loaded = _scenario(scenario_text), _plan(plan["file"])
-    replan = None
-    if replan_hz is not None:
-        from ..planning.loop_replanner import loop_replanner
-        from ..simulation.closed_loop import plan_scenario
-
-        replan = loop_replanner(plan_scenario(loaded, scenario), loaded, replan_hz)
+    replan, more = (None, {}) if replan_hz is None else _loop(loop, scenario, loaded, replan_hz)
     with recorded_warnings() as caught:  # summarized once per study (runner), not per run
         sim = simulate_plan(scenario, loaded, _gains(tuning), friction_variation=variation, seed=seed,
-                            payload_mass=payload_mass, feedforward=feedforward, replan=replan, replan_hz=replan_hz)
+                            payload_mass=payload_mass, feedforward=feedforward, replan=replan, replan_hz=replan_hz,
+                            **more)
     row = record(labels, plan["model"], run, variation, seed, sim)
     if caught:
         row[WARNINGS_KEY] = caught
     if payload_mass is not None:
         row["payload_mass"] = float(sim.extras["payload_mass"])
         row["feedforward"] = str(sim.extras["feedforward"])
-    if replan_hz is not None:
+    if replan_hz is not None and loop == "retime":
+        row.update(retime_fields(sim.metrics["replan"], replan))
+    elif replan_hz is not None:
         row.update(replan_fields(sim.metrics["replan"]))
     row["wall_time"] = time.perf_counter() - began
     return row
+
+
+def _loop(loop: str, scenario: Scenario, plan: Plan, hz: float):
+    """The run's replan callable for ``loop`` and the simulation options it changes."""
+    from ..simulation.closed_loop import plan_scenario
+
+    if loop == "retime":
+        from ..planning.retimer import Retimer
+        from ..simulation.options import SimulationOptions
+
+        retimer = Retimer(plan_scenario(plan, scenario), plan)
+        return retimer, {"settle": SimulationOptions().settle + retimer.longest_extension}
+    if loop != "replan":
+        raise ValueError(f"loop must be 'replan' or 'retime', got {loop!r}")
+    from ..planning.loop_replanner import loop_replanner
+
+    return loop_replanner(plan_scenario(plan, scenario), plan, hz), {}
 
 
 def replan_fields(block: dict) -> dict:
@@ -128,6 +145,16 @@ def replan_fields(block: dict) -> dict:
             "replan_solve_time_median": block["solve_time_median"], "replan_solve_time_p99": block["solve_time_p99"],
             "replan_misses": int(block["misses"]), "replan_failures": int(block["failures"]),
             "replan_switches": int(block["switches"]), "replan_budget": float(block["budget"])}
+
+
+def retime_fields(block: dict, retimer) -> dict:
+    """A retimed run's row fields from its ``metrics["replan"]`` and its
+    :class:`~drake_crane.planning.retimer.Retimer`: the calls, the retimed plans that took
+    effect, CPU per call (seconds), the holds and whether the move was stopped."""
+    return {"loop": "retime", "replan_hz": float(block["hz"]), "replan_count": int(block["count"]),
+            "replan_solve_time_median": block["solve_time_median"], "replan_solve_time_p99": block["solve_time_p99"],
+            "replan_switches": int(block["switches"]), "retime_holds": int(retimer.holds),
+            "retime_stopped": any(r.status == "stopped" for r in retimer.results)}
 
 
 def simulation_from(result: dict) -> Simulation:
