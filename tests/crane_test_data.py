@@ -74,3 +74,25 @@ def make_simulation(scenario: Scenario, plan: Plan, offset: float = 0.01, settle
     metrics = {"model": model or plan.model, "collisions": collisions or {}}
     return Simulation(t=t, states=states, forces=fm.forces, payload=payload_position_from_state(states),
                       metrics=json.loads(json.dumps(metrics)))
+
+
+def paired_studies(tmp_path, scenario: Scenario, plans: dict, **loop):
+    """A real two-run study of ``scenario`` with ``plans`` (no tuning, 2 Dask workers) without
+    and with the sweep's second loop (``replan_hz=`` or ``retime_hz=``), its outputs written
+    under ``tmp_path / "plain"`` and ``tmp_path / "both"``: (plain, both)."""
+    from drake_crane.study import study_scenario
+    from drake_crane.study.outputs import write_study_outputs
+
+    def study(out, **kw):
+        s = study_scenario(scenario, out, runs=2, seed=3, jobs=2, tune=False, plans=plans, progress=lambda m: None,
+                           **kw)
+        write_study_outputs(out, [s], total_wall_time=0.0, versions={}, engine="")
+        return s
+
+    return study(tmp_path / "plain"), study(tmp_path / "both", **loop)
+
+
+def without_wall_time(rows) -> list[dict]:
+    """Sweep rows without their wall-clock fields, sorted by model and run."""
+    return sorted(({k: v for k, v in r.items() if k not in ("wall_time", "real_time_factor")} for r in rows),
+                  key=lambda r: (r["model"], r["run"]))

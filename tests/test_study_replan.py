@@ -60,27 +60,12 @@ def test_a_study_with_replanning_adds_twins_and_keeps_the_runs_without(tmp_path,
     same variation and seed, the twins carry the replan fields; the runs without replanning are
     those of the same study without it (but for the wall time); the report and summary.json hold
     the side-by-side table and the figure."""
-    from drake_crane.study import study_scenario
-    from drake_crane.study.outputs import write_study_outputs
+    from crane_test_data import paired_studies, without_wall_time
 
-    scenario = load_scenario("hoist_over")
     plans = {m: planned("hoist_over", m) for m in MODELS}
-
-    def study(out, hz):
-        s = study_scenario(scenario, out, runs=2, seed=3, jobs=2, tune=False, plans=plans, replan_hz=hz,
-                           progress=lambda m: None)
-        write_study_outputs(out, [s], total_wall_time=0.0, versions={}, engine="")
-        return s
-
-    plain = study(tmp_path / "plain", None)
-    both = study(tmp_path / "both", 4.0)
+    plain, both = paired_studies(tmp_path, load_scenario("hoist_over"), plans, replan_hz=4.0)
     assert plain.replan_records == [] and len(both.replan_records) == len(both.records) == 2 * len(MODELS)
-
-    def strip(rows):
-        return sorted(({k: v for k, v in r.items() if k not in ("wall_time", "real_time_factor")} for r in rows),
-                      key=lambda r: (r["model"], r["run"]))
-
-    assert strip(both.records) == strip(plain.records)
+    assert without_wall_time(both.records) == without_wall_time(plain.records)
     for twin in both.replan_records:
         mine = next(r for r in both.records if (r["model"], r["run"]) == (twin["model"], twin["run"]))
         assert (twin["variation"], twin["seed"]) == (mine["variation"], mine["seed"])
