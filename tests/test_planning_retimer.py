@@ -204,7 +204,6 @@ def test_a_stuck_axis_holds_the_path_and_then_stops_the_move(base):
     for good: a plan at rest where the payload is on the path, and no plan after it."""
     options = RetimeOptions(max_standstill=1.5)
     retimer = Retimer(SCENARIO, base, options)
-    laws = friction_laws(SCENARIO, "CM")
 
     def stuck(t):
         state = _on_plan(retimer.current, t - retimer.current_start)
@@ -232,7 +231,9 @@ def test_a_stuck_axis_holds_the_path_and_then_stops_the_move(base):
     assert retimer.results[-1].status == "stopped" and retimer.standstill >= options.max_standstill
     end = stop.derivatives_at(np.linspace(0.0, stop.duration, 11))
     assert np.max(np.abs(end[..., 1:])) < 1e-12
-    assert flat_map(SCENARIO.crane, laws, end, smooth=False).forces.shape == (11, 3)
+    here = base.derivatives_at(np.array(retimer.results[-1].tau0))[:, 0]  # where the clock stood
+    assert np.max(np.abs(end[..., 0] - here)) < 1e-12
+    assert np.max(np.abs(stop.states[:, [1, 3, 5, 7, 9]])) < 1e-9  # the crane's reference at rest
     assert retimer(stuck(t + 0.1), t + 0.1) is None and retimer.results[-1].status == "ended"
 
 

@@ -241,13 +241,13 @@ def _retime_line(block: dict, retimer) -> str:
     """The summary of a run's retiming (``--retime``)."""
     if not block["count"]:
         return f"retiming        {block['hz']:g} Hz: no call (the move ended within the first period)"
-    rates = [r.rho for r in retimer.results]
-    slowest = f", slowest rate {min(rates):.2f}, last {rates[-1]:.2f}" if rates else ""
-    held = f", {retimer.holds} holds ({retimer.standstill:.1f} s standing still)" if retimer.holds else ""
-    stop = next((f"; the move was stopped on its path at {r.t:.2f} s (an axis stuck)" for r in retimer.results
-                 if r.status == "stopped"), "")
+    done = retimer.summary()
+    slowest = f", slowest rate {done['slowest_rate']:.2f}, last {retimer.rho:.2f}"
+    held = f", {done['holds']} holds ({done['standstill']:.1f} s standing still)" if done["holds"] else ""
+    stop = ("" if done["stopped_at"] is None
+            else f"; the move was stopped on its path at {done['stopped_at']:.2f} s (an axis stuck)")
     return (f"retiming        {block['hz']:g} Hz: {block['count']} calls, {block['switches']} retimed plans took "
-            f"effect{slowest}{held}, {retimer.failures} failed the re-check; CPU per call median "
+            f"effect{slowest}{held}, {done['failures']} failed the re-check; CPU per call median "
             f"{block['solve_time_median'] * 1000:.1f} ms, p99 {block['solve_time_p99'] * 1000:.1f} ms{stop}")
 
 

@@ -151,10 +151,11 @@ def retime_fields(block: dict, retimer) -> dict:
     """A retimed run's row fields from its ``metrics["replan"]`` and its
     :class:`~drake_crane.planning.retimer.Retimer`: the calls, the retimed plans that took
     effect, CPU per call (seconds), the holds and whether the move was stopped."""
+    done = retimer.summary()
     return {"loop": "retime", "replan_hz": float(block["hz"]), "replan_count": int(block["count"]),
             "replan_solve_time_median": block["solve_time_median"], "replan_solve_time_p99": block["solve_time_p99"],
-            "replan_switches": int(block["switches"]), "retime_holds": int(retimer.holds),
-            "retime_stopped": any(r.status == "stopped" for r in retimer.results)}
+            "replan_switches": int(block["switches"]), "retime_holds": int(done["holds"]),
+            "retime_stopped": done["stopped_at"] is not None}
 
 
 def simulation_from(result: dict) -> Simulation:

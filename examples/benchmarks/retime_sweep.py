@@ -76,12 +76,11 @@ def main() -> None:
                        "plan_duration": m["plan_duration"], "wall": time.time() - t0}
                 if retimer is not None:
                     cpu = [r.cpu_time for r in retimer.results]
-                    results = retimer.results
-                    row.update(calls=retimer.count, retimes=retimer.retimes, holds=retimer.holds,
-                               stopped=any(r.status == "stopped" for r in results), failures=retimer.failures,
-                               slowest=min([r.rho for r in results] or [1.0]),
-                               max_lag=max([r.lag for r in results] or [0.0]),
-                               max_deviation=max([r.deviation for r in results] or [0.0]),
+                    done = retimer.summary()
+                    row.update(calls=done["calls"], retimes=done["retimes"], holds=done["holds"],
+                               stopped=done["stopped_at"] is not None, failures=done["failures"],
+                               slowest=done["slowest_rate"], max_lag=done["max_lag"],
+                               max_deviation=done["max_deviation"],
                                cpu_median=float(np.median(cpu)) if cpu else None,
                                cpu_p99=float(np.percentile(cpu, 99)) if cpu else None,
                                cpu_max=max(cpu) if cpu else None)
