@@ -54,6 +54,21 @@ def test_the_side_by_side_pairs_each_run_with_its_replanned_twin():
     assert replan_section({}) == []
 
 
+def test_the_side_by_side_counts_the_runs_held_at_a_force_limit():
+    """Rows name the axes held at the end (empty: none); rows from before the field leave the
+    count unknown ("-")."""
+    plain = [_row("CM", 0, 1.2, False, 3.0, force_limited="x"), _row("CM", 1, 1.4, False, 3.0, force_limited="x+y")]
+    twins = [_row("CM", i, v, False, 3.0, force_limited=held, replan_hz=10.0, replan_budget=0.1, replan_count=1,
+                  replan_solve_time_median=0.1, replan_solve_time_p99=0.1, replan_misses=0, replan_failures=0,
+                  replan_switches=1) for i, v, held in ((0, 1.2, ""), (1, 1.4, "x"))]
+    s = replan_summary(plain, twins)["CM"]
+    assert (s["without"]["force_limited"], s["with"]["force_limited"]) == (2, 1)
+    assert "runs held at a force limit" in "\n".join(replan_section({"CM": s}))
+    assert "| 0 -> 0 | 2 -> 1 |" in "\n".join(replan_section({"CM": s}))
+    old = replan_summary([{k: v for k, v in r.items() if k != "force_limited"} for r in plain], twins)
+    assert old["CM"]["without"]["force_limited"] is None and "| - -> 1 |" in "\n".join(replan_section(old))
+
+
 @pytest.mark.slow
 def test_a_study_with_replanning_adds_twins_and_keeps_the_runs_without(tmp_path, planned):
     """A real two-run study of hoist_over at 4 Hz on Dask: each model's runs come twice, with the

@@ -50,6 +50,10 @@ Definitions (times in s, lengths in m, forces in N; samples at the logger period
   their CPU time [s] (``solve_time_median``, ``solve_time_p99``; null without calls),
   ``misses`` (calls over the ``budget`` [s], counted, not enforced), ``failures`` (calls that
   kept the plan in effect), ``switches`` (new plans that took effect), ``hz``, ``budget``.
+* ``force_limited``: per axis, whether the run ends with the axis stuck against its
+  reference with the actuator at its force limit (held by more static dry friction than the
+  actuator can give), when that began, and the longest such stall of the run
+  (:mod:`.force_limited`).
 * ``travel_excess``: per coordinate (x_t, y_t, L), the largest excursion beyond the
   scenario's travel limits (0 if it stays inside) [m]. The simulated crane has no end
   stops, so a run that leaves the rails is flagged here rather than stopped.
@@ -67,6 +71,7 @@ from ..dynamics import payload_position_from_state
 from ..scenario import Scenario
 from ..shapes import obstacle_table, signed_distance
 from ..shapes.broad import CHUNK, aabbs, rope_boxes
+from .force_limited import force_limited
 from .settling import DEFAULT_SETTLE_TOL, settling
 
 ROPE_SAMPLES = 50
@@ -289,6 +294,7 @@ class RunSignals:
     events: Sequence[tuple]  # the plant's stick/slip events (time, modes before, modes after)
     final_modes: Sequence[int] | None = None  # the modes at the end (default: the last event's)
     modes: np.ndarray | None = None  # (M, 3) stick/slip modes per sample (for ``rest``)
+    friction: np.ndarray | None = None  # (M, 3) dry friction the plant applied [N]
 
 
 def compute_metrics(scenario: Scenario, run: RunSignals, plan_duration: float, *,
@@ -313,6 +319,8 @@ def compute_metrics(scenario: Scenario, run: RunSignals, plan_duration: float, *
     goal = np.asarray(scenario.goal, float)
     velocity = float(np.linalg.norm(payload[-1] - payload[-2]) / (t[-1] - t[-2])) if len(t) > 1 else 0.0
     hold = np.diff(t, append=t[-1])  # each sample stands for the interval up to the next one
+    # stuck per sample: the plant's modes, else (no modes given) an exactly zero velocity
+    stuck = np.asarray(modes) == 0 if modes is not None else states[:, [1, 3, 5]] == 0.0
     return {
         "collisions": collisions(scenario, t, states, payload),
         "stop_time": stops,
@@ -332,6 +340,7 @@ def compute_metrics(scenario: Scenario, run: RunSignals, plan_duration: float, *
         "rest": rest_summary(t, states, axis_error, None if modes is None else np.asarray(modes),
                              plan_duration),
         "settling": settling(t, states, payload, goal, plan_duration, settle_tolerance),
+        "force_limited": force_limited(t, states, run.applied, axis_error, stuck, lower, upper, run.friction),
         "travel_excess": travel_excess(scenario, states),
         "plan_duration": float(plan_duration),
         "end_time": end_time,

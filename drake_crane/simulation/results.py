@@ -103,7 +103,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     if options.new_goal is not None:
         judged = dataclasses.replace(scenario, goal=list(options.new_goal.goal))
     run = RunSignals(t, data["state"], data["payload"], planned, data["applied"], data["command"], data["error"],
-                     events, final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"])
+                     events, final_modes=[int(m) for m in data["mode"][-1]], modes=data["mode"],
+                     friction=data["friction"])
     metrics = compute_metrics(judged, run, move_end, settle_tolerance=float(options.settle_tol))
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
     metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits

@@ -7,7 +7,10 @@ payload stays within the tolerance of the goal and its swing within the same ban
 the paper's terms (``at rest``, ``creeping``, ``hunting``, ``moving``: ``metrics["rest"]``)
 is said beside it: a run creeping its last half millimetre inside the band passes, one at
 rest outside it does not. Metrics without a ``settling`` block (files from before it) pass
-on the paper's rule, at rest at the end.
+on the paper's rule, at rest at the end. An axis that ends held by dry friction with its
+actuator at the force limit (``metrics["force_limited"]``, :mod:`.force_limited`) is named
+after how the run ends: it is why such a run stops short; files without that block say
+nothing of it.
 """
 
 from __future__ import annotations
@@ -63,12 +66,26 @@ def settling_text(metrics: dict) -> str:
     return f"not settled within {band} by the end ({s['window_end']:.2f} s: {' and '.join(parts)})"
 
 
+def force_limited_text(metrics: dict) -> str:
+    """``x held by dry friction at its 8 N limit, 24.2 mm short of its reference`` per axis
+    held at the end, joined by ``; `` (empty when none is, or for metrics without the
+    ``force_limited`` block)."""
+    block = metrics.get("force_limited")
+    if block is None:
+        return ""
+    return "; ".join(f"{name} held by dry friction at its {a['limit']:g} N limit, "
+                     f"{abs(a['error']) * 1000:.1f} mm short of its reference"
+                     for name, a in block["axes"].items() if a["held_at_end"])
+
+
 def verdict_line(metrics: dict) -> str:
-    """``verdict: PASS|FAIL: collision-free|COLLIDES: ...; at rest|creeping|... at the end; max
-    tracking error E mm; goal error G mm; settled within +-tol from t_s (T + d)`` (lengths
-    in mm)."""
+    """``verdict: PASS|FAIL: collision-free|COLLIDES: ...; at rest|creeping|... at the end[; x
+    held by dry friction at its 8 N limit, 24.2 mm short of its reference]; max tracking
+    error E mm; goal error G mm; settled within +-tol from t_s (T + d)`` (lengths in mm)."""
     state = metrics["rest"]["state"]
     settling = settling_text(metrics)
+    held = force_limited_text(metrics)
     return (f"verdict: {'PASS' if passes(metrics) else 'FAIL'}: {_collision_text(metrics['collisions'])}; "
-            f"{state} at the end; max tracking error {metrics['tracking']['max'] * 1000:.2f} mm; "
+            f"{state} at the end{'; ' + held if held else ''}; "
+            f"max tracking error {metrics['tracking']['max'] * 1000:.2f} mm; "
             f"goal error {metrics['final']['goal_error'] * 1000:.2f} mm" + (f"; {settling}" if settling else ""))

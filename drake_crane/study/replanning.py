@@ -32,10 +32,18 @@ def _ends_at_goal(row: dict) -> bool:
     return row.get("rest_state") == "at rest" or (error is not None and error <= GOAL_TOLERANCE)
 
 
+def _held(rows: Sequence[dict]) -> int | None:
+    """The runs that end with an axis held by dry friction at its force limit (None if a
+    row was written before the ``force_limited`` field existed)."""
+    if any(r.get("force_limited") is None for r in rows):
+        return None
+    return int(sum(bool(r["force_limited"]) for r in rows))
+
+
 def _side(rows: Sequence[dict], up_to: float) -> dict:
     """Collision rates (all, variation <= ``up_to``, above), stop time and how some runs end
     (``at_goal``: at rest, or within :data:`GOAL_TOLERANCE` of the goal; rows without a
-    ``goal_error`` count only when at rest)."""
+    ``goal_error`` count only when at rest; ``force_limited``: :func:`_held`)."""
     low = [r for r in rows if r["variation"] <= up_to + 1e-12]
     high = [r for r in rows if r["variation"] > up_to + 1e-12]
 
@@ -47,7 +55,7 @@ def _side(rows: Sequence[dict], up_to: float) -> dict:
             "median_stop_time": _median(r["stop_time"] for r in rows),
             "not_stopped": int(sum(r["stop_time"] is None for r in rows)),
             "at_rest": int(sum(r.get("rest_state") == "at rest" for r in rows)),
-            "at_goal": int(sum(_ends_at_goal(r) for r in rows))}
+            "at_goal": int(sum(_ends_at_goal(r) for r in rows)), "force_limited": _held(rows)}
 
 
 def replan_summary(records: Sequence[dict], replan_records: Sequence[dict], up_to: float = SPLIT) -> dict[str, dict]:
@@ -115,12 +123,17 @@ def _ms(value, digits: int = 0) -> str:
     return "-" if value is None else f"{1000 * value:.{digits}f}"
 
 
+def _count(value) -> str:
+    return "-" if value is None else str(value)
+
+
 def _sides(s: dict) -> str:
     """A table row's cells of the runs without -> with the loop, from its runs to its runs not stopped."""
     a, b = s["without"], s["with"]
     rates = " / ".join(f"{_pct(a[k])} -> {_pct(b[k])}"
                        for k in ("collision_rate", "collision_rate_low", "collision_rate_high"))
-    ends = " | ".join(f"{a[k]} -> {b[k]}" for k in ("at_rest", "at_goal", "not_stopped"))
+    ends = " | ".join(f"{_count(a.get(k))} -> {_count(b.get(k))}"
+                      for k in ("at_rest", "at_goal", "not_stopped", "force_limited"))
     return f"{a['runs']} | {rates} | {_sec(a['median_stop_time'])} -> {_sec(b['median_stop_time'])} | {ends}"
 
 
@@ -133,14 +146,15 @@ def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[
     name = LOOPS[loop]
     lines = ["", f"### With and without {name} ({first['hz']:g} Hz)", ""]
     sides = (f"| model | runs | collision rate all / <={split} / >{split} | median stop time [s] | "
-             "runs at rest at the end | runs at rest or within 1 mm of the goal | runs not stopped | ")
+             "runs at rest at the end | runs at rest or within 1 mm of the goal | runs not stopped | "
+             "runs held at a force limit | ")
     if loop == "replan":
         lines += ["The same sweep runs (plan, friction draw, seed, payload) simulated without and with replanning "
                   "(`--replan`: the planner's replanner, each new plan in effect one period after the state it "
                   f"starts from; CPU budget {first['budget'] * 1000:.0f} ms per replan, counted, not enforced). "
                   "Each cell: without -> with.", "",
                   sides + "replans per run | CPU per replan median / p99 [ms] | misses / failures |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         lines += [f"| {model} | {_sides(s)} | {_sec(r['replans_per_run'], 0)} | {_ms(r['solve_time_median'])} / "
                   f"{_ms(r['solve_time_p99'])} | {r['misses']} / {r['failures']} of {r['count']} |"
                   for model, s in summary.items() for r in [s[loop]]]
@@ -152,14 +166,16 @@ def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[
                   "is behind, each retimed plan dense re-checked; each run lasts the settling time after the "
                   "slowest retimed move would end). Each cell: without -> with.", "",
                   sides + "calls per run | retimed plans | holds | runs stopped | CPU per call median / p99 [ms] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         lines += [f"| {model} | {_sides(s)} | {_sec(r['calls_per_run'], 0)} | {r['switches']} | {r['holds']} | "
                   f"{r['stopped']} | {_ms(r['solve_time_median'], 1)} / {_ms(r['solve_time_p99'], 1)} |"
                   for model, s in summary.items() for r in [s[loop]]]
         notes = ("Retimed plans: the calls' plans that took effect; holds: calls that stopped the path clock "
                  "for an axis far behind its reference; runs stopped: runs whose move was abandoned on its "
                  "path for an axis stuck too long.")
-    lines += ["", "Stop time: when every axis came to rest for good (runs not stopped have none). " + notes
+    lines += ["", "Stop time: when every axis came to rest for good (runs not stopped have none). Held at a "
+              "force limit: the run ends with an axis stuck short of its reference, its actuator at the limit "
+              "toward it (`force_limited` in runs.jsonl names the axes). " + notes
               + " The CPU times are this machine's (`time.process_time`)."]
     if figure:
         lines += ["", f"![with and without {name}]({figure})"]

@@ -162,6 +162,15 @@ def simulation_from(result: dict) -> Simulation:
     return load_simulation("<simulation file>", result["file"])
 
 
+def held_axes(metrics: dict) -> str | None:
+    """The axes held by dry friction at their force limit at the end, joined by ``+`` (``x``,
+    ``x+y``; empty when none is; None for metrics without the ``force_limited`` block)."""
+    block = metrics.get("force_limited")
+    if block is None:
+        return None
+    return "+".join(name for name, a in block["axes"].items() if a["held_at_end"])
+
+
 def record(labels: dict, model: str, run: int, variation: float, seed: int, sim: Simulation) -> dict:
     """One sweep run as a flat, self-describing JSON row (labels: scenario, variant, ...)."""
     m = sim.metrics
@@ -176,6 +185,7 @@ def record(labels: dict, model: str, run: int, variation: float, seed: int, sim:
         "stop_time": stop["crane"], "stop_time_trolley": stop["trolley"], "stop_time_rope": stop["rope"],
         "rest_state": m.get("rest", {}).get("state"),  # at rest / creeping / hunting / moving
         "goal_error": m["final"]["goal_error"],  # the final rest point's distance to the goal [m]
+        "force_limited": held_axes(m),
         "residual_oscillation": m["residual_oscillation"],
         "max_tracking_error": m["tracking"]["max"], "rms_tracking_error": m["tracking"]["rms"],
         "saturation_x": m["saturation_time"]["x"], "saturation_y": m["saturation_time"]["y"],
