@@ -171,7 +171,8 @@ def test_a_trolley_the_friction_holds_at_8_n_is_named(sweep, i):
     assert np.all(force == 8.0) and np.all(mode == 0) and np.all(error > 0.02) and np.ptp(q) == 0.0
     assert x["held_at_end"] and x["limit"] == 8.0 and x["error"] == pytest.approx(error[-1], abs=1e-12)
     assert law.x.dry_pos(q[-1]) > 8.0  # the actuator's limit cannot break the axis away
-    stuck_since = sim.t[np.flatnonzero(sim.extras["modes"][:, 0] != 0)[-1] + 1]
+    slipped = np.flatnonzero(sim.extras["modes"][:, 0] != 0)
+    stuck_since = sim.t[slipped[-1] + 1] if slipped.size else sim.t[0]  # x stuck for good from here
     assert x["since"] >= stuck_since - 1e-12 and x["longest_stall"]["start"] == x["since"]
     if i == 50:
         assert sim.metrics["rest"]["state"] == "at rest" and q[-1] - sim.states[0, 0] > 0.3  # it moved first

@@ -81,26 +81,26 @@ def _stretches(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), (np.flatnonzero(edges == -1) - 1).tolist()))
 
 
-def stalls(q: np.ndarray, pinned_: np.ndarray, still: np.ndarray, travel: float = HELD_TRAVEL
+def stalls(q: np.ndarray, at_limit: np.ndarray, still: np.ndarray, travel: float = HELD_TRAVEL
            ) -> list[tuple[int, int]]:
     """(first, last) sample indices of one axis's stalls (see the module docstring) from its
     positions ``q`` (M,) [m] and its pinned and still samples (M,) bool."""
     out: list[tuple[int, int]] = []
-    for first, last in _stretches(pinned_ & still):
-        if out and pinned_[out[-1][0]:last + 1].all() and np.ptp(q[out[-1][0]:last + 1]) <= travel:
+    for first, last in _stretches(at_limit & still):
+        if out and at_limit[out[-1][0]:last + 1].all() and np.ptp(q[out[-1][0]:last + 1]) <= travel:
             out[-1] = (out[-1][0], last)
         else:
             out.append((first, last))
-    if out and pinned_[out[-1][0]:].all() and np.ptp(q[out[-1][0]:]) <= travel:
+    if out and at_limit[out[-1][0]:].all() and np.ptp(q[out[-1][0]:]) <= travel:
         out[-1] = (out[-1][0], len(q) - 1)
     return out
 
 
-def _axis_block(t: np.ndarray, q: np.ndarray, pinned_: np.ndarray, still: np.ndarray, error: np.ndarray,
+def _axis_block(t: np.ndarray, q: np.ndarray, at_limit: np.ndarray, still: np.ndarray, error: np.ndarray,
                 tol: HeldTolerances) -> dict:
     """``held_at_end``, ``since`` and ``longest_stall`` of one axis."""
     end = len(t) - 1
-    found = stalls(q, pinned_, still, tol.travel)
+    found = stalls(q, at_limit, still, tol.travel)
 
     def duration(s):
         return float(t[min(s[1] + 1, end)] - t[s[0]])

@@ -319,8 +319,8 @@ def compute_metrics(scenario: Scenario, run: RunSignals, plan_duration: float, *
     goal = np.asarray(scenario.goal, float)
     velocity = float(np.linalg.norm(payload[-1] - payload[-2]) / (t[-1] - t[-2])) if len(t) > 1 else 0.0
     hold = np.diff(t, append=t[-1])  # each sample stands for the interval up to the next one
-    # stuck per sample: the plant's modes, else (no modes given) an exactly zero velocity
-    stuck = np.asarray(modes) == 0 if modes is not None else states[:, [1, 3, 5]] == 0.0
+    # stuck per sample: the plant's modes (none given: the axis speeds alone decide, force_limited.STILL_SPEED)
+    stuck = np.asarray(modes) == 0 if modes is not None else np.zeros((len(t), 3), bool)
     return {
         "collisions": collisions(scenario, t, states, payload),
         "stop_time": stops,
