@@ -188,8 +188,15 @@ def _add_simulate(sub) -> None:
                           "the move on its path. Changes of speed are ramped in smoothly where that fits the "
                           "limits, and every retimed plan is dense re-checked. For a crane whose friction is "
                           "off the model's; costs the time spent below full speed (the run lasts until the "
-                          "settling time after the slowest retimed move would end). Not with --replan; "
+                          "settling time after the slowest retimed move would end). The payload's sway is "
+                          "damped (--sway-damping, 0.1 s unless given). Not with --replan; "
                           "docs/SIMULATION.md, 'Path-velocity retiming in the loop'")
+    sim.add_argument("--sway-damping", type=float, default=None, metavar="C",
+                     help="damp the payload's sway: shift each trolley's reference by -C s times the payload's "
+                          "horizontal velocity error against the plan (damping ratio C sqrt(g/L)/2), with only "
+                          "the force the feedforward and the PI's integrator leave within 80 %% of the axis's "
+                          "limits. Default 0.1 with --retime (the slowed crane has that force), else off; 0: "
+                          "off; docs/SIMULATION.md, 'Sway damping'")
     sim.add_argument("--new-goal", default=None, metavar="T:X:Y:Z",
                      help="with --replan: the operator moves the goal to (X, Y, Z) m at T s; the replans from "
                           "the next period on plan to rest there, and the run's goal metrics use it (checked as "

@@ -32,6 +32,16 @@ def payload_position_from_state(state: np.ndarray) -> np.ndarray:
     return np.stack(payload_position(s[..., 0], s[..., 2], s[..., 4], s[..., 6], s[..., 8]), axis=-1)
 
 
+def payload_velocity_from_state(state: np.ndarray) -> np.ndarray:
+    """Payload velocity [m/s], shape (..., 3), from plant states (..., 10) (float arrays)."""
+    s = np.asarray(state)
+    L, L_dot, a, a_dot, b, b_dot = (s[..., i] for i in range(4, 10))
+    sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
+    return np.stack([s[..., 1] + L_dot * sa * sb + L * (ca * sb * a_dot + sa * cb * b_dot),
+                     s[..., 3] + L_dot * ca - L * sa * a_dot,
+                     -L_dot * sa * cb - L * (ca * cb * a_dot - sa * sb * b_dot)], axis=-1)
+
+
 def rest_state(payload: np.ndarray) -> np.ndarray:
     """The plant state at rest with the payload at ``payload`` (z < 0) [m]."""
     x, y, z = (float(v) for v in payload)

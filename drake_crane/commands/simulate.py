@@ -1,6 +1,6 @@
 """``drake-crane simulate SCENARIO PLAN.npz -o sim.npz [--friction-variation P --seed S]
 [--gains FILE] [--rest-hold TOL] [--settle-tol TOL] [--push T:VX:VY[:VZ] ...] [--replan HZ [--replan-budget S]
-[--replan-enforce-budget] [--replan-learn-friction] [--replan-force-bias] [--new-goal T:X:Y:Z]] [--retime HZ] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
+[--replan-enforce-budget] [--replan-learn-friction] [--replan-force-bias] [--new-goal T:X:Y:Z]] [--retime HZ] [--sway-damping C] [--force] [--check] [--json FILE] [--meshcat [--port N] [--realtime-rate R]]``:
 closed-loop simulation of a plan, written as a FORMAT.md file (the metrics inside it, and with
 ``--json`` in a JSON file), a summary and one verdict line
 (``verdict.py``); ``--check`` exits 3 when the run collides or does not settle within
@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import warnings
 
@@ -183,6 +184,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     if options.new_goal is not None:
         print(f"new goal        at {options.new_goal.time:g} s: {options.new_goal.goal} m (the replans from the "
               "first tick at or after it plan to rest there; the goal metrics use it)")
+    if options.sway_damping:
+        print(_sway_line(options.sway_damping, scenario))
     if "replan" in sim.metrics and args.retime is not None:
         print(_retime_line(sim.metrics["replan"], replan))
     elif "replan" in sim.metrics:
@@ -235,6 +238,17 @@ def _check_new_goal(scenario, move, end_time: float) -> None:
         check_rest_position(scenario, move.goal, "goal")
     except UserInputError as e:
         raise UserInputError(f"the new goal {move.goal}: {e.problem}", field="--new-goal") from None
+
+
+def _sway_line(gain: float, scenario) -> str:
+    """The sway damping of a run (``--sway-damping``, or ``--retime``'s default)."""
+    from ..simulation.sway_damping import FORCE_SHARE
+
+    lo, hi = scenario.limits.rope_length
+    zeta = [gain * math.sqrt(scenario.crane.gravity / L) / 2 for L in (hi, lo)]
+    return (f"sway damping    trolley references shifted by -{gain:g} s x the payload's velocity error (damping "
+            f"ratio {zeta[0]:.2f}-{zeta[1]:.2f} over ropes of {hi:g}-{lo:g} m), with the force left within "
+            f"{FORCE_SHARE:.0%} of the limits")
 
 
 def _retime_line(block: dict, retimer) -> str:

@@ -65,6 +65,7 @@ from .friction_law import FrictionLawSystem, SimFrictionLaws
 from .options import SimulationOptions
 from .replanning import Replan, Replanning, ReplanningSystem
 from .stick_slip import StickSlipCranePlant
+from .sway_damping import SwayDamping
 from .uncertainty import simulator_friction
 
 _ISOLATION_SCALE = 0.01  # Drake: isolation window = 0.01 * context accuracy * 1 s
@@ -95,6 +96,7 @@ class ClosedLoop:
     # subsystem and cost ~19 us per sample against ~1 us).
     publishers: tuple = ()
     replanning: ReplanningSystem | None = None  # with replanning (the feedforward is then scheduled)
+    sway_damping: SwayDamping | None = None  # with options.sway_damping
 
     def signals(self, context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(sample times (M,), {signal name: (M, k) array}) from the logger in ``context``."""
@@ -143,6 +145,9 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     a callable whose ``learns_friction`` is true also gets the applied forces, for the online
     friction estimate it is handed before each replan (``set_friction_scale``); one whose
     ``uses_force_bias`` is true the PI's integrator force before each replan (``set_force_bias``).
+    ``options.sway_damping`` (a gain [s]): a :class:`~.sway_damping.SwayDamping` between the
+    feedforward's ``reference`` and the PI shifts the trolleys' references against the
+    payload's sway (``sway_damping.py``; the logged ``reference`` stays the plan's).
     """
     options = options or SimulationOptions()
     if (replan is None) != (options.replan_hz is None):
@@ -173,7 +178,19 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     plant = builder.AddNamedSystem("crane", StickSlipCranePlant(scenario.crane, era, initial_payload, options.pushes))
     law = builder.AddNamedSystem("friction_law", FrictionLawSystem(laws))
 
-    builder.Connect(source.GetOutputPort("reference"), controller.GetInputPort("reference"))
+    reference = source.GetOutputPort("reference")
+    damper = None
+    if options.sway_damping:  # the trolleys' references shifted against the payload's sway
+        damper = builder.AddNamedSystem("sway_damping", SwayDamping(
+            options.sway_damping, [a.kp for a in gains.axes], lower, upper, plan if replanner is None else None))
+        builder.Connect(reference, damper.GetInputPort("reference"))
+        builder.Connect(source.GetOutputPort("feedforward"), damper.GetInputPort("feedforward"))
+        builder.Connect(controller.GetOutputPort("integral"), damper.GetInputPort("integral"))
+        builder.Connect(plant.GetOutputPort("state"), damper.GetInputPort("state"))
+        if replanner is not None:
+            builder.Connect(replanner.GetOutputPort("plan"), damper.GetInputPort("plan"))
+        reference = damper.GetOutputPort("reference")
+    builder.Connect(reference, controller.GetInputPort("reference"))
     builder.Connect(source.GetOutputPort("feedforward"), controller.GetInputPort("feedforward"))
     builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("command"), saturation.get_input_port())
@@ -204,7 +221,7 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
                       feedforward=source, saturation=saturation, logger=logger, layout=layout,
                       initial_payload=initial_payload,
                       publishers=(logger,) if visualizer is None else (logger, visualizer),
-                      replanning=replanner)
+                      replanning=replanner, sway_damping=damper)
 
 
 def _add_logger(builder: DiagramBuilder, ports: dict):

@@ -66,6 +66,8 @@ class SimulationOptions:
         replan_budget: ... counting a replan over this CPU time [s] as a miss (None: one period).
         new_goal: The operator moves the goal during the run (:class:`~.disturbances.GoalMove`;
             needs ``replan_hz``): the replans plan to it, the goal metrics use it.
+        sway_damping: Shift the trolleys' references against the payload's sway with this
+            gain [s] (:class:`~.sway_damping.SwayDamping`; None or 0: off, the paper's loop).
 
     Every value is checked on construction (:meth:`validate`).
     """
@@ -94,6 +96,7 @@ class SimulationOptions:
     replan_budget: typing.Optional[float] = None
     # The operator moves the goal during the run (replanning only; disturbances.GoalMove).
     new_goal: typing.Optional[GoalMove] = None
+    sway_damping: typing.Optional[float] = None
 
     def __post_init__(self):
         self.validate()
@@ -130,6 +133,9 @@ class SimulationOptions:
             value = getattr(self, name)
             if value is not None and not (math.isfinite(_number(value)) and _number(value) > 0.0):
                 raise OptionError(name, f"must be {what}, got {value}")
+        if self.sway_damping is not None and not (math.isfinite(_number(self.sway_damping))
+                                                  and _number(self.sway_damping) >= 0.0):
+            raise OptionError("sway_damping", f"must be a gain in seconds >= 0 (0: off), got {self.sway_damping}")
         if self.new_goal is not None:
             problem = (self.new_goal.problem() if isinstance(self.new_goal, GoalMove)
                        else f"must be a GoalMove, got {self.new_goal!r}")

@@ -107,6 +107,8 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     metrics = compute_metrics(judged, run, move_end, settle_tolerance=float(options.settle_tol))
     metrics["solver"] = _solver_statistics(options, stats, len(events), wall, end_time)
     metrics["controller"] = loop.controller.describe()  # the exact gains, anti-windup and limits
+    if loop.sway_damping is not None:
+        metrics["controller"]["sway_damping"] = loop.sway_damping.describe()
     extras = _extras(scenario, plan, loop, options, data, planned, move_end, events, gains_source, mode)
     if loop.replanning is not None:
         metrics["replan"], more = replan_results(loop.replanning)
@@ -151,6 +153,8 @@ def _extras(scenario: Scenario, plan: Plan, loop, options: SimulationOptions, da
         "payload_mass": np.array(float(scenario.crane.mass_payload)),
         "feedforward": np.array(mode or "plan"),
     }
+    if options.sway_damping:
+        extras["sway_damping"] = np.array(float(options.sway_damping))
     if options.new_goal is not None:
         extras["new_goal"] = np.array([options.new_goal.time, *options.new_goal.goal], dtype=float)
     if options.pushes:

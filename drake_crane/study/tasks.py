@@ -97,7 +97,7 @@ def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, v
     (``simulate_plan``), with ``loop`` called at ``replan_hz`` if given: ``"replan"``, the
     planner's replanner (its budget counted, not enforced: the run is the same on any
     machine), or ``"retime"``, the path-velocity retimer (the run lasting the settling time
-    after the slowest retimed move would end, as ``simulate --retime``); returns its
+    after the slowest retimed move would end, with the sway damping, as ``simulate --retime``); returns its
     :func:`record` with ``labels`` in front."""
     from ..simulation import simulate_plan
 
@@ -115,7 +115,7 @@ def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, v
         row["payload_mass"] = float(sim.extras["payload_mass"])
         row["feedforward"] = str(sim.extras["feedforward"])
     if replan_hz is not None and loop == "retime":
-        row.update(retime_fields(sim.metrics["replan"], replan))
+        row.update(retime_fields(sim.metrics["replan"], replan), sway_damping=float(more["sway_damping"]))
     elif replan_hz is not None:
         row.update(replan_fields(sim.metrics["replan"]))
     row["wall_time"] = time.perf_counter() - began
@@ -129,9 +129,11 @@ def _loop(loop: str, scenario: Scenario, plan: Plan, hz: float):
     if loop == "retime":
         from ..planning.retimer import Retimer
         from ..simulation.options import SimulationOptions
+        from ..simulation.sway_damping import RETIME_GAIN
 
         retimer = Retimer(plan_scenario(plan, scenario), plan)
-        return retimer, {"settle": SimulationOptions().settle + retimer.longest_extension}
+        return retimer, {"settle": SimulationOptions().settle + retimer.longest_extension,
+                         "sway_damping": RETIME_GAIN}
     if loop != "replan":
         raise ValueError(f"loop must be 'replan' or 'retime', got {loop!r}")
     from ..planning.loop_replanner import loop_replanner
