@@ -71,6 +71,19 @@ def damper_output(gain: float, state, feedforward=np.zeros(3), integral=np.zeros
     return damper.GetOutputPort("reference").Eval(context) - reference, np.array([a.kp for a in gains.axes]), upper
 
 
+def test_the_planned_velocity_is_the_plans_own():
+    from crane_test_data import make_plan
+
+    plan = make_plan(SCENARIO, duration=2.5, dt=0.02, lift=0.3)
+    gains = default_gains(SCENARIO)
+    lower, upper = SCENARIO.limits.force_bounds()
+    damper = SwayDamping(0.1, [a.kp for a in gains.axes], lower, upper, plan)
+    times = np.concatenate([np.random.default_rng(2).uniform(-0.5, 3.0, 200), plan.t, [2.5, 2.5 + 1e-9]])
+    for t in times:
+        np.testing.assert_allclose(damper._planned_velocity(plan, float(t)), plan.derivatives_at(t)[:2, 1],
+                                   atol=1e-12)
+
+
 def test_the_shift_is_minus_the_gain_times_the_payload_velocity_error():
     # The plan holds the payload at rest, so the error is the payload's velocity.
     for state in random_states(10, seed=1) * [1, 0.1, 1, 0.1, 1, 0.1, 1, 0.1, 1, 0.1]:

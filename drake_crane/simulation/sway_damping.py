@@ -28,13 +28,14 @@ slow stretches, on a plan that the retimer slowed down.
 
 from __future__ import annotations
 
+import bisect
+import math
 from typing import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from ..dynamics import payload_velocity_from_state
 from ..files import Plan
 
 FORCE_SHARE = 0.8  # the shift's force keeps u_ff + I + kp du within this share of the limits
@@ -64,7 +65,11 @@ class SwayDamping(LeafSystem):
         self._kp = np.asarray(kp, float)[:2]
         self._lower = FORCE_SHARE * np.asarray(lower, float)[:2]
         self._upper = FORCE_SHARE * np.asarray(upper, float)[:2]
+        self._minus_kp_gain = -self._kp * self.gain
         self._fixed = plan
+        self._pieces_of: Plan | None = None  # the plan whose pieces are cached below
+        self._times: list[float] = []
+        self._pieces: list[tuple] = []
         self._reference = self.DeclareVectorInputPort("reference", 3)
         self._state = self.DeclareVectorInputPort("state", 10)
         self._feedforward = self.DeclareVectorInputPort("feedforward", 3)
@@ -83,10 +88,33 @@ class SwayDamping(LeafSystem):
         else:
             scheduled = self._plan.Eval(context)
             plan, start = scheduled.plan, scheduled.start
-        planned = plan.derivatives_at(context.get_time() - start)[:2, 1]
-        error = payload_velocity_from_state(self._state.Eval(context))[:2] - planned
+        # Scalar arithmetic: this runs at every step of the integrator.
+        ref_x, ref_y = self._planned_velocity(plan, context.get_time() - start)
+        x = self._state.Eval(context).tolist()
+        L, L_dot, a, a_dot, b, b_dot = x[4:10]
+        sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+        error_x = x[1] + L_dot * sa * sb + L * (ca * sb * a_dot + sa * cb * b_dot) - ref_x
+        error_y = x[3] + L_dot * ca - L * sa * a_dot - ref_y
         base = (self._feedforward.Eval(context) + self._integral.Eval(context))[:2]
-        return shifted_force(-self._kp * self.gain * error, base, self._lower, self._upper) / self._kp
+        force = np.array([error_x, error_y]) * self._minus_kp_gain
+        return shifted_force(force, base, self._lower, self._upper) / self._kp
+
+    def _planned_velocity(self, plan: Plan, t: float) -> tuple[float, float]:
+        """The plan's payload velocity (x, y) [m/s] at its time ``t`` [s] (``Plan.derivatives_at``
+        in scalars; zero outside the move)."""
+        if plan is not self._pieces_of:
+            self._pieces_of = plan
+            self._times = plan.t.tolist()
+            self._pieces = [(row[1], row[2], row[3], row[5], row[6], row[7], s[0], s[1])
+                            for row, s in zip(plan.flat.tolist(), plan.snap.tolist())]
+        times = self._times
+        if not times[0] <= t <= times[-1]:
+            return 0.0, 0.0
+        k = min(bisect.bisect_right(times, t) - 1, len(self._pieces) - 1)
+        tau = t - times[k]
+        vx, ax, jx, vy, ay, jy, sx, sy = self._pieces[k]
+        return (vx + tau * (ax + tau * (jx / 2 + tau * sx / 6)),
+                vy + tau * (ay + tau * (jy / 2 + tau * sy / 6)))
 
     def _calc_reference(self, context, output) -> None:
         reference = np.array(self._reference.Eval(context), dtype=float)
