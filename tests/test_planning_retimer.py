@@ -237,11 +237,72 @@ def test_a_stuck_axis_holds_the_path_and_then_stops_the_move(base):
     assert retimer(stuck(t + 0.1), t + 0.1) is None and retimer.results[-1].status == "ended"
 
 
+def _rail_ending_at_the_trolley(scenario, plan):
+    """``scenario`` with its trolley's x travel ending where ``plan``'s trolley goes furthest
+    (the plan rides that end while its payload swings out beyond it)."""
+    import dataclasses
+
+    top = float(np.max(plan.states[:, 0]))
+    return dataclasses.replace(scenario, limits=dataclasses.replace(scenario.limits,
+                                                                    trolley_x=(scenario.limits.trolley_x[0], top)))
+
+
+@pytest.mark.slow
+def test_a_slow_down_returns_to_full_speed_before_the_end_of_the_travel(planned):
+    """three_obstacles on a rail that ends where its plan's trolley goes furthest, braking into
+    the goal while the payload swings out past that end: every slower run of the rest needs
+    travel the rail does not have, so without a return (``return_ramps=()``) no slow-down
+    passes the re-check. With it, a bias slows the plan down: the retimed plan passes the
+    re-check, its trolley stays on the rail on dense samples, it starts slower than the base
+    plan, and its last part is the base plan at full speed (the clock back at rate 1)."""
+    base = planned("three_obstacles", "CM")
+    scenario = _rail_ending_at_the_trolley(load_scenario("three_obstacles"), base)
+    longest = float(np.max(np.diff(base.t))) / RetimeOptions().rho_min
+    assert check_retimed(scenario, base, longest).passed
+    laws = friction_laws(scenario, "CM")
+    bias = np.array([1.5, 0.0, 0.0])
+
+    def run(options):
+        retimer = Retimer(scenario, base, options)
+        for t in np.arange(0.1, 1.05, 0.1):
+            retimer.set_force_bias(bias, t - 0.1)
+            state = flat_map(scenario.crane, laws, retimer.current.derivatives_at(np.array(t - retimer.current_start)),
+                             smooth=False).state
+            plan = retimer(state, t)
+            if plan is not None:
+                return retimer, plan, t
+        return retimer, None, None
+
+    stuck, plan, _ = run(RetimeOptions(return_ramps=()))
+    assert plan is None and stuck.failures == stuck.count
+    assert all("trolley_x" in r.reason for r in stuck.results)
+    retimer, plan, t = run(RetimeOptions())
+    assert plan is not None and retimer.rho < 1.0 and retimer.later is not None
+    assert check_retimed(scenario, plan, longest).passed
+    _, _, d = dense_samples(plan.t, plan.flat, plan.snap, 10)
+    x_t = flat_map(scenario.crane, laws, d, smooth=False).state[..., 0]
+    assert np.max(x_t) <= scenario.limits.trolley_x[1] + 1e-3 * 0.5 * max(map(abs, scenario.limits.trolley_x))
+    tau, up = retimer.results[-1].tau0, retimer.later
+    assert up.rho_from == retimer.rho and up.rho_to == 1.0 and up.tau > tau
+    here = plan.derivatives_at(np.array(up.start - t))[:, :2]  # where the return starts: the base at the slow rate
+    want = base.derivatives_at(np.array(up.tau))[:, :2] * np.array([1.0, retimer.rho])
+    assert np.max(np.abs(here - want)) < 1e-9
+    back = up.start + up.duration - t  # the return's end, on the plan's clock
+    u = np.linspace(back, plan.duration, 201)
+    assert np.max(np.abs(plan.derivatives_at(u)[..., :4] - base.derivatives_at(u - plan.duration + base.duration)[
+        ..., :4])) < 1e-9
+    after = up.start + up.duration + 0.5
+    assert retimer.tau_at(after + 0.1) - retimer.tau_at(after) == pytest.approx(0.1, abs=1e-12)
+    assert plan.duration > base.duration - tau
+
+
 def test_retime_options_are_checked():
     with pytest.raises(ValueError, match="rho_min"):
         RetimeOptions(rho_min=0.0)
     with pytest.raises(ValueError, match="evaluate"):
         RetimeOptions(evaluate="psychic")
+    with pytest.raises(ValueError, match="return_ramps"):
+        RetimeOptions(return_ramps=(0.0,))
 
 
 def test_retime_and_replan_together_exit_2(tmp_path, capsys):

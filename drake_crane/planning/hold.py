@@ -39,7 +39,7 @@ def held_trajectory(base: files.Plan, clock: RateRamp, t_start: float, spacing: 
     """The hold from the caller's time ``t_start`` [s] on its ``clock`` (:func:`hold_clock`): at
     rest at ``base``'s point ``clock.tau`` until ``clock.start``, then the rate ramped from 0 to
     ``clock.rho_to`` over ``clock.duration``, ending on ``after`` (the base from the ramp's end at
-    that rate: :func:`~.retimer.retimed_arrays`), in pieces of at most ``spacing`` [s]."""
+    that rate: :func:`~.rate_ramp.retimed_arrays`), in pieces of at most ``spacing`` [s]."""
     start, still = resting_point(base, clock.tau), clock.start - t_start
     moving = ramp_trajectory(base, clock, start, max(4, int(np.ceil(clock.duration / spacing - 1e-9))), after)
     rest = still_trajectory(start, still, spacing)

@@ -10,7 +10,7 @@ jerk and snap change smoothly, and with them the trolley's and the swing's refer
 (which the acceleration decides) and the feedforward force (which the snap enters). The
 force the ramp itself costs grows as (rho_b - rho_a) / W^3 (the s'''' term): a ramp of a
 tenth of the rate wants about a second. After the ramp the clock runs at rho_b, and
-r(s(t)) is again the base plan at a constant rate: exact (:func:`~.retimer.retimed_arrays`).
+r(s(t)) is again the base plan at a constant rate: exact (:func:`retimed_arrays`).
 During the ramp r(s(t)) is not a quartic; :func:`ramp_trajectory` makes it one: pieces of
 the base's spacing with the snap of r(s(t)) at their midpoints,
 
@@ -110,3 +110,34 @@ def ramp_trajectory(plan: files.Plan, ramp: RateRamp, start: np.ndarray, pieces:
         state = Phi @ state + Gamma[:, None] * snap[j][None, :]
     times = np.concatenate([h * np.arange(pieces), ramp.duration + after.t])
     return Trajectory(times, np.vstack([flat, after.flat]), np.vstack([snap, after.snap]))
+
+
+def retimed_arrays(plan: files.Plan, tau0: float, rho: float, until: float | None = None) -> Trajectory:
+    """The rest of ``plan`` from its time ``tau0`` [s] run at the constant rate ``rho``:
+    r_new(t) = r(tau0 + rho t), exactly: knots (t_i - tau0) / rho, the k-th flat derivative
+    times rho^k, the snap times rho^4; the piece containing tau0 is cut there, and with
+    ``until`` [s of base time] the one containing it is cut there and the rest left out."""
+    t = np.asarray(plan.t, float)
+    n = len(plan.snap)
+    k = int(np.clip(np.searchsorted(t, tau0, side="right") - 1, 0, n - 1))
+    if t[k + 1] - tau0 <= 1e-9 * max(1.0, t[-1]):  # tau0 on a knot (to rounding): start there
+        k += 1
+    if k >= n:
+        raise ValueError(f"nothing left of the plan after {tau0} s (it ends at {t[-1]} s)")
+    first = plan.derivatives_at(np.array(tau0))[:, :4] if tau0 > t[k] else plan.flat[k].reshape(3, 4)
+    orders = rho ** np.arange(4)
+    flat = np.vstack([first.reshape(12), plan.flat[k + 1:]]).reshape(-1, 3, 4) * orders
+    times = np.concatenate([[0.0], (t[k + 1:] - tau0) / rho])
+    traj = Trajectory(times, flat.reshape(-1, 12), plan.snap[k:] * rho ** 4)
+    if until is None:
+        return traj
+    end = (float(until) - tau0) / rho
+    m = max(1, int(np.searchsorted(times, end - 1e-9 * max(1.0, end), side="left")))  # the pieces kept
+    last = plan.derivatives_at(np.array(float(until)))[:, :4] * orders
+    return Trajectory(np.append(times[:m], end), np.vstack([traj.flat[:m], last.reshape(1, 12)]), traj.snap[:m])
+
+
+def joined(first: Trajectory, then: Trajectory) -> Trajectory:
+    """``then`` after ``first`` (which ends on ``then``'s first knot), as one trajectory."""
+    return Trajectory(np.concatenate([first.t[:-1], first.t[-1] + then.t]), np.vstack([first.flat[:-1], then.flat]),
+                      np.vstack([first.snap, then.snap]))

@@ -3,6 +3,7 @@ options object, with the meaning and default of each field."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 EVALUATE = ("bias", "friction")  # RetimeOptions.evaluate
@@ -61,6 +62,15 @@ class RetimeOptions:
             force, so it often fails there), while the smaller biases of a crane near its
             model are left to the ramps, whose smooth references do not disturb the swing
             (infinite: never, unless ``at_once``).
+        return_ramps: where the rest of the plan run at the new rate would carry the trolley
+            or the rope beyond its travel (x_t, y_t or L beyond its limits: a plan whose
+            payload swings out past the end of the rail while the trolley stands at it), the
+            slower rate holds only up to a ramp back to full speed, of one of these durations
+            [s], that ends before the slower run would first leave the travel; the base plan
+            runs through that stretch (:mod:`.travel_return`). Empty: no return (such a
+            slow-down fails the re-check and the rate stays).
+        return_margins: how far before that point [s of base time] the ramp back may end (the
+            candidates; the one that starts latest and passes the re-check is taken).
     """
 
     rho_min: float = 0.1
@@ -85,6 +95,8 @@ class RetimeOptions:
     hold_ramp: float = 1.0
     min_hold: float = 0.2
     max_standstill: float = 10.0
+    return_ramps: tuple[float, ...] = (1.0, 2.0, 3.0)
+    return_margins: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0)
 
     def __post_init__(self):
         if not 0.0 < self.rho_min <= 1.0:
@@ -95,6 +107,9 @@ class RetimeOptions:
                 and self.hold_time > 0.0 and self.min_hold >= 0.0 and self.max_standstill >= 0.0):
             raise ValueError("lag_span, deviation_span, lag_window, hold_time and hold_ramp must be positive, "
                              "min_hold and max_standstill non-negative")
+        if not all(0.0 < w < math.inf for w in self.return_ramps) or not all(0.0 <= m < math.inf
+                                                                             for m in self.return_margins):
+            raise ValueError("return_ramps must be positive durations in s, return_margins non-negative, both finite")
         if not (self.lag_on >= 0.0 and self.deviation_on >= 0.0):
             raise ValueError("lag_on and deviation_on must be non-negative (infinite: off)")
         if self.evaluate not in EVALUATE:

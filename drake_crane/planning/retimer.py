@@ -40,7 +40,10 @@ At each replan tick (``replan(state, t_next)``) the retimer
    rate at once (:func:`retimed_arrays`, the references jump; re-checked too), and returns
    it; it takes effect at ``t_next``. Where no ramp passes and the crane must slow down for
    a bias above ``jump_bias``, or for a crane behind its clock (a cap from step 3), the new
-   rate is taken at once too.
+   rate is taken at once too. A plan that fails the re-check on the travel (x_t, y_t or L:
+   the payload swings out past the end of the rail in the plan, and a slower run needs the
+   trolley there) is made again with a return to full speed before that stretch
+   (:mod:`.travel_return`, ``return_ramps``), the clock's return kept with it.
    When the rate stays (or the ramp in progress already goes there), or no plan passes the
    re-check, it returns None and the plan in effect stays (and with it the clock).
 
@@ -83,12 +86,14 @@ from .hold import held_trajectory, hold_clock, resting_point, still_trajectory
 from .mesh import Trajectory
 from .path_lag import PathLag, axis_deviation, rate_cap
 from .planner import knot_forces
-from .rate_ramp import RateRamp, ramp_trajectory
+from .rate_ramp import RateRamp, ramp_trajectory, retimed_arrays
 from .recheck import RecheckOptions, RecheckReport, dense_samples, recheck
 from .replan_plans import plan_spec
 from .retime_options import RetimeOptions
+from .travel_return import first_beyond_travel, ramp_start, return_candidates, returning_rest
 
 TOO_LATE = "too close to the end of the move for a rate ramp"  # the rate stays
+TRAVEL_ROWS = ("trolley_x", "trolley_y", "rope_length")  # the re-check's rows of the crane's travel
 STOPPED = "an axis has not followed its reference for max_standstill: the move is stopped on its path"
 
 
@@ -115,24 +120,6 @@ class RetimeResult:
     def replanned(self) -> bool:
         """Whether the call returned a plan (a retimed one, or the stop)."""
         return self.status in ("retimed", "stopped")
-
-
-def retimed_arrays(plan: files.Plan, tau0: float, rho: float) -> Trajectory:
-    """The rest of ``plan`` from its time ``tau0`` [s] run at the constant rate ``rho``:
-    r_new(t) = r(tau0 + rho t), exactly (see the module docstring); the piece containing tau0
-    is cut there."""
-    t = np.asarray(plan.t, float)
-    n = len(plan.snap)
-    k = int(np.clip(np.searchsorted(t, tau0, side="right") - 1, 0, n - 1))
-    if t[k + 1] - tau0 <= 1e-9 * max(1.0, t[-1]):  # tau0 on a knot (to rounding): start there
-        k += 1
-    if k >= n:
-        raise ValueError(f"nothing left of the plan after {tau0} s (it ends at {t[-1]} s)")
-    first = plan.derivatives_at(np.array(tau0))[:, :4] if tau0 > t[k] else plan.flat[k].reshape(3, 4)
-    orders = rho ** np.arange(4)
-    flat = np.vstack([first.reshape(12), plan.flat[k + 1:]]).reshape(-1, 3, 4) * orders
-    times = np.concatenate([[0.0], (t[k + 1:] - tau0) / rho])
-    return Trajectory(times, flat.reshape(-1, 12), plan.snap[k:] * rho ** 4)
 
 
 def retimed_plan(scenario: Scenario, plan: files.Plan, tau0: float, rho: float,
@@ -200,6 +187,8 @@ class Retimer:
         # The re-check's tolerance on the force limits [N] per axis.
         self.tolerance = RecheckOptions().rel_tol * np.maximum(np.abs(self.lower), np.abs(self.upper))
         self.clock = RateRamp(0.0, 0.0, 1.0, 1.0, 0.0)  # the path clock: s(t), s'(t)
+        self.later: RateRamp | None = None  # the clock's return to full speed the plan in effect has ahead
+        self._returns: dict[tuple[float, float], tuple[float, float] | None] = {}  # (rate, limit) -> return
         self.current, self.current_start = plan, 0.0  # the plan in effect and its time 0 [s]
         self.spacing = float(np.max(np.diff(plan.t)))  # the base's longest piece [s]
         self.path_lag = PathLag(plan, self.options.lag_window, self.options.lag_distance)
@@ -271,7 +260,11 @@ class Retimer:
 
     def tau_at(self, t: float) -> float:
         """The base plan's time the path clock shows at the caller's time ``t`` [s]."""
-        return self.clock.at(t)[0]
+        return self._clock_at(t).at(t)[0]
+
+    def _clock_at(self, t: float) -> RateRamp:
+        """The part of the path clock that runs at the caller's time ``t`` [s]."""
+        return self.later if self.later is not None and t >= self.later.start else self.clock
 
     @property
     def rho(self) -> float:
@@ -285,6 +278,9 @@ class Retimer:
         deviation; the retimed plan continues the reference, not the crane."""
         cpu0 = time.process_time()
         t_next = float(t_next)
+        self.clock = self._clock_at(t_next)
+        if self.later is self.clock:
+            self.later = None
         tau0, rate = self.clock.at(t_next)
         self.measure(state, t_next, tau0)
         if self.holding(t_next):
@@ -299,7 +295,7 @@ class Retimer:
             plan, reason = self._stop(tau0), STOPPED
             status = "stopped" if plan is not None else "failed"
             if plan is not None:
-                self.stopped, self.clock = True, RateRamp(t_next, tau0, 0.0, 0.0, 0.0)
+                self.stopped, self.clock, self.later = True, RateRamp(t_next, tau0, 0.0, 0.0, 0.0), None
                 self.current, self.current_start = plan, t_next
         else:
             held = (self.stuck() and rate <= self.options.rho_min + 1e-9  # slowest first, then a hold
@@ -309,9 +305,11 @@ class Retimer:
             else:
                 rho = self.options.rho_min if held else self.choose_rate(tau0, rate)
             if held or abs(rho - self.clock.rho_to) > 1e-12:
-                plan, ramp, reason = (self._held(t_next, tau0) if held else self._retimed(t_next, tau0, rate, rho))
+                plan, ramp, later, reason = (self._held(t_next, tau0) if held
+                                             else self._retimed(t_next, tau0, rate, rho))
                 if plan is not None:
-                    status, self.clock, self.current, self.current_start = "retimed", ramp, plan, t_next
+                    status, self.clock, self.later = "retimed", ramp, later
+                    self.current, self.current_start = plan, t_next
                 else:
                     status = "kept" if reason == TOO_LATE else "failed"
         self.results.append(RetimeResult(status, t_next, tau0, self.rho, time.process_time() - cpu0, reason,
@@ -319,10 +317,12 @@ class Retimer:
         return plan
 
     def _retimed(self, t_next: float, tau0: float, rate: float, rho: float):
-        """(plan, its clock, "") of the rate change to ``rho`` at ``t_next`` [s] from base time
-        ``tau0`` [s] at the clock's rate ``rate``: ramped over the first of ``transitions`` whose
-        plan passes the re-check; at once without them (or, if none passes, with ``at_once`` or
-        a slow-down for a bias above ``jump_bias``); (None, None, why) if no plan passes."""
+        """(plan, its clock, its return to full speed or None, "") of the rate change to ``rho``
+        at ``t_next`` [s] from base time ``tau0`` [s] at the clock's rate ``rate``: ramped over
+        the first of ``transitions`` whose plan passes the re-check; at once without them (or,
+        if none passes, with ``at_once`` or a slow-down for a bias above ``jump_bias``); the
+        rest after the change as :meth:`_with_rest` makes it; (None, None, None, why) if no
+        plan passes."""
         longest = self.spacing / self.options.rho_min
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = TOO_LATE
@@ -332,17 +332,61 @@ class Retimer:
             if self.base.duration - s_end < self.options.min_remaining:
                 break
             pieces = max(4, int(np.ceil(W / self.spacing - 1e-9)))
-            traj = ramp_trajectory(self.base, ramp, start, pieces, retimed_arrays(self.base, s_end, rho))
-            plan = plan_of(self.scenario, self.base, traj, self.v_eps)
-            report = check_retimed(self.scenario, plan, longest)
+            plan, later, report = self._with_rest(lambda after: ramp_trajectory(self.base, ramp, start, pieces, after),
+                                                  s_end, rho, t_next + W)
             if report.passed:
-                return plan, ramp, ""
+                return plan, ramp, later, ""
             why = _why(report)
         if self.options.transitions and not (self.options.at_once or self._jump(rate, rho) or self.stuck()):
-            return None, None, why
-        plan = plan_of(self.scenario, self.base, retimed_arrays(self.base, tau0, rho), self.v_eps)
+            return None, None, None, why
+        plan, later, report = self._with_rest(lambda after: after, tau0, rho, t_next)
+        if not report.passed:
+            return None, None, None, _why(report)
+        return plan, RateRamp(t_next, tau0, rho, rho, 0.0), later, ""
+
+    def _with_rest(self, head, s_from: float, rho: float, t_from: float):
+        """(plan, the clock's return to full speed in it or None, its re-check) of the
+        trajectory ``head(rest)`` [a function of the rest that follows it], the rest the base
+        plan from its time ``s_from`` [s] at the rate ``rho`` from the caller's time ``t_from``
+        [s] on. Where that plan fails the re-check on the travel (x_t, y_t or L), with
+        ``return_ramps``, again with a rest at ``rho`` only up to a ramp back to full speed
+        before the first point where the run at ``rho`` leaves the travel
+        (:mod:`.travel_return`); the first plan and its report if that fails too, or finds no
+        room."""
+        longest = self.spacing / self.options.rho_min
+        plan = plan_of(self.scenario, self.base, head(retimed_arrays(self.base, s_from, rho)), self.v_eps)
         report = check_retimed(self.scenario, plan, longest)
-        return (plan, RateRamp(t_next, tau0, rho, rho, 0.0), "") if report.passed else (None, None, _why(report))
+        if report.passed or rho >= 1.0 or not self.options.return_ramps or not any(
+                c.name in TRAVEL_ROWS for c in report.failures):
+            return plan, None, report
+        taus, d = self._samples(s_from)
+        limit = first_beyond_travel(self.scenario, self._laws, taus, d, rho)
+        way = None if limit is None else self._return(rho, limit)
+        back = None if way is None else returning_rest(self.base, s_from, rho, t_from, *way, self.spacing)
+        if back is None:
+            return plan, None, report
+        returning = plan_of(self.scenario, self.base, head(back[0]), self.v_eps)
+        second = check_retimed(self.scenario, returning, longest)
+        return (returning, back[1], second) if second.passed else (plan, None, report)
+
+    def _return(self, rho: float, limit: float) -> tuple[float, float] | None:
+        """(end [s of base time], duration [s]) of the return from ``rho`` to full speed before
+        base time ``limit`` [s] (:func:`~.travel_return.return_candidates`): the first whose
+        ramp, from the base plan at ``rho``, and the base plan after it pass the re-check;
+        None if none does (remembered per rate and limit: it does not depend on the call)."""
+        key = (round(rho, 9), round(limit, 9))
+        if key not in self._returns:
+            opt, longest = self.options, self.spacing / self.options.rho_min
+            self._returns[key] = None
+            for end, ramp in return_candidates(limit, rho, opt.return_ramps, opt.return_margins):
+                s_up = ramp_start(end, ramp, rho)
+                if s_up < 0.0:
+                    continue
+                tail, _ = returning_rest(self.base, s_up, rho, 0.0, end, ramp, self.spacing)
+                if check_retimed(self.scenario, plan_of(self.scenario, self.base, tail, self.v_eps), longest).passed:
+                    self._returns[key] = (end, ramp)
+                    break
+        return self._returns[key]
 
     def _jump(self, rate: float, rho: float) -> bool:
         """Whether a slow-down from ``rate`` to ``rho`` that no ramp fits is made at once
@@ -362,16 +406,16 @@ class Retimer:
         return self.clock.rho_from == 0.0 and t < self.clock.start
 
     def _held(self, t_next: float, tau0: float):
-        """(plan, its clock, "hold") of the path stopped at base time ``tau0`` [s] from
-        ``t_next`` [s] for ``hold_time``, then ramped back to ``rho_min`` over ``hold_ramp``
-        (:mod:`.hold`); re-checked; (None, None, why) if it fails."""
+        """(plan, its clock, its return to full speed or None, "hold") of the path stopped at
+        base time ``tau0`` [s] from ``t_next`` [s] for ``hold_time``, then ramped back to
+        ``rho_min`` over ``hold_ramp`` (:mod:`.hold`), the rest as :meth:`_with_rest` makes it;
+        re-checked; (None, None, None, why) if it fails."""
         opt = self.options
         clock = hold_clock(t_next, tau0, opt.rho_min, opt.hold_time, opt.hold_ramp)
-        after = retimed_arrays(self.base, clock.at(clock.start + opt.hold_ramp)[0], opt.rho_min)
-        traj = held_trajectory(self.base, clock, t_next, self.spacing, after)
-        plan = plan_of(self.scenario, self.base, traj, self.v_eps)
-        report = check_retimed(self.scenario, plan, self.spacing / opt.rho_min)
-        return (plan, clock, "hold") if report.passed else (None, None, _why(report))
+        moving = clock.start + opt.hold_ramp
+        plan, later, report = self._with_rest(lambda after: held_trajectory(self.base, clock, t_next, self.spacing, after),
+                                              clock.at(moving)[0], opt.rho_min, moving)
+        return (plan, clock, later, "hold") if report.passed else (None, None, None, _why(report))
 
     def _stop(self, tau0: float) -> files.Plan | None:
         """The plan that ends the move where the clock stands, base time ``tau0`` [s]: the payload
@@ -408,18 +452,19 @@ class Retimer:
         lo, hi = max(opt.rho_min, min(rate - opt.max_step, top)), min(1.0, rate + opt.max_step, top)
         ks = np.arange(np.floor(hi / opt.grid + 1e-9), np.ceil(lo / opt.grid - 1e-9) - 1, -1)
         candidates = np.round(ks * opt.grid, 12) if len(ks) else np.array([lo])
-        d = self._samples(tau0)
+        _, d = self._samples(tau0)
         margin = self._margin()
         for rho in candidates:
             if self.excess(d, rho, margin) <= 0.0:
                 return float(rho)
         return float(candidates[-1])
 
-    def _samples(self, tau0: float) -> np.ndarray:
-        """The base plan's derivatives (M, 3, 5) on dense samples of its rest from ``tau0``."""
+    def _samples(self, tau0: float) -> tuple[np.ndarray, np.ndarray]:
+        """(base times (M,) [s], the base plan's derivatives (M, 3, 5) there) on dense samples of
+        its rest from ``tau0`` [s]."""
         traj = retimed_arrays(self.base, tau0, 1.0)
-        _, _, d = dense_samples(traj.t, traj.flat, traj.snap, self.options.sub)
-        return d.reshape(-1, 3, 5)
+        times, _, d = dense_samples(traj.t, traj.flat, traj.snap, self.options.sub)
+        return tau0 + times.reshape(-1), d.reshape(-1, 3, 5)
 
     def _margin(self) -> np.ndarray:
         """The force per axis [N] the retimed plan leaves on top of its own: with ``"bias"`` each
