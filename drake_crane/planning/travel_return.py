@@ -1,5 +1,5 @@
 """Slow down where there is room: a retimed rest that returns to full speed before the stretch
-where a slower run would carry the trolley past its travel (``RetimeOptions.return_ramp``).
+where a slower run would carry the trolley past its travel (``RetimeOptions.return_ramps``).
 
 A plan run at a rate rho < 1 keeps its payload path, but the trolley runs under a payload
 that swings less: the rope's angle follows the payload's acceleration, which the rate scales
