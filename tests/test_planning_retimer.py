@@ -2,8 +2,9 @@
 the base plan's path at the new rate (positions equal, derivatives scaled by rho^k) and
 passes the dense re-check; a rate ramp starts on the reference in effect and ends exactly on
 the retimed base plan; the retimer keeps full speed without a bias and slows down with one
-until the planned force plus the bias fits the limits; in the closed loop the retimed run
-stays within the limits and ends at the goal."""
+until the planned force plus the bias fits the limits; a slow-down that a slower run would
+carry past the end of the rail returns to full speed before it; in the closed loop the
+retimed run stays within the limits and ends at the goal."""
 
 from __future__ import annotations
 
@@ -253,8 +254,9 @@ def test_a_slow_down_returns_to_full_speed_before_the_end_of_the_travel(planned)
     the goal while the payload swings out past that end: every slower run of the rest needs
     travel the rail does not have, so without a return (``return_ramps=()``) no slow-down
     passes the re-check. With it, a bias slows the plan down: the retimed plan passes the
-    re-check, its trolley stays on the rail on dense samples, it starts slower than the base
-    plan, and its last part is the base plan at full speed (the clock back at rate 1)."""
+    re-check, its trolley stays on the rail on dense samples, up to its return it is the base
+    plan at the slower rate, and after it the base plan at full speed (the clock back at
+    rate 1)."""
     base = planned("three_obstacles", "CM")
     scenario = _rail_ending_at_the_trolley(load_scenario("three_obstacles"), base)
     longest = float(np.max(np.diff(base.t))) / RetimeOptions().rho_min
@@ -281,7 +283,7 @@ def test_a_slow_down_returns_to_full_speed_before_the_end_of_the_travel(planned)
     assert check_retimed(scenario, plan, longest).passed
     _, _, d = dense_samples(plan.t, plan.flat, plan.snap, 10)
     x_t = flat_map(scenario.crane, laws, d, smooth=False).state[..., 0]
-    assert np.max(x_t) <= scenario.limits.trolley_x[1] + 1e-3 * 0.5 * max(map(abs, scenario.limits.trolley_x))
+    assert np.max(x_t) <= scenario.limits.trolley_x[1] + 1e-3 * max(map(abs, scenario.limits.trolley_x))  # re-check's
     tau, up = retimer.results[-1].tau0, retimer.later
     assert up.rho_from == retimer.rho and up.rho_to == 1.0 and up.tau > tau
     here = plan.derivatives_at(np.array(up.start - t))[:, :2]  # where the return starts: the base at the slow rate

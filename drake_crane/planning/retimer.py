@@ -412,9 +412,12 @@ class Retimer:
         re-checked; (None, None, None, why) if it fails."""
         opt = self.options
         clock = hold_clock(t_next, tau0, opt.rho_min, opt.hold_time, opt.hold_ramp)
-        moving = clock.start + opt.hold_ramp
-        plan, later, report = self._with_rest(lambda after: held_trajectory(self.base, clock, t_next, self.spacing, after),
-                                              clock.at(moving)[0], opt.rho_min, moving)
+        moving = clock.start + opt.hold_ramp  # the ramp's end: the base at rho_min from here
+
+        def held(after):
+            return held_trajectory(self.base, clock, t_next, self.spacing, after)
+
+        plan, later, report = self._with_rest(held, clock.at(moving)[0], opt.rho_min, moving)
         return (plan, clock, later, "hold") if report.passed else (None, None, None, _why(report))
 
     def _stop(self, tau0: float) -> files.Plan | None:
