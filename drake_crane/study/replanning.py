@@ -164,8 +164,7 @@ def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[
         lines += ["The same sweep runs (plan, friction draw, seed, payload) simulated without and with path-velocity "
                   "retiming (`--retime`: the plan's own path run slower where the PI needs the force or the crane "
                   "is behind, each retimed plan dense re-checked, the payload's sway damped; each run lasts the "
-                  "settling time after the "
-                  "slowest retimed move would end). Each cell: without -> with.", "",
+                  "settling time after the slowest retimed move would end). Each cell: without -> with.", "",
                   sides + "calls per run | retimed plans | holds | runs stopped | CPU per call median / p99 [ms] |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         lines += [f"| {model} | {_sides(s)} | {_sec(r['calls_per_run'], 0)} | {r['switches']} | {r['holds']} | "

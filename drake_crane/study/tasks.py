@@ -97,8 +97,8 @@ def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, v
     (``simulate_plan``), with ``loop`` called at ``replan_hz`` if given: ``"replan"``, the
     planner's replanner (its budget counted, not enforced: the run is the same on any
     machine), or ``"retime"``, the path-velocity retimer (the run lasting the settling time
-    after the slowest retimed move would end, with the sway damping, as ``simulate --retime``); returns its
-    :func:`record` with ``labels`` in front."""
+    after the slowest retimed move would end, with the sway damping, as ``simulate
+    --retime``); returns its :func:`record` with ``labels`` in front."""
     from ..simulation import simulate_plan
 
     began = time.perf_counter()
