@@ -137,6 +137,11 @@ def _sides(s: dict) -> str:
     return f"{a['runs']} | {rates} | {_sec(a['median_stop_time'])} -> {_sec(b['median_stop_time'])} | {ends}"
 
 
+def _header(row: str) -> list[str]:
+    """A markdown table's header ``row`` and the rule under it, one ``---`` per column."""
+    return [row, "|" + "---|" * (row.count("|") - 1)]
+
+
 def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[str]:
     """The report's lines of :func:`replan_summary` (empty without replanning or retimed runs)."""
     if not summary:
@@ -153,8 +158,7 @@ def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[
                   "(`--replan`: the planner's replanner, each new plan in effect one period after the state it "
                   f"starts from; CPU budget {first['budget'] * 1000:.0f} ms per replan, counted, not enforced). "
                   "Each cell: without -> with.", "",
-                  sides + "replans per run | CPU per replan median / p99 [ms] | misses / failures |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  *_header(sides + "replans per run | CPU per replan median / p99 [ms] | misses / failures |")]
         lines += [f"| {model} | {_sides(s)} | {_sec(r['replans_per_run'], 0)} | {_ms(r['solve_time_median'])} / "
                   f"{_ms(r['solve_time_p99'])} | {r['misses']} / {r['failures']} of {r['count']} |"
                   for model, s in summary.items() for r in [s[loop]]]
@@ -165,8 +169,8 @@ def replan_section(summary: dict[str, dict], figure: str | None = None) -> list[
                   "retiming (`--retime`: the plan's own path run slower where the PI needs the force or the crane "
                   "is behind, each retimed plan dense re-checked, the payload's sway damped; each run lasts the "
                   "settling time after the slowest retimed move would end). Each cell: without -> with.", "",
-                  sides + "calls per run | retimed plans | holds | runs stopped | CPU per call median / p99 [ms] |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  *_header(sides + "calls per run | retimed plans | holds | runs stopped | "
+                                   "CPU per call median / p99 [ms] |")]
         lines += [f"| {model} | {_sides(s)} | {_sec(r['calls_per_run'], 0)} | {r['switches']} | {r['holds']} | "
                   f"{r['stopped']} | {_ms(r['solve_time_median'], 1)} / {_ms(r['solve_time_p99'], 1)} |"
                   for model, s in summary.items() for r in [s[loop]]]
