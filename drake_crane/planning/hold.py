@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import files
 from .mesh import Trajectory
-from .rate_ramp import RateRamp, ramp_trajectory
+from .rate_ramp import RateRamp, joined, ramp_trajectory
 
 
 def resting_point(plan: files.Plan, tau: float) -> np.ndarray:
@@ -42,9 +42,7 @@ def held_trajectory(base: files.Plan, clock: RateRamp, t_start: float, spacing: 
     that rate: :func:`~.rate_ramp.retimed_arrays`), in pieces of at most ``spacing`` [s]."""
     start, still = resting_point(base, clock.tau), clock.start - t_start
     moving = ramp_trajectory(base, clock, start, max(4, int(np.ceil(clock.duration / spacing - 1e-9))), after)
-    rest = still_trajectory(start, still, spacing)
-    return Trajectory(np.concatenate([rest.t[:-1], still + moving.t]), np.vstack([rest.flat[:-1], moving.flat]),
-                      np.vstack([rest.snap, moving.snap]))
+    return joined(still_trajectory(start, still, spacing), moving)
 
 
 def hold_clock(t_start: float, tau: float, rho: float, still: float, ramp: float) -> RateRamp:
