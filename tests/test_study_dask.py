@@ -177,7 +177,10 @@ def resumed_study(tmp_path_factory):
                             start_new_session=True)
     try:
         began = time.monotonic()
-        while not (log.exists() and log.read_text().count("\n") >= 3):
+        # interrupt once all three plans are on disk and a few sweep runs are logged: sweep runs of
+        # one model may finish while another model's plan is still being made
+        while not (log.exists() and log.read_text().count("\n") >= 3
+                   and len(list((out / "open_floor" / "force_scale_1.5").glob("plan_*.npz"))) == 3):
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() - began < 600, "no sweep runs in time"
             time.sleep(0.05)
