@@ -19,7 +19,8 @@ from drake_crane.cli import main
 from drake_crane.errors import PlanningFailed
 from drake_crane.friction import DEFAULT_V_EPS, friction_laws
 from drake_crane.planning import guess_stage, plan_trajectory
-from drake_crane.planning.initial_guess import GuessFailed, guess_violations, hanging_clearance, make_initial_guess
+from drake_crane.planning.guess_path import GuessFailed, hanging_clearance
+from drake_crane.planning.initial_guess import guess_violations, make_initial_guess
 from drake_crane.planning.reachability import check_reachability, no_path_message, require_path
 from drake_crane.scenario import Box, load_scenario
 from layouts import LAYOUTS, beams, pocket, slot, write

@@ -10,8 +10,8 @@ from layouts import LAYOUTS
 from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
 from drake_crane.planning.evaluator import PathEvaluator, PathSpec, quartic_weights, sample_derivatives
-from drake_crane.planning.initial_guess import Guess, _clearance_kernel, hanging_clearance, make_initial_guess, \
-    rrt_star_path
+from drake_crane.planning.guess_path import _clearance_kernel, hanging_clearance, rrt_star_path
+from drake_crane.planning.initial_guess import Guess, make_initial_guess
 from drake_crane.shapes import box as box_shape
 from drake_crane.shapes import obstacle_table, point_distance, segment_distance
 from drake_crane.shapes.broad import Grid
@@ -183,16 +183,16 @@ def test_compiled_motion_check_gives_ompls_own_rrt_star_path(name, seed, iterati
     finds with OMPL's own discrete motion validator calling the state check per state: the
     same verdict on every motion, so the same tree. And after the install step's
     ``compile_ahead`` the planner's calls compile nothing new."""
-    from drake_crane.planning import compiled, initial_guess
+    from drake_crane.planning import compiled, guess_path
 
     scenario = load_scenario(name)
     compiled.compile_ahead()
-    signatures = list(initial_guess._motion_kernel.signatures)
+    signatures = list(guess_path._motion_kernel.signatures)
     ours = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only)
     theirs = rrt_star_path(scenario, seed, iterations=iterations, payload_only=payload_only,
                            compiled_motions=False)
     assert np.array_equal(ours, theirs), (ours.shape, theirs.shape)
-    assert list(initial_guess._motion_kernel.signatures) == signatures
+    assert list(guess_path._motion_kernel.signatures) == signatures
 
 
 @pytest.mark.parametrize("name, seed, iterations, payload_only, extra", [

@@ -11,7 +11,7 @@ import pytest
 
 from drake_crane import shapes
 from drake_crane.planning import plan_trajectory
-from drake_crane.planning.initial_guess import _clearance_kernel, hanging_clearance
+from drake_crane.planning.guess_path import _clearance_kernel, hanging_clearance
 from drake_crane.planning.recheck import recheck
 from drake_crane.scenario import Box, load_scenario
 from drake_crane.shapes.broad import Grid, lower_bounds, rope_boxes

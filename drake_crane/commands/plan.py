@@ -46,7 +46,7 @@ def run_plan(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     check_output_path(args.output, suffixes=(".npz",))  # before minutes of planning, not after
     # The planner (about a second to import) only once the scenario and the output passed.
-    from ..planning.initial_guess import GuessFailed
+    from ..planning.guess_path import GuessFailed
     from ..planning.mass_range import describe_range
     from ..planning.planner import plan_trajectory
 

@@ -35,7 +35,7 @@ from ..scenario import load_scenario
 from .evaluator import FACTORIAL, N_LOCAL, PathEvaluator
 from ..shapes import obstacle_table
 from ..shapes.broad import Grid
-from .initial_guess import _clearance_kernel, _motion_kernel
+from .guess_path import _clearance_kernel, _motion_kernel
 
 OBSTACLE_MODES = {"segment": 0, "points": 1, "payload": 2}
 _NO_JACOBIAN = np.empty((0, 0, 0))

@@ -15,7 +15,7 @@
    re-check still decides success).
    An attempt whose search clearance (margin + extra) the check proves closes the way is
    skipped (one more labelling of the check's grid, about 10 ms).
-4. If every attempt fails although a path exists, :class:`~.initial_guess.GuessFailed` says so
+4. If every attempt fails although a path exists, :class:`~.guess_path.GuessFailed` says so
    (different from the "no path" answer), with the widest way's clearance and each attempt.
 
 Units: m.
@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 from ..friction import DEFAULT_V_EPS, FrictionLaws
 from ..scenario import Scenario
-from .initial_guess import SPACINGS, Guess, GuessFailed, make_initial_guess, planner_name
+from .guess_path import GuessFailed, planner_name
+from .initial_guess import SPACINGS, Guess, make_initial_guess
 from .reachability import RESOLUTION, grid_resolution, may_connect, require_path, top_slice, widest_way
 
 

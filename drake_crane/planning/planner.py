@@ -48,7 +48,8 @@ from ..scenario import Scenario, scenario_to_text
 from . import ipopt_c, nearby
 from .evaluator import PathSpec
 from .guess_stage import find_guess
-from .initial_guess import Guess, GuessFailed
+from .guess_path import GuessFailed
+from .initial_guess import Guess
 from .mass_range import check_payload_mass
 from .mesh import Trajectory
 from .options import DEFAULT_SCALES, DEFAULT_SOLVER, SOLVERS, PlannerOptions, StageTuning

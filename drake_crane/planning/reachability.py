@@ -2,7 +2,7 @@
 
 The initial guess moves the payload with its rope *hanging*: a payload point p is free when p
 and the vertical rope segment above it, up to the trolley plane z = 0, clear every obstacle by the
-margin (:func:`~.initial_guess.hanging_clearance`, the RRT*'s validity test), within the
+margin (:func:`~.guess_path.hanging_clearance`, the RRT*'s validity test), within the
 hanging payload's reach (trolley travel, rope length) cut by the scenario's optional payload
 bounds (``limits.payload_x/y/z``, :meth:`~drake_crane.scenario.Limits.hanging_workspace`).
 That free set is **closed upwards**: the rope of a higher payload is a part of the rope of a

@@ -59,7 +59,7 @@ def plan_task(scenario_text: str, model: str, seed: int, options: PlannerOptions
     """Plan with ``model`` and ``options``; returns ``{"model", "T", "solve_time", "file": plan
     file bytes}``."""
     from ..planning import plan_trajectory
-    from ..planning.initial_guess import GuessFailed
+    from ..planning.guess_path import GuessFailed
 
     began = time.perf_counter()
     scenario = _scenario(scenario_text)
