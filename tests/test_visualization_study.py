@@ -19,7 +19,7 @@ import meshcat_html as mh
 from drake_crane import cli
 from drake_crane.errors import UserInputError
 from drake_crane.scenario import load_scenario
-from drake_crane.simulation.options import SimulationOptions
+from drake_crane.simulation.options import SETTLE
 from drake_crane.study import MODELS, study_scenario
 from drake_crane.study import files as study_files, worst_runs
 from test_visualization_browser import CHROMIUM, blobs, colour_masks, screenshot
@@ -102,7 +102,7 @@ def test_view_study_writes_the_page(tiny_study, tmp_path, capsys):
     # The animation replays the re-simulated runs to the end of the longest (its plan's T and
     # the settling window after it; a run that never comes to rest has no stop time).
     study = study_files.read_study(tiny_study.parent)
-    ends = [study.plans[r["model"]].duration + SimulationOptions().settle for r in worst]
+    ends = [study.plans[r["model"]].duration + SETTLE for r in worst]
     assert mh.animation_duration(msgs) >= max(ends) - 0.05
 
 

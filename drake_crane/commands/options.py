@@ -66,9 +66,9 @@ def planner_options(args: argparse.Namespace, scenario: Scenario | None = None, 
 def simulation_options(args: argparse.Namespace) -> SimulationOptions:
     """The SimulationOptions of ``simulate`` (``--friction-variation``, ``--seed``,
     ``--rest-hold``, ``--settle-tol``, ``--payload-mass``, ``--feedforward``, ``--push``, ``--replan``,
-    ``--replan-budget``, ``--retime``, ``--new-goal``, ``--sway-damping`` (default
-    :data:`~drake_crane.simulation.sway_damping.RETIME_GAIN` with ``--retime``), ``--realtime-rate`` with
-    ``--meshcat``; without it the run is not paced)."""
+    ``--replan-budget``, ``--retime``, ``--new-goal``, ``--sway-damping`` (unset without it: the
+    retimer of ``--retime`` sets it up, :meth:`~drake_crane.simulation.options.SimulationOptions.resolved`),
+    ``--realtime-rate`` with ``--meshcat``; without it the run is not paced)."""
     from ..simulation.disturbances import parse_goal_move, parse_push
     from ..simulation.options import SimulationOptions
 
@@ -95,11 +95,6 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
             raise UserInputError("needs --replan HZ: only a replanner can follow a goal that moves during "
                                  "the run (the plan's own move ends at the scenario's goal)", field="--new-goal")
     new_goal = None if args.new_goal is None else parse_goal_move(args.new_goal)
-    sway = getattr(args, "sway_damping", None)
-    if sway is None and retime is not None:
-        from ..simulation.sway_damping import RETIME_GAIN
-
-        sway = RETIME_GAIN
     with flag_errors(None if retime is None else {"replan_hz": "--retime"}):
         return SimulationOptions(friction_variation=args.friction_variation, seed=int(args.seed),
                                  rest_hold=args.rest_hold, settle_tol=args.settle_tol, payload_mass=mass,
@@ -107,7 +102,7 @@ def simulation_options(args: argparse.Namespace) -> SimulationOptions:
                                  realtime_rate=rate if args.meshcat else 0.0, pushes=pushes,
                                  replan_hz=args.replan if retime is None else retime,
                                  replan_budget=args.replan_budget, new_goal=new_goal,
-                                 sway_damping=sway or None)
+                                 sway_damping=getattr(args, "sway_damping", None))
 
 
 def positive(args, name: str, flag: str, upper: float = math.inf) -> float:

@@ -148,9 +148,10 @@ def run_simulate(args: argparse.Namespace) -> int:
                   f"(M {model.mass:g} kg, D {model.damping:g} N s/m: needs ki < kp D / M = "
                   f"{axis.kp * model.damping / model.mass:.4g})", file=sys.stderr)
     p, hold, mass, mode = options.friction_variation, options.rest_hold, options.payload_mass, options.feedforward
-    check_push_times(options.pushes, plan.duration + options.settle)
+    end = plan.duration + options.resolved().settle  # checked before the replanner is made: without its extension
+    check_push_times(options.pushes, end)
     if options.new_goal is not None:
-        _check_new_goal(plan_scenario(plan, scenario), options.new_goal, plan.duration + options.settle)
+        _check_new_goal(plan_scenario(plan, scenario), options.new_goal, end)
     if mass is not None:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)
@@ -161,8 +162,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the mass warning: printed above
         replan = _replanner(args, scenario, plan, options)
-        if args.retime is not None:  # the run covers the slowest retimed move and its settling
-            options = options.replace(settle=options.settle + replan.longest_extension)
+        options = options.resolved(replan)  # the settling time and the sway damping it sets up
         sim = simulate_plan(scenario, plan, gains, options.replace(gains_source=source), meshcat=meshcat,
                             replan=replan)
     sim.extras["plan_file"] = str(args.plan)

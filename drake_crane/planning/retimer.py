@@ -210,6 +210,12 @@ class Retimer:
         """Whether the loop should estimate the dry friction (``evaluate = "friction"``)."""
         return self.options.evaluate == "friction"
 
+    @property
+    def wants_sway_damping(self) -> bool:
+        """Whether the run should damp the payload's sway (unless it sets its own gain): a drop
+        of the path's rate leaves the payload swinging, and the slowed crane has the force."""
+        return True
+
     def set_force_bias(self, bias, t: float) -> None:
         """The PI's integrator force (3,) [N] at time ``t`` [s]."""
         self.force_bias = np.nan_to_num(np.asarray(bias, float).reshape(3))

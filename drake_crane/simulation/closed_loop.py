@@ -145,13 +145,15 @@ def build_closed_loop(scenario: Scenario, plan: Plan, gains: PIGains | None = No
     a callable whose ``learns_friction`` is true also gets the applied forces, for the online
     friction estimate it is handed before each replan (``set_friction_scale``); one whose
     ``uses_force_bias`` is true the PI's integrator force before each replan (``set_force_bias``).
-    ``options.sway_damping`` (a gain [s]): a :class:`~.sway_damping.SwayDamping` between the
-    feedforward's ``reference`` and the PI shifts the trolleys' references against the
-    payload's sway (``sway_damping.py``; the logged ``reference`` stays the plan's).
+    ``options.sway_damping`` (a gain [s]; unset: as ``replan`` asks,
+    :meth:`~.options.SimulationOptions.resolved`): a :class:`~.sway_damping.SwayDamping`
+    between the feedforward's ``reference`` and the PI shifts the trolleys' references
+    against the payload's sway (``sway_damping.py``; the logged ``reference`` stays the plan's).
     """
     options = options or SimulationOptions()
     if (replan is None) != (options.replan_hz is None):
         raise ValueError("replanning needs both a replan callable and the option replan_hz")
+    options = options.resolved(replan)
     gains = gains or default_gains(scenario)
     era = plan_exact_rope_reaction(plan) if options.exact_rope_reaction is None else bool(options.exact_rope_reaction)
     laws = friction or simulator_friction(scenario, options.friction_variation, options.seed)

@@ -6,6 +6,11 @@ YAML) and carried whole to :func:`~.results.simulate_plan`, the diagram builder
 ``SimulatorConfig`` (``yaml_load_typed``; :func:`load_simulation_options`). Every value is
 checked in one place (:meth:`SimulationOptions.validate`); a bad one raises
 :class:`~drake_crane.errors.OptionError` naming the field.
+
+Two fields left unset (None) take their value from the run's replanner
+(:meth:`SimulationOptions.resolved`, through the optional attributes of
+:class:`~.replanning.Replan`): the settling time and the sway damping. So a retimed run is
+set up in one place, the same from Python, the command line and the study.
 """
 
 # No ``from __future__ import annotations``: Drake's YAML loader reads the field types.
@@ -15,6 +20,7 @@ import math
 import typing
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
@@ -23,9 +29,13 @@ from ..errors import OptionError, replace_fields
 from .disturbances import GoalMove, Push
 from .feedforward import FEEDFORWARD_MODES
 from .settling import DEFAULT_SETTLE_TOL
+from .sway_damping import RETIME_GAIN
 from .uncertainty import MAX_VARIATION
 
-SETTLE = 3.0  # settling horizon after the plan's end [s]
+if TYPE_CHECKING:
+    from .replanning import Replan
+
+SETTLE = 3.0  #: The settling time after the plan's end [s] of a run that sets none.
 ACCURACY = 1e-4  # the integrator's target accuracy (relative)
 WITNESS_ISOLATION = 1e-5  # mode switches isolated to this [s]
 MAX_STEP = 0.02  # [s]
@@ -37,7 +47,9 @@ class SimulationOptions:
     """How :func:`~.results.simulate_plan` runs a plan (docs/SIMULATION.md explains each).
 
     Attributes:
-        settle: Simulated time after the plan's end [s].
+        settle: Simulated time after the plan's end [s] (None: :data:`SETTLE`, plus the
+            replanner's ``longest_extension`` if it has one: the slowest move it may make
+            still gets its settling time).
         accuracy: The integrator's target accuracy (relative).
         max_step: The integrator's largest step [s].
         witness_isolation: Mode switches (stick, slip) are isolated to this [s].
@@ -67,12 +79,15 @@ class SimulationOptions:
         new_goal: The operator moves the goal during the run (:class:`~.disturbances.GoalMove`;
             needs ``replan_hz``): the replans plan to it, the goal metrics use it.
         sway_damping: Shift the trolleys' references against the payload's sway with this
-            gain [s] (:class:`~.sway_damping.SwayDamping`; None or 0: off, the paper's loop).
+            gain [s] (:class:`~.sway_damping.SwayDamping`; 0: off, the paper's loop; None:
+            off, unless the replanner ``wants_sway_damping``, then
+            :data:`~.sway_damping.RETIME_GAIN`).
 
-    Every value is checked on construction (:meth:`validate`).
+    Every value is checked on construction (:meth:`validate`); the unset ones are filled in
+    for a run by :meth:`resolved`.
     """
 
-    settle: float = SETTLE
+    settle: typing.Optional[float] = None
     accuracy: float = ACCURACY
     max_step: float = MAX_STEP
     witness_isolation: float = WITNESS_ISOLATION
@@ -120,6 +135,8 @@ class SimulationOptions:
             if not (math.isfinite(value) and value > 0.0):
                 raise OptionError(name, f"must be a positive number, got {getattr(self, name)}")
         for name in ("settle", "realtime_rate"):
+            if name == "settle" and self.settle is None:  # unset: resolved() fills it in
+                continue
             value = _number(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise OptionError(name, f"must be a number >= 0, got {getattr(self, name)}")
@@ -144,6 +161,20 @@ class SimulationOptions:
             if problem:
                 raise OptionError("new_goal", problem)
         return self
+
+    def resolved(self, replan: "Replan | None" = None) -> "SimulationOptions":
+        """The options a run with the replan callable ``replan`` (None: none) uses: ``settle``
+        and ``sway_damping``, if unset (None), from the replanner's optional attributes
+        (:class:`~.replanning.Replan`): ``settle`` :data:`SETTLE` plus its
+        ``longest_extension`` [s], ``sway_damping`` :data:`~.sway_damping.RETIME_GAIN` if it
+        ``wants_sway_damping``. Values the caller set are kept (``sway_damping=0``: off)."""
+        changes = {}
+        if self.settle is None:
+            extension = getattr(replan, "longest_extension", None)
+            changes["settle"] = SETTLE if extension is None else SETTLE + float(extension)
+        if self.sway_damping is None and bool(getattr(replan, "wants_sway_damping", False)):
+            changes["sway_damping"] = RETIME_GAIN
+        return self.replace(**changes)
 
     def replace(self, **changes) -> "SimulationOptions":
         """A copy with ``changes``; ``TypeError`` naming an unknown field."""

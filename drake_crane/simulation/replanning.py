@@ -76,7 +76,19 @@ class Replan(Protocol):
     also gets ``set_friction_scale(scales, t)`` before every replan: the dry friction scales
     (s_x, s_y, s_l) estimated from the run so far, to plan and re-check with; with
     ``Replanning.force_bias`` ``set_force_bias(bias, t)``: the PI's integrator force [N] at
-    the tick, for which the replan leaves room within the force limits."""
+    the tick, for which the replan leaves room within the force limits.
+
+    Optional attributes the simulator reads (absent: false, or 0):
+
+    * ``learns_friction`` / ``uses_force_bias``: the run hands over the friction estimate /
+      the PI's integrator force (``Replanning.learn_friction`` / ``force_bias``).
+    * ``longest_extension`` [s]: how much longer than the plan the replanner may make the move
+      (the planner's retimer: all of it at its slowest rate). A run that leaves
+      ``SimulationOptions.settle`` unset settles that much longer after the plan's end
+      (:meth:`~.options.SimulationOptions.resolved`).
+    * ``wants_sway_damping``: a run that leaves ``SimulationOptions.sway_damping`` unset damps
+      the payload's sway with :data:`~.sway_damping.RETIME_GAIN`.
+    """
 
     def __call__(self, state: np.ndarray, t: float) -> Plan | None:
         """The rest of the move from a crane state.

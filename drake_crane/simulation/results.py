@@ -44,7 +44,11 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
         friction: Friction laws that replace the simulator's altogether.
         meshcat: Watch the run live in this Meshcat (paced by ``options.realtime_rate``).
         replan: A :class:`~.replanning.Replan` callable, ``replan(state, t) -> Plan | None``
-            (the planner's replanner), called at ``options.replan_hz`` (both or neither).
+            (the planner's replanner or retimer), called at ``options.replan_hz`` (both or
+            neither). The options it sets up are applied where the caller left them unset
+            (:meth:`~.options.SimulationOptions.resolved`): with the planner's
+            ``Retimer`` (``drake_crane.planning.retimer``) the run settles the retimer's
+            ``longest_extension`` longer and damps the sway, as ``simulate --retime``.
         **overrides: Fields of ``options`` to replace, as a shorthand:
             ``simulate_plan(s, plan, friction_variation=0.5, seed=11)``.
 
@@ -80,7 +84,7 @@ def simulate_plan(scenario: Scenario, plan: Plan, gains: PIGains | None = None,
     """
     if options is not None and not isinstance(options, SimulationOptions):
         raise TypeError(f"options must be a SimulationOptions, got {type(options).__name__}")
-    options = (options or SimulationOptions()).replace(**overrides)
+    options = (options or SimulationOptions()).replace(**overrides).resolved(replan)
     planning = plan_scenario(plan, scenario)
     source = "given by the caller"
     if gains is None:

@@ -39,7 +39,9 @@ from pydrake.systems.framework import LeafSystem
 from ..files import Plan
 
 FORCE_SHARE = 0.8  # the shift's force keeps u_ff + I + kp du within this share of the limits
-RETIME_GAIN = 0.1  # [s] the gain ``--retime`` runs with unless ``--sway-damping`` says otherwise
+#: The sway damping's gain [s] of a run whose replanner ``wants_sway_damping`` (the retimer,
+#: ``--retime``) unless the run sets its own (``--sway-damping``).
+RETIME_GAIN = 0.1
 
 
 def shifted_force(force: np.ndarray, base: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -96,18 +96,18 @@ def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, v
     ``variation`` (seeded), carrying ``payload_mass`` [kg] with that ``feedforward`` mode if given
     (``simulate_plan``), with ``loop`` called at ``replan_hz`` if given: ``"replan"``, the
     planner's replanner (its budget counted, not enforced: the run is the same on any
-    machine), or ``"retime"``, the path-velocity retimer (the run lasting the settling time
-    after the slowest retimed move would end, with the sway damping, as ``simulate
-    --retime``); returns its :func:`record` with ``labels`` in front."""
+    machine), or ``"retime"``, the path-velocity retimer (which sets up its run as with ``simulate
+    --retime``: the settling time after the slowest retimed move would end, the sway damping;
+    :meth:`~drake_crane.simulation.options.SimulationOptions.resolved`); returns its
+    :func:`record` with ``labels`` in front."""
     from ..simulation import simulate_plan
 
     began = time.perf_counter()
     scenario, loaded = _scenario(scenario_text), _plan(plan["file"])
-    replan, more = (None, {}) if replan_hz is None else _loop(loop, scenario, loaded, replan_hz)
+    replan = None if replan_hz is None else _loop(loop, scenario, loaded, replan_hz)
     with recorded_warnings() as caught:  # summarized once per study (runner), not per run
         sim = simulate_plan(scenario, loaded, _gains(tuning), friction_variation=variation, seed=seed,
-                            payload_mass=payload_mass, feedforward=feedforward, replan=replan, replan_hz=replan_hz,
-                            **more)
+                            payload_mass=payload_mass, feedforward=feedforward, replan=replan, replan_hz=replan_hz)
     row = record(labels, plan["model"], run, variation, seed, sim)
     if caught:
         row[WARNINGS_KEY] = caught
@@ -115,7 +115,8 @@ def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, v
         row["payload_mass"] = float(sim.extras["payload_mass"])
         row["feedforward"] = str(sim.extras["feedforward"])
     if replan_hz is not None and loop == "retime":
-        row.update(retime_fields(sim.metrics["replan"], replan), sway_damping=float(more["sway_damping"]))
+        row.update(retime_fields(sim.metrics["replan"], replan),
+                   sway_damping=float(sim.extras.get("sway_damping", 0.0)))  # the gain the run used
     elif replan_hz is not None:
         row.update(replan_fields(sim.metrics["replan"]))
     row["wall_time"] = time.perf_counter() - began
@@ -123,22 +124,18 @@ def sweep_task(scenario_text: str, plan: dict, tuning, labels: dict, run: int, v
 
 
 def _loop(loop: str, scenario: Scenario, plan: Plan, hz: float):
-    """The run's replan callable for ``loop`` and the simulation options it changes."""
+    """The run's replan callable for ``loop``."""
     from ..simulation.closed_loop import plan_scenario
 
     if loop == "retime":
         from ..planning.retimer import Retimer
-        from ..simulation.options import SimulationOptions
-        from ..simulation.sway_damping import RETIME_GAIN
 
-        retimer = Retimer(plan_scenario(plan, scenario), plan)
-        return retimer, {"settle": SimulationOptions().settle + retimer.longest_extension,
-                         "sway_damping": RETIME_GAIN}
+        return Retimer(plan_scenario(plan, scenario), plan)
     if loop != "replan":
         raise ValueError(f"loop must be 'replan' or 'retime', got {loop!r}")
     from ..planning.loop_replanner import loop_replanner
 
-    return loop_replanner(plan_scenario(plan, scenario), plan, hz), {}
+    return loop_replanner(plan_scenario(plan, scenario), plan, hz)
 
 
 def replan_fields(block: dict) -> dict:

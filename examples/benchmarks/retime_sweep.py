@@ -6,11 +6,12 @@
 RUNS: comma-separated sweep indices i (the study's 75-run sweep: friction variation
 ``variation_levels(75)[i]``, seed i, default gains). MODES: comma-separated ``plain`` (the
 plan alone) and/or ``retime`` (:class:`~drake_crane.planning.retimer.Retimer` at ``--hz`` with
-``--option`` fields of its ``RetimeOptions`` and the sway damping at ``--sway-damping``, 0.1 s
-unless given, 0: off; the run lasts until the default settling time after the slowest
-retimed move could end, as ``simulate --retime``). Each line: collision, the smallest clearance [m], the rest state, goal
-error [m], the crane's stop time and the settling time [s], the end of the last plan in effect
-[s], and for ``retime`` the calls, retimed plans, holds, whether the move was stopped for a
+``--option`` fields of its ``RetimeOptions``; the retimer sets up its run as ``simulate
+--retime``: the default settling time after the slowest retimed move could end, and the sway
+damping, ``RETIME_GAIN`` unless ``--sway-damping`` gives the gain, 0: off). Each line:
+collision, the smallest clearance [m], the rest state, goal error [m], the crane's stop time
+and the settling time [s], the end of the last plan in effect [s], and for ``retime`` the
+sway damping's gain [s], the calls, retimed plans, holds, whether the move was stopped for a
 stuck axis, re-check failures, slowest rate, the largest path lag [s] and axis deviation [m]
 the retimer saw, and the CPU time per call [s] (median, p99, max).
 """
@@ -27,9 +28,7 @@ from drake_crane import files
 from drake_crane.planning.retimer import RetimeOptions, Retimer
 from drake_crane.scenario import load_scenario
 from drake_crane.simulation.closed_loop import plan_scenario
-from drake_crane.simulation.options import SETTLE
 from drake_crane.simulation.results import simulate_plan
-from drake_crane.simulation.sway_damping import RETIME_GAIN
 from drake_crane.study.runner import variation_levels
 
 
@@ -50,7 +49,8 @@ def main() -> None:
     parser.add_argument("runs")
     parser.add_argument("modes", nargs="?", default="plain,retime")
     parser.add_argument("--hz", type=float, default=10.0)
-    parser.add_argument("--sway-damping", type=float, default=RETIME_GAIN, metavar="C")
+    parser.add_argument("--sway-damping", type=float, default=None, metavar="C",
+                        help="the sway damping's gain [s] of the retimed runs (default: the retimer's, 0: off)")
     parser.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                         help="a RetimeOptions field (repeatable), e.g. evaluate=friction, max_step=0.05")
     args = parser.parse_args()
@@ -65,14 +65,13 @@ def main() -> None:
                 kw, retimer = {}, None
                 if mode == "retime":
                     retimer = Retimer(plan_scenario(plan, scenario), plan, options)
-                    kw = dict(replan=retimer, replan_hz=args.hz, settle=SETTLE + retimer.longest_extension,
-                              sway_damping=args.sway_damping or None)
+                    kw = dict(replan=retimer, replan_hz=args.hz, sway_damping=args.sway_damping)
                 sim = simulate_plan(scenario, plan, friction_variation=float(levels[i]), seed=i, **kw)
                 m = sim.metrics
                 col = m["collisions"]
                 row = {"scenario": args.scenario, "run": i, "variation": float(levels[i]), "mode": mode,
                        "options": given if retimer else None, "hz": args.hz,
-                       "sway_damping": args.sway_damping if retimer else None,
+                       "sway_damping": float(sim.extras.get("sway_damping", 0.0)) if retimer else None,
                        "collision": bool(col["any"]),
                        "min_clearance": min(col["payload"]["min_clearance"], col["rope"]["min_clearance"]),
                        "rest": m["rest"]["state"], "goal_error": m["final"]["goal_error"],
