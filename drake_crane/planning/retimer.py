@@ -94,6 +94,9 @@ from .travel_return import first_beyond_travel, ramp_start, return_candidates, r
 
 TOO_LATE = "too close to the end of the move for a rate ramp"  # the rate stays
 TRAVEL_ROWS = ("trolley_x", "trolley_y", "rope_length")  # the re-check's rows of the crane's travel
+# The rate search tries each rate first on this many samples where the rate before went
+# furthest beyond the limits: beyond there is beyond (the flat map of all the samples not needed).
+WORST = 32
 STOPPED = "an axis has not followed its reference for max_standstill: the move is stopped on its path"
 
 
@@ -457,9 +460,14 @@ class Retimer:
         candidates = np.round(ks * opt.grid, 12) if len(ks) else np.array([lo])
         _, d = self._samples(tau0)
         margin = self._margin()
+        worst = None  # the samples where the last rate tried went furthest beyond the limits
         for rho in candidates:
-            if self.excess(d, rho, margin) <= 0.0:
+            if worst is not None and np.max(self.beyond(d[worst], rho, margin)) > 0.0:
+                continue  # beyond on those samples already, so beyond on all of them
+            beyond = self.beyond(d, rho, margin)
+            if np.max(beyond) <= 0.0:
                 return float(rho)
+            worst = np.argpartition(beyond, -min(WORST, len(beyond)))[-WORST:]
         return float(candidates[-1])
 
     def _samples(self, tau0: float) -> tuple[np.ndarray, np.ndarray]:
@@ -481,7 +489,10 @@ class Retimer:
     def excess(self, d: np.ndarray, rho: float, margin: np.ndarray) -> float:
         """How far [N] the forces of the samples ``d`` (base time) run at ``rho``, plus ``margin``
         (3,), go beyond the limits at worst (the re-check's tolerance allowed; <= 0: within)."""
+        return float(np.max(self.beyond(d, rho, margin)))
+
+    def beyond(self, d: np.ndarray, rho: float, margin: np.ndarray) -> np.ndarray:
+        """:meth:`excess` per sample (M,) [N]: the worst axis at each of the samples ``d`` (M, 3, 5)."""
         scaled = d * rho ** np.arange(5)
         forces = flat_map(self.scenario.crane, self._laws, scaled, smooth=False).forces + margin
-        beyond = np.maximum(forces - self.upper, self.lower - forces) - self.tolerance
-        return float(np.max(beyond))
+        return np.max(np.maximum(forces - self.upper, self.lower - forces) - self.tolerance, axis=-1)

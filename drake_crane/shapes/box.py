@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from . import kernels
-from .base import check_range, golden_segment
+from .base import GOLDEN, check_range
 
 NAME = "box"
 REQUIRED = ("x", "y", "z")
@@ -92,8 +92,15 @@ def closest_point(points: np.ndarray, prm: np.ndarray) -> np.ndarray:
 
 def segment_distance(a: np.ndarray, b: np.ndarray, prm: np.ndarray,
                      iterations: int = 60) -> tuple[np.ndarray, np.ndarray]:
-    """Exact distance [m] from segments a->b (..., 3) to the box and s* (golden section)."""
-    return golden_segment(point_distance, a, b, prm, iterations)
+    """Exact distance [m] from segments a->b (..., 3) to the box and s* (golden section):
+    :func:`~.base.golden_segment` over :func:`point_distance`, compiled (:func:`_nb_golden`),
+    to the same bits."""
+    a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+    shape = a.shape[:-1]
+    dist, s = np.empty(shape), np.empty(shape)
+    _nb_golden(np.ascontiguousarray(a).reshape(-1, 3), np.ascontiguousarray(b).reshape(-1, 3),
+               np.ascontiguousarray(prm, dtype=float), int(iterations), dist.reshape(-1), s.reshape(-1))
+    return dist, s
 
 
 def segment_closest(a: np.ndarray, b: np.ndarray, prm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -272,6 +279,54 @@ def nb_signed(x, y, z, prm):
         ox, oy, oz = max(dx, 0.0), max(dy, 0.0), max(dz, 0.0)
         return np.sqrt(ox * ox + oy * oy + oz * oz)
     return worst
+
+
+@njit(cache=True, inline="always")
+def _np_max(x, y):
+    """np.maximum of two floats (NaN if either is)."""
+    if x != x or y != y:
+        return math.nan
+    return x if x >= y else y
+
+
+@njit(cache=True, inline="always")
+def _golden_point(ax, ay, az, ex, ey, ez, s, prm):
+    """:func:`point_distance` of the point a + s e, its operations in numpy's order."""
+    px, py, pz = ax + s * ex, ay + s * ey, az + s * ez
+    dx = _np_max(0.0, _np_max(prm[0] - px, px - prm[3]))
+    dy = _np_max(0.0, _np_max(prm[1] - py, py - prm[4]))
+    dz = _np_max(0.0, _np_max(prm[2] - pz, pz - prm[5]))
+    return math.sqrt((dx * dx + dy * dy) + dz * dz)
+
+
+@njit(cache=True)
+def _nb_golden(a, b, prm, iterations, dist, s_best):
+    """:func:`~.base.golden_segment` of :func:`point_distance` for the segments a[k] -> b[k]
+    (M, 3), into ``dist`` and ``s_best`` (M,): the same steps on scalars, every segment's
+    bracket advanced together (one loop over the segments per step, which vectorises)."""
+    m = a.shape[0]
+    left, right = np.zeros(m), np.ones(m)
+    ax, ay, az = a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy()
+    ex, ey, ez = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1], b[:, 2] - a[:, 2]
+    for _ in range(iterations):
+        for k in range(m):
+            lo, hi = left[k], right[k]
+            s1 = hi - GOLDEN * (hi - lo)
+            s2 = lo + GOLDEN * (hi - lo)
+            move_left = (_golden_point(ax[k], ay[k], az[k], ex[k], ey[k], ez[k], s1, prm)
+                         > _golden_point(ax[k], ay[k], az[k], ex[k], ey[k], ez[k], s2, prm))
+            left[k] = s1 if move_left else lo
+            right[k] = hi if move_left else s2
+    for k in range(m):
+        s = 0.5 * (left[k] + right[k])
+        best, at = _golden_point(ax[k], ay[k], az[k], ex[k], ey[k], ez[k], 0.0, prm), 0.0
+        d = _golden_point(ax[k], ay[k], az[k], ex[k], ey[k], ez[k], s, prm)
+        if d < best:
+            best, at = d, s
+        d = _golden_point(ax[k], ay[k], az[k], ex[k], ey[k], ez[k], 1.0, prm)
+        if d < best:
+            best, at = d, 1.0
+        dist[k], s_best[k] = best, at
 
 
 # -- drawing -------------------------------------------------------------------------------

@@ -35,12 +35,16 @@ def aabbs(obstacles) -> tuple[np.ndarray, np.ndarray]:
 def rope_boxes(trolley: np.ndarray, payload: np.ndarray, chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
     """Bounding boxes (C, 3) of the rope segments trolley -> payload (samples (M, 3)) in
     chunks of ``chunk`` consecutive samples (neighbouring chunks share a sample)."""
-    pts = np.stack([np.asarray(trolley, float).reshape(-1, 3), np.asarray(payload, float).reshape(-1, 3)], axis=1)
-    m = pts.shape[0]
+    a, b = np.asarray(trolley, float).reshape(-1, 3), np.asarray(payload, float).reshape(-1, 3)
+    m = a.shape[0]
     starts = np.arange(0, max(m - 1, 1), chunk)
-    lo = np.array([pts[s:s + chunk + 1].reshape(-1, 3).min(axis=0) for s in starts])
-    hi = np.array([pts[s:s + chunk + 1].reshape(-1, 3).max(axis=0) for s in starts])
-    return lo, hi
+    lo, hi = np.minimum(a, b), np.maximum(a, b)  # (M, 3) per sample
+    # Each chunk's samples starts[c] .. starts[c] + chunk: the blocks between the starts, and
+    # the next chunk's first sample (the shared one; the last chunk ends with the samples).
+    box_lo, box_hi = np.minimum.reduceat(lo, starts, axis=0), np.maximum.reduceat(hi, starts, axis=0)
+    box_lo[:-1] = np.minimum(box_lo[:-1], lo[starts[1:]])
+    box_hi[:-1] = np.maximum(box_hi[:-1], hi[starts[1:]])
+    return box_lo, box_hi
 
 
 def lower_bounds(obstacles, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
