@@ -113,3 +113,24 @@ def test_rope_points_and_box_bounds():
     lo, hi = box_bounds(Box(name="b", x=[0.1, 0.3], y=[0.2, 0.35], z=[-0.6, -0.2]))
     np.testing.assert_array_equal(lo, LO)
     np.testing.assert_array_equal(hi, HI)
+
+
+def test_the_compiled_segment_distance_is_the_golden_section_to_the_bit():
+    """box.segment_distance (compiled) makes the golden-section search of base.golden_segment
+    over the numpy point distance, the same floating-point steps: equal to the bit, for
+    segments crossing, touching, inside, degenerate, broadcast, at any iteration count."""
+    from drake_crane.shapes.base import golden_segment
+
+    rng = np.random.default_rng(7)
+    prm = np.concatenate([LO, HI])
+    a = rng.uniform(-0.5, 1.0, size=(400, 3))
+    b = rng.uniform(-0.5, 1.0, size=(400, 3))
+    b[:40] = a[:40]  # points
+    a[40:80] = 0.5 * (LO + HI)  # starting inside the box
+    a[80:120, 2] = 0.0  # from the trolley plane
+    cases = [(a, b, 60), (a, b, 7), (a.reshape(20, 20, 3), b.reshape(20, 20, 3), 60), (a[0], b, 60)]
+    for p, q, iterations in cases:
+        want = golden_segment(box_shape.point_distance, p, q, prm, iterations)
+        got = box_shape.segment_distance(p, q, prm, iterations)
+        for w, g in zip(want, got):
+            assert g.shape == w.shape and np.array_equal(g.view(np.int64), w.view(np.int64))

@@ -141,6 +141,26 @@ def test_with_a_bias_the_retimer_slows_until_the_force_plus_bias_fits(base):
     assert np.max(forces[..., 0] + bias[0] + options.backoff - upper[0]) > 0.0
 
 
+def test_the_rate_search_is_the_first_rate_on_the_grid_whose_forces_fit(base):
+    """choose_rate tries each rate first on the samples where the rate before went furthest
+    beyond the limits; its answer is the plain search's: the first candidate, fastest first,
+    whose excess over all the samples is within the limits (the slowest if none is)."""
+    retimer = Retimer(SCENARIO, base)
+    opt, checked = retimer.options, 0
+    for bias_x in (0.0, 0.8, 1.6, 3.0, -2.0):
+        retimer.set_force_bias(np.array([bias_x, 0.4 * bias_x, 0.0]), 0.0)
+        for tau0 in (0.3, 1.2345, 2.0):
+            for rate in (1.0, 0.7, 0.3):
+                hi, lo = min(1.0, rate + opt.max_step), max(opt.rho_min, rate - opt.max_step)
+                candidates = np.round(np.arange(round(hi / opt.grid), round(lo / opt.grid) - 1, -1) * opt.grid, 12)
+                _, d = retimer._samples(tau0)
+                margin = retimer._margin()
+                want = next((float(r) for r in candidates if retimer.excess(d, r, margin) <= 0.0), candidates[-1])
+                assert retimer.choose_rate(tau0, rate) == want
+                checked += want < candidates[0]  # a search that went past the first rate
+    assert checked >= 5
+
+
 @pytest.mark.parametrize("bias_x, jump_bias, jumps", [(3.0, 2.0, True), (1.5, 2.0, False), (3.0, float("inf"), False)])
 def test_a_large_bias_slows_down_at_once_where_no_ramp_fits(base, bias_x, jump_bias, jumps):
     """Ramps too short to pass the re-check (0.02 s for a change of rate of up to 0.5): with a

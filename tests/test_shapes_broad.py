@@ -51,6 +51,21 @@ def test_grid_check_is_exact_below_its_reach():
         assert np.all(got[~below] >= reach)
 
 
+def test_rope_boxes_bound_each_chunk_of_samples():
+    """Each box is the bounds of its chunk's trolley and payload points (chunk + 1 samples, the
+    last shared with the next chunk; the last chunk ends with the samples), for any count."""
+    rng = np.random.default_rng(3)
+    for m in (1, 2, 8, 9, 10, 17, 100, 257):
+        for chunk in (1, 3, 8):
+            trolley, payload = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
+            lo, hi = rope_boxes(trolley, payload, chunk)
+            starts = range(0, max(m - 1, 1), chunk)
+            assert lo.shape == hi.shape == (len(starts), 3)
+            for c, s in enumerate(starts):
+                pts = np.vstack([trolley[s:s + chunk + 1], payload[s:s + chunk + 1]])
+                assert np.array_equal(lo[c], pts.min(axis=0)) and np.array_equal(hi[c], pts.max(axis=0))
+
+
 def test_lower_bounds_are_below_the_distances():
     s = cluttered(200)
     rng = np.random.default_rng(2)
