@@ -15,8 +15,9 @@ from drake_crane.flatness import flat_map
 from drake_crane.friction import friction_laws
 from drake_crane.planning.path_lag import PathLag, axis_deviation, rate_cap
 from drake_crane.planning.rate_ramp import RateRamp, ramp_trajectory
-from drake_crane.planning.retimer import (RetimeOptions, Retimer, check_retimed, plan_of, retimed_arrays,
-                                          retimed_plan)
+from drake_crane.planning.rate_ramp import retimed_arrays
+from drake_crane.planning.retime_plans import check_retimed, plan_of, retimed_plan
+from drake_crane.planning.retimer import RetimeOptions, Retimer
 from drake_crane.planning.recheck import dense_samples
 from drake_crane.scenario import load_scenario
 

@@ -9,7 +9,7 @@ speed: the payload follows r(tau(t)) with the path clock tau advancing at a rate
 (0 < ``rho_min`` <= rho <= 1). A plan run at a constant rate rho from base time tau0,
 r_new(t) = r(tau0 + rho t), is again an exact piecewise quartic with piecewise-constant snap:
 knots (t_i - tau0) / rho, the k-th flat derivative times rho^k, the snap times rho^4
-(:func:`retimed_plan`). Its payload path, the obstacles' clearance of the payload and the
+(:func:`~.retime_plans.retimed_plan`). Its payload path, the obstacles' clearance of the payload and the
 goal are the base plan's; the trolley and the rope follow the slower motion (the rope hangs
 more nearly vertical), so every retimed plan is dense re-checked before it is used.
 
@@ -55,8 +55,9 @@ the better signal (docs/BENCHMARKS.md, "Path-velocity retiming in the loop").
 
 Cost: the move takes longer by the time spent below rho = 1; on a crane whose friction
 matches the model the bias stays within the deadband and the plan runs at full speed. A
-call evaluates the flat map on the remaining samples once per candidate rate and re-checks
-a plan per ramp tried: milliseconds, no solver.
+call evaluates the flat map on the remaining samples for the rates it tries (a rate that goes
+beyond the limits on the samples where the rate before went furthest beyond is refused on
+those alone) and re-checks a plan per ramp tried: milliseconds, no solver.
 
 Why the lag as well as the bias: where an axis's friction comes near its force limit the PI
 saturates and its anti-windup caps the integrator, so the bias stops growing just when the
@@ -83,13 +84,11 @@ from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws, scaled_dry_friction
 from ..scenario import Scenario
 from .hold import held_trajectory, hold_clock, resting_point, still_trajectory
-from .mesh import Trajectory
 from .path_lag import PathLag, axis_deviation, rate_cap
-from .planner import knot_forces
 from .rate_ramp import RateRamp, ramp_trajectory, retimed_arrays
-from .recheck import RecheckOptions, RecheckReport, dense_samples, recheck
-from .replan_plans import plan_spec
+from .recheck import RecheckOptions, RecheckReport, dense_samples
 from .retime_options import RetimeOptions
+from .retime_plans import check_retimed, plan_of
 from .travel_return import first_beyond_travel, ramp_start, return_candidates, returning_rest
 
 TOO_LATE = "too close to the end of the move for a rate ramp"  # the rate stays
@@ -123,49 +122,6 @@ class RetimeResult:
     def replanned(self) -> bool:
         """Whether the call returned a plan (a retimed one, or the stop)."""
         return self.status in ("retimed", "stopped")
-
-
-def retimed_plan(scenario: Scenario, plan: files.Plan, tau0: float, rho: float,
-                 v_eps: float | None = None) -> files.Plan:
-    """:func:`retimed_arrays` as a :class:`~drake_crane.files.Plan`, its time 0 at base time
-    ``tau0`` [s] (:func:`plan_of`)."""
-    return plan_of(scenario, plan, retimed_arrays(plan, tau0, rho), v_eps)
-
-
-def plan_of(scenario: Scenario, base: files.Plan, traj: Trajectory, v_eps: float | None = None) -> files.Plan:
-    """A retimed trajectory of ``base`` as a plan: states and feedforward forces from the flat
-    map of ``scenario``'s crane with the base's model, its start state in
-    ``extras["initial_state"]``, the base's band and payload-mass range kept."""
-    v_eps = float(base.extras.get("v_eps", DEFAULT_V_EPS)) if v_eps is None else v_eps
-    states, forces = knot_forces(scenario, base.model, traj, v_eps)
-    extras = {key: base.extras[key] for key in ("friction_uncertainty", "payload_mass", "force_headroom", "v_eps",
-                                                "versions") if key in base.extras}
-    extras["initial_state"] = states[0].copy()
-    return files.Plan(t=traj.t, flat=traj.flat, snap=traj.snap, states=states, forces=forces, model=base.model,
-                      scenario=base.scenario, solve_time=0.0, success=True, extras=extras)
-
-
-def check_retimed(scenario: Scenario, plan: files.Plan, longest: float) -> RecheckReport:
-    """The dense re-check of a retimed plan (:func:`recheck`, with the band and payload-mass
-    rows the plan records, from its own start state).
-
-    The knot-spacing row is not the planner's here: a retimed mesh is the base plan's
-    stretched by 1 / rho, its first piece cut where the clock stands, after a ramp's pieces: a
-    mesh the planner never makes. What the re-check relies on is that no piece is long (it
-    samples each piece at 10 points), so the row checks that every piece is at most
-    ``longest`` [s] (the base's spacing over the slowest rate); every other row (forces
-    within the model's limits, travel, rope, tension, clearance of the rope segment, goal at
-    rest, knot continuity) is as the planner's re-check."""
-    spec = plan_spec(plan, scenario)
-    report = recheck(scenario, plan.model, plan.t, plan.flat, plan.snap, q_min_fraction=spec.q_min_fraction,
-                     friction_uncertainty=spec.friction_uncertainty, payload_mass=spec.payload_mass,
-                     max_intervals=len(plan.snap), initial_state=plan.states[0])
-    h = np.diff(plan.t)
-    dev = float(np.max(h) / longest - 1.0)
-    rows = [c if c.name != "knot_spacing" else dataclasses.replace(
-        c, ok=dev <= 1e-9, violation=dev, tolerance=1e-9, value=float(np.max(h)), bound=float(longest))
-        for c in report.checks]
-    return dataclasses.replace(report, checks=rows, passed=all(c.ok for c in rows))
 
 
 def _why(report: RecheckReport) -> str:

@@ -4,7 +4,7 @@ Parameters ``prm`` (6,) = lower corner (x, y, z), upper corner (x, y, z) [m]. Th
 point-box distance d_ji is :func:`point_distance`; the NLP's rope row is the exact segment
 distance :func:`segment_closest` (closed form) with its envelope-theorem gradient, compiled
 in :func:`nb_segment` and :func:`nb_point`; the re-check uses the golden-section
-:func:`segment_distance`. Units: metres.
+:func:`segment_distance` (compiled, the steps of :func:`~.base.golden_segment`). Units: metres.
 """
 
 from __future__ import annotations
