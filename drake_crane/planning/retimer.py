@@ -84,6 +84,7 @@ from ..flatness import flat_map
 from ..friction import DEFAULT_V_EPS, FrictionModel, friction_laws, scaled_dry_friction
 from ..scenario import Scenario
 from .hold import held_trajectory, hold_clock, resting_point, still_trajectory
+from .mesh import Trajectory
 from .path_lag import PathLag, axis_deviation, rate_cap
 from .rate_ramp import RateRamp, ramp_trajectory, retimed_arrays
 from .recheck import RecheckOptions, RecheckReport, dense_samples
@@ -288,7 +289,6 @@ class Retimer:
         if none passes, with ``at_once`` or a slow-down for a bias above ``jump_bias``); the
         rest after the change as :meth:`_with_rest` makes it; (None, None, None, why) if no
         plan passes."""
-        longest = self.spacing / self.options.rho_min
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = TOO_LATE
         for W in () if self.stuck() else self.options.transitions:  # a stuck axis cannot wait for a ramp
@@ -318,9 +318,7 @@ class Retimer:
         before the first point where the run at ``rho`` leaves the travel
         (:mod:`.travel_return`); the first plan and its report if that fails too, or finds no
         room."""
-        longest = self.spacing / self.options.rho_min
-        plan = plan_of(self.scenario, self.base, head(retimed_arrays(self.base, s_from, rho)), self.v_eps)
-        report = check_retimed(self.scenario, plan, longest)
+        plan, report = self._checked(head(retimed_arrays(self.base, s_from, rho)))
         if report.passed or rho >= 1.0 or not self.options.return_ramps or not any(
                 c.name in TRAVEL_ROWS for c in report.failures):
             return plan, None, report
@@ -330,9 +328,16 @@ class Retimer:
         back = None if way is None else returning_rest(self.base, s_from, rho, t_from, *way, self.spacing)
         if back is None:
             return plan, None, report
-        returning = plan_of(self.scenario, self.base, head(back[0]), self.v_eps)
-        second = check_retimed(self.scenario, returning, longest)
+        returning, second = self._checked(head(back[0]))
         return (returning, back[1], second) if second.passed else (plan, None, report)
+
+    def _checked(self, traj: Trajectory, scenario: Scenario | None = None) -> tuple[files.Plan, RecheckReport]:
+        """``traj``, a retimed trajectory of the base plan, as a plan (:func:`~.retime_plans.plan_of`)
+        and its dense re-check (:func:`~.retime_plans.check_retimed`: no piece longer than the
+        base's longest over ``rho_min``) in ``scenario`` (default: the retimer's)."""
+        scenario = scenario or self.scenario
+        plan = plan_of(scenario, self.base, traj, self.v_eps)
+        return plan, check_retimed(scenario, plan, self.spacing / self.options.rho_min)
 
     def _return(self, rho: float, limit: float) -> tuple[float, float] | None:
         """(end [s of base time], duration [s]) of the return from ``rho`` to full speed before
@@ -341,14 +346,14 @@ class Retimer:
         None if none does (remembered per rate and limit: it does not depend on the call)."""
         key = (round(rho, 9), round(limit, 9))
         if key not in self._returns:
-            opt, longest = self.options, self.spacing / self.options.rho_min
+            opt = self.options
             self._returns[key] = None
             for end, ramp in return_candidates(limit, rho, opt.return_ramps, opt.return_margins):
                 s_up = ramp_start(end, ramp, rho)
                 if s_up < 0.0:
                     continue
                 tail, _ = returning_rest(self.base, s_up, rho, 0.0, end, ramp, self.spacing)
-                if check_retimed(self.scenario, plan_of(self.scenario, self.base, tail, self.v_eps), longest).passed:
+                if self._checked(tail)[1].passed:
                     self._returns[key] = (end, ramp)
                     break
         return self._returns[key]
@@ -392,8 +397,8 @@ class Retimer:
         start = resting_point(self.base, tau0)
         traj = still_trajectory(start, self.options.hold_time, self.spacing)
         here = dataclasses.replace(self.scenario, goal=[float(v) for v in start[:, 0]])
-        plan = plan_of(here, self.base, traj, self.v_eps)
-        return plan if check_retimed(here, plan, self.spacing / self.options.rho_min).passed else None
+        plan, report = self._checked(traj, here)
+        return plan if report.passed else None
 
     def measure(self, state: np.ndarray, t: float, tau0: float) -> None:
         """Record the path lag and the axis deviation of the predicted ``state`` at ``t`` [s],
