@@ -40,6 +40,7 @@ import logging
 import os
 import tempfile
 import time
+import uuid
 
 import numpy as np
 from pydrake.autodiffutils import ExtractValue, InitializeAutoDiff
@@ -307,34 +308,37 @@ class TrajectoryProblem:
         check of its arrays against Drake's evaluation of the bindings (a replan's time budget;
         the tests check them)."""
         x0 = self.decision_values(guess)
-        opts = SolverOptions()
         own_log = None  # the IPOPT log file this call creates (and always removes)
         mumps = solver == "ipopt-mumps"
-        if solver == "snopt":
-            slv = SnoptSolver()
-            sid = SnoptSolver.id()
-            for k, v in {"Major iterations limit": int((options or {}).get("max_iter", 3000)),
-                         "Iterations limit": 200000, "Major optimality tolerance": 1e-6,
-                         "Major feasibility tolerance": 1e-7}.items():
-                opts.SetOption(sid, k, v)
-        else:
-            slv = IpoptSolver()
-            sid = IpoptSolver.id()
-            merged = dict(MUMPS_OPTIONS if mumps else IPOPT_OPTIONS)
-            merged.update({k: v for k, v in (options or {}).items() if not (mumps and k.startswith("spral_"))})
-            if "output_file" not in merged:
-                with tempfile.NamedTemporaryFile(prefix="drake_crane_ipopt_", suffix=".log", delete=False) as log:
-                    own_log = merged["output_file"] = log.name
-            merged.setdefault("file_print_level", 5)
-            if not mumps:
-                for k, v in merged.items():
-                    opts.SetOption(sid, k, v)
-                if progress is not None:
-                    self.prog.AddVisualizationCallback(IpoptLogTail(merged["output_file"], progress, label),
-                                                       [self.vc[0]])
-        # From here on the log file is removed however the call ends (a Ctrl-C can arrive
-        # inside a constraint callback or between the solve and the read of the log).
+        # From the options on, the log file is removed however the call ends: a Ctrl-C can
+        # arrive while a Drake binding converts an option, inside a constraint callback or
+        # between the solve and the read of the log.
         try:
+            opts = SolverOptions()
+            if solver == "snopt":
+                slv = SnoptSolver()
+                sid = SnoptSolver.id()
+                for k, v in {"Major iterations limit": int((options or {}).get("max_iter", 3000)),
+                             "Iterations limit": 200000, "Major optimality tolerance": 1e-6,
+                             "Major feasibility tolerance": 1e-7}.items():
+                    opts.SetOption(sid, k, v)
+            else:
+                slv = IpoptSolver()
+                sid = IpoptSolver.id()
+                merged = dict(MUMPS_OPTIONS if mumps else IPOPT_OPTIONS)
+                merged.update({k: v for k, v in (options or {}).items() if not (mumps and k.startswith("spral_"))})
+                if "output_file" not in merged:
+                    # Named before any file exists (IPOPT creates it), so that the finally below
+                    # removes it however the call ends.
+                    own_log = merged["output_file"] = os.path.join(
+                        tempfile.gettempdir(), f"drake_crane_ipopt_{uuid.uuid4().hex}.log")
+                merged.setdefault("file_print_level", 5)
+                if not mumps:
+                    for k, v in merged.items():
+                        opts.SetOption(sid, k, v)
+                    if progress is not None:
+                        self.prog.AddVisualizationCallback(IpoptLogTail(merged["output_file"], progress, label),
+                                                           [self.vc[0]])
             self.stats.update(path_calls=0, path_time=0.0)
             if mumps:
                 return self._solve_mumps(x0, merged, progress, label, multipliers, convex_hessian, check_arrays)
