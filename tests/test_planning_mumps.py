@@ -156,17 +156,23 @@ def test_ctrl_c_while_ipopt_runs_ends_the_solve(cold_problem):
     problem, start = cold_problem
     arrays = ProgramArrays(problem)
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    running = threading.Event()
+    running, sent = threading.Event(), threading.Event()
     seen: list[int] = []
 
     def ctrl_c():
         if running.is_set():
             signal.raise_signal(signal.SIGINT)
+            sent.set()
 
     def on_iteration(iteration, objective, violation):
         seen.append(iteration)
         if iteration == 2:
             threading.Timer(0.02, ctrl_c).start()
+        elif iteration == 10:
+            # An iteration takes a few ms: a timer thread that a loaded machine wakes late must
+            # not let the solve run on to its end. Waiting here is only that guard (a hang guard
+            # of 60 s); normally the Ctrl-C arrived iterations ago, while IPOPT was in C.
+            sent.wait(60)
 
     running.set()
     try:
