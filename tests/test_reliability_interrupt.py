@@ -189,7 +189,7 @@ def test_a_silent_hang_times_out_instead_of_blocking(tmp_path):
 # reads the call's ``future`` before it exists (a NameError logged with a traceback by
 # tornado; it made the sweep test above fail about once in five runs).
 SYNC_RACE_DRIVER = textwrap.dedent(r"""
-    import asyncio, json, logging, signal, sys, threading, time
+    import asyncio, json, logging, signal, sys, threading
     from tornado.ioloop import IOLoop
     from distributed.utils import sync
     from drake_crane.study.engine import dask_client
@@ -216,13 +216,16 @@ SYNC_RACE_DRIVER = textwrap.dedent(r"""
         await asyncio.sleep(0.01)
 
     def race():
-        holder["loop"].add_callback(lambda: time.sleep(1.0))  # the loop is busy
+        interrupted, drained = threading.Event(), threading.Event()
+        holder["loop"].add_callback(lambda: interrupted.wait(60))  # the loop is busy until the Ctrl-C
         main = threading.main_thread().ident
         threading.Timer(0.3, lambda: signal.pthread_kill(main, signal.SIGINT)).start()
         try:
             sync(holder["loop"], work)
         except KeyboardInterrupt:
-            time.sleep(1.5)  # the loop runs cancel, then the call
+            interrupted.set()
+            holder["loop"].add_callback(drained.set)  # queued after the call and its cancel
+            drained.wait(60)
             return
         raise SystemExit("not interrupted")
 
