@@ -159,11 +159,11 @@ def test_realtime_rate_paces_the_run():
     from drake_crane.simulation import simulate_plan
 
     plan = make_plan(SCENARIO, duration=2.5, dt=0.02, lift=0.3)
-    fast = simulate_plan(SCENARIO, plan)
     rate = 2.0
     began = time.perf_counter()
     paced = simulate_plan(SCENARIO, plan, realtime_rate=rate)
     wall = time.perf_counter() - began
+    fast = simulate_plan(SCENARIO, plan)  # second: a first run may pay for compiling the plant's kernels
     assert wall >= paced.t[-1] / rate  # a lower bound: load only adds to it
     assert paced.metrics["solver"]["real_time_factor"] <= 1.02 * rate
     assert fast.metrics["solver"]["real_time_factor"] > 1.5 * paced.metrics["solver"]["real_time_factor"]
