@@ -12,7 +12,7 @@ import io as _io
 import json
 import os
 import platform
-import tempfile
+import uuid
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -64,35 +64,42 @@ def check_output_path(path: str | Path, field: str = "--output", suffixes: tuple
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UserInputError(f"cannot create the file: folder '{parent}' is not writable",
                              field=field, source=str(path))
+    probe = _sibling(parent / path.name, ".probe")
     try:  # os.access says yes to root even where no file can be made (/proc, read-only mounts)
-        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=parent)
+        os.close(_create(probe))
     except OSError as e:
         raise UserInputError(f"cannot create the file in folder '{parent}': {e.strerror or e}",
                              field=field, source=str(path)) from None
-    os.close(fd)
-    os.unlink(probe)
+    finally:
+        if os.path.lexists(probe):
+            os.unlink(probe)
     return path
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def _sibling(path: Path, suffix: str) -> Path:
+    """A new name beside ``path`` (``.<name>.<random><suffix>``). Chosen before the file
+    exists, so that the code creating it removes it however it ends, also when a Ctrl-C lands
+    just after the file was made."""
+    return path.parent / f".{path.name}.{uuid.uuid4().hex[:16]}{suffix}"
+
+
+def _create(path: Path) -> int:
+    """Create ``path``, which must not exist; returns its descriptor, open for writing. Its
+    mode is that of any new file (0666 less the umask)."""
+    return os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
 
 
 def _write_atomic(path: str | Path, write, mode: str) -> Path:
     """Temporary file in the target folder, then ``os.replace``; nothing is left on failure."""
     path = Path(path)
-    tmp = None
+    tmp = _sibling(path, ".tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; results are ordinary files
-        with os.fdopen(fd, mode) as f:
+        with os.fdopen(_create(tmp), mode) as f:
             write(f)
         os.replace(tmp, path)
     except BaseException as e:
-        if tmp is not None and os.path.exists(tmp):
+        if os.path.lexists(tmp):
             os.unlink(tmp)
         if isinstance(e, OSError):
             raise UserInputError(f"cannot write the file: {e.strerror or e}", source=str(path)) from None

@@ -370,7 +370,7 @@ def test_script_infeasible_exit_1_and_truncated_plan_exit_2_without_traceback(tm
 
 
 def test_results_are_ordinary_readable_files(tmp_path, open_floor):
-    """Atomic writes go through mkstemp (mode 0600); the result must get the usual umask mode."""
+    """Atomic writes go through a temporary file; the result must get the usual umask mode."""
     import os
     scenario, plan = open_floor
     mask = os.umask(0o022)

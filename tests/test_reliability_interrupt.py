@@ -25,7 +25,7 @@ import pytest
 from pydrake.solvers import MathematicalProgram
 
 from drake_crane.cli import _sigint_watch
-from drake_crane.files import save_plan
+from drake_crane.files import check_output_path, save_plan, write_text_atomic
 from drake_crane.scenario import scenario_from_text
 
 from crane_test_data import make_plan
@@ -110,6 +110,28 @@ def test_a_ctrl_c_that_a_drake_binding_swallows_is_still_seen():
     prog.AddBoundingBoxConstraint(0.0, 2.0, x)  # no interrupt left pending
     with _sigint_watch() as seen:
         assert not seen()  # a new watch starts clean
+
+
+def test_a_ctrl_c_just_after_a_file_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """A Ctrl-C taken the moment a result's temporary file (or the writability probe of
+    ``--output``) has been created, before the code that made it has its name: nothing is
+    left in the folder."""
+    made = []
+    real_open = os.open
+
+    def open_then_ctrl_c(path, *args, **kwargs):
+        os.close(real_open(path, *args, **kwargs))
+        made.append(Path(path))
+        raise KeyboardInterrupt  # what a SIGINT arriving right after the call raises
+
+    monkeypatch.setattr(os, "open", open_then_ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        write_text_atomic(tmp_path / "runs.json", "[]\n")
+    with pytest.raises(KeyboardInterrupt):
+        check_output_path(tmp_path / "plan.npz")
+    monkeypatch.undo()
+    assert [p.parent for p in made] == [tmp_path, tmp_path]  # both files were made ...
+    assert list(tmp_path.iterdir()) == []  # ... and removed
 
 
 SWEEP_DRIVER = textwrap.dedent("""
