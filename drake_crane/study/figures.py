@@ -6,6 +6,7 @@ colour per friction model throughout: CM blue, SM orange, NFM red.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Sequence
 
@@ -18,7 +19,7 @@ from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 
 from ..friction import friction_laws  # noqa: E402
 from ..models import MODELS  # noqa: E402
-from ..files import Plan, Simulation  # noqa: E402
+from ..files import Plan, Simulation, write_bytes_atomic  # noqa: E402
 from ..scenario import Scenario, polynomial  # noqa: E402
 from ..shapes import outline  # noqa: E402
 from ..simulation.metrics import box_clearances  # noqa: E402
@@ -30,13 +31,15 @@ plt.rcParams.update({"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "
 
 
 def _save(fig, path: Path, tight: bool = True) -> list[Path]:
-    """Write ``fig`` as PNG and SVG next to ``path`` (laid out tightly unless ``tight=False``)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write ``fig`` as PNG and SVG next to ``path`` (laid out tightly unless ``tight=False``),
+    each atomically: a Ctrl-C while drawing leaves no half-written picture."""
     if tight:
         fig.tight_layout()
     out = [path.with_suffix(".png"), path.with_suffix(".svg")]
     for p in out:
-        fig.savefig(p)
+        picture = io.BytesIO()
+        fig.savefig(picture, format=p.suffix[1:])
+        write_bytes_atomic(p, picture.getvalue())
     plt.close(fig)
     return out
 
