@@ -169,9 +169,9 @@ def test_ctrl_c_while_ipopt_runs_ends_the_solve(cold_problem):
         if iteration == 2:
             threading.Timer(0.02, ctrl_c).start()
         elif iteration == 10:
-            # An iteration takes a few ms: a timer thread that a loaded machine wakes late must
-            # not let the solve run on to its end. Waiting here is only that guard (a hang guard
-            # of 60 s); normally the Ctrl-C arrived iterations ago, while IPOPT was in C.
+            # An iteration takes a few ms: if a loaded machine wakes the timer late, the solve
+            # waits here for its Ctrl-C (at most 60 s) instead of running on to its end;
+            # normally the Ctrl-C came iterations earlier, while IPOPT was in C.
             sent.wait(60)
 
     running.set()
