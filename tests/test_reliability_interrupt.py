@@ -41,6 +41,7 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout: float) -> None:
         assert time.monotonic() - began < timeout, "never reached the point to interrupt"
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
+    os.killpg(proc.pid, signal.SIGCONT)  # for a ready() that stopped it there (no-op otherwise)
 
 
 def _run_interrupted(command: list[str], ready, timeout: float, wait: float, **popen) -> tuple:
@@ -65,14 +66,20 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path, tmp_path_factor
     private_tmp = tmp_path / "tmp"  # the solver's log goes to TMPDIR (not shared with others)
     private_tmp.mkdir()
     env = dict(os.environ, PYTHONUNBUFFERED="1", TMPDIR=str(private_tmp))
-    # stdout goes to a file that is polled, not a pipe read line by line: a command that hangs
-    # without printing then fails on the timeout instead of blocking the suite in readline().
+    # stdout goes to a file (read after the exit), not a pipe: nothing the command prints can
+    # block it, and a command that hangs fails on the timeout instead of blocking the suite.
     printed = tmp_path_factory.mktemp("stdout") / "plan.out"
 
-    def in_the_optimizer(proc) -> bool:  # the guess is printed just before the first solve
-        if "\nguess:" in "\n" + printed.read_text():
-            time.sleep(0.5)  # then inside IPOPT's iterations (Python constraint callbacks)
+    def in_the_optimizer(proc) -> bool:
+        """Whether the command is stopped inside a solve: an IPOPT log of it exists (IPOPT makes
+        it as the solve starts, the planner removes it as the solve ends). Stopped there, the
+        Ctrl-C lands there on any machine (the solves after the guess take ~0.6 s in all)."""
+        if not any(private_tmp.glob("drake_crane_ipopt_*.log")):
+            return False
+        os.killpg(proc.pid, signal.SIGSTOP)
+        if any(private_tmp.glob("drake_crane_ipopt_*.log")):
             return True
+        os.killpg(proc.pid, signal.SIGCONT)  # that solve ended meanwhile: wait for the next one
         return False
 
     with open(printed, "w") as sink:
