@@ -25,7 +25,7 @@ import pytest
 from pydrake.solvers import MathematicalProgram
 
 from drake_crane.cli import _sigint_watch
-from drake_crane.files import save_plan
+from drake_crane.files import check_output_path, save_plan, write_text_atomic
 from drake_crane.scenario import scenario_from_text
 
 from crane_test_data import make_plan
@@ -41,6 +41,7 @@ def _interrupt_when(proc: subprocess.Popen, ready, timeout: float) -> None:
         assert time.monotonic() - began < timeout, "never reached the point to interrupt"
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
+    os.killpg(proc.pid, signal.SIGCONT)  # for a ready() that stopped it there (no-op otherwise)
 
 
 def _run_interrupted(command: list[str], ready, timeout: float, wait: float, **popen) -> tuple:
@@ -65,14 +66,20 @@ def test_interrupted_plan_exits_130_and_leaves_nothing(tmp_path, tmp_path_factor
     private_tmp = tmp_path / "tmp"  # the solver's log goes to TMPDIR (not shared with others)
     private_tmp.mkdir()
     env = dict(os.environ, PYTHONUNBUFFERED="1", TMPDIR=str(private_tmp))
-    # stdout goes to a file that is polled, not a pipe read line by line: a command that hangs
-    # without printing then fails on the timeout instead of blocking the suite in readline().
+    # stdout goes to a file (read after the exit), not a pipe: nothing the command prints can
+    # block it, and a command that hangs fails on the timeout instead of blocking the suite.
     printed = tmp_path_factory.mktemp("stdout") / "plan.out"
 
-    def in_the_optimizer(proc) -> bool:  # the guess is printed just before the first solve
-        if "\nguess:" in "\n" + printed.read_text():
-            time.sleep(0.5)  # then inside IPOPT's iterations (Python constraint callbacks)
+    def in_the_optimizer(proc) -> bool:
+        """Whether the command is stopped inside a solve: an IPOPT log of it exists (IPOPT makes
+        it as the solve starts, the planner removes it as the solve ends). Stopped there, the
+        Ctrl-C lands there on any machine (the solves after the guess take ~0.6 s in all)."""
+        if not any(private_tmp.glob("drake_crane_ipopt_*.log")):
+            return False
+        os.killpg(proc.pid, signal.SIGSTOP)
+        if any(private_tmp.glob("drake_crane_ipopt_*.log")):
             return True
+        os.killpg(proc.pid, signal.SIGCONT)  # that solve ended meanwhile: wait for the next one
         return False
 
     with open(printed, "w") as sink:
@@ -110,6 +117,28 @@ def test_a_ctrl_c_that_a_drake_binding_swallows_is_still_seen():
     prog.AddBoundingBoxConstraint(0.0, 2.0, x)  # no interrupt left pending
     with _sigint_watch() as seen:
         assert not seen()  # a new watch starts clean
+
+
+def test_a_ctrl_c_just_after_a_file_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """A Ctrl-C taken the moment a result's temporary file (or the writability probe of
+    ``--output``) has been created, before the code that made it has its name: nothing is
+    left in the folder."""
+    made = []
+    real_open = os.open
+
+    def open_then_ctrl_c(path, *args, **kwargs):
+        os.close(real_open(path, *args, **kwargs))
+        made.append(Path(path))
+        raise KeyboardInterrupt  # what a SIGINT arriving right after the call raises
+
+    monkeypatch.setattr(os, "open", open_then_ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        write_text_atomic(tmp_path / "runs.json", "[]\n")
+    with pytest.raises(KeyboardInterrupt):
+        check_output_path(tmp_path / "plan.npz")
+    monkeypatch.undo()
+    assert [p.parent for p in made] == [tmp_path, tmp_path]  # both files were made ...
+    assert list(tmp_path.iterdir()) == []  # ... and removed
 
 
 SWEEP_DRIVER = textwrap.dedent("""
@@ -189,7 +218,7 @@ def test_a_silent_hang_times_out_instead_of_blocking(tmp_path):
 # reads the call's ``future`` before it exists (a NameError logged with a traceback by
 # tornado; it made the sweep test above fail about once in five runs).
 SYNC_RACE_DRIVER = textwrap.dedent(r"""
-    import asyncio, json, logging, signal, sys, threading, time
+    import asyncio, json, logging, signal, sys, threading
     from tornado.ioloop import IOLoop
     from distributed.utils import sync
     from drake_crane.study.engine import dask_client
@@ -216,13 +245,16 @@ SYNC_RACE_DRIVER = textwrap.dedent(r"""
         await asyncio.sleep(0.01)
 
     def race():
-        holder["loop"].add_callback(lambda: time.sleep(1.0))  # the loop is busy
+        interrupted, drained = threading.Event(), threading.Event()
+        holder["loop"].add_callback(lambda: interrupted.wait(60))  # the loop is busy until the Ctrl-C
         main = threading.main_thread().ident
         threading.Timer(0.3, lambda: signal.pthread_kill(main, signal.SIGINT)).start()
         try:
             sync(holder["loop"], work)
         except KeyboardInterrupt:
-            time.sleep(1.5)  # the loop runs cancel, then the call
+            interrupted.set()
+            holder["loop"].add_callback(drained.set)  # queued after the call and its cancel
+            drained.wait(60)
             return
         raise SystemExit("not interrupted")
 
