@@ -45,10 +45,9 @@ RETIME_GAIN = 0.1
 
 
 def shifted_force(force: np.ndarray, base: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """``force`` [N] clipped to the room ``base`` leaves on both sides within [lower, upper]
-    (the nearer bound's): nothing where ``base`` is at or beyond a bound."""
-    room = np.maximum(np.minimum(upper - base, base - lower), 0.0)
-    return np.clip(force, -room, room)
+    """``force`` [N] clipped so that ``base + force`` stays within [lower, upper]; nothing
+    where ``base`` is already beyond a bound in the force's direction."""
+    return np.clip(force, np.minimum(lower - base, 0.0), np.maximum(upper - base, 0.0))
 
 
 class SwayDamping(LeafSystem):
