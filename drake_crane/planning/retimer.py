@@ -291,7 +291,7 @@ class Retimer:
         plan passes."""
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = TOO_LATE
-        for W in () if self.stuck() else self.options.transitions:  # a stuck axis cannot wait for a ramp
+        for W in () if self.stuck() or self._behind(rate, rho) else self.options.transitions:
             ramp = RateRamp(t_next, tau0, rate, rho, float(W))
             s_end = ramp.at(t_next + W)[0]
             if self.base.duration - s_end < self.options.min_remaining:
@@ -357,6 +357,13 @@ class Retimer:
                     self._returns[key] = (end, ramp)
                     break
         return self._returns[key]
+
+    def _behind(self, rate: float, rho: float) -> bool:
+        """Whether the slow-down from ``rate`` to ``rho`` is for a crane behind its clock (a cap
+        from the lag or the deviation): it cannot wait for a ramp, as a stuck axis cannot (a
+        ramp starts at the present rate and lowers it by a few per cent in its first tenth of a
+        second, and the next call, measuring the crane still behind, starts it again)."""
+        return rho < rate and self.cap() < 1.0
 
     def _jump(self, rate: float, rho: float) -> bool:
         """Whether a slow-down from ``rate`` to ``rho`` that no ramp fits is made at once
