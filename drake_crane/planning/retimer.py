@@ -291,7 +291,7 @@ class Retimer:
         plan passes."""
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = TOO_LATE
-        for W in () if self.stuck() or self._behind(rate, rho) else self.options.transitions:
+        for W in () if self.stuck() or self._behind(t_next, rate, rho) else self.options.transitions:
             ramp = RateRamp(t_next, tau0, rate, rho, float(W))
             s_end = ramp.at(t_next + W)[0]
             if self.base.duration - s_end < self.options.min_remaining:
@@ -358,12 +358,15 @@ class Retimer:
                     break
         return self._returns[key]
 
-    def _behind(self, rate: float, rho: float) -> bool:
-        """Whether the slow-down from ``rate`` to ``rho`` is for a crane behind its clock (a cap
-        from the lag or the deviation): it cannot wait for a ramp, as a stuck axis cannot (a
-        ramp starts at the present rate and lowers it by a few per cent in its first tenth of a
-        second, and the next call, measuring the crane still behind, starts it again)."""
-        return rho < rate and self.cap() < 1.0
+    def _behind(self, t: float, rate: float, rho: float) -> bool:
+        """Whether the slow-down from ``rate`` to ``rho`` at ``t`` [s] is for a crane still behind
+        its clock (a cap from the lag or the deviation) while the slow-down ramp of an earlier
+        call is in progress: it is taken at once, as for a stuck axis. A ramp lowers the rate
+        by a few per cent in its first tenth of a second, so one started again at every call
+        while the crane stays behind would hardly slow the path at all."""
+        c = self.clock
+        ramping_down = c.duration > 0.0 and c.rho_to < c.rho_from and t < c.start + c.duration
+        return ramping_down and rho < rate and self.cap() < 1.0
 
     def _jump(self, rate: float, rho: float) -> bool:
         """Whether a slow-down from ``rate`` to ``rho`` that no ramp fits is made at once
