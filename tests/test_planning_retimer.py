@@ -199,10 +199,9 @@ def test_the_path_lag_is_how_far_back_on_the_path_the_payload_is(base):
 
 def test_a_crane_behind_its_clock_slows_the_path_down(base):
     """No force bias, the payload on the plan 0.07 s behind the clock: the lag caps the rate at
-    1 - (1 - ``rho_min``) (lag - ``lag_on``) / ``lag_span``; the slower plan is the base at
-    that rate from the clock's point on at once (a crane behind its clock cannot wait for a
-    ramp) and passes the re-check; a crane that has caught up lets the path speed up again
-    (the axis deviation, which also caps the rate, left out here)."""
+    1 - (1 - ``rho_min``) (lag - ``lag_on``) / ``lag_span``; the slower plan starts on the
+    reference in effect (a ramp) and passes the re-check; a crane that has caught up lets the
+    path speed up again (the axis deviation, which also caps the rate, left out here)."""
     options = RetimeOptions(deviation_on=float("inf"))
     retimer = Retimer(SCENARIO, base, options)
     plan = retimer(_on_plan(base, 1.43), 1.5)
@@ -210,13 +209,32 @@ def test_a_crane_behind_its_clock_slows_the_path_down(base):
     assert lag == pytest.approx(0.07, abs=0.011)
     cap = 1.0 - (lag - options.lag_on) / options.lag_span * (1.0 - options.rho_min)
     assert plan is not None and retimer.rho <= cap + 1e-12 and retimer.rho > cap - options.grid - 1e-12
-    want = base.derivatives_at(np.array(1.5))[:, :4] * retimer.rho ** np.arange(4)
+    want = base.derivatives_at(np.array(1.5))[:, :4]
     assert np.max(np.abs(plan.derivatives_at(np.array(0.0))[:, :4] - want)) < 1e-9
     assert check_retimed(SCENARIO, plan, float(np.max(np.diff(base.t))) / options.rho_min).passed
     slow = retimer.rho
     for t in np.arange(1.6, 2.55, 0.1):  # on the reference from here on
         retimer(_on_plan(retimer.current, t - retimer.current_start), t)
     assert retimer.rho > slow
+
+
+def test_a_crane_still_behind_while_a_slow_down_ramps_in_slows_at_once(base):
+    """The crane 0.07 s behind its clock: a ramp to the capped rate. At the next tick, the
+    ramp in progress and the crane further behind (0.12 s): the lower rate is taken at once
+    (the plan is the base at that rate from the clock's point, the clock's rate constant),
+    where a ramp started again would still run at nearly the old rate."""
+    options = RetimeOptions(deviation_on=float("inf"))
+    retimer = Retimer(SCENARIO, base, options)
+    assert retimer(_on_plan(base, 1.43), 1.5) is not None
+    ramp = retimer.clock
+    assert ramp.duration > 0.0 and ramp.rho_to < 1.0
+    tau = retimer.tau_at(1.6)
+    plan = retimer(_on_plan(base, tau - 0.12), 1.6)
+    assert plan is not None and retimer.rho < ramp.rho_to
+    assert retimer.clock.duration == 0.0 and retimer.tau_at(1.7) - tau == pytest.approx(0.1 * retimer.rho, abs=1e-12)
+    want = base.derivatives_at(np.array(tau))[:, :4] * retimer.rho ** np.arange(4)
+    assert np.max(np.abs(plan.derivatives_at(np.array(0.0))[:, :4] - want)) < 1e-9
+    assert check_retimed(SCENARIO, plan, float(np.max(np.diff(base.t))) / options.rho_min).passed
 
 
 def test_a_stuck_axis_holds_the_path_and_then_stops_the_move(base):
@@ -373,14 +391,15 @@ def test_a_retimed_closed_loop_run_stays_in_the_limits_and_ends_at_the_goal(base
 
 
 @pytest.mark.slow
-def test_a_pushed_retimed_run_slows_at_once_for_a_crane_behind_its_clock_and_keeps_clear(planned):
+def test_a_pushed_retimed_run_slows_at_once_for_a_crane_still_behind_and_keeps_clear(planned):
     """three_obstacles, the CM plan, a push of 0.1 m/s on the payload in -x at mid-move, where
     x rides its force limit: the trolley falls behind its reference and the retimer slows
-    the path. Each slow-down for a crane behind its clock (lag or deviation above its
-    threshold) takes effect at the next tick (the clock then advances by the new rate times
-    the period), and the payload, whose other axes wait for x, keeps at least half the plan's
-    safety margin from every obstacle; with the default damping it ends with less than half
-    the residual swing of the plan run alone under the same push."""
+    the path. A slow-down for a crane still behind its clock (lag or deviation above its
+    threshold) while the slow-down ramp of the tick before is in progress takes effect at the
+    next tick (the clock then advances by the new rate times the period), and the payload,
+    whose other axes wait for x, keeps at least half the plan's safety margin from every
+    obstacle; with the default damping it ends with less than half the residual swing of
+    the plan run alone under the same push."""
     from drake_crane.simulation import simulate_plan
     from drake_crane.simulation.disturbances import Push
 
@@ -390,15 +409,22 @@ def test_a_pushed_retimed_run_slows_at_once_for_a_crane_behind_its_clock_and_kee
     retimer = Retimer(scenario, plan)
     retimed = simulate_plan(scenario, plan, pushes=pushes, replan=retimer, replan_hz=10.0)
     alone = simulate_plan(scenario, plan, pushes=pushes)
-    options = retimer.options
-    results = retimer.results
-    behind = [(a, b) for before, a, b in zip(results, results[1:], results[2:])
-              if a.status == "retimed" and a.reason == "" and (a.lag > options.lag_on or a.deviation > options.deviation_on)
-              and a.rho < min(before.rho, (a.tau0 - before.tau0) / (a.t - before.t))]  # slowing down
-    assert behind, "the push should leave the crane behind its clock"
-    for a, b in behind:
-        assert b.tau0 - a.tau0 == pytest.approx(a.rho * (b.t - a.t), abs=1e-9)
-    c = retimed.metrics["collisions"]
-    assert not c["any"]
-    assert min(c["payload"]["min_clearance"], c["rope"]["min_clearance"]) >= 0.5 * scenario.planner.safety_margin
+    opt = retimer.options
+
+    def rate(a, b) -> float:  # the clock's mean rate from call a to call b
+        return (b.tau0 - a.tau0) / (b.t - a.t)
+
+    def behind(r) -> bool:
+        return r.status == "retimed" and r.reason == "" and (r.lag > opt.lag_on or r.deviation > opt.deviation_on)
+
+    r = retimer.results
+    again = [(a, b, c) for before, a, b, c in zip(r, r[1:], r[2:], r[3:])
+             if behind(a) and behind(b) and a.rho < rate(before, a) - 1e-9  # a slows down,
+             and rate(a, b) > a.rho + 1e-9 and b.rho < a.rho]  # by a ramp still running at b, and b slows further
+    assert again, "the push should leave the crane behind its clock at consecutive ticks"
+    for a, b, c in again:
+        assert rate(b, c) == pytest.approx(b.rho, abs=1e-9)
+    col = retimed.metrics["collisions"]
+    assert not col["any"]
+    assert min(col["payload"]["min_clearance"], col["rope"]["min_clearance"]) >= 0.5 * scenario.planner.safety_margin
     assert retimed.metrics["residual_oscillation"] < 0.5 * alone.metrics["residual_oscillation"]

@@ -31,7 +31,9 @@ class RetimeOptions:
             continuous, so the trolley's and the swing's references do not jump) and is the
             base path at the new rate from the ramp's end on; a short ramp costs force (about
             (change of rate) / duration^3), a long one reacts late. Empty: every change at
-            once, from ``t_next`` on (the references jump with it).
+            once, from ``t_next`` on (the references jump with it). A slow-down for a crane
+            still behind its clock (``lag_on``, ``deviation_on``) while an earlier slow-down
+            ramp is in progress is taken at once.
         at_once: where no ramp passes the re-check, change the rate at once instead of
             keeping it (faster to slow down, at the price of a jump of the references).
         lag_on: the path lag [s of base time] of the predicted payload behind the clock up to

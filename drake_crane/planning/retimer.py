@@ -40,10 +40,14 @@ At each replan tick (``replan(state, t_next)``) the retimer
    rate at once (:func:`retimed_arrays`, the references jump; re-checked too), and returns
    it; it takes effect at ``t_next``. Where no ramp passes and the crane must slow down for
    a bias above ``jump_bias``, or for a crane behind its clock (a cap from step 3), the new
-   rate is taken at once too. A plan that fails the re-check on the travel (x_t, y_t or L:
-   the payload swings out past the end of the rail in the plan, and a slower run needs the
-   trolley there) is made again with a return to full speed before that stretch
-   (:mod:`.travel_return`, ``return_ramps``), the clock's return kept with it.
+   rate is taken at once too; so is a slow-down for a crane still behind its clock while the
+   slow-down ramp of an earlier call is in progress (a ramp lowers the rate by a few per
+   cent in its first tenth of a second, so one started again at every call would hardly
+   slow the path while the crane falls further behind). A plan that fails the re-check on
+   the travel (x_t, y_t or L: the payload swings out past the end of the rail in the plan,
+   and a slower run needs the trolley there) is made again with a return to full speed
+   before that stretch (:mod:`.travel_return`, ``return_ramps``), the clock's return kept
+   with it.
    When the rate stays (or the ramp in progress already goes there), or no plan passes the
    re-check, it returns None and the plan in effect stays (and with it the clock).
 
