@@ -218,6 +218,25 @@ def test_a_crane_behind_its_clock_slows_the_path_down(base):
     assert retimer.rho > slow
 
 
+def test_a_crane_still_behind_while_a_slow_down_ramps_in_slows_at_once(base):
+    """The crane 0.07 s behind its clock: a ramp to the capped rate. At the next tick, the
+    ramp in progress and the crane further behind (0.12 s): the lower rate is taken at once
+    (the plan is the base at that rate from the clock's point, the clock's rate constant),
+    where a ramp started again would still run at nearly the old rate."""
+    options = RetimeOptions(deviation_on=float("inf"))
+    retimer = Retimer(SCENARIO, base, options)
+    assert retimer(_on_plan(base, 1.43), 1.5) is not None
+    ramp = retimer.clock
+    assert ramp.duration > 0.0 and ramp.rho_to < 1.0
+    tau = retimer.tau_at(1.6)
+    plan = retimer(_on_plan(base, tau - 0.12), 1.6)
+    assert plan is not None and retimer.rho < ramp.rho_to
+    assert retimer.clock.duration == 0.0 and retimer.tau_at(1.7) - tau == pytest.approx(0.1 * retimer.rho, abs=1e-12)
+    want = base.derivatives_at(np.array(tau))[:, :4] * retimer.rho ** np.arange(4)
+    assert np.max(np.abs(plan.derivatives_at(np.array(0.0))[:, :4] - want)) < 1e-9
+    assert check_retimed(SCENARIO, plan, float(np.max(np.diff(base.t))) / options.rho_min).passed
+
+
 def test_a_stuck_axis_holds_the_path_and_then_stops_the_move(base):
     """y_t 50 mm behind its reference: the retimer first slows to ``rho_min`` at once, then
     stops the clock (a hold: the payload at rest at the path's point for ``hold_time``, then
@@ -369,3 +388,43 @@ def test_a_retimed_closed_loop_run_stays_in_the_limits_and_ends_at_the_goal(base
     assert retime["slowest_rate"] < 1.0 and retime["stopped_at"] is None
     assert sim.metrics["retime"] == retime  # the simulation file carries it too
     assert m["rest"]["state"] == "at rest" and m["final"]["goal_error"] < 2e-3
+
+
+@pytest.mark.slow
+def test_a_pushed_retimed_run_slows_at_once_for_a_crane_still_behind_and_keeps_clear(planned):
+    """three_obstacles, the CM plan, a push of 0.1 m/s on the payload in -x at mid-move, where
+    x rides its force limit: the trolley falls behind its reference and the retimer slows
+    the path. A slow-down for a crane still behind its clock (lag or deviation above its
+    threshold) while the slow-down ramp of the tick before is in progress takes effect at the
+    next tick (the clock then advances by the new rate times the period), and the payload,
+    whose other axes wait for x, keeps at least half the plan's safety margin from every
+    obstacle; with the default damping it ends with less than half the residual swing of
+    the plan run alone under the same push."""
+    from drake_crane.simulation import simulate_plan
+    from drake_crane.simulation.disturbances import Push
+
+    scenario = load_scenario("three_obstacles")
+    plan = planned("three_obstacles", "CM")
+    pushes = [Push(plan.duration / 2, (-0.1, 0.0, 0.0))]
+    retimer = Retimer(scenario, plan)
+    retimed = simulate_plan(scenario, plan, pushes=pushes, replan=retimer, replan_hz=10.0)
+    alone = simulate_plan(scenario, plan, pushes=pushes)
+    opt = retimer.options
+
+    def rate(a, b) -> float:  # the clock's mean rate from call a to call b
+        return (b.tau0 - a.tau0) / (b.t - a.t)
+
+    def behind(r) -> bool:
+        return r.status == "retimed" and r.reason == "" and (r.lag > opt.lag_on or r.deviation > opt.deviation_on)
+
+    r = retimer.results
+    again = [(a, b, c) for before, a, b, c in zip(r, r[1:], r[2:], r[3:])
+             if behind(a) and behind(b) and a.rho < rate(before, a) - 1e-9  # a slows down,
+             and rate(a, b) > a.rho + 1e-9 and b.rho < a.rho]  # by a ramp still running at b, and b slows further
+    assert again, "the push should leave the crane behind its clock at consecutive ticks"
+    for a, b, c in again:
+        assert rate(b, c) == pytest.approx(b.rho, abs=1e-9)
+    col = retimed.metrics["collisions"]
+    assert not col["any"]
+    assert min(col["payload"]["min_clearance"], col["rope"]["min_clearance"]) >= 0.5 * scenario.planner.safety_margin
+    assert retimed.metrics["residual_oscillation"] < 0.5 * alone.metrics["residual_oscillation"]

@@ -40,10 +40,14 @@ At each replan tick (``replan(state, t_next)``) the retimer
    rate at once (:func:`retimed_arrays`, the references jump; re-checked too), and returns
    it; it takes effect at ``t_next``. Where no ramp passes and the crane must slow down for
    a bias above ``jump_bias``, or for a crane behind its clock (a cap from step 3), the new
-   rate is taken at once too. A plan that fails the re-check on the travel (x_t, y_t or L:
-   the payload swings out past the end of the rail in the plan, and a slower run needs the
-   trolley there) is made again with a return to full speed before that stretch
-   (:mod:`.travel_return`, ``return_ramps``), the clock's return kept with it.
+   rate is taken at once too; so is a slow-down for a crane still behind its clock while the
+   slow-down ramp of an earlier call is in progress (a ramp lowers the rate by a few per
+   cent in its first tenth of a second, so one started again at every call would hardly
+   slow the path while the crane falls further behind). A plan that fails the re-check on
+   the travel (x_t, y_t or L: the payload swings out past the end of the rail in the plan,
+   and a slower run needs the trolley there) is made again with a return to full speed
+   before that stretch (:mod:`.travel_return`, ``return_ramps``), the clock's return kept
+   with it.
    When the rate stays (or the ramp in progress already goes there), or no plan passes the
    re-check, it returns None and the plan in effect stays (and with it the clock).
 
@@ -291,7 +295,7 @@ class Retimer:
         plan passes."""
         start = self.current.derivatives_at(np.array(t_next - self.current_start))[:, :4]
         why = TOO_LATE
-        for W in () if self.stuck() else self.options.transitions:  # a stuck axis cannot wait for a ramp
+        for W in () if self.stuck() or self._behind(t_next, rate, rho) else self.options.transitions:
             ramp = RateRamp(t_next, tau0, rate, rho, float(W))
             s_end = ramp.at(t_next + W)[0]
             if self.base.duration - s_end < self.options.min_remaining:
@@ -357,6 +361,16 @@ class Retimer:
                     self._returns[key] = (end, ramp)
                     break
         return self._returns[key]
+
+    def _behind(self, t: float, rate: float, rho: float) -> bool:
+        """Whether the slow-down from ``rate`` to ``rho`` at ``t`` [s] is for a crane still behind
+        its clock (a cap from the lag or the deviation) while the slow-down ramp of an earlier
+        call is in progress: it is taken at once, as for a stuck axis. A ramp lowers the rate
+        by a few per cent in its first tenth of a second, so one started again at every call
+        while the crane stays behind would hardly slow the path at all."""
+        c = self.clock
+        ramping_down = c.duration > 0.0 and c.rho_to < c.rho_from and t < c.start + c.duration
+        return ramping_down and rho < rate and self.cap() < 1.0
 
     def _jump(self, rate: float, rho: float) -> bool:
         """Whether a slow-down from ``rate`` to ``rho`` that no ramp fits is made at once
