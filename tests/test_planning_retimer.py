@@ -145,7 +145,7 @@ def test_with_a_bias_the_retimer_slows_until_the_force_plus_bias_fits(base):
 def test_the_rate_search_is_the_first_rate_on_the_grid_whose_forces_fit(base):
     """choose_rate tries each rate first on the samples where the rate before went furthest
     beyond the limits; its answer is the plain search's: the first candidate, fastest first,
-    whose excess over all the samples is within the limits (the slowest if none is)."""
+    whose forces on all the samples are within the limits (the slowest if none is)."""
     retimer = Retimer(SCENARIO, base)
     opt, checked = retimer.options, 0
     for bias_x in (0.0, 0.8, 1.6, 3.0, -2.0):
@@ -156,7 +156,7 @@ def test_the_rate_search_is_the_first_rate_on_the_grid_whose_forces_fit(base):
                 candidates = np.round(np.arange(round(hi / opt.grid), round(lo / opt.grid) - 1, -1) * opt.grid, 12)
                 _, d = retimer._samples(tau0)
                 margin = retimer._margin()
-                want = next((float(r) for r in candidates if retimer.excess(d, r, margin) <= 0.0), candidates[-1])
+                want = next((float(r) for r in candidates if np.max(retimer.beyond(d, r, margin)) <= 0.0), candidates[-1])
                 assert retimer.choose_rate(tau0, rate) == want
                 checked += want < candidates[0]  # a search that went past the first rate
     assert checked >= 5

@@ -467,13 +467,10 @@ class Retimer:
         b = self.force_bias
         return np.where(np.abs(b) > self.options.deadband, b + np.sign(b) * self.options.backoff, 0.0)
 
-    def excess(self, d: np.ndarray, rho: float, margin: np.ndarray) -> float:
-        """How far [N] the forces of the samples ``d`` (base time) run at ``rho``, plus ``margin``
-        (3,), go beyond the limits at worst (the re-check's tolerance allowed; <= 0: within)."""
-        return float(np.max(self.beyond(d, rho, margin)))
-
     def beyond(self, d: np.ndarray, rho: float, margin: np.ndarray) -> np.ndarray:
-        """:meth:`excess` per sample (M,) [N]: the worst axis at each of the samples ``d`` (M, 3, 5)."""
+        """How far [N] the forces of the samples ``d`` (M, 3, 5; base time) run at ``rho``, plus
+        ``margin`` (3,), go beyond the limits, per sample (M,) at its worst axis (the re-check's
+        tolerance allowed; <= 0: within)."""
         scaled = d * rho ** np.arange(5)
         forces = flat_map(self.scenario.crane, self._laws, scaled, smooth=False).forces + margin
         return np.max(np.maximum(forces - self.upper, self.lower - forces) - self.tolerance, axis=-1)
