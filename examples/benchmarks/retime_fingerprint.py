@@ -40,9 +40,7 @@ def _run(args) -> None:
     from drake_crane.planning.retimer import RetimeOptions, Retimer
     from drake_crane.scenario import load_scenario
     from drake_crane.simulation.closed_loop import plan_scenario
-    from drake_crane.simulation.options import SETTLE
     from drake_crane.simulation.results import simulate_plan
-    from drake_crane.simulation.sway_damping import RETIME_GAIN
     from drake_crane.study.runner import variation_levels
 
     class Fingerprinted(Retimer):
@@ -72,8 +70,7 @@ def _run(args) -> None:
             if profile:
                 profile.enable()
             sim = simulate_plan(scenario, plan, friction_variation=float(levels[i]), seed=i, replan=retimer,
-                                replan_hz=10.0, settle=SETTLE + retimer.longest_extension,
-                                sway_damping=RETIME_GAIN or None)
+                                replan_hz=10.0)  # the retimer sets up its run (settling, damping)
             if profile:
                 profile.disable()
             m, done = sim.metrics, retimer.summary()
